@@ -1,7 +1,9 @@
 """atpid: simulation and predictive control of the Adaptive Tuned Particle Impact Damper."""
 
 from .complex_model import HeightSchedule, SolverSettings, Status, Trajectory, simulate
+from .criteria import CriteriaResult, check_impacts, check_run
 from .plant import PAPER_DEFAULTS, Plant
+from .predictive_control import OptimisationResult, PCASettings, first_cycle, general_height, optimise_height
 from .simplified_model import (
     clamp_height,
     closed_amplitude,
@@ -9,9 +11,23 @@ from .simplified_model import (
     simplified_amplitude,
     simplified_phase,
 )
+from .tuning import SearchResult, TuningSettings, bounded_minimum, brute_force_scan, precise_tuning
 
 __all__ = [
     "PAPER_DEFAULTS",
+    "CriteriaResult",
+    "OptimisationResult",
+    "PCASettings",
+    "SearchResult",
+    "TuningSettings",
+    "bounded_minimum",
+    "brute_force_scan",
+    "check_impacts",
+    "check_run",
+    "first_cycle",
+    "general_height",
+    "optimise_height",
+    "precise_tuning",
     "HeightSchedule",
     "Plant",
     "SolverSettings",

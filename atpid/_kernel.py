@@ -313,7 +313,7 @@ def _with(y, x_g, v_s, v_g, contact_loss):
     return (y[0], v_s, x_g, v_g, y[4], y[5], contact_loss, y[7], y[8], y[9])
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, capacity):
     """Integrate from t_start to t_end.
 

@@ -134,6 +134,9 @@ _WALLS = np.array(["floor", "ceiling"])
 def _impacts_frame(raw: np.ndarray) -> pd.DataFrame:
     vin = raw[:, K.I_VIN]
     vout = raw[:, K.I_VOUT]
+    floor = raw[:, K.I_WALL] == 0
+    # the ceiling moves at v_s + dh/dt; the approach speed there is v_g - v_s - dh/dt
+    wall_velocity = np.where(floor, raw[:, K.I_VS], raw[:, K.I_VG] - vin)
     return pd.DataFrame(
         {
             "t": raw[:, K.I_T],
@@ -141,6 +144,7 @@ def _impacts_frame(raw: np.ndarray) -> pd.DataFrame:
             "approach_speed": vin,
             "beam_velocity": raw[:, K.I_VS],
             "grain_velocity": raw[:, K.I_VG],
+            "wall_velocity": wall_velocity,
             "duration": raw[:, K.I_DUR],
             "separation_speed": vout,
             "restitution": vout / vin,
@@ -173,8 +177,8 @@ class Trajectory:
         container height (m). These are the solver's step ends, or a uniform sampling when
         ``simulate(..., sample_rate=...)`` asked for one; ``at(times)`` evaluates anywhere.
     impacts : DataFrame
-        One row per contact: onset time, wall, approach speed, beam and grain velocity at onset,
-        contact duration, separation speed, restitution (built on first access from
+        One row per contact: onset time, wall, approach speed, beam, grain and wall velocity
+        at onset, contact duration, separation speed, restitution (built on first access from
         ``impact_records``, the raw array in the kernel's layout).
     final_state : ndarray
         ``(x_s, v_s, x_g, v_g)`` at ``t_end``, to continue with ``simulate(..., state=, t0=)``.
@@ -292,6 +296,16 @@ class Trajectory:
         n = int(math.floor((self.t_end - self.t0) * rate + 1e-9)) + 1
         times = self.t0 + np.arange(n) / rate
         return Trajectory(**{**self.__dict__, "sample_times": times, "_sampled": None})
+
+    def releases(self, wall: int) -> np.ndarray:
+        """Times at which the grain leaves a wall (0 floor, 1 ceiling), from the contact modes.
+
+        Unlike ``impacts`` this includes the release of a contact already under way at t0.
+        """
+        bit = K.FLOOR if wall == 0 else K.CEILING
+        touching = (self.knots_mode & bit) > 0
+        leaving = touching[:-1] & ~touching[1:] & (self.knots_t[1:] == self.knots_t[:-1])
+        return self.knots_t[1:][leaving]
 
     def beam_extrema(self, t_from: float = -np.inf, t_to: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
         """Times and values of the beam's turning points (v_s = 0) on the continuous solution."""

@@ -101,9 +101,10 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, rk4=True):
     t_ref, y_ref, onsets = reference.solve_scipy(
         plant, amplitude, height, t_end, method="DOP853", rtol=1e-10, atol=1e-12, events=True
     )
-    ref_amp = _amplitude_on_samples(t_ref, y_ref[:, 0], period)
-    # reference peaks from its dense steps are refined with atpid's tight dense output below
-    tight = atpid.simulate(plant, amplitude, height, t_end, solver=atpid.SolverSettings(rtol=1e-11, atol=1e-13))
+    # the reference's steady amplitude, on a continuous solution at a tolerance as tight
+    tight = atpid.simulate(
+        plant, amplitude, height, t_end, solver=atpid.SolverSettings(rtol=1e-11, atol=1e-13)
+    )
     ref_amp = tight.steady_amplitude()
     n_ref = len(onsets)
     rows = []
@@ -115,13 +116,26 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, rk4=True):
 
     def row(name, seconds, amp, n_imp, until, note=""):
         rows.append(
-            [name, f"{1e3 * seconds:.2f}", f"{amp:.5f}", f"{100 * (amp / ref_amp - 1):+.3f}", n_imp, until, note]
+            [
+                name,
+                f"{1e3 * seconds:.2f}",
+                f"{amp:.5f}",
+                f"{100 * (amp / ref_amp - 1):+.3f}",
+                n_imp,
+                until,
+                note,
+            ]
         )
 
     atpid.simulate(plant, amplitude, height, t_end)  # warm-up (JIT / cache load)
     t_atpid, tr = median_time(lambda: atpid.simulate(plant, amplitude, height, t_end), repeats)
-    row("atpid.simulate (DP5 + events, rtol 1e-5)", t_atpid, tr.steady_amplitude(), len(tr.impacts),
-        agrees_until(t_ref, tr.at(t_ref)[:, 0]))  # fmt: skip
+    row(
+        "atpid.simulate (DP5 + events, rtol 1e-5)",
+        t_atpid,
+        tr.steady_amplitude(),
+        len(tr.impacts),
+        agrees_until(t_ref, tr.at(t_ref)[:, 0]),
+    )
     times = {"atpid": t_atpid}
     for method in ("LSODA", "RK45"):
         secs, (t, y, _) = median_time(
@@ -129,19 +143,50 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, rk4=True):
             3,
         )
         times[method] = secs
-        row(f"scipy {method} rtol 1e-6 (Python RHS)", secs, _amplitude_on_samples(t, y[:, 0], period),
-            _onsets_on_samples(plant, y, height), agrees_until(t, y[:, 0]), f"{len(t)} steps")  # fmt: skip
+        row(
+            f"scipy {method} rtol 1e-6 (Python RHS)",
+            secs,
+            _amplitude_on_samples(t, y[:, 0], period),
+            _onsets_on_samples(plant, y, height),
+            agrees_until(t, y[:, 0]),
+            f"{len(t)} steps",
+        )
     if rk4:
         reference.solve_rk4(plant, amplitude, height, 0.01)  # compile
         secs, (t, y) = median_time(lambda: reference.solve_rk4(plant, amplitude, height, t_end, dt=1e-6), 3)
         times["RK4"] = secs
-        row("numba RK4, fixed dt = 1e-6 s", secs, _amplitude_on_samples(t, y[:, 0], period),
-            _onsets_on_samples(plant, y, height), agrees_until(t, y[:, 0]))  # fmt: skip
-    rows.append(["reference: scipy DOP853 rtol 1e-10 + events", "", f"{ref_amp:.5f}", "", n_ref, "",
-                 "amplitude on atpid's rtol 1e-11 dense output"])  # fmt: skip
-    header = ["solver", "median ms", "steady amplitude (m)", "vs ref. %", "impacts", "within 1 mm until (s)", "note"]
+        row(
+            "numba RK4, fixed dt = 1e-6 s",
+            secs,
+            _amplitude_on_samples(t, y[:, 0], period),
+            _onsets_on_samples(plant, y, height),
+            agrees_until(t, y[:, 0]),
+        )
+    rows.append(
+        [
+            "reference: scipy DOP853 rtol 1e-10 + events",
+            "",
+            f"{ref_amp:.5f}",
+            "",
+            n_ref,
+            "",
+            "amplitude on atpid's rtol 1e-11 dense output",
+        ]
+    )
+    header = [
+        "solver",
+        "median ms",
+        "steady amplitude (m)",
+        "vs ref. %",
+        "impacts",
+        "within 1 mm until (s)",
+        "note",
+    ]
     text = f"**{label}**\n\n" + table(header, rows) + "\n\n"
-    ratios = [f"LSODA / atpid = **{times['LSODA'] / t_atpid:.0f}×**", f"RK45 / atpid = {times['RK45'] / t_atpid:.0f}×"]
+    ratios = [
+        f"LSODA / atpid = **{times['LSODA'] / t_atpid:.0f}×**",
+        f"RK45 / atpid = {times['RK45'] / t_atpid:.0f}×",
+    ]
     if rk4:
         ratios.append(f"RK4 / atpid = **{times['RK4'] / t_atpid:.0f}×**")
     return text + "Speed-up: " + ", ".join(ratios) + "\n"
@@ -151,12 +196,29 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, rk4=True):
 def bench_integrator(args) -> str:
     parts = ["## Complex Model integrator (issue: Foundation)\n"]
     case1 = atpid.Plant(grain_mass=0.1)
-    parts.append(_integrator_case("Case 1: A = 0.02 m, mu = 0.1, h = 0.3922 m, 5 s from rest", case1, 0.02,
-                                  0.3922, 5.0, args.repeats))  # fmt: skip
+    parts.append(
+        _integrator_case(
+            "Case 1: A = 0.02 m, mu = 0.1, h = 0.3922 m, 5 s from rest",
+            case1,
+            0.02,
+            0.3922,
+            5.0,
+            args.repeats,
+        )
+    )
     heavy = atpid.Plant(grain_mass=0.3)
     h_pred = atpid.predict_height(heavy, atpid.simplified_amplitude(heavy, 0.09))
-    parts.append(_integrator_case(f"Heavy case: A = 0.09 m, mu = 0.3, h = h_pred = {h_pred:.4f} m, 10 s", heavy,
-                                  0.09, h_pred, 10.0, max(3, args.repeats // 3), rk4=not args.quick))  # fmt: skip
+    parts.append(
+        _integrator_case(
+            f"Heavy case: A = 0.09 m, mu = 0.3, h = h_pred = {h_pred:.4f} m, 10 s",
+            heavy,
+            0.09,
+            h_pred,
+            10.0,
+            max(3, args.repeats // 3),
+            rk4=not args.quick,
+        )
+    )
     parts.append(
         "At h_pred the heavy case is in the irregular regime of the paper's Fig. 19: the motion is chaotic, "
         "so any two solvers (the reference at rtol 1e-10 against itself at 1e-11 included) part by 1 mm "
@@ -175,17 +237,27 @@ def bench_integrator(args) -> str:
 
 def write_section(name: str, body: str) -> None:
     REPORT.parent.mkdir(parents=True, exist_ok=True)
-    text = REPORT.read_text() if REPORT.exists() else "# Benchmarks\n\nWritten by `python -m pipelines.benchmark`.\n"
+    text = (
+        REPORT.read_text()
+        if REPORT.exists()
+        else "# Benchmarks\n\nWritten by `python -m pipelines.benchmark`.\n"
+    )
     begin, end = f"<!-- section: {name} -->", f"<!-- end: {name} -->"
     block = f"{begin}\n_Measured {machine()}._\n\n{body.strip()}\n{end}"
     pattern = re.compile(re.escape(begin) + ".*?" + re.escape(end), re.S)
-    text = pattern.sub(lambda _: block, text) if pattern.search(text) else text.rstrip() + "\n\n" + block + "\n"
+    text = (
+        pattern.sub(lambda _: block, text) if pattern.search(text) else text.rstrip() + "\n\n" + block + "\n"
+    )
     REPORT.write_text(text)
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--only", default=",".join(SECTIONS), help=f"comma-separated of: {', '.join(SECTIONS)}")
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "--only", default=",".join(SECTIONS), help=f"comma-separated of: {', '.join(SECTIONS)}"
+    )
     parser.add_argument("--repeats", type=int, default=15, help="timed repeats of the fast runs")
     parser.add_argument("--quick", action="store_true", help="skip the slowest baselines")
     parser.add_argument("--no-write", action="store_true", help="print only, leave reports/benchmark.md")

@@ -1,0 +1,393 @@
+"""The model-based Predictive Control Algorithm (Sec. 3, SPEC §7) and ``optimise_height``.
+
+1. Simplified Model -> A_pred -> Eq. (15) -> h_1.
+2. The analytic first cycle (Sec. 3.4): the grain leaves the floor with the beam's peak
+   velocity, flies to the moving ceiling, takes the beam's velocity there and falls back; the
+   floor state it reaches starts CM_1.
+3. CM_i at h_i, chained from the current state; if the optimality criteria hold, stop;
+   otherwise Eqs. (39)-(40) from the state at the end of the last floor impact of the run's
+   first cycle give h_{i+1}.
+4. Precise tuning around h_PCA (``atpid.tuning``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import pandas as pd
+from scipy.optimize import brentq
+
+from .complex_model import SolverSettings, Trajectory, simulate
+from .criteria import check_run
+from .plant import Plant
+from .simplified_model import (
+    clamp_height,
+    closed_amplitude,
+    excitation_frequency,
+    predict_height,
+    simplified_amplitude,
+    simplified_phase,
+)
+from .tuning import SearchResult, TuningSettings, precise_tuning
+
+
+@dataclass(frozen=True)
+class PCASettings:
+    """The model-based loop (the ``pca`` config group).
+
+    cm_duration : length of each Complex Model run, s (paper: 5 s).
+    max_iterations : CM_i runs of the loop at most (paper: 2-3 needed).
+    transient_periods : periods of each run left out of the criteria check.
+    phase_before, phase_after : Eq. (3) window around a zero crossing of the beam, in periods.
+    gamma : Eq. (5), the longest allowed contact in periods (paper: 0.1).
+    amplitude_periods : periods at the run's end over which the steady amplitude is taken.
+    """
+
+    cm_duration: float = 5.0
+    max_iterations: int = 5
+    transient_periods: float = 5.0
+    phase_before: float = 0.05
+    phase_after: float = 0.25
+    gamma: float = 0.1
+    amplitude_periods: float = 2.0
+
+    def __post_init__(self) -> None:
+        for name in ("cm_duration", "phase_before", "phase_after", "gamma", "amplitude_periods"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"pca.{name}={value!r}: must be a finite number > 0")
+        if not (isinstance(self.max_iterations, int) and self.max_iterations >= 1):
+            raise ValueError(f"pca.max_iterations={self.max_iterations!r}: must be an integer >= 1")
+        if not (math.isfinite(self.transient_periods) and self.transient_periods >= 0):
+            raise ValueError(f"pca.transient_periods={self.transient_periods!r}: must be >= 0")
+
+
+@dataclass(frozen=True)
+class FirstCycle:
+    """The analytic first cycle (Sec. 3.4), relative to the beam's static equilibrium.
+
+    ``x_beam, v_beam, x_grain, v_grain`` at the grain's return to the floor (x_grain is the
+    grain's centre, as the paper reports it); ``t_ceiling``, ``t_floor`` on the SM's time axis
+    (beam at ``A_pred sin(2 pi f t)``); ``state`` and ``t0`` start CM_1 in absolute
+    coordinates and excitation time.
+    """
+
+    x_beam: float
+    v_beam: float
+    x_grain: float
+    v_grain: float
+    t_ceiling: float
+    t_floor: float
+    state: np.ndarray
+    t0: float
+
+
+def first_cycle(plant: Plant, a_pred: float, height: float, frequency: float | None = None) -> FirstCycle:
+    """The grain's first flight up and down, from the SM response (Sec. 3.4, Fig. 18).
+
+    The grain leaves the floor at t = 0 with V = 2 pi f A_pred (Eq. 16) while the beam follows
+    ``A_pred sin(2 pi f t)``; at the ceiling (which moves with the beam) it takes the beam's
+    velocity and falls back ballistically to the floor.
+    """
+    f = excitation_frequency(plant, frequency)
+    w = 2 * math.pi * f
+    g, two_r = plant.gravity, plant.closed_height
+    v0 = w * a_pred
+
+    def beam(t):
+        return a_pred * math.sin(w * t)
+
+    def first_root(fun, t_lo, t_hi, n=400):
+        ts = np.linspace(t_lo, t_hi, n)
+        vals = np.array([fun(t) for t in ts])
+        k = np.nonzero(np.sign(vals[:-1]) != np.sign(vals[1:]))[0]
+        if not len(k):
+            raise ValueError(f"height={height!r}: the analytic grain flight finds no impact")
+        return brentq(fun, ts[k[0]], ts[k[0] + 1], xtol=1e-14)
+
+    period = 1 / f
+
+    def ceiling_gap(t):  # grain's top below the ceiling
+        return beam(t) + height - two_r - (v0 * t - 0.5 * g * t * t)
+
+    eps = 1e-9 * period
+    t_c = first_root(ceiling_gap, eps, 3 * period)
+    x_c = v0 * t_c - 0.5 * g * t_c * t_c
+    v_c = w * a_pred * math.cos(w * t_c)  # the grain takes the beam's velocity at the ceiling
+
+    def floor_gap(t):
+        tau = t - t_c
+        return x_c + v_c * tau - 0.5 * g * tau * tau - beam(t)
+
+    t_f = first_root(floor_gap, t_c + eps, t_c + 3 * period)
+    x_beam = beam(t_f)
+    v_beam = w * a_pred * math.cos(w * t_f)
+    v_grain = v_c - g * (t_f - t_c)
+    x_s = plant.beam_equilibrium + x_beam
+    state = np.array([x_s, v_beam, x_s, v_grain])
+    # The SM response lags the base motion: the SM time axis starts phase/w after t = 0.
+    t0 = t_f + simplified_phase(plant, f) / w
+    return FirstCycle(x_beam, v_beam, x_beam + plant.grain_radius, v_grain, t_c, t_f, state, t0)
+
+
+def general_height(
+    plant: Plant, a_pred: float, x_beam: float, v_beam: float, v_grain: float, frequency: float | None = None
+) -> float:
+    """Eqs. (39)-(40): the height that sends a grain leaving the floor to the ceiling on time.
+
+    ``x_beam`` is measured from the beam's static equilibrium (SPEC §3 Decision). t_c1 solves
+    ``A_pred sin(2 pi f t_c1) = x_beam`` on the branch where the beam moves as ``v_beam`` says;
+    t_c2 is the next instant of phase pi (the beam passing its equilibrium downwards).
+    Unclamped; see ``clamp_height``.
+    """
+    f = excitation_frequency(plant, frequency)
+    w = 2 * math.pi * f
+    phase = math.asin(max(-1.0, min(1.0, x_beam / a_pred)))  # Decision: |x_beam| > A_pred clips
+    if v_beam < 0:  # falling branch: phase in (pi/2, 3 pi/2)
+        phase = math.pi - phase
+    t_c1 = phase / w
+    t_c2 = 1 / (2 * f) if phase < math.pi else 3 / (2 * f)
+    dt = t_c2 - t_c1
+    return (
+        plant.closed_height
+        + x_beam
+        + v_grain * dt
+        - 0.5 * plant.gravity * dt * dt
+        - a_pred * math.sin(w * t_c2)  # Eq. (39); zero by the choice of t_c2, kept as written
+    )
+
+
+@dataclass
+class OptimisationResult:
+    """Everything ``optimise_height`` found for one operating point (SPEC §10).
+
+    Heights in m, amplitudes in m, percentages in %, times in s.
+    """
+
+    amplitude: float
+    grain_mass: float
+    gravity: float
+    frequency: float
+    a_pred: float
+    h_pred: float
+    h_pred_clamped: bool
+    h_pca: float
+    h_opt: float
+    x_ud: float
+    x_od: float
+    x_pca: float
+    criteria_met: bool
+    failed_criteria: str
+    pca_iterations: int
+    tuning_iterations: int
+    cm_runs: int
+    compute_s: float
+    status: str
+    message: str
+    iterations: pd.DataFrame = field(repr=False)
+    candidates: pd.DataFrame = field(repr=False)
+
+    @property
+    def efficiency_pct(self) -> float:
+        """d = (X_ud - X_od) / X_ud 100 % (Sec. 4)."""
+        return 100 * (self.x_ud - self.x_od) / self.x_ud
+
+    @property
+    def error_pct(self) -> float:
+        """PCA error |h_PCA - h_opt| / h_opt 100 % (Figs. 27b-29b)."""
+        return 100 * abs(self.h_pca - self.h_opt) / self.h_opt
+
+    @property
+    def error_pred_pct(self) -> float:
+        """Error of the bare Eq. (15) height, |h_pred - h_opt| / h_opt 100 %."""
+        return 100 * abs(self.h_pred - self.h_opt) / self.h_opt
+
+    def to_row(self) -> dict[str, object]:
+        row = {k: v for k, v in asdict(self).items() if k not in ("iterations", "candidates")}
+        row.update(
+            efficiency_pct=self.efficiency_pct, error_pct=self.error_pct, error_pred_pct=self.error_pred_pct
+        )
+        return row
+
+    def to_frame(self) -> pd.DataFrame:
+        return pd.DataFrame([self.to_row()])
+
+
+class _Objective:
+    """Steady amplitude of a CM run from one fixed start, by height; counts its runs."""
+
+    def __init__(self, plant, amplitude, frequency, state, t0, duration, periods, solver):
+        self.args = (plant, amplitude)
+        self.kw = dict(frequency=frequency, state=state, t0=t0, solver=solver)
+        self.t_end = t0 + duration
+        self.periods = periods
+        self.runs = 0
+
+    def run(self, height: float) -> Trajectory:
+        self.runs += 1
+        return simulate(*self.args, height, self.t_end, **self.kw)
+
+    def __call__(self, height: float) -> float:
+        run = self.run(height)
+        return run.steady_amplitude(self.periods) if run.ok else math.inf
+
+
+def tuning_objective(
+    plant: Plant,
+    amplitude: float,
+    *,
+    frequency: float | None = None,
+    pca: PCASettings = PCASettings(),
+    solver: SolverSettings | None = None,
+) -> _Objective:
+    """The objective every search uses: steady amplitude after ``pca.cm_duration`` from the
+    analytic first-cycle state (the start of CM_1), as a function of the height."""
+    f = excitation_frequency(plant, frequency)
+    a_pred = simplified_amplitude(plant, amplitude, f)
+    h_1 = predict_height(plant, a_pred, f)
+    cycle = first_cycle(plant, a_pred, h_1, f)
+    return _Objective(
+        plant, amplitude, f, cycle.state, cycle.t0, pca.cm_duration, pca.amplitude_periods, solver
+    )
+
+
+def cycle_end_state(run: Trajectory, period: float) -> tuple[float, np.ndarray] | None:
+    """State at the end of the last floor impact of the run's first vibration cycle.
+
+    Decision: the first cycle is the grain's first round trip, up to its first ceiling impact
+    and back to the floor (the paper's Fig. 19b, whose state gives its 0.3922 m); it ends at
+    the last floor release before the next ceiling impact. Without a ceiling impact in the
+    first 1.5 periods it is the first period. None when no floor contact ends there.
+    """
+    t0 = run.t0
+    walls, times = run.impact_walls, run.impact_times
+    ceiling = times[(walls == 1) & (times > t0)]
+    if len(ceiling) and ceiling[0] <= t0 + 1.5 * period:
+        lo = ceiling[0]
+        hi = ceiling[1] if len(ceiling) > 1 else lo + period
+    else:
+        lo, hi = t0, t0 + period
+    ends = run.releases(0)
+    ends = ends[(ends > lo) & (ends <= hi)]
+    if not len(ends):
+        return None
+    t = float(ends[-1])
+    return t, run.at([t])[0]
+
+
+def optimise_height(
+    plant: Plant,
+    amplitude: float,
+    *,
+    frequency: float | None = None,
+    pca: PCASettings = PCASettings(),
+    tuning: TuningSettings = TuningSettings(),
+    solver: SolverSettings | None = None,
+) -> OptimisationResult:
+    """The model-based PCA with precise tuning for one operating point (SPEC §7).
+
+    Parameters
+    ----------
+    plant : Plant
+    amplitude : float
+        Base excitation amplitude A in m.
+    frequency : float, optional
+        Excitation frequency in Hz; default the closed-damper resonance, Eq. (19).
+    pca, tuning, solver : settings
+        The loop, the tuning rule and the integrator; the paper's values by default.
+    """
+    start = time.perf_counter()
+    f = excitation_frequency(plant, frequency)
+    period = 1 / f
+    a_pred = simplified_amplitude(plant, amplitude, f)
+    h_raw = predict_height(plant, a_pred, f, clamp=False)
+    h_pred, clamped = clamp_height(plant, h_raw)
+    objective = tuning_objective(plant, amplitude, frequency=f, pca=pca, solver=solver)
+    state, t0 = objective.kw["state"], objective.kw["t0"]
+
+    rows = []
+    h = h_pred
+    met, failed, message = False, "", ""
+    pca_amplitude = math.nan
+    for i in range(1, pca.max_iterations + 1):
+        run = simulate(
+            plant, amplitude, h, t0 + pca.cm_duration, frequency=f, state=state, t0=t0, solver=solver
+        )
+        objective.runs += 1
+        if not run.ok:
+            message = f"CM_{i} at h={h:.4g} m: {run.status.value}"
+            break
+        crit = check_run(
+            run,
+            transient_periods=pca.transient_periods,
+            phase_before=pca.phase_before,
+            phase_after=pca.phase_after,
+            gamma=pca.gamma,
+        )
+        met, failed = crit.met, ",".join(crit.failed)
+        amp = run.steady_amplitude(pca.amplitude_periods)
+        rows.append(
+            dict(
+                iteration=i,
+                height=h,
+                t0=t0,
+                x_s=state[0],
+                v_s=state[1],
+                x_g=state[2],
+                v_g=state[3],
+                criteria_met=met,
+                failed=failed,
+                amplitude=amp,
+            )  # fmt: skip
+        )
+        if met:
+            pca_amplitude = amp
+            break
+        nxt = cycle_end_state(run, period)
+        if nxt is None:
+            message = f"CM_{i}: no floor impact ends its first cycle; the loop stops at h={h:.4g} m"
+            break
+        t0, state = nxt
+        h = clamp_height(
+            plant, general_height(plant, a_pred, state[0] - plant.beam_equilibrium, state[1], state[3], f)
+        )[0]
+    h_pca = h
+    if not met and not message:
+        message = (
+            f"criteria not met within {pca.max_iterations} iterations; tuning starts from the last prediction"
+        )
+    # Tuning starts from the objective's own start, so every candidate is judged alike.
+    bounds = (plant.closed_height, plant.max_height)
+    search: SearchResult = precise_tuning(objective, h_pca, settings=tuning, bounds=bounds)
+    compute_s = time.perf_counter() - start
+    x_ud = closed_amplitude(plant, amplitude, f)
+    status = "ok" if met else "criteria_not_met"
+    if not math.isfinite(search.amplitude):
+        status, message = "failed", message or "no candidate height gave a finite amplitude"
+    return OptimisationResult(
+        amplitude=float(amplitude),
+        grain_mass=plant.grain_mass,
+        gravity=plant.gravity,
+        frequency=f,
+        a_pred=a_pred,
+        h_pred=h_pred,
+        h_pred_clamped=clamped,
+        h_pca=h_pca,
+        h_opt=search.height,
+        x_ud=x_ud,
+        x_od=search.amplitude,
+        x_pca=pca_amplitude,
+        criteria_met=met,
+        failed_criteria=failed,
+        pca_iterations=len(rows),
+        tuning_iterations=search.evaluations - 1,
+        cm_runs=objective.runs,
+        compute_s=compute_s,
+        status=status,
+        message=message,
+        iterations=pd.DataFrame(rows),
+        candidates=search.candidates,
+    )

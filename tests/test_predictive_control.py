@@ -1,0 +1,141 @@
+import math
+
+import numpy as np
+import pytest
+
+import atpid
+from atpid.predictive_control import PCASettings, first_cycle, general_height, tuning_objective
+from atpid.tuning import TuningSettings, brute_force_scan, precise_tuning
+
+
+@pytest.fixture(scope="module")
+def case_1():
+    return atpid.optimise_height(atpid.Plant(grain_mass=0.1), 0.02)
+
+
+@pytest.fixture(scope="module")
+def heavy():
+    return atpid.optimise_height(atpid.Plant(grain_mass=0.3), 0.09)
+
+
+def test_analytic_first_cycle_matches_the_paper(paper_plant):
+    a_pred = atpid.simplified_amplitude(paper_plant, 0.02)
+    cycle = first_cycle(paper_plant, a_pred, atpid.predict_height(paper_plant, a_pred))
+    # Sec. 3.4: X_beam = -0.0382 m, V_beam = 6.136 m/s, X_grain = -0.0297 m, V_grain = -6.972 m/s
+    assert cycle.x_beam == pytest.approx(-0.0382, rel=0.03)
+    assert cycle.v_beam == pytest.approx(6.136, rel=0.03)
+    assert cycle.x_grain == pytest.approx(-0.0297, rel=0.03)
+    assert cycle.v_grain == pytest.approx(-6.972, rel=0.03)
+    # Eq. (15) is built so that the grain meets the ceiling half a period after leaving
+    assert cycle.t_ceiling == pytest.approx(1 / (2 * paper_plant.resonance_hz), rel=1e-9)
+    # CM_1 starts with the grain on the floor, approaching it
+    x_s, v_s, x_g, v_g = cycle.state
+    assert x_g == x_s and v_s - v_g > 0
+
+
+def test_eq_39_with_the_papers_cm1_state(paper_plant):
+    """The paper's CM_1 state gives its 0.3922 m through Eq. (39) when the gravity term is left
+    out; as written (with gravity) the same state gives 4 cm less."""
+    a_pred = atpid.simplified_amplitude(paper_plant, 0.02)
+    state = dict(x_beam=-0.0029, v_beam=2.689, v_grain=4.114)
+    no_gravity = paper_plant.replace(gravity=0.0)
+    assert general_height(no_gravity, a_pred, **state, frequency=paper_plant.resonance_hz) == pytest.approx(
+        0.3922, rel=0.005
+    )
+    with_gravity = general_height(paper_plant, a_pred, **state)
+    f = paper_plant.resonance_hz
+    dt = 1 / (2 * f) - math.asin(-0.0029 / a_pred) / (2 * math.pi * f)
+    assert with_gravity == pytest.approx(0.017 - 0.0029 + 4.114 * dt - 9.81 * dt**2 / 2, rel=1e-9)
+
+
+def test_case_1_reproduces_the_paper(case_1):
+    assert case_1.h_pred == pytest.approx(0.5496, rel=1e-3)
+    first = case_1.iterations.iloc[0]
+    assert first.height == pytest.approx(case_1.h_pred) and not first.criteria_met  # Fig. 19
+    assert case_1.criteria_met and case_1.status == "ok"
+    assert 2 <= case_1.pca_iterations <= 3  # the paper needs two
+    assert case_1.h_opt == pytest.approx(0.3922, rel=0.10)
+    assert case_1.efficiency_pct >= 75
+    assert case_1.x_ud == pytest.approx(0.4448, rel=1e-3)
+
+
+def test_heavy_grain_large_amplitude_efficiency(heavy):
+    assert heavy.efficiency_pct >= 88  # paper: about 92 %
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="small amplitude, heavy grain: the loop settles where the grain rides the floor "
+    "(h_PCA ~ 0.10 m) and the local tuning stays there; this model's optimum is 0.16-0.18 m",
+)
+def test_case_2_height_near_the_paper():
+    result = atpid.optimise_height(atpid.Plant(grain_mass=0.2), 0.01)
+    assert result.h_opt == pytest.approx(0.205, rel=0.20)
+
+
+@pytest.mark.parametrize("fixture", ["case_1", "heavy"])
+def test_pca_beats_a_brute_force_scan_at_a_quarter_of_its_cost(fixture, request):
+    result = request.getfixturevalue(fixture)
+    plant = atpid.Plant(grain_mass=result.grain_mass)
+    objective = tuning_objective(plant, result.amplitude)
+    scan = brute_force_scan(objective, np.linspace(0.3, 1.5, 60) * result.h_pred, n_jobs=2)
+    assert result.x_od <= 1.05 * scan.amplitude
+    assert result.cm_runs <= scan.evaluations / 4
+
+
+def test_result_row_has_the_contract_fields(case_1):
+    row = case_1.to_row()
+    for key in ("h_pred", "h_pca", "h_opt", "x_ud", "x_od", "efficiency_pct", "error_pct", "error_pred_pct",
+                "cm_runs", "compute_s", "status"):  # fmt: skip
+        assert key in row
+    assert row["error_pct"] == pytest.approx(100 * abs(row["h_pca"] - row["h_opt"]) / row["h_opt"])
+    # every CM run is counted: the loop's, and each tuning candidate (h_PCA re-judged from the common start)
+    assert case_1.cm_runs == case_1.pca_iterations + len(case_1.candidates)
+    frame = case_1.to_frame()
+    assert len(frame) == 1 and frame.h_opt.iloc[0] == case_1.h_opt
+    assert set(case_1.candidates.columns) >= {"iteration", "height", "amplitude", "kept"}
+
+
+def test_tuning_follows_the_papers_step_sequence():
+    """On |h - 0.8| + 1 from h = 1.0: steps of -0.1 while it improves, then turns with
+    0.1 / 1.5, 0.1 / 3, 0.1 / 4.5, ... from the best height so far."""
+    calls = []
+
+    def objective(h):
+        calls.append(h)
+        return abs(h - 0.8) + 1.0
+
+    result = precise_tuning(objective, 1.0, settings=TuningSettings(tolerance=1e-6, max_iterations=6))
+    expected = [1.0, 0.9, 0.8, 0.7, 0.8 + 0.1 / 1.5, 0.8 - 0.1 / 3, 0.8 + 0.1 / 4.5]
+    np.testing.assert_allclose(calls, expected)
+    assert result.height == pytest.approx(0.8)
+    assert result.candidates.kept.tolist() == [True, True, True, False, False, False, False]
+
+
+def test_tuning_stops_on_the_one_percent_rule():
+    result = precise_tuning(lambda h: 1.0 + 1e-4 * h, 1.0, settings=TuningSettings(max_iterations=50))
+    assert result.evaluations == 2  # the first step changes the amplitude by far less than 1 %
+
+
+@pytest.mark.parametrize(
+    "kwargs, key",
+    [
+        (dict(step_fraction=-0.1), "tuning.step_fraction"),
+        (dict(tolerance=0.0), "tuning.tolerance"),
+        (dict(max_iterations=0), "tuning.max_iterations"),
+        (dict(turn_divisor=float("nan")), "tuning.turn_divisor"),
+    ],
+)
+def test_bad_tuning_settings(kwargs, key):
+    with pytest.raises(ValueError, match=key):
+        TuningSettings(**kwargs)
+
+
+@pytest.mark.parametrize(
+    "kwargs, key",
+    [(dict(cm_duration=0.0), "pca.cm_duration"), (dict(max_iterations=0), "pca.max_iterations"),
+     (dict(gamma=-1.0), "pca.gamma"), (dict(transient_periods=-1.0), "pca.transient_periods")],
+)  # fmt: skip
+def test_bad_pca_settings(kwargs, key):
+    with pytest.raises(ValueError, match=key):
+        PCASettings(**kwargs)

@@ -450,3 +450,37 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
     for i in range(10):
         y_out[i] = y[i]
     return status, t, y_out, mode, hs, kt[:n], ky[:n], kf[:n], km[:n], imp[:n_imp], steps
+
+
+@nb.njit(cache=True, nogil=True)
+def beam_extrema(kt, ky, kf, t_from, t_to):
+    """Turning points of x_s (v_s = 0) on the Hermite dense output within [t_from, t_to].
+
+    Returns (times, values). A root of v_s is bracketed between knots and refined by
+    bisection on v_s's cubic (with a_s as its derivative); x_s there from its own cubic.
+    """
+    n = kt.shape[0]
+    times = np.empty(n)
+    values = np.empty(n)
+    m = 0
+    for i in range(n - 1):
+        t0, t1 = kt[i], kt[i + 1]
+        if t1 <= t0 or t0 < t_from or t1 > t_to:
+            continue
+        v0, v1 = ky[i, 1], ky[i + 1, 1]
+        if (v0 > 0.0) == (v1 > 0.0):
+            continue
+        hs = t1 - t0
+        lo, hi = 0.0, 1.0
+        for _ in range(50):
+            mid = 0.5 * (lo + hi)
+            vm = _hermite(v0, kf[i, 1], v1, kf[i + 1, 1], hs, mid)
+            if (vm > 0.0) == (v0 > 0.0):
+                lo = mid
+            else:
+                hi = mid
+        s = 0.5 * (lo + hi)
+        times[m] = t0 + s * hs
+        values[m] = _hermite(ky[i, 0], ky[i, 1], ky[i + 1, 0], ky[i + 1, 1], hs, s)
+        m += 1
+    return times[:m], values[:m]

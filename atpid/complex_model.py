@@ -309,26 +309,7 @@ class Trajectory:
 
     def beam_extrema(self, t_from: float = -np.inf, t_to: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
         """Times and values of the beam's turning points (v_s = 0) on the continuous solution."""
-        tk, yk, fk = self.knots_t, self.knots_y, self.knots_f
-        sel = (tk[:-1] >= t_from) & (tk[1:] <= t_to) & (tk[1:] > tk[:-1])
-        i = np.nonzero(sel)[0]
-        v0, v1 = yk[i, 1], yk[i + 1, 1]
-        i = i[np.sign(v0) != np.sign(v1)]
-        if len(i) == 0:
-            return np.empty(0), np.empty(0)
-        t0, t1 = tk[i], tk[i + 1]
-        a, b = t0.copy(), t1.copy()
-        va = yk[i, 1]
-        for _ in range(50):  # bisection on the Hermite interpolant of v_s
-            m = 0.5 * (a + b)
-            vm = hermite(t0, yk[i, 1], fk[i, 1], t1, yk[i + 1, 1], fk[i + 1, 1], m)
-            left = np.sign(vm) == np.sign(va)
-            a = np.where(left, m, a)
-            va = np.where(left, vm, va)
-            b = np.where(left, b, m)
-        tr = 0.5 * (a + b)
-        xr = hermite(t0, yk[i, 0], yk[i, 1], t1, yk[i + 1, 0], yk[i + 1, 1], tr)
-        return tr, xr
+        return K.beam_extrema(self.knots_t, self.knots_y, self.knots_f, float(t_from), float(t_to))
 
     def steady_amplitude(self, periods: float = 2.0) -> float:
         """Half the peak-to-peak of x_s over the last ``periods`` vibration periods (m), SPEC §5."""

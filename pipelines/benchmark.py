@@ -235,6 +235,51 @@ def bench_integrator(args) -> str:
     return "\n".join(parts)
 
 
+# --- predictive control -------------------------------------------------------------------
+
+PCA_CASES = [("case 1", 0.1, 0.02), ("case 2", 0.2, 0.01), ("A = 0.09, mu = 0.3", 0.3, 0.09)]
+
+
+@section("pca")
+def bench_pca(args) -> str:
+    rows, notes = [], []
+    for label, mu, amplitude in PCA_CASES:
+        plant = atpid.Plant(grain_mass=mu)
+        atpid.optimise_height(plant, amplitude)  # warm-up
+        secs, result = median_time(lambda p=plant, a=amplitude: atpid.optimise_height(p, a), max(3, args.repeats // 3))
+        objective = atpid.predictive_control.tuning_objective(plant, amplitude)
+        grid = np.linspace(0.3, 1.5, 60) * result.h_pred
+        scan_s, scan = median_time(lambda o=objective, g=grid: atpid.brute_force_scan(o, g, n_jobs=2), 3)
+        serial_s, _ = median_time(lambda o=objective, g=grid: atpid.brute_force_scan(o, g, n_jobs=1), 3)
+        brent_s, brent = median_time(
+            lambda o=objective, h=result.h_pred: atpid.bounded_minimum(o, (0.3 * h, 1.5 * h), xatol=0.005 * h), 3
+        )
+        rows += [
+            [label, "PCA + tuning (1 core)", result.cm_runs, f"{1e3 * secs:.1f}", f"{result.h_opt:.4f}",
+             f"{result.x_od:.4f}", f"{result.x_od / scan.amplitude:.3f}", f"{result.efficiency_pct:.1f}"],
+            [label, "60-point scan (2 threads)", scan.evaluations, f"{1e3 * scan_s:.1f} ({1e3 * serial_s:.1f} on 1)",
+             f"{scan.height:.4f}", f"{scan.amplitude:.4f}", "1.000",
+             f"{100 * (1 - scan.amplitude / result.x_ud):.1f}"],
+            [label, "scipy bounded Brent (1 core)", brent.evaluations, f"{1e3 * brent_s:.1f}", f"{brent.height:.4f}",
+             f"{brent.amplitude:.4f}", f"{brent.amplitude / scan.amplitude:.3f}",
+             f"{100 * (1 - brent.amplitude / result.x_ud):.1f}"],
+        ]  # fmt: skip
+        notes.append(
+            f"{label}: h_pred = {result.h_pred:.4f} m, h_PCA = {result.h_pca:.4f} m after {result.pca_iterations} "
+            f"CM runs ({result.status}), {result.tuning_iterations} tuning steps."
+        )
+    header = ["case", "method", "CM runs", "median ms", "h (m)", "amplitude (m)", "vs scan best", "d %"]
+    return (
+        "## Model-based PCA against the classical searches (issue: Predictive Control Algorithm)\n\n"
+        "Every method minimises the same objective: the steady amplitude after a 5 s CM run from the "
+        "analytic first-cycle state. The paper's controller needed 0.7 s for PCA plus tuning.\n\n"
+        + table(header, rows)
+        + "\n\n"
+        + "\n".join(f"- {n}" for n in notes)
+        + "\n"
+    )
+
+
 def write_section(name: str, body: str) -> None:
     REPORT.parent.mkdir(parents=True, exist_ok=True)
     text = (

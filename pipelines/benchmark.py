@@ -246,13 +246,18 @@ def bench_pca(args) -> str:
     for label, mu, amplitude in PCA_CASES:
         plant = atpid.Plant(grain_mass=mu)
         atpid.optimise_height(plant, amplitude)  # warm-up
-        secs, result = median_time(lambda p=plant, a=amplitude: atpid.optimise_height(p, a), max(3, args.repeats // 3))
+        secs, result = median_time(
+            lambda p=plant, a=amplitude: atpid.optimise_height(p, a), max(3, args.repeats // 3)
+        )
         objective = atpid.predictive_control.tuning_objective(plant, amplitude)
         grid = np.linspace(0.3, 1.5, 60) * result.h_pred
         scan_s, scan = median_time(lambda o=objective, g=grid: atpid.brute_force_scan(o, g, n_jobs=2), 3)
         serial_s, _ = median_time(lambda o=objective, g=grid: atpid.brute_force_scan(o, g, n_jobs=1), 3)
         brent_s, brent = median_time(
-            lambda o=objective, h=result.h_pred: atpid.bounded_minimum(o, (0.3 * h, 1.5 * h), xatol=0.005 * h), 3
+            lambda o=objective, h=result.h_pred: atpid.bounded_minimum(
+                o, (0.3 * h, 1.5 * h), xatol=0.005 * h
+            ),
+            3,
         )
         rows += [
             [label, "PCA + tuning (1 core)", result.cm_runs, f"{1e3 * secs:.1f}", f"{result.h_opt:.4f}",

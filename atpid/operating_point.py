@@ -1,0 +1,214 @@
+"""One operating point of a study (amplitude, grain mass, gravity, control mode) and its run.
+
+This is what a sweep job does, without Hydra: ``OperatingPoint.validate()`` checks every
+setting before any work, ``run_point`` runs the mode and returns a ``PointResult`` whose
+``row`` is the job's line in the results table and whose ``traces`` are its detail tables.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, fields
+
+import numpy as np
+import pandas as pd
+
+from .complex_model import SolverSettings, Trajectory, simulate
+from .criteria import check_run
+from .plant import Plant
+from .predictive_control import PCASettings, optimise_height
+from .simplified_model import closed_amplitude, excitation_frequency
+from .tuning import TuningSettings
+
+
+class ControlMode(enum.Enum):
+    CLOSED = "closed"  # h = 2r throughout
+    FIXED = "fixed"  # a given height throughout
+    MEASURED = "measured"  # closed loop, unknown system (Sec. 2.2)
+    MODEL = "model"  # model-based PCA (Sec. 3)
+    SEARCH = "search"  # closed loop, model-free hill climbing (baseline)
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """Open-loop runs (``closed`` and ``fixed``): length and trace sampling.
+
+    duration : simulated time from rest, s.
+    trace_rate : sampling rate of the stored trajectory trace, Hz.
+    """
+
+    duration: float = 10.0
+    trace_rate: float = 200.0
+
+    def __post_init__(self) -> None:
+        for name in ("duration", "trace_rate"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"run.{name}={value!r}: must be a finite number > 0")
+
+
+@dataclass(frozen=True)
+class OperatingPoint:
+    """Everything one job needs. ``plant`` holds the Plant's fields other than grain_mass and
+    gravity; settings are atpid's own dataclasses."""
+
+    amplitude: float = 0.02
+    grain_mass: float = 0.1
+    gravity: float = 9.81
+    control_mode: ControlMode = ControlMode.MODEL
+    height: float | None = None
+    frequency: float | None = None
+    plant: dict = field(default_factory=dict)
+    sim: SolverSettings = SolverSettings()
+    pca: PCASettings = PCASettings()
+    tuning: TuningSettings = TuningSettings()
+    run: RunSettings = RunSettings()
+    extra: dict = field(default_factory=dict)  # settings of other modes (closed loop, recording)
+
+    def build_plant(self) -> Plant:
+        return Plant(grain_mass=self.grain_mass, gravity=self.gravity, **self.plant)
+
+    def validate(self) -> Plant:
+        """Check every value before any simulation; the error names the key and the value."""
+        if not (
+            isinstance(self.amplitude, (int, float)) and math.isfinite(self.amplitude) and self.amplitude > 0
+        ):
+            raise ValueError(f"amplitude={self.amplitude!r}: must be a finite number > 0 (m)")
+        try:
+            mode = ControlMode(self.control_mode)
+        except ValueError:
+            choices = ", ".join(m.value for m in ControlMode)
+            raise ValueError(f"control_mode={self.control_mode!r}: must be one of {choices}") from None
+        plant = self.build_plant()
+        if self.frequency is not None:
+            excitation_frequency(plant, self.frequency)
+        if mode is ControlMode.FIXED:
+            h = self.height
+            if h is None or not (math.isfinite(h) and plant.closed_height <= h <= plant.max_height):
+                raise ValueError(
+                    f"height={h!r}: control_mode=fixed needs a height in [2r, plant.max_height] = "
+                    f"[{plant.closed_height:g}, {plant.max_height:g}] m"
+                )
+        for check in VALIDATORS.get(mode, ()):
+            check(self, plant)
+        return plant
+
+    def parameters(self) -> dict[str, object]:
+        """The point's identifying parameters, as flat columns."""
+        mode = ControlMode(self.control_mode)
+        return {
+            "amplitude": float(self.amplitude),
+            "grain_mass": float(self.grain_mass),
+            "gravity": float(self.gravity),
+            "control_mode": mode.value,
+            "height": np.nan if self.height is None else float(self.height),
+            "frequency": np.nan if self.frequency is None else float(self.frequency),
+        }
+
+
+@dataclass
+class PointResult:
+    """A job's outcome: its row (parameters, status, message, measurements) and traces."""
+
+    row: dict[str, object]
+    traces: dict[str, pd.DataFrame] = field(default_factory=dict)
+    trajectory: Trajectory | None = field(default=None, repr=False)
+    events: pd.DataFrame | None = field(default=None, repr=False)  # commands, for recordings
+
+    @property
+    def status(self) -> str:
+        return str(self.row["status"])
+
+    def to_frame(self) -> pd.DataFrame:
+        return pd.DataFrame([self.row])
+
+
+def trajectory_trace(run: Trajectory, rate: float) -> pd.DataFrame:
+    """A trajectory sampled at ``rate`` Hz, for the tables (the full run stays in memory)."""
+    return run.resample(rate).to_frame()
+
+
+def _run_open_loop(point: OperatingPoint, plant: Plant) -> PointResult:
+    height = plant.closed_height if ControlMode(point.control_mode) is ControlMode.CLOSED else point.height
+    start = time.perf_counter()
+    run = simulate(
+        plant, point.amplitude, height, point.run.duration, frequency=point.frequency, solver=point.sim
+    )
+    compute = time.perf_counter() - start
+    x_ud = closed_amplitude(plant, point.amplitude, point.frequency)
+    amp = run.steady_amplitude() if run.t_end - run.t0 > 2 * run.period else math.nan
+    row = {
+        "status": "ok" if run.ok else "failed",
+        "message": "" if run.ok else run.status.value,
+        "x_ud": x_ud,
+        "steady_amplitude": amp,
+        "reduction_pct": 100 * (1 - amp / x_ud),
+        "impacts": len(run.impacts),
+        "energy_residual": run.energy_residual,
+        "criteria_met": check_run(run, transient_periods=point.pca.transient_periods).met
+        if run.ok
+        else False,
+        "compute_s": compute,
+    }
+    return PointResult(row, {"trajectory": trajectory_trace(run, point.run.trace_rate)}, run)
+
+
+def _run_model(point: OperatingPoint, plant: Plant) -> PointResult:
+    result = optimise_height(
+        plant,
+        point.amplitude,
+        frequency=point.frequency,
+        pca=point.pca,
+        tuning=point.tuning,
+        solver=point.sim,
+    )
+    row = result.to_row()
+    for key in ("amplitude", "grain_mass", "gravity", "frequency"):
+        row.pop(key)
+    return PointResult(row, {"pca_iterations": result.iterations, "tuning_candidates": result.candidates})
+
+
+# Mode -> runner; closed-loop modes register theirs (atpid.closed_loop) without changing callers.
+RUNNERS: dict[ControlMode, Callable[[OperatingPoint, Plant], PointResult]] = {
+    ControlMode.CLOSED: _run_open_loop,
+    ControlMode.FIXED: _run_open_loop,
+    ControlMode.MODEL: _run_model,
+}
+VALIDATORS: dict[ControlMode, tuple[Callable[[OperatingPoint, Plant], None], ...]] = {}
+
+
+def run_point(point: OperatingPoint, *, plant: Plant | None = None) -> PointResult:
+    """Run one operating point; any failure becomes a row with status 'failed' and the message.
+
+    Invalid settings raise ``ValueError`` (call ``validate`` first to fail before any work).
+    """
+    plant = plant or point.validate()
+    mode = ControlMode(point.control_mode)
+    params = point.parameters()
+    try:
+        runner = RUNNERS[mode]
+    except KeyError:
+        raise ValueError(f"control_mode={mode.value!r}: no runner is available for this mode") from None
+    start = time.perf_counter()
+    try:
+        result = runner(point, plant)
+    except Exception as exc:  # a failed job must leave a row, and the sweep goes on
+        detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
+        result = PointResult({"status": "failed", "message": detail})
+    result.row = {**params, **result.row, "wall_s": time.perf_counter() - start}
+    return result
+
+
+def settings_fields(cls) -> list[str]:
+    return [f.name for f in fields(cls)]
+
+
+def point_dict(point: OperatingPoint) -> dict:
+    """The point as plain data (for hashing and metadata)."""
+    data = asdict(point)
+    data["control_mode"] = ControlMode(point.control_mode).value
+    return data

@@ -1,0 +1,38 @@
+# atpid: one job = one operating point. Sweep with -m, e.g.
+#   python -m pipelines.sweep grain_mass=0.1,0.2,0.3 -m
+defaults:
+  - config_schema
+  - plant: paper
+  - sim: default
+  - pca: paper
+  - tuning: paper
+  - control: paper
+  - sensor: laser
+  - record: default
+  - override hydra/launcher: cores
+  - override hydra/sweeper: validating
+  - _self_
+
+amplitude: 0.02          # base excitation amplitude A (m)
+grain_mass: 0.1          # grain mass as a fraction of the whole mass
+gravity: 9.81            # m/s^2; 0 switches gravity off
+control_mode: model      # closed | fixed | measured | model | search
+height: null             # container height for control_mode=fixed (m)
+frequency: null          # excitation frequency (Hz); null: the closed-damper resonance, Eq. (19)
+name: ${now:%Y-%m-%d_%H-%M-%S}   # the sweep's folder: data/sweeps/<name>/
+n_jobs_inner: 1          # cores for scans inside one job (keep 1 under a parallel launcher)
+
+hydra:
+  run:
+    dir: data/runs/${name}
+  sweep:
+    dir: data/sweeps/${name}
+    subdir: ${job_dir:${hydra.job.override_dirname}}
+  job:
+    chdir: false
+    config:
+      override_dirname:
+        exclude_keys: [name, experiment, n_jobs_inner, record.mode]
+  callbacks:
+    merge:
+      _target_: pipelines.collect.MergeResults

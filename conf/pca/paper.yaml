@@ -1,0 +1,8 @@
+# The model-based loop (Sec. 3.4-3.5).
+cm_duration: 5.0             # s per Complex Model run
+max_iterations: 5
+transient_periods: 5.0       # periods left out of the criteria check
+phase_before: 0.05           # Eq. (3) window, periods before a zero crossing of the beam
+phase_after: 0.25            # ... and after
+gamma: 0.1                   # Eq. (5): contacts shorter than gamma T
+amplitude_periods: 2.0       # steady amplitude over the last periods of a run

@@ -1,0 +1,120 @@
+"""Structured-config schema of ``conf/`` and its translation into atpid objects.
+
+The schema classes are derived from atpid's own settings dataclasses (one source of truth for
+names, types and defaults); OmegaConf then rejects unknown keys and wrong types at composition,
+and ``to_point`` runs atpid's range checks, so a bad value fails before any simulation.
+"""
+
+from __future__ import annotations
+
+import enum
+import typing
+from dataclasses import MISSING, dataclass, field, fields, make_dataclass
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig, OmegaConf
+
+import atpid
+from atpid.closed_loop import ControlSettings, SensorSettings
+from atpid.operating_point import ControlMode, OperatingPoint, RunSettings
+from atpid.recording import RecordSettings
+
+
+def schema_of(name: str, *classes: type) -> type:
+    """A mutable dataclass with the fields (types, defaults) of the given frozen ones."""
+    specs = []
+    for cls in classes:
+        hints = typing.get_type_hints(cls)
+        for f in fields(cls):
+            default = (
+                field(default_factory=f.default_factory)
+                if f.default_factory is not MISSING
+                else field(default=f.default)
+            )
+            specs.append((f.name, hints[f.name], default))
+    return make_dataclass(name, specs)
+
+
+PlantSchema = make_dataclass(
+    "PlantSchema", [(k, float, field(default=v)) for k, v in atpid.PAPER_DEFAULTS.items()]
+)
+SimSchema = schema_of("SimSchema", atpid.SolverSettings, RunSettings)
+PCASchema = schema_of("PCASchema", atpid.PCASettings)
+TuningSchema = schema_of("TuningSchema", atpid.TuningSettings)
+ControlSchema = schema_of("ControlSchema", ControlSettings)
+SensorSchema = schema_of("SensorSchema", SensorSettings)
+RecordSchema = schema_of("RecordSchema", RecordSettings)
+
+# OmegaConf matches enum values by member name: the names are the modes as users type them.
+Mode = enum.Enum("Mode", {m.value: m.value for m in ControlMode})
+
+
+@dataclass
+class Config:
+    amplitude: float = 0.02
+    grain_mass: float = 0.1
+    gravity: float = 9.81
+    control_mode: Mode = Mode.model
+    height: typing.Optional[float] = None  # noqa: UP045 (OmegaConf reads typing.Optional)
+    frequency: typing.Optional[float] = None  # noqa: UP045
+    name: str = "adhoc"
+    n_jobs_inner: int = 1
+    plant: PlantSchema = field(default_factory=PlantSchema)
+    sim: SimSchema = field(default_factory=SimSchema)
+    pca: PCASchema = field(default_factory=PCASchema)
+    tuning: TuningSchema = field(default_factory=TuningSchema)
+    control: ControlSchema = field(default_factory=ControlSchema)
+    sensor: SensorSchema = field(default_factory=SensorSchema)
+    record: RecordSchema = field(default_factory=RecordSchema)
+
+
+def register() -> None:
+    store = ConfigStore.instance()
+    store.store(name="config_schema", node=Config)
+
+
+def _build(cls, section: DictConfig):
+    data = OmegaConf.to_container(section, resolve=True)
+    names = {f.name for f in fields(cls)}
+    return cls(**{k: v for k, v in data.items() if k in names})
+
+
+def _check_keys(cfg: DictConfig, schema: type, prefix: str = "") -> None:
+    """Reject keys the schema does not know (``+key=value`` adds them past OmegaConf)."""
+    known = {f.name: f for f in fields(schema)}
+    for key in cfg.keys():
+        if key == "hydra" and not prefix:  # present while the sweeper composes a point
+            continue
+        if key not in known:
+            raise ValueError(f"{prefix}{key}: unknown key (known: {', '.join(sorted(known))})")
+        sub = typing.get_type_hints(schema).get(key)
+        if isinstance(sub, type) and hasattr(sub, "__dataclass_fields__"):
+            _check_keys(cfg[key], sub, f"{prefix}{key}.")
+
+
+def to_point(cfg: DictConfig) -> OperatingPoint:
+    """The job's OperatingPoint, validated (ValueError names the offending key and value)."""
+    _check_keys(cfg, Config)
+    mode = cfg.control_mode
+    mode = mode.value if isinstance(mode, enum.Enum) else mode
+    point = OperatingPoint(
+        amplitude=cfg.amplitude,
+        grain_mass=cfg.grain_mass,
+        gravity=cfg.gravity,
+        control_mode=ControlMode(mode),
+        height=cfg.height,
+        frequency=cfg.frequency,
+        plant=dict(OmegaConf.to_container(cfg.plant, resolve=True)),
+        sim=_build(atpid.SolverSettings, cfg.sim),
+        pca=_build(atpid.PCASettings, cfg.pca),
+        tuning=_build(atpid.TuningSettings, cfg.tuning),
+        run=_build(RunSettings, cfg.sim),
+        extra={
+            "control": _build(ControlSettings, cfg.control),
+            "sensor": _build(SensorSettings, cfg.sensor),
+            "record": _build(RecordSettings, cfg.record),
+            "n_jobs": cfg.n_jobs_inner,
+        },
+    )
+    point.validate()
+    return point

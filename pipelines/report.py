@@ -1,0 +1,220 @@
+"""Figures and a summary from sweep tables.
+
+    python -m pipelines.report data/sweeps/NAME                 # -> reports/NAME/
+    python -m pipelines.report data/sweeps/A data/sweeps/B --out reports/paper
+
+Each figure is drawn when its axes vary in the data; ``summary.md`` holds the tables and
+the paper's reference numbers (SPEC §9) beside ours.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from .results import MERGED  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load(sweep_dirs: list[Path]) -> pd.DataFrame:
+    frames = []
+    for d in sweep_dirs:
+        path = d / MERGED if d.is_dir() else d
+        if not path.exists():
+            raise SystemExit(f"sweep_dir={str(d)!r}: no {MERGED} there (run python -m pipelines.collect {d})")
+        frame = pd.read_parquet(path)
+        frame["sweep"] = path.parent.name
+        frames.append(frame)
+    return pd.concat(frames, ignore_index=True)
+
+
+def _series_label(grain_mass: float, gravity: float, vary_g: bool) -> str:
+    label = f"μ = {grain_mass:g}"
+    return label + (f", g = {gravity:g} m/s²" if vary_g else "")
+
+
+def _save(fig, out: Path, name: str, written: list[Path]) -> None:
+    fig.tight_layout()
+    path = out / f"{name}.png"
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    written.append(path)
+
+
+def figures(model: pd.DataFrame, out: Path) -> list[Path]:
+    """The sensitivity figures of the paper's Sec. 4 from the model-based rows."""
+    written: list[Path] = []
+    ok = model[model.h_opt.notna()]
+    vary_g = ok.gravity.nunique() > 1
+    groups = list(ok.groupby(["grain_mass", "gravity"]))
+    if ok.amplitude.nunique() > 1:
+        fig, ax = plt.subplots(figsize=(6.4, 4.6))
+        for (mu, g), d in groups:
+            d = d.sort_values("amplitude")
+            ax.plot(d.amplitude, d.h_opt, "o-", label=_series_label(mu, g, vary_g))
+        ax.set(xscale="log", yscale="log", xlabel="excitation amplitude A (m)", ylabel="optimal height h_opt (m)",
+               title="Optimal ATPID height against amplitude (Figs. 27a-29a)")  # fmt: skip
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend()
+        _save(fig, out, "optimal_height_vs_amplitude", written)
+
+        fig, axes = plt.subplots(1, 2, figsize=(11, 4.4), sharey=True)
+        for ax, col, title in (
+            (axes[0], "error_pct", "h_PCA (loop)"),
+            (axes[1], "error_pred_pct", "h_pred (Eq. 15)"),
+        ):
+            for (mu, g), d in groups:
+                d = d.sort_values("amplitude")
+                ax.plot(d.amplitude, d[col], "o-", label=_series_label(mu, g, vary_g))
+            ax.set(xscale="log", xlabel="excitation amplitude A (m)", title=f"error of {title}")
+            ax.grid(True, which="both", alpha=0.3)
+        axes[0].set_ylabel("|h - h_opt| / h_opt (%)")
+        axes[0].legend()
+        fig.suptitle("PCA error against amplitude (Figs. 27b-29b)")
+        _save(fig, out, "pca_error_vs_amplitude", written)
+    if ok.grain_mass.nunique() > 1:
+        for col, ylabel, name, title in (
+            (
+                "h_opt",
+                "optimal height h_opt (m)",
+                "optimal_height_vs_grain_mass",
+                "Optimal height against μ (Fig. 30)",
+            ),
+            (
+                "efficiency_pct",
+                "efficiency d (%)",
+                "efficiency_vs_grain_mass",
+                "Damping efficiency against μ (Fig. 31)",
+            ),
+        ):
+            fig, ax = plt.subplots(figsize=(6.4, 4.6))
+            for (a, g), d in ok.groupby(["amplitude", "gravity"]):
+                d = d.sort_values("grain_mass")
+                if len(d) > 1:
+                    ax.plot(
+                        d.grain_mass, d[col], "o-", label=f"A = {a:g} m" + (f", g = {g:g}" if vary_g else "")
+                    )
+            ax.set(xlabel="grain mass μ (fraction of the whole mass)", ylabel=ylabel, title=title)
+            if col == "h_opt":
+                ax.set_yscale("log")
+            ax.grid(True, alpha=0.3)
+            ax.legend(fontsize=8, ncol=2)
+            _save(fig, out, name, written)
+    return written
+
+
+def _nearest(frame: pd.DataFrame, **where) -> pd.Series | None:
+    sel = np.ones(len(frame), bool)
+    for key, value in where.items():
+        sel &= np.isclose(frame[key].to_numpy(float), value)
+    rows = frame[sel]
+    return None if rows.empty else rows.iloc[0]
+
+
+def reference_table(data: pd.DataFrame) -> str:
+    """The paper's numbers (SPEC §9) beside ours, where the data has the point."""
+    model = data[data.control_mode == "model"]
+    lines = ["| quantity | paper | atpid |", "|---|---|---|"]
+
+    def add(name, paper, value):
+        lines.append(f"| {name} | {paper} | {value} |")
+
+    c1 = _nearest(model, amplitude=0.02, grain_mass=0.1, gravity=9.81)
+    if c1 is not None:
+        add("A_pred (A = 0.02, μ = 0.1)", "0.1826 m", f"{c1.a_pred:.4f} m")
+        add("h_pred, Eq. 15 (same)", "0.549 m", f"{c1.h_pred:.4f} m")
+        add("closed damper amplitude (same)", "≈ 0.4 m", f"{c1.x_ud:.4f} m")
+        add("optimal height, case 1", "0.3922 m", f"h_PCA {c1.h_pca:.4f} m, h_opt {c1.h_opt:.4f} m")
+        add("efficiency d, case 1", "≈ 80 % (Sec. 3.7: ≈ 75 %)", f"{c1.efficiency_pct:.1f} %")
+    c2 = _nearest(model, amplitude=0.01, grain_mass=0.2, gravity=9.81)
+    if c2 is not None:
+        add(
+            "optimal height, case 2 (A = 0.01, μ = 0.2)",
+            "0.205 m",
+            f"h_PCA {c2.h_pca:.4f} m, h_opt {c2.h_opt:.4f} m",
+        )
+    c3 = _nearest(model, amplitude=0.09, grain_mass=0.3, gravity=9.81)
+    if c3 is not None:
+        add("efficiency d, A = 0.09, μ = 0.3", "≈ 92 %", f"{c3.efficiency_pct:.1f} %")
+    g = model[np.isclose(model.gravity, 9.81) & np.isclose(model.grain_mass, 0.1)]
+    if len(g) > 2:
+        small, large = g[g.amplitude <= 0.01], g[g.amplitude >= 0.3]
+        if len(small) and len(large):
+            add("PCA error, small A (≤ 0.01 m), μ = 0.1", "10-50 %",
+                f"{small.error_pct.min():.1f}-{small.error_pct.max():.1f} %")  # fmt: skip
+            add("PCA error, large A (≥ 0.3 m), μ = 0.1", "≈ 4 %", f"median {large.error_pct.median():.1f} %")
+    g0 = model[np.isclose(model.gravity, 0.0)]
+    if len(g0):
+        add("PCA error without gravity", "≈ 2 % over the range", f"median {g0.error_pct.median():.1f} %, "
+            f"max {g0.error_pct.max():.1f} %")  # fmt: skip
+    closed_loop = data[data.control_mode.isin(["measured", "model", "search"])]
+    if "reduction_pct" in closed_loop and closed_loop.reduction_pct.notna().any():
+        for mode, d in closed_loop.dropna(subset=["reduction_pct"]).groupby("control_mode"):
+            add(f"closed-loop reduction, {mode}", "75-80 %" if mode == "measured" else "≈ 75 %",
+                f"{d.reduction_pct.min():.0f}-{d.reduction_pct.max():.0f} %")  # fmt: skip
+        if "max_delay_s" in closed_loop and closed_loop.max_delay_s.notna().any():
+            add("adaptation delay (schedule)", "≈ 1.2 s", f"{closed_loop.max_delay_s.max():.2f} s")
+    return "\n".join(lines)
+
+
+COLUMNS = ["sweep", "amplitude", "grain_mass", "gravity", "control_mode", "status", "h_pred", "h_pca", "h_opt",
+           "x_ud", "x_od", "efficiency_pct", "error_pct", "error_pred_pct", "cm_runs", "compute_s",
+           "reduction_pct", "steady_amplitude", "max_delay_s", "settle_s"]  # fmt: skip
+
+
+def summary(data: pd.DataFrame, written: list[Path], out: Path) -> Path:
+    cols = [c for c in COLUMNS if c in data.columns]
+    table = data[cols].sort_values([c for c in ("sweep", "control_mode", "grain_mass", "gravity", "amplitude")
+                                    if c in cols])  # fmt: skip
+    status = data.status.value_counts().to_dict()
+    text = [
+        f"# Sweep report: {', '.join(sorted(data.sweep.unique()))}",
+        "",
+        f"{len(data)} points; status: " + ", ".join(f"{k} {v}" for k, v in status.items()) + ".",
+        "Regenerate with `python -m pipelines.report "
+        + " ".join(f"data/sweeps/{s}" for s in sorted(data.sweep.unique()))
+        + f" --out {out.relative_to(ROOT) if out.is_relative_to(ROOT) else out}`.",
+        "",
+        "## The paper's numbers beside ours",
+        "",
+        reference_table(data),
+        "",
+        "## Figures",
+        "",
+        *[f"![{p.stem}]({p.name})" for p in written],
+        "",
+        "## All points",
+        "",
+        table.to_markdown(index=False, floatfmt=".4g"),
+        "",
+    ]
+    path = out / "summary.md"
+    path.write_text("\n".join(text))
+    return path
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("sweep_dirs", nargs="+", type=Path, help="sweep folders (or results.parquet files)")
+    parser.add_argument("--out", type=Path, help="output folder (default reports/<first sweep's name>)")
+    args = parser.parse_args(argv)
+    data = load(args.sweep_dirs)
+    out = args.out or ROOT / "reports" / data.sweep.iloc[0]
+    out.mkdir(parents=True, exist_ok=True)
+    written = figures(data[data.control_mode == "model"], out)
+    path = summary(data, written, out)
+    print(f"{len(written)} figures and {path} written to {out}")
+
+
+if __name__ == "__main__":
+    main()

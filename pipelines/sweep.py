@@ -1,0 +1,97 @@
+"""One job = one operating point; with -m, a sweep of them.
+
+    python -m pipelines.sweep grain_mass=0.1,0.2,0.3 -m
+    python -m pipelines.sweep +experiment=amplitude_sensitivity -m
+    python -m pipelines.sweep control_mode=fixed height=0.39        # a single run
+
+Results: each job's row and traces as Parquet in its folder, merged at the end into
+``data/sweeps/<name>/results.parquet``. A re-run into the same folder skips points done.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import hashlib
+import logging
+import sys
+from pathlib import Path
+
+import hydra
+import pandas as pd
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+from atpid.operating_point import PointResult, run_point
+
+from .config import register, to_point
+from .results import RESULT, code_revision, dumps, read_metadata, summary_line, write_table
+
+log = logging.getLogger("atpid.sweep")
+
+register()
+if not OmegaConf.has_resolver("job_dir"):
+    # A job's folder is named by its overrides ("default" when there are none).
+    OmegaConf.register_new_resolver("job_dir", lambda overrides: overrides.replace("/", "_") or "default")
+
+
+def config_hash(cfg: DictConfig) -> str:
+    """Hash of the resolved job config, less what does not change the result."""
+    data = OmegaConf.to_container(cfg, resolve=True)
+    for key in ("name", "n_jobs_inner"):
+        data.pop(key, None)
+    data.get("record", {}).pop("mode", None)
+    return hashlib.sha256(dumps(data).encode()).hexdigest()[:16]
+
+
+def already_done(job_dir: Path, key: str) -> bool:
+    path = job_dir / RESULT
+    if not path.exists():
+        return False
+    meta = read_metadata(path)
+    return (
+        meta.get("config_hash") == key
+        and pd.read_parquet(path, columns=["status"]).status.iloc[0] != "failed"
+    )
+
+
+def write_job(job_dir: Path, result: PointResult, key: str, cfg: DictConfig) -> None:
+    """Traces first, the row last: a row on disk means the job's outputs are complete."""
+    for name, frame in result.traces.items():
+        write_table(frame, job_dir / "traces" / f"{name}.parquet")
+    row = {**result.row, "config_hash": key, "finished": dt.datetime.now(dt.UTC).isoformat()}
+    write_table(
+        pd.DataFrame([row]),
+        job_dir / RESULT,
+        {"config_hash": key, "revision": code_revision(), "config": OmegaConf.to_yaml(cfg, resolve=True)},
+    )
+
+
+def run_job(cfg: DictConfig, job_dir: Path) -> dict:
+    point = to_point(cfg)  # range checks before any work; raises ValueError naming the key
+    key = config_hash(cfg)
+    if already_done(job_dir, key):
+        log.info(f"{job_dir.name}: done already, skipped")
+        return pd.read_parquet(job_dir / RESULT).iloc[0].to_dict()
+    result = run_point(point)
+    hooks = sys.modules.get("pipelines.recording_hook")
+    if hooks is not None:
+        hooks.after_run(point, result, job_dir)
+    write_job(job_dir, result, key, cfg)
+    row = result.row
+    log.info(
+        f"{job_dir.name}: {row['status']} {summary_line(row)} ({row['wall_s']:.2f} s) {row.get('message', '')}"
+    )
+    return row
+
+
+@hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+def main(cfg: DictConfig) -> dict:
+    try:
+        return run_job(cfg, Path(HydraConfig.get().runtime.output_dir))
+    except ValueError as exc:  # bad input: a clear message and a non-zero exit, no traceback
+        log.error(str(exc))
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()

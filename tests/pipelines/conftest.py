@@ -1,0 +1,35 @@
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+# Small settings: every path, little simulated time.
+SMALL = ["pca.cm_duration=2.0", "pca.max_iterations=2", "tuning.max_iterations=2", "sim.duration=2.0"]
+TIMING = ["wall_s", "compute_s", "finished", "config_hash"]
+
+
+def run_sweep(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    env = {**os.environ, "HYDRA_FULL_ERROR": "0"}
+    return subprocess.run(
+        [sys.executable, "-m", "pipelines.sweep", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+    )
+
+
+def comparable(frame: pd.DataFrame) -> pd.DataFrame:
+    """A results table without its timing columns, in a fixed order."""
+    keep = [c for c in frame.columns if c not in TIMING]
+    return frame[keep].sort_values("job").reset_index(drop=True)
+
+
+@pytest.fixture
+def sweep():
+    return run_sweep

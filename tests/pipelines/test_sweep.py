@@ -1,0 +1,169 @@
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pandas as pd
+import pandas.testing as pdt
+import pytest
+
+from .conftest import ROOT, SMALL, comparable, run_sweep
+
+SMOKE_POINTS = 8  # grain_mass x amplitude x gravity, 2 each
+
+
+def smoke(tmp_path, *extra):
+    out = tmp_path / "sweep"
+    proc = run_sweep("+experiment=smoke", f"hydra.sweep.dir={out}", *extra, "-m")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return out, pd.read_parquet(out / "results.parquet")
+
+
+def test_smoke_on_both_cores_gives_the_merged_typed_table(tmp_path):
+    out, table = smoke(tmp_path)
+    assert len(table) == SMOKE_POINTS
+    assert set(zip(table.grain_mass, table.amplitude, table.gravity)) == {
+        (m, a, g) for m in (0.1, 0.3) for a in (0.02, 0.09) for g in (9.81, 0.0)
+    }
+    for col in ("amplitude", "grain_mass", "gravity", "h_opt", "efficiency_pct", "error_pct"):
+        assert table[col].dtype == "float64", col
+    assert str(table.control_mode.dtype) == "string" and set(table.control_mode) == {"model"}
+    assert str(table.status.dtype) == "string" and str(table.message.dtype) == "string"
+    assert str(table.cm_runs.dtype) == "Int64"
+    assert (table.efficiency_pct > 50).all()  # the damper damps at every point
+    # each job folder holds its row and traces
+    for job in table.job:
+        assert (out / job / "result.parquet").exists()
+        assert (out / job / "traces" / "tuning_candidates.parquet").exists()
+    meta = pd.io.parquet.read_parquet  # noqa: F841 (the metadata is read below)
+    import pyarrow.parquet as pq
+
+    md = pq.read_schema(out / "results.parquet").metadata
+    assert b"atpid.revision" in md and b"atpid.config" in md
+
+
+def test_basic_launcher_gives_the_same_table(tmp_path):
+    _, joblib_table = smoke(tmp_path / "a")
+    _, basic_table = smoke(tmp_path / "b", "hydra/launcher=basic")
+    pdt.assert_frame_equal(comparable(joblib_table), comparable(basic_table))
+
+
+def test_submitit_local_launcher(tmp_path):
+    out = tmp_path / "cluster"
+    proc = run_sweep(
+        "grain_mass=0.1,0.3", *SMALL, "hydra/launcher=local", f"hydra.sweep.dir={out}", "-m", timeout=600
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    table = pd.read_parquet(out / "results.parquet")
+    assert sorted(table.grain_mass) == [0.1, 0.3]
+    assert (table.status != "failed").all()
+
+
+def test_the_users_command(tmp_path):
+    out = tmp_path / "user"
+    proc = run_sweep("grain_mass=0.1,0.2,0.3", *SMALL, f"hydra.sweep.dir={out}", "-m")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    table = pd.read_parquet(out / "results.parquet")
+    assert sorted(table.grain_mass) == [0.1, 0.2, 0.3]
+    assert (table.amplitude == 0.02).all() and (table.control_mode == "model").all()
+
+
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        ("grain_mass=abc", "grain_mass"),
+        ("grain_mass=1.5", "grain_mass"),
+        ("amplitude=-0.01", "amplitude"),
+        ("control_mode=foo", "control_mode"),
+        ("height=0.001", "height"),
+        ("no_such_key=1", "no_such_key"),
+        ("+no_such_key=1", "no_such_key"),
+        ("tuning.tolerance=0", "tuning.tolerance"),
+    ],
+)
+def test_bad_input_stops_before_any_simulation(tmp_path, override, key):
+    out = tmp_path / "bad"
+    extra = ["control_mode=fixed"] if key == "height" else []
+    # a good point beside the bad one: nothing runs at all
+    proc = run_sweep(f"{override}", *extra, f"hydra.sweep.dir={out}", "-m")
+    assert proc.returncode != 0
+    assert key in proc.stderr + proc.stdout
+    assert not list(out.glob("**/result.parquet"))
+
+
+def test_bad_point_inside_a_sweep_is_caught_up_front(tmp_path):
+    out = tmp_path / "bad"
+    proc = run_sweep("grain_mass=0.1,1.5", *SMALL, f"hydra.sweep.dir={out}", "-m")
+    assert proc.returncode != 0
+    assert "grain_mass=1.5" in proc.stderr
+    assert not list(out.glob("**/result.parquet"))
+
+
+def test_a_failing_job_leaves_a_failed_row_and_the_others(tmp_path):
+    out = tmp_path / "fail"
+    proc = run_sweep("sim.max_steps=30,5000000", *SMALL, f"hydra.sweep.dir={out}", "-m")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    table = pd.read_parquet(out / "results.parquet")
+    assert len(table) == 2
+    failed = table[table.job.str.contains("sim.max_steps=30,")].iloc[0]
+    assert failed.status == "failed" and "step limit" in failed.message
+    assert table[table.job.str.contains("sim.max_steps=5000000")].iloc[0].status != "failed"
+
+
+def test_resume_after_a_killed_sweep(tmp_path):
+    args = ["amplitude=0.01,0.02,0.03,0.05,0.07,0.09", *SMALL, "hydra/launcher=basic"]
+    whole = tmp_path / "whole"
+    assert run_sweep(*args, f"hydra.sweep.dir={whole}", "-m").returncode == 0
+    killed = tmp_path / "killed"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pipelines.sweep", *args, f"hydra.sweep.dir={killed}", "-m"],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    deadline = time.time() + 240
+    while len(list(killed.glob("**/result.parquet"))) < 2 and time.time() < deadline:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done = len(list(killed.glob("**/result.parquet")))
+    assert 2 <= done < 6, "the sweep should have been killed mid-way"
+    again = run_sweep(*args, f"hydra.sweep.dir={killed}", "-m")
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert (again.stderr + again.stdout).count("done already, skipped") >= done
+    pdt.assert_frame_equal(
+        comparable(pd.read_parquet(whole / "results.parquet")),
+        comparable(pd.read_parquet(killed / "results.parquet")),
+    )
+    assert not list(killed.glob("**/*.tmp"))
+
+
+def test_collect_merges_by_hand(tmp_path):
+    out, table = smoke(tmp_path)
+    (out / "results.parquet").unlink()
+    proc = subprocess.run(
+        [sys.executable, "-m", "pipelines.collect", str(out)], cwd=ROOT, capture_output=True, text=True
+    )
+    assert proc.returncode == 0, proc.stderr
+    pdt.assert_frame_equal(comparable(table), comparable(pd.read_parquet(out / "results.parquet")))
+
+
+def test_report_writes_every_figure(tmp_path):
+    out, _ = smoke(tmp_path)
+    report = tmp_path / "report"
+    proc = subprocess.run(
+        [sys.executable, "-m", "pipelines.report", str(out), "--out", str(report)], cwd=ROOT, capture_output=True,
+        text=True,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    names = {p.name for p in report.glob("*.png")}
+    assert names == {
+        "optimal_height_vs_amplitude.png",
+        "pca_error_vs_amplitude.png",
+        "optimal_height_vs_grain_mass.png",
+        "efficiency_vs_grain_mass.png",
+    }
+    text = (report / "summary.md").read_text()
+    assert "| quantity | paper | atpid |" in text and "0.3922 m" in text

@@ -32,8 +32,29 @@ NON_FINITE = 2
 STEP_TOO_SMALL = 3
 
 # Parameter vector layout.
-(P_MS, P_MG, P_KS, P_CS, P_G, P_2R, P_KC, P_CC, P_A, P_W, P_RTOL, P_ATOL, P_CONTACT_FRAC,
- P_HMAX, P_EEFF, P_R, P_ESCALE, P_INV_MS, P_INV_MG, P_XREF, P_VREF) = range(21)  # fmt: skip
+(
+    P_MS,
+    P_MG,
+    P_KS,
+    P_CS,
+    P_G,
+    P_2R,
+    P_KC,
+    P_CC,
+    P_A,
+    P_W,
+    P_RTOL,
+    P_ATOL,
+    P_CONTACT_FRAC,
+    P_HMAX,
+    P_EEFF,
+    P_R,
+    P_ESCALE,
+    P_INV_MS,
+    P_INV_MG,
+    P_XREF,
+    P_VREF,
+) = range(21)
 N_PARAMS = 21
 
 # Impact record layout.
@@ -68,9 +89,17 @@ _E1, _E3, _E4, _E5, _E6, _E7 = (
 def _madd(a, c, b):
     """a + c * b for 10-tuples."""
     return (
-        a[0] + c * b[0], a[1] + c * b[1], a[2] + c * b[2], a[3] + c * b[3], a[4] + c * b[4],
-        a[5] + c * b[5], a[6] + c * b[6], a[7] + c * b[7], a[8] + c * b[8], a[9] + c * b[9],
-    )  # fmt: skip
+        a[0] + c * b[0],
+        a[1] + c * b[1],
+        a[2] + c * b[2],
+        a[3] + c * b[3],
+        a[4] + c * b[4],
+        a[5] + c * b[5],
+        a[6] + c * b[6],
+        a[7] + c * b[7],
+        a[8] + c * b[8],
+        a[9] + c * b[9],
+    )
 
 
 @nb.njit(cache=True, inline="always")
@@ -133,9 +162,7 @@ def _energy(t, y, mode, p, h):
     """Mechanical energy: kinetic, spring, gravity and elastic contact potential (J)."""
     ms, mg, g, kc = p[P_MS], p[P_MG], p[P_G], p[P_KC]
     stretch = y[0] - p[P_A] * math.sin(p[P_W] * t)
-    e = 0.5 * (ms * y[1] * y[1] + mg * y[3] * y[3] + p[P_KS] * stretch * stretch) + g * (
-        ms * y[0] + mg * y[2]
-    )
+    e = 0.5 * (ms * y[1] * y[1] + mg * y[3] * y[3] + p[P_KS] * stretch * stretch) + g * (ms * y[0] + mg * y[2])
     if not (mode & LOCKED):
         xi1 = y[0] - y[2]
         if mode & FLOOR and xi1 > 0.0:
@@ -162,9 +189,7 @@ def _step(t, y, f0, hs, mode, p, h0, hdot, t0):
         k5,
     )
     k6 = _rhs(t + hs, s, mode, p, h0, hdot, t0)
-    y1 = _madd(
-        _madd(_madd(_madd(_madd(y, hs * _B1, f0), hs * _B3, k3), hs * _B4, k4), hs * _B5, k5), hs * _B6, k6
-    )
+    y1 = _madd(_madd(_madd(_madd(_madd(y, hs * _B1, f0), hs * _B3, k3), hs * _B4, k4), hs * _B5, k5), hs * _B6, k6)
     f1 = _rhs(t + hs, y1, mode, p, h0, hdot, t0)
     e = _madd(_madd(_madd((0.0,) * 10, hs * _E1, f0), hs * _E3, k3), hs * _E4, k4)
     e = _madd(_madd(_madd(e, hs * _E5, k5), hs * _E6, k6), hs * _E7, f1)
@@ -201,9 +226,7 @@ def _hermite(a, da, b, db, hs, s):
     """Cubic Hermite interpolant on [0, hs] at fraction s."""
     s2 = s * s
     s3 = s2 * s
-    return (
-        (2 * s3 - 3 * s2 + 1) * a + (s3 - 2 * s2 + s) * hs * da + (-2 * s3 + 3 * s2) * b + (s3 - s2) * hs * db
-    )
+    return (2 * s3 - 3 * s2 + 1) * a + (s3 - 2 * s2 + s) * hs * da + (-2 * s3 + 3 * s2) * b + (s3 - s2) * hs * db
 
 
 @nb.njit(cache=True)
@@ -374,12 +397,7 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                 hs = t_stop - t
             y1, f1, err = _step(t, y, f0, hs, mode, p, h_now, hdot, t_piece)
             h_start = h_now + hdot * (t - t_piece)
-            finite = (
-                math.isfinite(y1[0])
-                and math.isfinite(y1[1])
-                and math.isfinite(y1[2])
-                and math.isfinite(y1[3])
-            )
+            finite = math.isfinite(y1[0]) and math.isfinite(y1[1]) and math.isfinite(y1[2]) and math.isfinite(y1[3])
             if not finite or err > 1.0:
                 if not finite and hs < 1e-12:
                     status = NON_FINITE

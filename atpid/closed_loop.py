@@ -11,12 +11,7 @@ from dataclasses import dataclass, field
 
 def _positive(group: str, name: str, value, *, integer: bool = False, allow_zero: bool = False) -> None:
     ok = isinstance(value, int) if integer else isinstance(value, (int, float))
-    ok = (
-        ok
-        and not isinstance(value, bool)
-        and math.isfinite(value)
-        and (value >= 0 if allow_zero else value > 0)
-    )
+    ok = ok and not isinstance(value, bool) and math.isfinite(value) and (value >= 0 if allow_zero else value > 0)
     if not ok:
         kind = "an integer" if integer else "a finite number"
         raise ValueError(f"{group}.{name}={value!r}: must be {kind} {'>= 0' if allow_zero else '> 0'}")
@@ -64,9 +59,7 @@ class ControlSettings:
             if not (math.isfinite(t) and t >= 0 and t > last):
                 raise ValueError(f"control.schedule time {t!r}: times must be >= 0 and increasing")
             if not (math.isfinite(a) and a > 0):
-                raise ValueError(
-                    f"control.schedule amplitude {a!r} at t={t!r}: must be a finite number > 0 (m)"
-                )
+                raise ValueError(f"control.schedule amplitude {a!r} at t={t!r}: must be a finite number > 0 (m)")
             last = t
 
 

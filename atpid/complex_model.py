@@ -33,9 +33,7 @@ class Status(enum.Enum):
 
     @classmethod
     def from_code(cls, code: int) -> Status:
-        return {K.OK: cls.OK, K.STEP_LIMIT: cls.STEP_LIMIT, K.NON_FINITE: cls.NON_FINITE}.get(
-            code, cls.STEP_TOO_SMALL
-        )
+        return {K.OK: cls.OK, K.STEP_LIMIT: cls.STEP_LIMIT, K.NON_FINITE: cls.NON_FINITE}.get(code, cls.STEP_TOO_SMALL)
 
 
 @dataclass(frozen=True)
@@ -120,8 +118,7 @@ class HeightSchedule:
         for h in heights:
             if not (math.isfinite(h) and plant.closed_height <= h <= plant.max_height):
                 raise ValueError(
-                    f"height={h!r}: must lie in [2r, max_height] = "
-                    f"[{plant.closed_height:g}, {plant.max_height:g}] m"
+                    f"height={h!r}: must lie in [2r, max_height] = [{plant.closed_height:g}, {plant.max_height:g}] m"
                 )
         for t1, _, duration in self.moves:
             if not (math.isfinite(t1) and math.isfinite(duration) and duration > 0):
@@ -158,12 +155,7 @@ def hermite(t0, y0, d0, t1, y1, d1, t):
     with np.errstate(invalid="ignore", divide="ignore"):
         s = np.where(dt > 0, (t - t0) / dt, 0.0)
     s2, s3 = s * s, s * s * s
-    return (
-        (2 * s3 - 3 * s2 + 1) * y0
-        + (s3 - 2 * s2 + s) * dt * d0
-        + (-2 * s3 + 3 * s2) * y1
-        + (s3 - s2) * dt * d1
-    )
+    return (2 * s3 - 3 * s2 + 1) * y0 + (s3 - 2 * s2 + s) * dt * d0 + (-2 * s3 + 3 * s2) * y1 + (s3 - s2) * dt * d1
 
 
 @dataclass

@@ -74,9 +74,7 @@ class OperatingPoint:
 
     def validate(self) -> Plant:
         """Check every value before any simulation; the error names the key and the value."""
-        if not (
-            isinstance(self.amplitude, (int, float)) and math.isfinite(self.amplitude) and self.amplitude > 0
-        ):
+        if not (isinstance(self.amplitude, (int, float)) and math.isfinite(self.amplitude) and self.amplitude > 0):
             raise ValueError(f"amplitude={self.amplitude!r}: must be a finite number > 0 (m)")
         try:
             mode = ControlMode(self.control_mode)
@@ -135,9 +133,7 @@ def trajectory_trace(run: Trajectory, rate: float) -> pd.DataFrame:
 def _run_open_loop(point: OperatingPoint, plant: Plant) -> PointResult:
     height = plant.closed_height if ControlMode(point.control_mode) is ControlMode.CLOSED else point.height
     start = time.perf_counter()
-    run = simulate(
-        plant, point.amplitude, height, point.run.duration, frequency=point.frequency, solver=point.sim
-    )
+    run = simulate(plant, point.amplitude, height, point.run.duration, frequency=point.frequency, solver=point.sim)
     compute = time.perf_counter() - start
     x_ud = closed_amplitude(plant, point.amplitude, point.frequency)
     amp = run.steady_amplitude() if run.t_end - run.t0 > 2 * run.period else math.nan
@@ -149,9 +145,7 @@ def _run_open_loop(point: OperatingPoint, plant: Plant) -> PointResult:
         "reduction_pct": 100 * (1 - amp / x_ud),
         "impacts": len(run.impacts),
         "energy_residual": run.energy_residual,
-        "criteria_met": check_run(run, transient_periods=point.pca.transient_periods).met
-        if run.ok
-        else False,
+        "criteria_met": check_run(run, transient_periods=point.pca.transient_periods).met if run.ok else False,
         "compute_s": compute,
     }
     return PointResult(row, {"trajectory": trajectory_trace(run, point.run.trace_rate)}, run)

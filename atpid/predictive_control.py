@@ -207,9 +207,7 @@ class OptimisationResult:
 
     def to_row(self) -> dict[str, object]:
         row = {k: v for k, v in asdict(self).items() if k not in ("iterations", "candidates")}
-        row.update(
-            efficiency_pct=self.efficiency_pct, error_pct=self.error_pct, error_pred_pct=self.error_pred_pct
-        )
+        row.update(efficiency_pct=self.efficiency_pct, error_pct=self.error_pct, error_pred_pct=self.error_pred_pct)
         return row
 
     def to_frame(self) -> pd.DataFrame:
@@ -249,9 +247,7 @@ def tuning_objective(
     a_pred = simplified_amplitude(plant, amplitude, f)
     h_1 = predict_height(plant, a_pred, f)
     cycle = first_cycle(plant, a_pred, h_1, f)
-    return _Objective(
-        plant, amplitude, f, cycle.state, cycle.t0, pca.cm_duration, pca.amplitude_periods, solver
-    )
+    return _Objective(plant, amplitude, f, cycle.state, cycle.t0, pca.cm_duration, pca.amplitude_periods, solver)
 
 
 def cycle_end_state(run: Trajectory, period: float) -> tuple[float, np.ndarray] | None:
@@ -313,9 +309,7 @@ def optimise_height(
     met, failed, message = False, "", ""
     pca_amplitude = math.nan
     for i in range(1, pca.max_iterations + 1):
-        run = simulate(
-            plant, amplitude, h, t0 + pca.cm_duration, frequency=f, state=state, t0=t0, solver=solver
-        )
+        run = simulate(plant, amplitude, h, t0 + pca.cm_duration, frequency=f, state=state, t0=t0, solver=solver)
         objective.runs += 1
         if not run.ok:
             message = f"CM_{i} at h={h:.4g} m: {run.status.value}"
@@ -341,7 +335,7 @@ def optimise_height(
                 criteria_met=met,
                 failed=failed,
                 amplitude=amp,
-            )  # fmt: skip
+            )
         )
         if met:
             pca_amplitude = amp
@@ -356,9 +350,7 @@ def optimise_height(
         )[0]
     h_pca = h
     if not met and not message:
-        message = (
-            f"criteria not met within {pca.max_iterations} iterations; tuning starts from the last prediction"
-        )
+        message = f"criteria not met within {pca.max_iterations} iterations; tuning starts from the last prediction"
     # Tuning starts from the objective's own start, so every candidate is judged alike.
     bounds = (plant.closed_height, plant.max_height)
     search: SearchResult = precise_tuning(objective, h_pca, settings=tuning, bounds=bounds)

@@ -77,9 +77,7 @@ def solve_scipy(
     ts, ys, onsets = [np.array([t0])], [y[None, :]], []
     t = t0
     while t < t_end:
-        sol = solve_ivp(
-            rhs, (t, t_end), y, method=method, rtol=rtol, atol=atol, events=(floor_gap, ceiling_gap)
-        )
+        sol = solve_ivp(rhs, (t, t_end), y, method=method, rtol=rtol, atol=atol, events=(floor_gap, ceiling_gap))
         ts.append(sol.t[1:])
         ys.append(sol.y.T[1:])
         t, y = sol.t[-1], sol.y[:, -1].copy()

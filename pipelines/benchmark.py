@@ -102,9 +102,7 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, rk4=True):
         plant, amplitude, height, t_end, method="DOP853", rtol=1e-10, atol=1e-12, events=True
     )
     # the reference's steady amplitude, on a continuous solution at a tolerance as tight
-    tight = atpid.simulate(
-        plant, amplitude, height, t_end, solver=atpid.SolverSettings(rtol=1e-11, atol=1e-13)
-    )
+    tight = atpid.simulate(plant, amplitude, height, t_end, solver=atpid.SolverSettings(rtol=1e-11, atol=1e-13))
     ref_amp = tight.steady_amplitude()
     n_ref = len(onsets)
     rows = []
@@ -246,29 +244,47 @@ def bench_pca(args) -> str:
     for label, mu, amplitude in PCA_CASES:
         plant = atpid.Plant(grain_mass=mu)
         atpid.optimise_height(plant, amplitude)  # warm-up
-        secs, result = median_time(
-            lambda p=plant, a=amplitude: atpid.optimise_height(p, a), max(3, args.repeats // 3)
-        )
+        secs, result = median_time(lambda p=plant, a=amplitude: atpid.optimise_height(p, a), max(3, args.repeats // 3))
         objective = atpid.predictive_control.tuning_objective(plant, amplitude)
         grid = np.linspace(0.3, 1.5, 60) * result.h_pred
         scan_s, scan = median_time(lambda o=objective, g=grid: atpid.brute_force_scan(o, g, n_jobs=2), 3)
         serial_s, _ = median_time(lambda o=objective, g=grid: atpid.brute_force_scan(o, g, n_jobs=1), 3)
         brent_s, brent = median_time(
-            lambda o=objective, h=result.h_pred: atpid.bounded_minimum(
-                o, (0.3 * h, 1.5 * h), xatol=0.005 * h
-            ),
+            lambda o=objective, h=result.h_pred: atpid.bounded_minimum(o, (0.3 * h, 1.5 * h), xatol=0.005 * h),
             3,
         )
         rows += [
-            [label, "PCA + tuning (1 core)", result.cm_runs, f"{1e3 * secs:.1f}", f"{result.h_opt:.4f}",
-             f"{result.x_od:.4f}", f"{result.x_od / scan.amplitude:.3f}", f"{result.efficiency_pct:.1f}"],
-            [label, "60-point scan (2 threads)", scan.evaluations, f"{1e3 * scan_s:.1f} ({1e3 * serial_s:.1f} on 1)",
-             f"{scan.height:.4f}", f"{scan.amplitude:.4f}", "1.000",
-             f"{100 * (1 - scan.amplitude / result.x_ud):.1f}"],
-            [label, "scipy bounded Brent (1 core)", brent.evaluations, f"{1e3 * brent_s:.1f}", f"{brent.height:.4f}",
-             f"{brent.amplitude:.4f}", f"{brent.amplitude / scan.amplitude:.3f}",
-             f"{100 * (1 - brent.amplitude / result.x_ud):.1f}"],
-        ]  # fmt: skip
+            [
+                label,
+                "PCA + tuning (1 core)",
+                result.cm_runs,
+                f"{1e3 * secs:.1f}",
+                f"{result.h_opt:.4f}",
+                f"{result.x_od:.4f}",
+                f"{result.x_od / scan.amplitude:.3f}",
+                f"{result.efficiency_pct:.1f}",
+            ],
+            [
+                label,
+                "60-point scan (2 threads)",
+                scan.evaluations,
+                f"{1e3 * scan_s:.1f} ({1e3 * serial_s:.1f} on 1)",
+                f"{scan.height:.4f}",
+                f"{scan.amplitude:.4f}",
+                "1.000",
+                f"{100 * (1 - scan.amplitude / result.x_ud):.1f}",
+            ],
+            [
+                label,
+                "scipy bounded Brent (1 core)",
+                brent.evaluations,
+                f"{1e3 * brent_s:.1f}",
+                f"{brent.height:.4f}",
+                f"{brent.amplitude:.4f}",
+                f"{brent.amplitude / scan.amplitude:.3f}",
+                f"{100 * (1 - brent.amplitude / result.x_ud):.1f}",
+            ],
+        ]
         notes.append(
             f"{label}: h_pred = {result.h_pred:.4f} m, h_PCA = {result.h_pca:.4f} m after {result.pca_iterations} "
             f"CM runs ({result.status}), {result.tuning_iterations} tuning steps."
@@ -287,27 +303,17 @@ def bench_pca(args) -> str:
 
 def write_section(name: str, body: str) -> None:
     REPORT.parent.mkdir(parents=True, exist_ok=True)
-    text = (
-        REPORT.read_text()
-        if REPORT.exists()
-        else "# Benchmarks\n\nWritten by `python -m pipelines.benchmark`.\n"
-    )
+    text = REPORT.read_text() if REPORT.exists() else "# Benchmarks\n\nWritten by `python -m pipelines.benchmark`.\n"
     begin, end = f"<!-- section: {name} -->", f"<!-- end: {name} -->"
     block = f"{begin}\n_Measured {machine()}._\n\n{body.strip()}\n{end}"
     pattern = re.compile(re.escape(begin) + ".*?" + re.escape(end), re.S)
-    text = (
-        pattern.sub(lambda _: block, text) if pattern.search(text) else text.rstrip() + "\n\n" + block + "\n"
-    )
+    text = pattern.sub(lambda _: block, text) if pattern.search(text) else text.rstrip() + "\n\n" + block + "\n"
     REPORT.write_text(text)
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument(
-        "--only", default=",".join(SECTIONS), help=f"comma-separated of: {', '.join(SECTIONS)}"
-    )
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--only", default=",".join(SECTIONS), help=f"comma-separated of: {', '.join(SECTIONS)}")
     parser.add_argument("--repeats", type=int, default=15, help="timed repeats of the fast runs")
     parser.add_argument("--quick", action="store_true", help="skip the slowest baselines")
     parser.add_argument("--no-write", action="store_true", help="print only, leave reports/benchmark.md")

@@ -35,9 +35,7 @@ def schema_of(name: str, *classes: type) -> type:
     return make_dataclass(name, specs)
 
 
-PlantSchema = make_dataclass(
-    "PlantSchema", [(k, float, field(default=v)) for k, v in atpid.PAPER_DEFAULTS.items()]
-)
+PlantSchema = make_dataclass("PlantSchema", [(k, float, field(default=v)) for k, v in atpid.PAPER_DEFAULTS.items()])
 SimSchema = schema_of("SimSchema", atpid.SolverSettings, RunSettings)
 PCASchema = schema_of("PCASchema", atpid.PCASettings)
 TuningSchema = schema_of("TuningSchema", atpid.TuningSettings)

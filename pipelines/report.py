@@ -60,8 +60,13 @@ def figures(model: pd.DataFrame, out: Path) -> list[Path]:
         for (mu, g), d in groups:
             d = d.sort_values("amplitude")
             ax.plot(d.amplitude, d.h_opt, "o-", label=_series_label(mu, g, vary_g))
-        ax.set(xscale="log", yscale="log", xlabel="excitation amplitude A (m)", ylabel="optimal height h_opt (m)",
-               title="Optimal ATPID height against amplitude (Figs. 27a-29a)")  # fmt: skip
+        ax.set(
+            xscale="log",
+            yscale="log",
+            xlabel="excitation amplitude A (m)",
+            ylabel="optimal height h_opt (m)",
+            title="Optimal ATPID height against amplitude (Figs. 27a-29a)",
+        )
         ax.grid(True, which="both", alpha=0.3)
         ax.legend()
         _save(fig, out, "optimal_height_vs_amplitude", written)
@@ -99,9 +104,7 @@ def figures(model: pd.DataFrame, out: Path) -> list[Path]:
             for (a, g), d in ok.groupby(["amplitude", "gravity"]):
                 d = d.sort_values("grain_mass")
                 if len(d) > 1:
-                    ax.plot(
-                        d.grain_mass, d[col], "o-", label=f"A = {a:g} m" + (f", g = {g:g}" if vary_g else "")
-                    )
+                    ax.plot(d.grain_mass, d[col], "o-", label=f"A = {a:g} m" + (f", g = {g:g}" if vary_g else ""))
             ax.set(xlabel="grain mass μ (fraction of the whole mass)", ylabel=ylabel, title=title)
             if col == "h_opt":
                 ax.set_yscale("log")
@@ -148,32 +151,61 @@ def reference_table(data: pd.DataFrame) -> str:
     if len(g) > 2:
         small, large = g[g.amplitude <= 0.01], g[g.amplitude >= 0.3]
         if len(small) and len(large):
-            add("PCA error, small A (≤ 0.01 m), μ = 0.1", "10-50 %",
-                f"{small.error_pct.min():.1f}-{small.error_pct.max():.1f} %")  # fmt: skip
+            add(
+                "PCA error, small A (≤ 0.01 m), μ = 0.1",
+                "10-50 %",
+                f"{small.error_pct.min():.1f}-{small.error_pct.max():.1f} %",
+            )
             add("PCA error, large A (≥ 0.3 m), μ = 0.1", "≈ 4 %", f"median {large.error_pct.median():.1f} %")
     g0 = model[np.isclose(model.gravity, 0.0)]
     if len(g0):
-        add("PCA error without gravity", "≈ 2 % over the range", f"median {g0.error_pct.median():.1f} %, "
-            f"max {g0.error_pct.max():.1f} %")  # fmt: skip
+        add(
+            "PCA error without gravity",
+            "≈ 2 % over the range",
+            f"median {g0.error_pct.median():.1f} %, max {g0.error_pct.max():.1f} %",
+        )
     closed_loop = data[data.control_mode.isin(["measured", "model", "search"])]
     if "reduction_pct" in closed_loop and closed_loop.reduction_pct.notna().any():
         for mode, d in closed_loop.dropna(subset=["reduction_pct"]).groupby("control_mode"):
-            add(f"closed-loop reduction, {mode}", "75-80 %" if mode == "measured" else "≈ 75 %",
-                f"{d.reduction_pct.min():.0f}-{d.reduction_pct.max():.0f} %")  # fmt: skip
+            add(
+                f"closed-loop reduction, {mode}",
+                "75-80 %" if mode == "measured" else "≈ 75 %",
+                f"{d.reduction_pct.min():.0f}-{d.reduction_pct.max():.0f} %",
+            )
         if "max_delay_s" in closed_loop and closed_loop.max_delay_s.notna().any():
             add("adaptation delay (schedule)", "≈ 1.2 s", f"{closed_loop.max_delay_s.max():.2f} s")
     return "\n".join(lines)
 
 
-COLUMNS = ["sweep", "amplitude", "grain_mass", "gravity", "control_mode", "status", "h_pred", "h_pca", "h_opt",
-           "x_ud", "x_od", "efficiency_pct", "error_pct", "error_pred_pct", "cm_runs", "compute_s",
-           "reduction_pct", "steady_amplitude", "max_delay_s", "settle_s"]  # fmt: skip
+COLUMNS = [
+    "sweep",
+    "amplitude",
+    "grain_mass",
+    "gravity",
+    "control_mode",
+    "status",
+    "h_pred",
+    "h_pca",
+    "h_opt",
+    "x_ud",
+    "x_od",
+    "efficiency_pct",
+    "error_pct",
+    "error_pred_pct",
+    "cm_runs",
+    "compute_s",
+    "reduction_pct",
+    "steady_amplitude",
+    "max_delay_s",
+    "settle_s",
+]
 
 
 def summary(data: pd.DataFrame, written: list[Path], out: Path) -> Path:
     cols = [c for c in COLUMNS if c in data.columns]
-    table = data[cols].sort_values([c for c in ("sweep", "control_mode", "grain_mass", "gravity", "amplitude")
-                                    if c in cols])  # fmt: skip
+    table = data[cols].sort_values(
+        [c for c in ("sweep", "control_mode", "grain_mass", "gravity", "amplitude") if c in cols]
+    )
     status = data.status.value_counts().to_dict()
     text = [
         f"# Sweep report: {', '.join(sorted(data.sweep.unique()))}",
@@ -202,9 +234,7 @@ def summary(data: pd.DataFrame, written: list[Path], out: Path) -> Path:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("sweep_dirs", nargs="+", type=Path, help="sweep folders (or results.parquet files)")
     parser.add_argument("--out", type=Path, help="output folder (default reports/<first sweep's name>)")
     args = parser.parse_args(argv)

@@ -19,11 +19,14 @@ def code_revision() -> str:
     """The git revision of the code that ran (with '-dirty' for uncommitted changes)."""
     root = Path(__file__).resolve().parents[1]
     try:
-        rev = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
+        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True)
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            check=True,
         )
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
-                               capture_output=True, text=True, check=True)  # fmt: skip
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
     return rev.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
@@ -90,8 +93,11 @@ def merge(sweep_dir: Path) -> Path | None:
 
 
 def summary_line(row: dict) -> str:
-    fields = [f"{k}={row[k]:.4g}" for k in ("h_opt", "efficiency_pct", "steady_amplitude", "reduction_pct")
-              if k in row and isinstance(row[k], float)]  # fmt: skip
+    fields = [
+        f"{k}={row[k]:.4g}"
+        for k in ("h_opt", "efficiency_pct", "steady_amplitude", "reduction_pct")
+        if k in row and isinstance(row[k], float)
+    ]
     return " ".join(fields)
 
 

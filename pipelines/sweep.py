@@ -48,10 +48,7 @@ def already_done(job_dir: Path, key: str) -> bool:
     if not path.exists():
         return False
     meta = read_metadata(path)
-    return (
-        meta.get("config_hash") == key
-        and pd.read_parquet(path, columns=["status"]).status.iloc[0] != "failed"
-    )
+    return meta.get("config_hash") == key and pd.read_parquet(path, columns=["status"]).status.iloc[0] != "failed"
 
 
 def write_job(job_dir: Path, result: PointResult, key: str, cfg: DictConfig) -> None:
@@ -78,9 +75,7 @@ def run_job(cfg: DictConfig, job_dir: Path) -> dict:
         hooks.after_run(point, result, job_dir)
     write_job(job_dir, result, key, cfg)
     row = result.row
-    log.info(
-        f"{job_dir.name}: {row['status']} {summary_line(row)} ({row['wall_s']:.2f} s) {row.get('message', '')}"
-    )
+    log.info(f"{job_dir.name}: {row['status']} {summary_line(row)} ({row['wall_s']:.2f} s) {row.get('message', '')}")
     return row
 
 

@@ -71,9 +71,7 @@ def test_lightly_damped_contact_and_undamped_hertz_time():
 def test_energy_balance_closes_and_converges(paper_plant):
     residuals = []
     for rtol in (1e-6, 1e-8):
-        tr = atpid.simulate(
-            paper_plant, **CASE_1, t_end=5.0, solver=atpid.SolverSettings(rtol=rtol, atol=rtol * 1e-3)
-        )
+        tr = atpid.simulate(paper_plant, **CASE_1, t_end=5.0, solver=atpid.SolverSettings(rtol=rtol, atol=rtol * 1e-3))
         e = tr.energy
         assert e["contact_loss"] > 0.5 * e["base_work"]  # the impacts do most of the damping
         residuals.append(abs(tr.energy_residual))

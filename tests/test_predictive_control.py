@@ -85,8 +85,19 @@ def test_pca_beats_a_brute_force_scan_at_a_quarter_of_its_cost(fixture, request)
 
 def test_result_row_has_the_contract_fields(case_1):
     row = case_1.to_row()
-    for key in ("h_pred", "h_pca", "h_opt", "x_ud", "x_od", "efficiency_pct", "error_pct", "error_pred_pct",
-                "cm_runs", "compute_s", "status"):  # fmt: skip
+    for key in (
+        "h_pred",
+        "h_pca",
+        "h_opt",
+        "x_ud",
+        "x_od",
+        "efficiency_pct",
+        "error_pct",
+        "error_pred_pct",
+        "cm_runs",
+        "compute_s",
+        "status",
+    ):
         assert key in row
     assert row["error_pct"] == pytest.approx(100 * abs(row["h_pca"] - row["h_opt"]) / row["h_opt"])
     # every CM run is counted: the loop's, and each tuning candidate (h_PCA re-judged from the common start)
@@ -133,9 +144,13 @@ def test_bad_tuning_settings(kwargs, key):
 
 @pytest.mark.parametrize(
     "kwargs, key",
-    [(dict(cm_duration=0.0), "pca.cm_duration"), (dict(max_iterations=0), "pca.max_iterations"),
-     (dict(gamma=-1.0), "pca.gamma"), (dict(transient_periods=-1.0), "pca.transient_periods")],
-)  # fmt: skip
+    [
+        (dict(cm_duration=0.0), "pca.cm_duration"),
+        (dict(max_iterations=0), "pca.max_iterations"),
+        (dict(gamma=-1.0), "pca.gamma"),
+        (dict(transient_periods=-1.0), "pca.transient_periods"),
+    ],
+)
 def test_bad_pca_settings(kwargs, key):
     with pytest.raises(ValueError, match=key):
         PCASettings(**kwargs)

@@ -51,9 +51,7 @@ def test_basic_launcher_gives_the_same_table(tmp_path):
 
 def test_submitit_local_launcher(tmp_path):
     out = tmp_path / "cluster"
-    proc = run_sweep(
-        "grain_mass=0.1,0.3", *SMALL, "hydra/launcher=local", f"hydra.sweep.dir={out}", "-m", timeout=600
-    )
+    proc = run_sweep("grain_mass=0.1,0.3", *SMALL, "hydra/launcher=local", f"hydra.sweep.dir={out}", "-m", timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     table = pd.read_parquet(out / "results.parquet")
     assert sorted(table.grain_mass) == [0.1, 0.3]
@@ -154,9 +152,11 @@ def test_report_writes_every_figure(tmp_path):
     out, _ = smoke(tmp_path)
     report = tmp_path / "report"
     proc = subprocess.run(
-        [sys.executable, "-m", "pipelines.report", str(out), "--out", str(report)], cwd=ROOT, capture_output=True,
+        [sys.executable, "-m", "pipelines.report", str(out), "--out", str(report)],
+        cwd=ROOT,
+        capture_output=True,
         text=True,
-    )  # fmt: skip
+    )
     assert proc.returncode == 0, proc.stderr
     names = {p.name for p in report.glob("*.png")}
     assert names == {

@@ -1,5 +1,12 @@
 """atpid: simulation and predictive control of the Adaptive Tuned Particle Impact Damper."""
 
+from .closed_loop import (
+    ClosedLoopRun,
+    ControlSettings,
+    SensorSettings,
+    make_controller,
+    run_closed_loop,
+)
 from .complex_model import HeightSchedule, SolverSettings, Status, Trajectory, simulate
 from .criteria import CriteriaResult, check_impacts, check_run
 from .plant import PAPER_DEFAULTS, Plant
@@ -15,7 +22,12 @@ from .tuning import SearchResult, TuningSettings, bounded_minimum, brute_force_s
 
 __all__ = [
     "PAPER_DEFAULTS",
+    "ClosedLoopRun",
+    "ControlSettings",
     "CriteriaResult",
+    "SensorSettings",
+    "make_controller",
+    "run_closed_loop",
     "OptimisationResult",
     "PCASettings",
     "SearchResult",

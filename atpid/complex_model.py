@@ -470,6 +470,7 @@ def simulate(
         "contact_loss": contact_loss,
         "motor_work": motor,
         "energy_change": e1 - e0,
+        "residual_abs": residual,
         "residual": residual / scale,
     }
     traj = Trajectory(

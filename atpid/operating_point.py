@@ -67,10 +67,17 @@ class OperatingPoint:
     pca: PCASettings = PCASettings()
     tuning: TuningSettings = TuningSettings()
     run: RunSettings = RunSettings()
-    extra: dict = field(default_factory=dict)  # settings of other modes (closed loop, recording)
+    extra: dict = field(default_factory=dict)  # closed loop (control, sensor), recording, hooks
 
     def build_plant(self) -> Plant:
         return Plant(grain_mass=self.grain_mass, gravity=self.gravity, **self.plant)
+
+    def with_defaults(self) -> OperatingPoint:
+        """This point with default closed-loop settings where none are given."""
+        from .closed_loop import ControlSettings, SensorSettings
+
+        extra = {"control": ControlSettings(), "sensor": SensorSettings(), **self.extra}
+        return OperatingPoint(**{**self.__dict__, "extra": extra})
 
     def validate(self) -> Plant:
         """Check every value before any simulation; the error names the key and the value."""
@@ -180,6 +187,7 @@ def run_point(point: OperatingPoint, *, plant: Plant | None = None) -> PointResu
 
     Invalid settings raise ``ValueError`` (call ``validate`` first to fail before any work).
     """
+    point = point.with_defaults()
     plant = plant or point.validate()
     mode = ControlMode(point.control_mode)
     params = point.parameters()

@@ -63,13 +63,28 @@ def write_job(job_dir: Path, result: PointResult, key: str, cfg: DictConfig) -> 
     )
 
 
-def run_job(cfg: DictConfig, job_dir: Path) -> dict:
+def swept_columns(cfg: DictConfig, overrides: list[str]) -> dict[str, object]:
+    """The job's overrides as columns, typed by the config (``sensor.noise_std`` -> 0.002)."""
+    columns = {}
+    for item in overrides:
+        key = item.split("=", 1)[0].lstrip("+~")
+        if key in ("name", "experiment", "n_jobs_inner") or key.startswith("hydra"):
+            continue
+        value = OmegaConf.select(cfg, key, default=item.split("=", 1)[1])
+        if isinstance(value, DictConfig):  # a config group choice, e.g. +case=case_1
+            value = item.split("=", 1)[1]
+        columns[key] = value.name if hasattr(value, "name") and not isinstance(value, str) else value
+    return columns
+
+
+def run_job(cfg: DictConfig, job_dir: Path, overrides: list[str] = ()) -> dict:
     point = to_point(cfg)  # range checks before any work; raises ValueError naming the key
     key = config_hash(cfg)
     if already_done(job_dir, key):
         log.info(f"{job_dir.name}: done already, skipped")
         return pd.read_parquet(job_dir / RESULT).iloc[0].to_dict()
     result = run_point(point)
+    result.row = {**swept_columns(cfg, list(overrides)), **result.row}
     hooks = sys.modules.get("pipelines.recording_hook")
     if hooks is not None:
         hooks.after_run(point, result, job_dir)
@@ -82,7 +97,8 @@ def run_job(cfg: DictConfig, job_dir: Path) -> dict:
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> dict:
     try:
-        return run_job(cfg, Path(HydraConfig.get().runtime.output_dir))
+        hydra_cfg = HydraConfig.get()
+        return run_job(cfg, Path(hydra_cfg.runtime.output_dir), list(hydra_cfg.overrides.task))
     except ValueError as exc:  # bad input: a clear message and a non-zero exit, no traceback
         log.error(str(exc))
         sys.exit(2)

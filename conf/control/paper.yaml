@@ -4,7 +4,10 @@ schedule: []                 # [[t, A], ...]; empty: the top-level amplitude thr
 actuator_time: 0.3           # s per ceiling move (the paper's motor)
 max_speed: null              # m/s, optional limit
 measure_periods: 3
+deadband: 0.1                # measured mode: skip moves under 10 % of the height (0: the paper's)
 detection_threshold: 0.05
-search_step: 0.25            # fraction of h_pred
+search_step: 0.25            # m, first step of the search controller
 search_wait_periods: 10
 settle_band: 0.05
+model_stiffness_error: 0.0   # model-based controller: k_s of its model off by this fraction
+compute_delay: null          # s; null: a model-based decision waits its measured compute time

@@ -8,6 +8,9 @@ tuning:
   max_iterations: 3
 sim:
   duration: 2.0
+control:
+  duration: 3.0
+  compute_delay: 0.02
 hydra:
   sweeper:
     params:

@@ -8,8 +8,15 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 # Small settings: every path, little simulated time.
-SMALL = ["pca.cm_duration=2.0", "pca.max_iterations=2", "tuning.max_iterations=2", "sim.duration=2.0"]
-TIMING = ["wall_s", "compute_s", "finished", "config_hash"]
+SMALL = [
+    "pca.cm_duration=2.0",
+    "pca.max_iterations=2",
+    "tuning.max_iterations=2",
+    "sim.duration=2.0",
+    "control.duration=3.0",
+    "control.compute_delay=0.02",  # reproducible closed loops
+]
+TIMING = ["wall_s", "compute_s", "loop_compute_s", "max_compute_s", "finished", "config_hash"]
 
 
 def run_sweep(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:

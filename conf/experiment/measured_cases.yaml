@@ -1,0 +1,10 @@
+# @package _global_
+# Sec. 2.2: the three stand experiments, closed damper at the start, 15 s, every controller.
+name: measured_cases
+control:
+  duration: 15.0
+hydra:
+  sweeper:
+    params:
+      +case: stand_1,stand_2,stand_3
+      control_mode: closed,measured,model,search

@@ -1,12 +1,43 @@
-"""Rerun recordings of grain, walls and beam.
+"""Rerun recordings of grain, walls and beam (the paper's Figs. 18-23 as a moving picture).
 
-Settings first; the recording functions follow below.
+On the ``sim_time`` timeline (s):
+
+- ``plot/beam`` x_s, ``plot/floor`` (the floor rides on the beam tip), ``plot/ceiling``
+  x_s + h, ``plot/grain`` (its bottom and top), ``plot/height`` h, ``plot/base`` the base
+  motion u, ``plot/impacts`` a marker at each impact;
+- ``world/`` the container's floor and ceiling, the grain as a sphere of its radius, the beam
+  tip and the base (z up, metres);
+- ``events/impacts`` and ``events/commands`` as text log entries.
+
+Bulk arrays go out with ``send_columns``; styling is logged once as static; each run has its
+own ``RecordingStream`` and a default blueprint with the plots and the spatial view side by side.
 """
 
 from __future__ import annotations
 
+import logging
 import math
+import os
+import shutil
+import socket
+import time
 from dataclasses import dataclass
+from pathlib import Path
+from urllib.parse import urlparse
+
+import numpy as np
+import pandas as pd
+import rerun as rr
+import rerun.blueprint as rrb
+
+from .complex_model import Trajectory
+from .plant import Plant
+
+log = logging.getLogger(__name__)
+
+TIMELINE = "sim_time"
+DEFAULT_URL = "rerun+http://127.0.0.1:9876/proxy"
+CONTAINER_HALF_WIDTH = 0.03  # m, drawn size of the container's plates
 
 
 @dataclass(frozen=True)
@@ -21,7 +52,7 @@ class RecordSettings:
 
     rerun: bool = False
     mode: str = "file"
-    rate: float = 500.0
+    rate: float = 200.0
     connect_url: str = ""
 
     def __post_init__(self) -> None:
@@ -29,3 +60,230 @@ class RecordSettings:
             raise ValueError(f"record.mode={self.mode!r}: must be 'file' or 'live'")
         if not (isinstance(self.rate, (int, float)) and math.isfinite(self.rate) and self.rate > 0):
             raise ValueError(f"record.rate={self.rate!r}: must be a finite number > 0")
+
+
+def blueprint() -> rrb.Blueprint:
+    """Plots (with the event log below) beside the spatial view."""
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="plot", name="beam, walls and grain (m)"),
+                rrb.TextLogView(origin="events", name="impacts and commands"),
+                row_shares=[3, 1],
+            ),
+            rrb.Spatial3DView(origin="world", name="container"),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )
+
+
+def _port_open(url: str, timeout: float = 0.5) -> bool:
+    parsed = urlparse(url.replace("rerun+", ""))
+    try:
+        with socket.create_connection((parsed.hostname or "127.0.0.1", parsed.port or 9876), timeout=timeout):
+            return True
+    except OSError:
+        return False
+
+
+def open_stream(path: Path | None, settings: RecordSettings, name: str = "atpid") -> tuple[rr.RecordingStream, str]:
+    """A recording stream for one run; returns it and where it goes ('file', 'live+file').
+
+    Live mode connects to ``connect_url`` or spawns a viewer; when none can be reached (no
+    viewer, no display) it says so and records to the file alone, so nothing is lost.
+    """
+    rec = rr.RecordingStream("atpid", recording_id=f"{name}-{time.time_ns()}")
+    rec.disable_timeline("log_time")
+    rec.disable_timeline("log_tick")
+    sinks = [rr.FileSink(str(path))] if path is not None else []
+    where = "file"
+    if settings.mode == "live":
+        url = settings.connect_url or DEFAULT_URL
+        if not settings.connect_url and not _port_open(url):
+            if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+                if shutil.which("rerun"):
+                    rec.spawn(connect=False)
+                    for _ in range(20):
+                        if _port_open(url):
+                            break
+                        time.sleep(0.1)
+        if _port_open(url):
+            sinks.append(rr.GrpcSink(url))
+            where = "live+file" if path is not None else "live"
+        else:
+            log.warning(
+                f"record.mode=live: no rerun viewer at {url} (none running, none could be spawned); "
+                f"recording to {path} only"
+            )
+    if not sinks:
+        raise ValueError("record: live mode without a viewer needs a file to fall back to")
+    rec.set_sinks(*sinks, default_blueprint=blueprint())
+    return rec, where
+
+
+def log_static(rec: rr.RecordingStream, plant: Plant) -> None:
+    """Styling and geometry that do not change: logged once."""
+    series = {
+        "plot/beam": ([40, 40, 40], "beam tip x_s"),
+        "plot/floor": ([31, 119, 180], "floor"),
+        "plot/ceiling": ([214, 39, 40], "ceiling x_s + h"),
+        "plot/height": ([148, 103, 189], "height h"),
+        "plot/base": ([150, 150, 150], "base u"),
+    }
+    for path, (color, name) in series.items():
+        rec.log(path, rr.SeriesLines(colors=[color], names=[name], widths=[1.5]), static=True)
+    rec.log(
+        "plot/grain",
+        rr.SeriesLines(colors=[[44, 160, 44], [23, 190, 207]], names=["grain bottom", "grain top"]),
+        static=True,
+    )
+    rec.log("plot/impacts", rr.SeriesPoints(colors=[[255, 127, 14]], names=["impact"], marker_sizes=[3.0]), static=True)
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    plate = [CONTAINER_HALF_WIDTH, CONTAINER_HALF_WIDTH, 0.001]
+    rec.log(
+        "world/container/floor",
+        rr.Boxes3D.from_fields(half_sizes=[plate], colors=[[31, 119, 180]], fill_mode="solid"),
+        static=True,
+    )
+    rec.log(
+        "world/container/ceiling",
+        rr.Boxes3D.from_fields(half_sizes=[plate], colors=[[214, 39, 40]], fill_mode="solid"),
+        static=True,
+    )
+    r = plant.grain_radius
+    rec.log(
+        "world/grain",
+        rr.Ellipsoids3D.from_fields(half_sizes=[[r, r, r]], colors=[[44, 160, 44]], fill_mode="solid"),
+        static=True,
+    )
+    rec.log("world/beam", rr.Arrows3D.from_fields(colors=[[40, 40, 40]], radii=[0.002]), static=True)
+
+
+def log_trajectory(rec: rr.RecordingStream, run: Trajectory, rate: float, excitation=None) -> int:
+    """Send a run's samples at ``rate`` Hz as columns; returns the number of samples.
+
+    ``excitation`` maps times to base amplitudes (closed loops); default the run's amplitude.
+    """
+    sampled = run.resample(rate)
+    t = sampled.t
+    if len(t) == 0:
+        return 0
+    x_s, x_g, h = sampled.x_s, sampled.x_g, sampled.h
+    amplitude = run.amplitude if excitation is None else excitation(t)
+    u = amplitude * np.sin(2 * np.pi * run.frequency * t)
+    r = run.plant.grain_radius
+    times = [rr.TimeColumn(TIMELINE, duration=t)]
+    for path, values in (
+        ("plot/beam", x_s),
+        ("plot/floor", x_s),
+        ("plot/ceiling", x_s + h),
+        ("plot/height", h),
+        ("plot/base", u),
+    ):
+        rec.send_columns(path, indexes=times, columns=rr.Scalars.columns(scalars=values))
+    grain = np.column_stack([x_g, x_g + 2 * r]).ravel()
+    rec.send_columns("plot/grain", indexes=times, columns=rr.Scalars.columns(scalars=grain).partition([2] * len(t)))
+    zeros = np.zeros_like(t)
+    rec.send_columns(
+        "world/container/floor", indexes=times, columns=rr.Boxes3D.columns(centers=np.c_[zeros, zeros, x_s])
+    )
+    rec.send_columns(
+        "world/container/ceiling", indexes=times, columns=rr.Boxes3D.columns(centers=np.c_[zeros, zeros, x_s + h])
+    )
+    rec.send_columns(
+        "world/grain", indexes=times, columns=rr.Ellipsoids3D.columns(centers=np.c_[zeros, zeros, x_g + r])
+    )
+    # the beam as an arrow from its clamped base (moving with u) to its tip
+    rec.send_columns(
+        "world/beam",
+        indexes=times,
+        columns=rr.Arrows3D.columns(origins=np.c_[zeros - 0.5, zeros, u], vectors=np.c_[zeros + 0.5, zeros, x_s - u]),
+    )
+    return len(t)
+
+
+def log_impacts(rec: rr.RecordingStream, run: Trajectory) -> None:
+    impacts = run.impacts
+    if impacts.empty:
+        return
+    t = impacts.t.to_numpy()
+    times = [rr.TimeColumn(TIMELINE, duration=t)]
+    rec.send_columns("plot/impacts", indexes=times, columns=rr.Scalars.columns(scalars=run.at(t)[:, 0]))
+    text = [
+        f"{w} impact at {v:.3f} m/s (grain {g:+.3f}, wall {s:+.3f} m/s)"
+        for w, v, g, s in zip(
+            impacts.wall, impacts.approach_speed, impacts.grain_velocity, impacts.wall_velocity, strict=True
+        )
+    ]
+    rec.send_columns("events/impacts", indexes=times, columns=rr.TextLog.columns(text=text, level=["INFO"] * len(t)))
+
+
+def log_commands(rec: rr.RecordingStream, commands: pd.DataFrame) -> None:
+    if commands is None or commands.empty:
+        return
+    t = commands.t_apply.to_numpy(float)
+    text = [
+        f"ceiling -> {h:.4f} m ({reason}; computed in {1e3 * c:.1f} ms)"
+        for h, reason, c in zip(commands.height, commands.reason, commands.compute_s, strict=True)
+    ]
+    rec.send_columns(
+        "events/commands",
+        indexes=[rr.TimeColumn(TIMELINE, duration=t)],
+        columns=rr.TextLog.columns(text=text, level=["WARN"] * len(t)),
+    )
+
+
+def record(
+    run: Trajectory,
+    path: Path | str | None,
+    *,
+    settings: RecordSettings = RecordSettings(rerun=True),
+    commands: pd.DataFrame | None = None,
+    excitation=None,
+) -> Path | None:
+    """Write (or stream) a recording of a run; returns the file's path.
+
+    Parameters
+    ----------
+    run : Trajectory
+        An open- or closed-loop run (``ClosedLoopRun.trajectory``).
+    path : path of the ``.rrd`` file (None: live only).
+    commands : DataFrame, optional
+        Height commands (``ClosedLoopRun.commands``), logged as text entries.
+    excitation : callable, optional
+        Times -> base amplitude, for a closed loop under a schedule.
+    """
+    path = None if path is None else Path(path)
+    rec, _ = open_stream(path, settings)
+    log_static(rec, run.plant)
+    log_trajectory(rec, run, settings.rate, excitation)
+    log_impacts(rec, run)
+    log_commands(rec, commands)
+    rec.flush()
+    rec.disconnect()
+    return path
+
+
+class LiveRecorder:
+    """Streams a closed-loop run as it unfolds: one chunk per controller tick.
+
+    Pass ``on_tick`` to ``run_closed_loop``; ``close`` adds the impacts and commands at the end.
+    """
+
+    def __init__(self, plant: Plant, path: Path | None, settings: RecordSettings, excitation=None):
+        self.rec, self.where = open_stream(path, settings)
+        self.settings, self.path, self.excitation = settings, path, excitation
+        self.t_logged = -math.inf
+        log_static(self.rec, plant)
+
+    def on_tick(self, t: float, segment: Trajectory, commands: list) -> None:
+        log_trajectory(self.rec, segment, self.settings.rate, self.excitation)
+        self.rec.flush()
+
+    def close(self, run: Trajectory, commands: pd.DataFrame | None) -> Path | None:
+        log_impacts(self.rec, run)
+        log_commands(self.rec, commands)
+        self.rec.flush()
+        self.rec.disconnect()
+        return self.path

@@ -21,7 +21,10 @@ import pandas as pd
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from atpid.operating_point import PointResult, run_point
+from atpid.closed_loop import Excitation
+from atpid.operating_point import OperatingPoint, PointResult, run_point
+from atpid.recording import LiveRecorder, record
+from atpid.simplified_model import excitation_frequency
 
 from .config import register, to_point
 from .results import RESULT, code_revision, dumps, read_metadata, summary_line, write_table
@@ -77,17 +80,45 @@ def swept_columns(cfg: DictConfig, overrides: list[str]) -> dict[str, object]:
     return columns
 
 
+class Recording:
+    """The job's rerun recording: streamed per controller tick in live mode, else written at the end."""
+
+    def __init__(self, point: OperatingPoint, job_dir: Path):
+        self.settings = point.extra["record"]
+        self.path = job_dir / "recording.rrd"
+        plant = point.build_plant()
+        control = point.extra["control"]
+        f = excitation_frequency(plant, point.frequency)
+        self.excitation = Excitation.build(point.amplitude, control.schedule, f).at_many
+        self.live = None
+        if self.settings.mode == "live":
+            job_dir.mkdir(parents=True, exist_ok=True)
+            self.live = LiveRecorder(plant, self.path, self.settings, self.excitation)
+            point.extra["on_tick"] = self.live.on_tick
+
+    def finish(self, result: PointResult) -> None:
+        if result.trajectory is None:
+            return
+        if self.live is not None:
+            self.live.close(result.trajectory, result.events)
+        else:
+            record(
+                result.trajectory, self.path, settings=self.settings, commands=result.events, excitation=self.excitation
+            )
+        result.row["recording"] = str(self.path)
+
+
 def run_job(cfg: DictConfig, job_dir: Path, overrides: list[str] = ()) -> dict:
     point = to_point(cfg)  # range checks before any work; raises ValueError naming the key
     key = config_hash(cfg)
     if already_done(job_dir, key):
         log.info(f"{job_dir.name}: done already, skipped")
         return pd.read_parquet(job_dir / RESULT).iloc[0].to_dict()
+    recording = Recording(point, job_dir) if point.extra["record"].rerun else None
     result = run_point(point)
     result.row = {**swept_columns(cfg, list(overrides)), **result.row}
-    hooks = sys.modules.get("pipelines.recording_hook")
-    if hooks is not None:
-        hooks.after_run(point, result, job_dir)
+    if recording is not None:
+        recording.finish(result)
     write_job(job_dir, result, key, cfg)
     row = result.row
     log.info(f"{job_dir.name}: {row['status']} {summary_line(row)} ({row['wall_s']:.2f} s) {row.get('message', '')}")

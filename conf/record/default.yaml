@@ -1,4 +1,4 @@
 rerun: false
 mode: file                   # file | live
-rate: 500.0                  # recorded samples per second
+rate: 200.0                  # recorded samples per second (36 per vibration period)
 connect_url: ""              # live mode: viewer address; empty spawns one

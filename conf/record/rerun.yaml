@@ -1,4 +1,4 @@
 rerun: true
 mode: file
-rate: 500.0
+rate: 200.0
 connect_url: ""

@@ -167,3 +167,21 @@ def test_report_writes_every_figure(tmp_path):
     }
     text = (report / "summary.md").read_text()
     assert "| quantity | paper | atpid |" in text and "0.3922 m" in text
+
+
+def test_a_recorded_job_leaves_its_file_and_path(tmp_path):
+    out = tmp_path / "rec"
+    proc = run_sweep(
+        "control_mode=measured",
+        "amplitude=0.01",
+        "grain_mass=0.2",
+        *SMALL,
+        "record=rerun",
+        f"hydra.sweep.dir={out}",
+        "-m",
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    row = pd.read_parquet(out / "results.parquet").iloc[0]
+    assert row.recording.endswith("recording.rrd")
+    assert (out / row.job / "recording.rrd").exists()
+    assert os.path.samefile(row.recording, out / row.job / "recording.rrd")

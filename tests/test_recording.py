@@ -1,0 +1,156 @@
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rerun.chunk as rrc
+
+import atpid
+from atpid.closed_loop import ControlSettings, MeasuredResponseController, run_closed_loop
+from atpid.recording import LiveRecorder, RecordSettings, record
+
+RERUN = str(Path(sys.executable).parent / "rerun")  # installed with rerun-sdk, beside the interpreter
+
+
+def read_columns(path):
+    """{entity: {column: values}} of the temporal chunks of a recording, rows in time order."""
+    out = {}
+    for chunk in rrc.RrdReader(path).stream():
+        if chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        cols = out.setdefault(chunk.entity_path, {})
+        for name in batch.schema.names:
+            if name.startswith("rerun."):
+                continue
+            cols.setdefault(name, []).extend(batch.column(name).to_pylist())
+    for cols in out.values():
+        order = np.argsort(cols["sim_time"], kind="stable")
+        for k in cols:
+            cols[k] = [cols[k][i] for i in order]
+    return out
+
+
+@pytest.fixture(scope="module")
+def run():
+    return atpid.simulate(atpid.Plant(), 0.02, 0.3922, 1.0)
+
+
+def test_recording_holds_the_trajectory(tmp_path, run):
+    path = record(run, tmp_path / "run.rrd", settings=RecordSettings(rerun=True, rate=200.0))
+    columns = read_columns(path)
+    for entity in (
+        "/plot/beam",
+        "/plot/floor",
+        "/plot/ceiling",
+        "/plot/grain",
+        "/plot/height",
+        "/plot/base",
+        "/world/grain",
+        "/world/container/floor",
+        "/world/container/ceiling",
+        "/world/beam",
+        "/plot/impacts",
+        "/events/impacts",
+    ):
+        assert entity in columns, entity
+        assert "sim_time" in columns[entity]
+    sampled = run.resample(200.0)
+    beam = columns["/plot/beam"]
+    assert len(beam["sim_time"]) == len(sampled.t) == 201
+    times = np.array([t.total_seconds() if hasattr(t, "total_seconds") else t * 1e-9 for t in beam["sim_time"]])
+    np.testing.assert_allclose(times, sampled.t, atol=1e-9)
+    np.testing.assert_allclose(np.ravel(beam["Scalars:scalars"]), sampled.x_s)
+    np.testing.assert_allclose(np.ravel(columns["/plot/ceiling"]["Scalars:scalars"]), sampled.x_s + 0.3922)
+    grain = np.array(columns["/plot/grain"]["Scalars:scalars"])
+    np.testing.assert_allclose(grain[:, 0], sampled.x_g)
+    np.testing.assert_allclose(grain[:, 1] - grain[:, 0], 2 * run.plant.grain_radius)
+    centres = np.array(columns["/world/grain"]["Ellipsoids3D:centers"])[:, 0]  # one sphere a row (float32)
+    np.testing.assert_allclose(centres[:, 2], sampled.x_g + run.plant.grain_radius, atol=1e-6)
+    texts = [row[0] for row in columns["/events/impacts"]["TextLog:text"]]
+    assert len(texts) == len(run.impacts)
+    assert any(text.startswith("floor impact") for text in texts)
+
+
+def test_blueprint_is_shipped_and_the_file_verifies(tmp_path, run):
+    path = record(run, tmp_path / "run.rrd")
+    assert rrc.RrdReader(path).blueprints()
+    proc = subprocess.run(
+        [RERUN, "rrd", "verify", str(path)],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "RERUN_ANALYTICS": "false"},
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "verified without error" in proc.stdout + proc.stderr
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _closed_loop_live(tmp_path, settings):
+    plant = atpid.Plant(grain_mass=0.2)
+    control = ControlSettings(duration=2.0)
+    recorder = LiveRecorder(plant, tmp_path / "live.rrd", settings)
+    ticks = []
+
+    def on_tick(t, segment, commands):
+        ticks.append(t)
+        recorder.on_tick(t, segment, commands)
+
+    result = run_closed_loop(
+        plant, MeasuredResponseController(control), amplitude=0.01, control=control, on_tick=on_tick
+    )
+    path = recorder.close(result.trajectory, result.commands)
+    return recorder, result, path, ticks
+
+
+def test_live_mode_without_a_viewer_falls_back_to_the_file(tmp_path, caplog):
+    url = f"rerun+http://127.0.0.1:{_free_port()}/proxy"  # nobody listens there
+    recorder, result, path, ticks = _closed_loop_live(
+        tmp_path, RecordSettings(rerun=True, mode="live", connect_url=url)
+    )
+    assert recorder.where == "file"
+    assert "no rerun viewer" in caplog.text
+    columns = read_columns(path)
+    # streamed tick by tick, and nothing lost: the samples cover the whole run
+    times = np.array([t.total_seconds() for t in columns["/plot/beam"]["sim_time"]])
+    assert times.min() <= 1 / 200.0 and times.max() >= result.trajectory.t_end - 1 / 200.0
+    assert np.all(np.diff(times) <= 1 / 200.0 + 1e-9)  # no gap
+    chunks = [c for c in rrc.RrdReader(path).stream() if c.entity_path == "/plot/beam" and not c.is_static]
+    assert len(chunks) >= len(ticks) // 2  # one chunk a tick (rerun may merge small ones)
+    assert len(columns["/events/commands"]["TextLog:text"]) == len(result.commands)
+
+
+def test_live_mode_streams_to_a_running_viewer(tmp_path):
+    port = _free_port()
+    server = subprocess.Popen(
+        [RERUN, "--serve-grpc", "--port", str(port)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, "RERUN_ANALYTICS": "false"},
+    )
+    try:
+        deadline = time.time() + 20
+        while time.time() < deadline:
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
+                break
+            except OSError:
+                time.sleep(0.1)
+        url = f"rerun+http://127.0.0.1:{port}/proxy"
+        recorder, result, path, _ = _closed_loop_live(
+            tmp_path, RecordSettings(rerun=True, mode="live", connect_url=url)
+        )
+        assert recorder.where == "live+file"
+        assert "/plot/beam" in read_columns(path)  # the file is kept as well
+    finally:
+        server.terminate()
+        server.wait(timeout=10)

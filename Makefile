@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run test test-all benchmark lint clean
+.PHONY: run demo test test-all benchmark lint clean paper
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -12,7 +12,15 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+# The main job: a small real sweep over the three grain masses (model-based PCA and closed loop).
 run: $(STAMP)
+	$(PY) -m pipelines.sweep grain_mass=0.1,0.2,0.3 name=quickstart -m
+	@echo
+	@echo "Results: data/sweeps/quickstart/results.parquet"
+	@echo "Open them with:  $(PY) -c \"import pandas as pd; print(pd.read_parquet('data/sweeps/quickstart/results.parquet'))\""
+	@echo "Figures:         $(PY) -m pipelines.report data/sweeps/quickstart"
+
+demo: $(STAMP)
 	$(PY) -m pipelines.demo
 
 test: $(STAMP)
@@ -29,3 +37,10 @@ lint: $(STAMP)
 
 clean:
 	rm -rf $(VENV) .pytest_cache
+
+# The paper's studies at full size -> reports/paper/ (about a minute on two cores).
+paper: $(STAMP)
+	for e in paper_cases amplitude_sensitivity mass_sensitivity gravity_sensitivity measured_cases schedule robustness; do \
+		$(PY) -m pipelines.sweep +experiment=$$e -m || exit 1; done
+	$(PY) -m pipelines.report data/sweeps/paper_cases data/sweeps/amplitude_sensitivity data/sweeps/mass_sensitivity \
+		data/sweeps/gravity_sensitivity data/sweeps/measured_cases data/sweeps/schedule data/sweeps/robustness --out reports/paper

@@ -633,18 +633,11 @@ def closed_loop_point(point, plant: Plant):
     return PointResult(row, traces, run.trajectory, run.commands)
 
 
-def _validate_closed_loop(point, plant: Plant) -> None:
-    for key in ("control", "sensor"):
-        if key in point.extra and not isinstance(point.extra[key], (ControlSettings, SensorSettings)):
-            raise ValueError(f"{key}: expected settings, got {point.extra[key]!r}")
-
-
 def _register() -> None:
-    from .operating_point import RUNNERS, VALIDATORS, ControlMode
+    from .operating_point import RUNNERS, ControlMode
 
     for mode in (ControlMode.MEASURED, ControlMode.SEARCH, ControlMode.MODEL):
         RUNNERS[mode] = closed_loop_point
-        VALIDATORS[mode] = (_validate_closed_loop,)
     for mode in (ControlMode.CLOSED, ControlMode.FIXED):  # under a schedule, they run the loop too
         open_loop = RUNNERS[mode]
 

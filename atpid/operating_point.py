@@ -12,7 +12,7 @@ import math
 import time
 import traceback
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
@@ -98,8 +98,6 @@ class OperatingPoint:
                     f"height={h!r}: control_mode=fixed needs a height in [2r, plant.max_height] = "
                     f"[{plant.closed_height:g}, {plant.max_height:g}] m"
                 )
-        for check in VALIDATORS.get(mode, ()):
-            check(self, plant)
         return plant
 
     def parameters(self) -> dict[str, object]:
@@ -179,7 +177,6 @@ RUNNERS: dict[ControlMode, Callable[[OperatingPoint, Plant], PointResult]] = {
     ControlMode.FIXED: _run_open_loop,
     ControlMode.MODEL: _run_model,
 }
-VALIDATORS: dict[ControlMode, tuple[Callable[[OperatingPoint, Plant], None], ...]] = {}
 
 
 def run_point(point: OperatingPoint, *, plant: Plant | None = None) -> PointResult:
@@ -203,14 +200,3 @@ def run_point(point: OperatingPoint, *, plant: Plant | None = None) -> PointResu
         result = PointResult({"status": "failed", "message": detail})
     result.row = {**params, **result.row, "wall_s": time.perf_counter() - start}
     return result
-
-
-def settings_fields(cls) -> list[str]:
-    return [f.name for f in fields(cls)]
-
-
-def point_dict(point: OperatingPoint) -> dict:
-    """The point as plain data (for hashing and metadata)."""
-    data = asdict(point)
-    data["control_mode"] = ControlMode(point.control_mode).value
-    return data

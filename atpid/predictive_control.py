@@ -72,7 +72,8 @@ class FirstCycle:
     ``x_beam, v_beam, x_grain, v_grain`` at the grain's return to the floor (x_grain is the
     grain's centre, as the paper reports it); ``t_ceiling``, ``t_floor`` on the SM's time axis
     (beam at ``A_pred sin(2 pi f t)``); ``state`` and ``t0`` start CM_1 in absolute
-    coordinates and excitation time.
+    coordinates and excitation time. ``t_ceiling`` is NaN when the grain cannot reach the
+    ceiling; CM_1 then starts with the grain on the floor.
     """
 
     x_beam: float
@@ -104,17 +105,22 @@ def first_cycle(plant: Plant, a_pred: float, height: float, frequency: float | N
         ts = np.linspace(t_lo, t_hi, n)
         vals = np.array([fun(t) for t in ts])
         k = np.nonzero(np.sign(vals[:-1]) != np.sign(vals[1:]))[0]
-        if not len(k):
-            raise ValueError(f"height={height!r}: the analytic grain flight finds no impact")
-        return brentq(fun, ts[k[0]], ts[k[0] + 1], xtol=1e-14)
+        return brentq(fun, ts[k[0]], ts[k[0] + 1], xtol=1e-14) if len(k) else math.nan
 
     period = 1 / f
+    eps = 1e-9 * period
 
     def ceiling_gap(t):  # grain's top below the ceiling
         return beam(t) + height - two_r - (v0 * t - 0.5 * g * t * t)
 
-    eps = 1e-9 * period
     t_c = first_root(ceiling_gap, eps, 3 * period)
+    if not math.isfinite(t_c) or w * w * a_pred <= g:
+        # Decision: the floor never decelerates faster than gravity, or the grain never reaches
+        # the ceiling: no flight. CM_1 starts from the SM state at t = 0, grain on the floor.
+        x_s = plant.beam_equilibrium
+        state = np.array([x_s, v0, x_s, v0])
+        t0 = simplified_phase(plant, f) / w
+        return FirstCycle(0.0, v0, plant.grain_radius, v0, math.nan, 0.0, state, t0)
     x_c = v0 * t_c - 0.5 * g * t_c * t_c
     v_c = w * a_pred * math.cos(w * t_c)  # the grain takes the beam's velocity at the ceiling
 
@@ -131,6 +137,20 @@ def first_cycle(plant: Plant, a_pred: float, height: float, frequency: float | N
     # The SM response lags the base motion: the SM time axis starts phase/w after t = 0.
     t0 = t_f + simplified_phase(plant, f) / w
     return FirstCycle(x_beam, v_beam, x_beam + plant.grain_radius, v_grain, t_c, t_f, state, t0)
+
+
+def starting_height(plant: Plant, a_pred: float, frequency: float) -> float:
+    """h_1, the height the loop starts from: Eq. (15), clamped.
+
+    Decision: where gravity pulls Eq. (15) down to 2r (small amplitudes: the grain cannot fly
+    half a period), the ceiling would lock the grain and the first cycle has no flight; the
+    loop then starts from Eq. (15) without its gravity term, as the paper's Sec. 4 suggests
+    (a model without gravity serves the algorithm at least as well).
+    """
+    h = predict_height(plant, a_pred, frequency)
+    if h <= plant.closed_height:
+        h = clamp_height(plant, plant.closed_height + math.pi * a_pred)[0]
+    return h
 
 
 def general_height(
@@ -245,8 +265,7 @@ def tuning_objective(
     analytic first-cycle state (the start of CM_1), as a function of the height."""
     f = excitation_frequency(plant, frequency)
     a_pred = simplified_amplitude(plant, amplitude, f)
-    h_1 = predict_height(plant, a_pred, f)
-    cycle = first_cycle(plant, a_pred, h_1, f)
+    cycle = first_cycle(plant, a_pred, starting_height(plant, a_pred, f), f)
     return _Objective(plant, amplitude, f, cycle.state, cycle.t0, pca.cm_duration, pca.amplitude_periods, solver)
 
 
@@ -305,7 +324,7 @@ def optimise_height(
     state, t0 = objective.kw["state"], objective.kw["t0"]
 
     rows = []
-    h = h_pred
+    h = starting_height(plant, a_pred, f)
     met, failed, message = False, "", ""
     pca_amplitude = math.nan
     for i in range(1, pca.max_iterations + 1):

@@ -161,11 +161,8 @@ def bounded_minimum(
         rows.append((len(rows), float(h), amp, False, np.nan))
         return amp
 
-    res = minimize_scalar(
-        recorded, bounds=bounds, method="bounded", options={"xatol": xatol, "maxiter": max_evaluations}
-    )
+    minimize_scalar(recorded, bounds=bounds, method="bounded", options={"xatol": xatol, "maxiter": max_evaluations})
     frame = pd.DataFrame(rows, columns=["iteration", "height", "amplitude", "kept", "step"])
     best = int(frame.amplitude.idxmin())
     frame.loc[best, "kept"] = True
-    del res
     return SearchResult(float(frame.height[best]), float(frame.amplitude[best]), frame)

@@ -301,6 +301,127 @@ def bench_pca(args) -> str:
     )
 
 
+# --- sweeps on two cores -----------------------------------------------------------------
+
+SWEEP_POINTS = ["grain_mass=0.1,0.2,0.3", "amplitude=0.01,0.02,0.05,0.09"]  # 12 points
+
+
+def _sweep_wall(n_jobs: int, out: Path) -> float:
+    start = time.perf_counter()
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pipelines.sweep",
+            *SWEEP_POINTS,
+            f"hydra.launcher.n_jobs={n_jobs}",
+            f"hydra.sweep.dir={out}",
+            "control.compute_delay=0.02",
+            "-m",
+        ],
+        cwd=REPORT.parents[1],
+        check=True,
+        capture_output=True,
+    )
+    return time.perf_counter() - start
+
+
+@section("sweep")
+def bench_sweep(args) -> str:
+    import tempfile
+
+    repeats = 1 if args.quick else 3
+    walls = {1: [], 2: []}
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(repeats):
+            for n in (1, 2):  # interleaved, so that load on the shared machine hits both alike
+                walls[n].append(_sweep_wall(n, Path(tmp) / f"n{n}_{r}"))
+    one, two = statistics.median(walls[1]), statistics.median(walls[2])
+    rows = [[n, f"{statistics.median(w):.2f}", ", ".join(f"{x:.2f}" for x in w)] for n, w in walls.items()]
+    return (
+        "## Sweeps on both cores (issue: Hydra sweeps)\n\n"
+        f"The 12-point sweep `{' '.join(SWEEP_POINTS)}` (control_mode=model: PCA with tuning plus a 15 s "
+        "closed loop and its closed-damper reference per point), the whole command timed, joblib launcher "
+        "with 1 and 2 workers.\n\n"
+        + table(["workers", "median wall s", "runs (s)"], rows)
+        + f"\n\nSpeed-up with 2 workers: **{one / two:.2f}×**\n"
+    )
+
+
+# --- closed loop and recording --------------------------------------------------------------
+
+
+@section("closed_loop")
+def bench_closed_loop(args) -> str:
+    from atpid.closed_loop import ControlSettings, SensorSettings, make_controller, run_closed_loop
+    from atpid.recording import RecordSettings, record
+
+    rows = []
+    stand = atpid.Plant(grain_mass=0.2)
+    control = ControlSettings(duration=15.0)
+    closed = run_closed_loop(stand, make_controller("closed", stand, control), amplitude=0.01, control=control)
+    x_closed = closed.segment_amplitudes()[0]
+    settle = {}
+    for mode in ("measured", "model", "search"):
+        secs, run = median_time(
+            lambda m=mode: run_closed_loop(stand, make_controller(m, stand, control), amplitude=0.01, control=control),
+            5,
+        )
+        amp = run.segment_amplitudes()[0]
+        settle[mode] = run.settle_times(control.settle_band)[0]
+        rows.append(
+            [mode, f"{100 * (1 - amp / x_closed):.1f}", f"{settle[mode]:.2f}", len(run.commands), f"{1e3 * secs:.0f}"]
+        )
+    noisy = run_closed_loop(
+        stand,
+        make_controller("measured", stand, control),
+        amplitude=0.01,
+        control=control,
+        sensor=SensorSettings(noise_std=0.0004),
+    )
+    plant = atpid.Plant(grain_mass=0.1)
+    sched = ControlSettings(duration=15.0, schedule=[[0.0, 0.02], [5.0, 0.01], [10.0, 0.015]])
+    ref = run_closed_loop(plant, make_controller("closed", plant, sched), amplitude=0.02, control=sched)
+    model = run_closed_loop(plant, make_controller("model", plant, sched), amplitude=0.02, control=sched)
+    red = 100 * (1 - np.array(model.segment_amplitudes()) / np.array(ref.segment_amplitudes()))
+    delays = [d for _, d in model.delays()]
+    # recording overhead on a 15 s closed-loop run
+    run = run_closed_loop(stand, make_controller("measured", stand, control), amplitude=0.01, control=control)
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        rec_s, _ = median_time(
+            lambda: record(
+                run.trajectory, Path(tmp) / "r.rrd", settings=RecordSettings(rerun=True), commands=run.commands
+            ),
+            7,
+        )
+    run_s, _ = median_time(
+        lambda: (
+            run_closed_loop(stand, make_controller("measured", stand, control), amplitude=0.01, control=control),
+            run_closed_loop(stand, make_controller("closed", stand, control), amplitude=0.01, control=control),
+        ),
+        5,
+    )
+    return (
+        "## Closed-loop control and recording (issues: Closed-loop control, Rerun)\n\n"
+        "Stand case 1 (A = 0.01 m, μ = 0.2), 15 s from rest with the damper closed; reduction of the steady "
+        f"amplitude against the closed damper ({x_closed:.4f} m).\n\n"
+        + table(["controller", "reduction %", "settles after (s)", "moves", "median ms per 15 s run"], rows)
+        + f"\n\n- measured settles {settle['search'] / settle['measured']:.1f}× sooner than search, model "
+        f"{settle['search'] / settle['model']:.1f}× sooner.\n"
+        f"- measured with 0.4 mm sensor noise (1 % of the controlled response): "
+        f"{100 * (1 - noisy.segment_amplitudes()[0] / x_closed):.1f} % reduction.\n"
+        f"- schedule A = 0.02 → 0.01 → 0.015 m (μ = 0.1) with the model-based controller: reductions "
+        f"{', '.join(f'{r:.1f}' for r in red)} %, adaptation delays {', '.join(f'{d:.3f}' for d in delays)} s, "
+        f"compute per decision {', '.join(f'{1e3 * c:.0f}' for c in model.commands.compute_s)} ms "
+        "(paper: 1.2 s delay of which 0.7 s compute).\n"
+        f"- recording a 15 s closed-loop run at the default 200 samples/s: {1e3 * rec_s:.1f} ms against "
+        f"{1e3 * run_s:.0f} ms for the job's simulations (the run and its closed-damper reference): "
+        f"**{100 * rec_s / run_s:.1f} %** more.\n"
+    )
+
+
 def write_section(name: str, body: str) -> None:
     REPORT.parent.mkdir(parents=True, exist_ok=True)
     text = REPORT.read_text() if REPORT.exists() else "# Benchmarks\n\nWritten by `python -m pipelines.benchmark`.\n"

@@ -50,9 +50,10 @@ def _save(fig, out: Path, name: str, written: list[Path]) -> None:
 
 
 def figures(model: pd.DataFrame, out: Path) -> list[Path]:
-    """The sensitivity figures of the paper's Sec. 4 from the model-based rows."""
+    """The sensitivity figures of the paper's Sec. 4 from the model-based rows (one per point:
+    several studies share points, e.g. the robustness study's, and agree on them)."""
     written: list[Path] = []
-    ok = model[model.h_opt.notna()]
+    ok = model[model.h_opt.notna()].drop_duplicates(["amplitude", "grain_mass", "gravity"], keep="last")
     vary_g = ok.gravity.nunique() > 1
     groups = list(ok.groupby(["grain_mass", "gravity"]))
     if ok.amplitude.nunique() > 1:

@@ -20,6 +20,7 @@ import hydra
 import pandas as pd
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
 
 from atpid.closed_loop import Excitation
 from atpid.operating_point import OperatingPoint, PointResult, run_point
@@ -108,6 +109,36 @@ class Recording:
         result.row["recording"] = str(self.path)
 
 
+class progress_bar:
+    """A bar over simulated time for a closed-loop job, on a terminal only (tqdm's own test)."""
+
+    def __init__(self, point: OperatingPoint, label: str):
+        self.point, self.label = point, label
+        self.bar = None
+
+    def __enter__(self):
+        inner = self.point.extra.get("on_tick")
+        self.bar = tqdm(
+            total=self.point.extra["control"].duration,
+            desc=self.label,
+            unit="s sim",
+            disable=None,
+            leave=False,
+            bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s sim",
+        )
+
+        def on_tick(t, segment, commands):
+            self.bar.update(t - self.bar.n)
+            if inner is not None:
+                inner(t, segment, commands)
+
+        self.point.extra["on_tick"] = on_tick
+        return self
+
+    def __exit__(self, *exc):
+        self.bar.close()
+
+
 def run_job(cfg: DictConfig, job_dir: Path, overrides: list[str] = ()) -> dict:
     point = to_point(cfg)  # range checks before any work; raises ValueError naming the key
     key = config_hash(cfg)
@@ -115,7 +146,8 @@ def run_job(cfg: DictConfig, job_dir: Path, overrides: list[str] = ()) -> dict:
         log.info(f"{job_dir.name}: done already, skipped")
         return pd.read_parquet(job_dir / RESULT).iloc[0].to_dict()
     recording = Recording(point, job_dir) if point.extra["record"].rerun else None
-    result = run_point(point)
+    with progress_bar(point, job_dir.name):
+        result = run_point(point)
     result.row = {**swept_columns(cfg, list(overrides)), **result.row}
     if recording is not None:
         recording.finish(result)

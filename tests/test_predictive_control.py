@@ -154,3 +154,20 @@ def test_bad_tuning_settings(kwargs, key):
 def test_bad_pca_settings(kwargs, key):
     with pytest.raises(ValueError, match=key):
         PCASettings(**kwargs)
+
+
+def test_small_amplitude_without_flight_still_optimises():
+    """A = 0.0025 m, mu = 0.3: Eq. (15) clamps at 2r and the floor never decelerates faster
+    than gravity, so there is no analytic flight; the loop starts with the grain on the floor
+    from the gravity-free Eq. (15) height, and tuning still finds a damping height."""
+    plant = atpid.Plant(grain_mass=0.3)
+    a_pred = atpid.simplified_amplitude(plant, 0.0025)
+    assert atpid.predict_height(plant, a_pred) == plant.closed_height
+    assert (2 * math.pi * plant.resonance_hz) ** 2 * a_pred < plant.gravity
+    cycle = first_cycle(plant, a_pred, plant.closed_height + math.pi * a_pred)
+    assert math.isnan(cycle.t_ceiling)
+    x_s, v_s, x_g, v_g = cycle.state
+    assert x_g == x_s and v_g == v_s  # resting on the floor
+    result = atpid.optimise_height(plant, 0.0025)
+    assert result.status != "failed"
+    assert result.h_opt > plant.closed_height and result.efficiency_pct > 30

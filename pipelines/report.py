@@ -101,16 +101,20 @@ def figures(model: pd.DataFrame, out: Path) -> list[Path]:
                 "Damping efficiency against μ (Fig. 31)",
             ),
         ):
-            fig, ax = plt.subplots(figsize=(6.4, 4.6))
-            for (a, g), d in ok.groupby(["amplitude", "gravity"]):
-                d = d.sort_values("grain_mass")
-                if len(d) > 1:
-                    ax.plot(d.grain_mass, d[col], "o-", label=f"A = {a:g} m" + (f", g = {g:g}" if vary_g else ""))
+            fig, ax = plt.subplots(figsize=(7.6, 4.6))
+            lines = [
+                (key, d.sort_values("grain_mass")) for key, d in ok.groupby(["amplitude", "gravity"]) if len(d) > 1
+            ]
+            several_g = len({g for (_, g), _ in lines}) > 1
+            colours = plt.cm.viridis(np.linspace(0, 0.9, len(lines)))  # ordered by amplitude
+            for ((a, g), d), colour in zip(lines, colours, strict=True):
+                label = f"A = {a:g} m" + (f", g = {g:g}" if several_g else "")
+                ax.plot(d.grain_mass, d[col], "o-", color=colour, label=label)
             ax.set(xlabel="grain mass μ (fraction of the whole mass)", ylabel=ylabel, title=title)
             if col == "h_opt":
                 ax.set_yscale("log")
             ax.grid(True, alpha=0.3)
-            ax.legend(fontsize=8, ncol=2)
+            ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))
             _save(fig, out, name, written)
     return written
 
@@ -165,17 +169,57 @@ def reference_table(data: pd.DataFrame) -> str:
             "≈ 2 % over the range",
             f"median {g0.error_pct.median():.1f} %, max {g0.error_pct.max():.1f} %",
         )
-    closed_loop = data[data.control_mode.isin(["measured", "model", "search"])]
-    if "reduction_pct" in closed_loop and closed_loop.reduction_pct.notna().any():
-        for mode, d in closed_loop.dropna(subset=["reduction_pct"]).groupby("control_mode"):
+    if "reduction_pct" in data:
+        stand = (
+            data[(data.control_mode == "measured") & data.case.astype("string").str.startswith("stand").fillna(False)]
+            if "case" in data
+            else data.iloc[:0]
+        )
+        if len(stand):
             add(
-                f"closed-loop reduction, {mode}",
-                "75-80 %" if mode == "measured" else "≈ 75 %",
-                f"{d.reduction_pct.min():.0f}-{d.reduction_pct.max():.0f} %",
+                "reduction, measured mode (the three stand cases)",
+                "75-80 %",
+                ", ".join(f"{r:.0f} %" for r in stand.sort_values("case").reduction_pct),
             )
-        if "max_delay_s" in closed_loop and closed_loop.max_delay_s.notna().any():
-            add("adaptation delay (schedule)", "≈ 1.2 s", f"{closed_loop.max_delay_s.max():.2f} s")
+        sched = data[(data.sweep == "schedule") & (data.control_mode == "model")]
+        if len(sched):
+            row = sched.iloc[0]
+            add(
+                "schedule 0.02 → 0.01 → 0.015 m, model-based: worst segment reduction",
+                "up to ≈ 75 %",
+                f"{row.min_segment_reduction_pct:.0f} %",
+            )
+            add(
+                "schedule: adaptation delay (change to ceiling in place)",
+                "≈ 1.2 s (0.7 s compute)",
+                f"{row.max_delay_s:.2f} s ({1e3 * row.max_compute_s:.0f} ms compute)",
+            )
     return "\n".join(lines)
+
+
+CLOSED_LOOP = ["reduction_pct", "min_segment_reduction_pct", "max_delay_s", "settle_s", "moves", "final_height"]
+
+
+def closed_loop_tables(data: pd.DataFrame) -> list[str]:
+    """Per sweep with closed-loop rows: one line per point over its swept knobs (the robustness
+    study's table among them)."""
+    parts = []
+    rows = data[data.reduction_pct.notna()] if "reduction_pct" in data else data.iloc[:0]
+    for sweep, d in rows.groupby("sweep"):
+        knobs = [c for c in d.columns if "." in c and d[c].nunique() > 1]  # swept overrides, e.g. sensor.noise_std
+        if not knobs and d.control_mode.nunique() == 1:
+            continue  # a sensitivity study: its closed loops are in the table of all points
+        if "case" in d and d.case.notna().any():
+            knobs.insert(0, "case")
+        keys = [c for c in ("amplitude", "grain_mass") if d[c].nunique() > 1] + knobs + ["control_mode"]
+        cols = keys + [c for c in CLOSED_LOOP if c in d]
+        parts += [f"### {sweep}", "", d[cols].sort_values(keys).to_markdown(index=False, floatfmt=".3g"), ""]
+        if knobs:  # how much reduction survives each knob, averaged over the others
+            for knob in knobs:
+                pivot = d.pivot_table(index=knob, columns="control_mode", values="reduction_pct", aggfunc="mean")
+                fmt = ("g",) + (".1f",) * pivot.shape[1]
+                parts += [f"Mean reduction (%) by `{knob}`:", "", pivot.to_markdown(floatfmt=fmt), ""]
+    return parts
 
 
 COLUMNS = [
@@ -224,6 +268,12 @@ def summary(data: pd.DataFrame, written: list[Path], out: Path) -> Path:
         "",
         *[f"![{p.stem}]({p.name})" for p in written],
         "",
+        "## Closed-loop runs",
+        "",
+        "Reduction of the steady amplitude against the closed damper under the same excitation (last "
+        "segment, and the worst segment), adaptation delay, settling time, moves, final height.",
+        "",
+        *closed_loop_tables(data),
         "## All points",
         "",
         table.to_markdown(index=False, floatfmt=".4g"),

@@ -179,8 +179,9 @@ class Observations:
     frequency: float  # the drive frequency set on the shaker (Hz)
 
     def window(self, duration: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        sel = self.t > self.t[-1] - duration - 1e-12
-        return self.t[sel], self.x[sel], self.u[sel]
+        """The samples of the last ``duration`` seconds (views)."""
+        i = int(np.searchsorted(self.t, self.t[-1] - duration - 1e-12, side="right"))
+        return self.t[i:], self.x[i:], self.u[i:]
 
 
 def measured_amplitude(x: np.ndarray) -> float:
@@ -450,17 +451,13 @@ def run_closed_loop(
     state, t = plant.rest_state(), 0.0
     runs: list[Trajectory] = []
     commands: list[dict] = []
-    sample_t, sample_x, sample_u = [], [], []
-    next_sample = 1
+    n_samples = int(math.floor(control.duration * probe.rate + 1e-9))
+    sample_t = np.arange(1, n_samples + 1) / probe.rate  # the laser's clock
+    sample_x, sample_u = np.empty(n_samples), np.empty(n_samples)
+    taken = 0
     pending: list[tuple[float, Command, float]] = []  # (apply time, command, decision time)
-    boundaries = sorted(
-        set(
-            [k * T / 2 for k in range(1, int(control.duration / (T / 2)) + 1)]
-            + excitation.changes()
-            + [control.duration]
-        )
-    )
-    boundaries = [b for b in boundaries if 0 < b <= control.duration]
+    ticks = [k * T / 2 for k in range(1, int(control.duration / (T / 2)) + 1)]
+    boundaries = sorted({b for b in ticks + excitation.changes() + [control.duration] if 0 < b <= control.duration})
     for t_next in boundaries:
         # commands whose computation ends within this tick start their move then
         while pending and pending[0][0] < t_next:
@@ -486,24 +483,24 @@ def run_closed_loop(
                 )
             )
         a = excitation.at(t)
-        run = simulate(plant, a, schedule, t_next, frequency=f, state=state, t0=t, solver=solver)
+        # each tick simulates with only the moves still to come: the kernel scans them every step
+        run = simulate(plant, a, schedule.window(t), t_next, frequency=f, state=state, t0=t, solver=solver)
         if not run.ok:
             raise RuntimeError(f"closed loop at t={t:.3f} s: {run.status.value}")
         runs.append(run)
         state, t = run.final_state, t_next
-        k_end = int(math.floor(t * probe.rate + 1e-9))
-        times = np.arange(next_sample, k_end + 1) / probe.rate
-        next_sample = k_end + 1
-        if len(times):
+        new = taken + int(np.searchsorted(sample_t[taken:], t + 1e-12, side="right"))
+        if new > taken:
+            times = sample_t[taken:new]
             values = probe.sample(run, times)
             if not np.all(np.isfinite(values)):
                 bad = times[~np.isfinite(values)][0]
                 raise ValueError(f"sensor returned a non-finite sample at t={bad:.4f} s")
-            sample_t.append(times)
-            sample_x.append(values)
-            sample_u.append(excitation.at_many(times) * np.sin(2 * np.pi * f * times))
-        obs = Observations(np.concatenate(sample_t), np.concatenate(sample_x), np.concatenate(sample_u), f)
-        if len(obs.t) > 2:
+            sample_x[taken:new] = values
+            sample_u[taken:new] = excitation.at_many(times) * np.sin(2 * np.pi * f * times)
+            taken = new
+        if taken > 2:
+            obs = Observations(sample_t[:taken], sample_x[:taken], sample_u[:taken], f)
             cmd = controller.decide(t, obs)
             if cmd is not None:
                 pending.append((t + cmd.delay_s, cmd, t))
@@ -511,9 +508,7 @@ def run_closed_loop(
             on_tick(t, run, commands)
     trajectory = concatenate(runs, schedule)
     frame = pd.DataFrame(commands, columns=["t", "t_apply", "height", "reason", "compute_s", "t_reached"])
-    return ClosedLoopRun(
-        controller.mode, trajectory, excitation, frame, np.concatenate(sample_t), np.concatenate(sample_x)
-    )
+    return ClosedLoopRun(controller.mode, trajectory, excitation, frame, sample_t[:taken], sample_x[:taken])
 
 
 def concatenate(runs: list[Trajectory], schedule: HeightSchedule) -> Trajectory:

@@ -11,6 +11,7 @@ is part of ``x_s``.
 from __future__ import annotations
 
 import enum
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -80,12 +81,30 @@ class HeightSchedule:
     def constant(cls, height: float) -> HeightSchedule:
         return cls(float(height))
 
+    def window(self, t0: float) -> HeightSchedule:
+        """The same h(t) from t0 on, without the moves that ended before (a chained run's share)."""
+        moves = []
+        for t1, h_new, duration in self.moves:
+            if t1 + duration <= t0:
+                continue
+            if t1 < t0:  # under way at t0: the rest of the ramp, at the same speed
+                t1, duration = t0, t1 + duration - t0
+            moves.append((t1, h_new, duration))
+        return HeightSchedule(float(self.at(t0)), tuple(moves))
+
     def then(self, t1: float, height: float, duration: float) -> HeightSchedule:
         """This schedule with one more move appended (moves must not overlap)."""
         return HeightSchedule(self.initial, self.moves + ((float(t1), float(height), float(duration)),))
 
+    @functools.cached_property
+    def _breakpoints(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._compute_breakpoints()
+
     def breakpoints(self) -> tuple[np.ndarray, np.ndarray]:
         """Times and heights of the piecewise-linear h(t)."""
+        return self._breakpoints
+
+    def _compute_breakpoints(self) -> tuple[np.ndarray, np.ndarray]:
         times = [-np.inf]
         heights = [self.initial]
         for t1, h_new, duration in self.moves:

@@ -52,6 +52,28 @@ class RunSettings:
 
 
 @dataclass(frozen=True)
+class RecordSettings:
+    """What to record (the ``record`` config group; see ``atpid.recording``).
+
+    rerun : write a rerun recording of the job (``recording.rrd`` in its folder).
+    mode : ``file`` (save) or ``live`` (stream to a viewer, spawned or connected, and save).
+    rate : samples per second of the recorded time series (decimation of the dense output).
+    connect_url : viewer to connect to in live mode; empty spawns a local viewer.
+    """
+
+    rerun: bool = False
+    mode: str = "file"
+    rate: float = 200.0
+    connect_url: str = ""
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("file", "live"):
+            raise ValueError(f"record.mode={self.mode!r}: must be 'file' or 'live'")
+        if not (isinstance(self.rate, (int, float)) and math.isfinite(self.rate) and self.rate > 0):
+            raise ValueError(f"record.rate={self.rate!r}: must be a finite number > 0")
+
+
+@dataclass(frozen=True)
 class OperatingPoint:
     """Everything one job needs. ``plant`` holds the Plant's fields other than grain_mass and
     gravity; settings are atpid's own dataclasses."""

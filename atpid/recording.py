@@ -15,13 +15,13 @@ own ``RecordingStream`` and a default blueprint with the plots and the spatial v
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import os
 import shutil
 import socket
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import urlparse
 
@@ -31,6 +31,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from .complex_model import Trajectory
+from .operating_point import RecordSettings  # the job's settings live with the other job settings
 from .plant import Plant
 
 log = logging.getLogger(__name__)
@@ -40,30 +41,9 @@ DEFAULT_URL = "rerun+http://127.0.0.1:9876/proxy"
 CONTAINER_HALF_WIDTH = 0.03  # m, drawn size of the container's plates
 
 
-@dataclass(frozen=True)
-class RecordSettings:
-    """What to record (the ``record`` config group).
-
-    rerun : write a rerun recording of the job (``recording.rrd`` in its folder).
-    mode : ``file`` (save) or ``live`` (stream to a viewer, spawned or connected, and save).
-    rate : samples per second of the recorded time series (decimation of the dense output).
-    connect_url : viewer to connect to in live mode; empty spawns a local viewer.
-    """
-
-    rerun: bool = False
-    mode: str = "file"
-    rate: float = 200.0
-    connect_url: str = ""
-
-    def __post_init__(self) -> None:
-        if self.mode not in ("file", "live"):
-            raise ValueError(f"record.mode={self.mode!r}: must be 'file' or 'live'")
-        if not (isinstance(self.rate, (int, float)) and math.isfinite(self.rate) and self.rate > 0):
-            raise ValueError(f"record.rate={self.rate!r}: must be a finite number > 0")
-
-
+@functools.cache
 def blueprint() -> rrb.Blueprint:
-    """Plots (with the event log below) beside the spatial view."""
+    """Plots (with the event log below) beside the spatial view (built once)."""
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
@@ -260,8 +240,7 @@ def record(
     log_trajectory(rec, run, settings.rate, excitation)
     log_impacts(rec, run)
     log_commands(rec, commands)
-    rec.flush()
-    rec.disconnect()
+    rec.disconnect()  # flushes and closes the file
     return path
 
 

@@ -304,9 +304,14 @@ def bench_pca(args) -> str:
 # --- sweeps on two cores -----------------------------------------------------------------
 
 SWEEP_POINTS = ["grain_mass=0.1,0.2,0.3", "amplitude=0.01,0.02,0.05,0.09"]  # 12 points
+SWEEP_SIZES = {  # label -> extra overrides
+    "default jobs (15 s closed loop per point)": [],
+    "long jobs (30 min closed loop per point)": ["control.duration=1800"],
+}
 
 
-def _sweep_wall(n_jobs: int, out: Path) -> float:
+def _sweep(n_jobs: int, out: Path, extra: list[str]) -> tuple[float, float]:
+    """Whole-command wall time, and the job phase: first job's start to last job's end."""
     start = time.perf_counter()
     subprocess.run(
         [
@@ -314,6 +319,7 @@ def _sweep_wall(n_jobs: int, out: Path) -> float:
             "-m",
             "pipelines.sweep",
             *SWEEP_POINTS,
+            *extra,
             f"hydra.launcher.n_jobs={n_jobs}",
             f"hydra.sweep.dir={out}",
             "control.compute_delay=0.02",
@@ -323,28 +329,45 @@ def _sweep_wall(n_jobs: int, out: Path) -> float:
         check=True,
         capture_output=True,
     )
-    return time.perf_counter() - start
+    wall = time.perf_counter() - start
+    import pandas as pd
+
+    rows = pd.read_parquet(out / "results.parquet")
+    end = pd.to_datetime(rows.finished)
+    begin = end - pd.to_timedelta(rows.wall_s, unit="s")
+    return wall, (end.max() - begin.min()).total_seconds()
 
 
 @section("sweep")
 def bench_sweep(args) -> str:
     import tempfile
 
-    repeats = 1 if args.quick else 3
-    walls = {1: [], 2: []}
+    rows, speedups = [], []
     with tempfile.TemporaryDirectory() as tmp:
-        for r in range(repeats):
-            for n in (1, 2):  # interleaved, so that load on the shared machine hits both alike
-                walls[n].append(_sweep_wall(n, Path(tmp) / f"n{n}_{r}"))
-    one, two = statistics.median(walls[1]), statistics.median(walls[2])
-    rows = [[n, f"{statistics.median(w):.2f}", ", ".join(f"{x:.2f}" for x in w)] for n, w in walls.items()]
+        for label, extra in SWEEP_SIZES.items():
+            repeats = 1 if (args.quick or extra) else 3
+            runs = {1: [], 2: []}
+            for r in range(repeats):
+                for n in (1, 2):  # interleaved, so that load on the shared machine hits both alike
+                    runs[n].append(_sweep(n, Path(tmp) / f"{len(rows)}_{n}_{r}", extra))
+            wall = {n: statistics.median(w for w, _ in v) for n, v in runs.items()}
+            phase = {n: statistics.median(p for _, p in v) for n, v in runs.items()}
+            for n in (1, 2):
+                rows.append([label, n, f"{wall[n]:.2f}", f"{phase[n]:.2f}", repeats])
+            speedups.append(
+                f"{label}: whole command **{wall[1] / wall[2]:.2f}×**, job phase **{phase[1] / phase[2]:.2f}×**"
+            )
     return (
         "## Sweeps on both cores (issue: Hydra sweeps)\n\n"
-        f"The 12-point sweep `{' '.join(SWEEP_POINTS)}` (control_mode=model: PCA with tuning plus a 15 s "
-        "closed loop and its closed-damper reference per point), the whole command timed, joblib launcher "
-        "with 1 and 2 workers.\n\n"
-        + table(["workers", "median wall s", "runs (s)"], rows)
-        + f"\n\nSpeed-up with 2 workers: **{one / two:.2f}×**\n"
+        f"The 12-point sweep `{' '.join(SWEEP_POINTS)}` (control_mode=model: PCA with tuning, then the closed "
+        "loop and its closed-damper reference per point), joblib launcher with 1 and 2 workers. The whole "
+        "command includes Hydra composing and checking every point and, with 2 workers, starting two worker "
+        "processes that each import numpy, scipy, pandas, numba and Hydra and load the cached kernels "
+        "(about 2 s); the job phase runs from the first job's start to the last job's end.\n\n"
+        + table(["sweep", "workers", "median wall s", "job phase s", "repeats"], rows)
+        + "\n\nSpeed-up with 2 workers:\n\n"
+        + "\n".join(f"- {s}" for s in speedups)
+        + "\n"
     )
 
 

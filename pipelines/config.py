@@ -16,8 +16,7 @@ from omegaconf import DictConfig, OmegaConf
 
 import atpid
 from atpid.closed_loop import ControlSettings, SensorSettings
-from atpid.operating_point import ControlMode, OperatingPoint, RunSettings
-from atpid.recording import RecordSettings
+from atpid.operating_point import ControlMode, OperatingPoint, RecordSettings, RunSettings
 
 
 def schema_of(name: str, *classes: type) -> type:

@@ -24,7 +24,6 @@ from tqdm import tqdm
 
 from atpid.closed_loop import Excitation
 from atpid.operating_point import OperatingPoint, PointResult, run_point
-from atpid.recording import LiveRecorder, record
 from atpid.simplified_model import excitation_frequency
 
 from .config import register, to_point
@@ -85,6 +84,8 @@ class Recording:
     """The job's rerun recording: streamed per controller tick in live mode, else written at the end."""
 
     def __init__(self, point: OperatingPoint, job_dir: Path):
+        from atpid.recording import LiveRecorder  # rerun is a heavy import: only for recorded jobs
+
         self.settings = point.extra["record"]
         self.path = job_dir / "recording.rrd"
         plant = point.build_plant()
@@ -98,6 +99,8 @@ class Recording:
             point.extra["on_tick"] = self.live.on_tick
 
     def finish(self, result: PointResult) -> None:
+        from atpid.recording import record
+
         if result.trajectory is None:
             return
         if self.live is not None:

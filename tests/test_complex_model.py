@@ -191,3 +191,13 @@ def test_bad_solver_settings():
         atpid.SolverSettings(rtol=0.0)
     with pytest.raises(ValueError, match="sim.max_steps"):
         atpid.SolverSettings(max_steps=0)
+
+
+def test_schedule_window_keeps_h_of_t():
+    schedule = atpid.HeightSchedule(0.2).then(1.0, 0.5, 0.3).then(2.0, 0.1, 0.3).then(3.0, 0.4, 0.3)
+    t = np.linspace(0, 4, 4001)
+    for t0 in (0.5, 1.1, 1.3, 2.15, 3.5):
+        window = schedule.window(t0)
+        later = t[t >= t0]
+        np.testing.assert_allclose(window.at(later), schedule.at(later), atol=1e-12)
+        assert all(t1 + d > t0 for t1, _, d in window.moves)  # only moves still to come

@@ -12,13 +12,13 @@ from hydra.errors import HydraException
 
 
 class ValidatingSweeper(BasicSweeper):
-    """Composes each job's config (as Hydra does) and runs atpid's range checks on it, so a
-    bad value anywhere in the sweep stops it before any simulation."""
+    """Composes each job's config (as Hydra's own check does, which this replaces) and runs
+    atpid's range checks on it, so a bad value anywhere in the sweep stops it before any
+    simulation."""
 
     def validate_batch_is_legal(self, batch: Sequence[Sequence[str]]) -> None:
         from pipelines.config import to_point
 
-        super().validate_batch_is_legal(batch)
         loader = self.hydra_context.config_loader
         for overrides in batch:
             cfg = loader.load_sweep_config(master_config=self.config, sweep_overrides=list(overrides))

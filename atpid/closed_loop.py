@@ -18,16 +18,9 @@ import pandas as pd
 from .complex_model import HeightSchedule, SolverSettings, Trajectory, simulate
 from .plant import Plant
 from .predictive_control import PCASettings, optimise_height
+from .settings import require_positive
 from .simplified_model import clamp_height, excitation_frequency, predict_height
 from .tuning import TuningSettings
-
-
-def _positive(group: str, name: str, value, *, integer: bool = False, allow_zero: bool = False) -> None:
-    ok = isinstance(value, int) if integer else isinstance(value, (int, float))
-    ok = ok and not isinstance(value, bool) and math.isfinite(value) and (value >= 0 if allow_zero else value > 0)
-    if not ok:
-        kind = "an integer" if integer else "a finite number"
-        raise ValueError(f"{group}.{name}={value!r}: must be {kind} {'>= 0' if allow_zero else '> 0'}")
 
 
 @dataclass(frozen=True)
@@ -67,16 +60,16 @@ class ControlSettings:
 
     def __post_init__(self) -> None:
         if self.compute_delay is not None:
-            _positive("control", "compute_delay", self.compute_delay, allow_zero=True)
+            require_positive("control.compute_delay", self.compute_delay, allow_zero=True)
         if not (isinstance(self.model_stiffness_error, (int, float)) and -1 < self.model_stiffness_error < 1):
             raise ValueError(f"control.model_stiffness_error={self.model_stiffness_error!r}: must lie in (-1, 1)")
         for name in ("duration", "actuator_time", "detection_threshold", "search_step", "settle_band"):
-            _positive("control", name, getattr(self, name))
+            require_positive(f"control.{name}", getattr(self, name))
         for name in ("measure_periods", "search_wait_periods"):
-            _positive("control", name, getattr(self, name), integer=True)
+            require_positive(f"control.{name}", getattr(self, name), integer=True)
         if self.max_speed is not None:
-            _positive("control", "max_speed", self.max_speed)
-        _positive("control", "deadband", self.deadband, allow_zero=True)
+            require_positive("control.max_speed", self.max_speed)
+        require_positive("control.deadband", self.deadband, allow_zero=True)
         last = -math.inf
         for entry in self.schedule:
             if len(entry) != 2:
@@ -101,8 +94,8 @@ class SensorSettings:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        _positive("sensor", "rate", self.rate)
-        _positive("sensor", "noise_std", self.noise_std, allow_zero=True)
+        require_positive("sensor.rate", self.rate)
+        require_positive("sensor.noise_std", self.noise_std, allow_zero=True)
         if not isinstance(self.seed, int):
             raise ValueError(f"sensor.seed={self.seed!r}: must be an integer")
 

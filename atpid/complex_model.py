@@ -21,6 +21,7 @@ import pandas as pd
 
 from . import _kernel as K
 from .plant import Plant
+from .settings import require_positive
 from .simplified_model import closed_amplitude, excitation_frequency
 
 
@@ -58,11 +59,8 @@ class SolverSettings:
 
     def __post_init__(self) -> None:
         for name in ("rtol", "atol", "max_step", "contact_step_fraction"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"sim.{name}={value!r}: must be a finite number > 0")
-        if not (isinstance(self.max_steps, int) and self.max_steps >= 1):
-            raise ValueError(f"sim.max_steps={self.max_steps!r}: must be an integer >= 1")
+            require_positive(f"sim.{name}", getattr(self, name))
+        require_positive("sim.max_steps", self.max_steps, integer=True)
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from .complex_model import Trajectory
+from .settings import require_positive
 
 CRITERIA = {
     "opposite_directions": "Eqs. (1)-(2): grain and wall move in opposite directions at impact",
@@ -73,8 +74,7 @@ def check_impacts(
     if not (period > 0 and math.isfinite(period)):
         raise ValueError(f"period={period!r}: must be > 0")
     for name, value in (("phase_before", phase_before), ("phase_after", phase_after), ("gamma", gamma)):
-        if not (math.isfinite(value) and value > 0):
-            raise ValueError(f"pca.{name}={value!r}: must be a finite number > 0")
+        require_positive(f"pca.{name}", value)
     n = int(math.floor((t_to - t_from) / period + 1e-9))
     t = impacts["t"].to_numpy(float)
     floor = (impacts["wall"] == "floor").to_numpy()

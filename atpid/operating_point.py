@@ -21,6 +21,7 @@ from .complex_model import SolverSettings, Trajectory, simulate
 from .criteria import check_run
 from .plant import Plant
 from .predictive_control import PCASettings, optimise_height
+from .settings import require_positive
 from .simplified_model import closed_amplitude, excitation_frequency
 from .tuning import TuningSettings
 
@@ -46,9 +47,7 @@ class RunSettings:
 
     def __post_init__(self) -> None:
         for name in ("duration", "trace_rate"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"run.{name}={value!r}: must be a finite number > 0")
+            require_positive(f"sim.{name}", getattr(self, name))
 
 
 @dataclass(frozen=True)
@@ -69,8 +68,7 @@ class RecordSettings:
     def __post_init__(self) -> None:
         if self.mode not in ("file", "live"):
             raise ValueError(f"record.mode={self.mode!r}: must be 'file' or 'live'")
-        if not (isinstance(self.rate, (int, float)) and math.isfinite(self.rate) and self.rate > 0):
-            raise ValueError(f"record.rate={self.rate!r}: must be a finite number > 0")
+        require_positive("record.rate", self.rate)
 
 
 @dataclass(frozen=True)
@@ -103,8 +101,7 @@ class OperatingPoint:
 
     def validate(self) -> Plant:
         """Check every value before any simulation; the error names the key and the value."""
-        if not (isinstance(self.amplitude, (int, float)) and math.isfinite(self.amplitude) and self.amplitude > 0):
-            raise ValueError(f"amplitude={self.amplitude!r}: must be a finite number > 0 (m)")
+        require_positive("amplitude", self.amplitude, unit="m")
         try:
             mode = ControlMode(self.control_mode)
         except ValueError:

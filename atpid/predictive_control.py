@@ -23,6 +23,7 @@ from scipy.optimize import brentq
 from .complex_model import SolverSettings, Trajectory, simulate
 from .criteria import check_run
 from .plant import Plant
+from .settings import require_positive
 from .simplified_model import (
     clamp_height,
     closed_amplitude,
@@ -56,13 +57,9 @@ class PCASettings:
 
     def __post_init__(self) -> None:
         for name in ("cm_duration", "phase_before", "phase_after", "gamma", "amplitude_periods"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"pca.{name}={value!r}: must be a finite number > 0")
-        if not (isinstance(self.max_iterations, int) and self.max_iterations >= 1):
-            raise ValueError(f"pca.max_iterations={self.max_iterations!r}: must be an integer >= 1")
-        if not (math.isfinite(self.transient_periods) and self.transient_periods >= 0):
-            raise ValueError(f"pca.transient_periods={self.transient_periods!r}: must be >= 0")
+            require_positive(f"pca.{name}", getattr(self, name))
+        require_positive("pca.max_iterations", self.max_iterations, integer=True)
+        require_positive("pca.transient_periods", self.transient_periods, allow_zero=True)
 
 
 @dataclass(frozen=True)

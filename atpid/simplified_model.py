@@ -9,19 +9,14 @@ from __future__ import annotations
 import math
 
 from .plant import Plant
-
-
-def _check_positive(name: str, value: float) -> float:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        raise ValueError(f"{name}={value!r}: must be a finite number > 0")
-    return float(value)
+from .settings import require_positive
 
 
 def excitation_frequency(plant: Plant, frequency: float | None) -> float:
     """The excitation frequency in Hz: the given one, or the closed-damper resonance Eq. (19)."""
     if frequency is None:
         return plant.resonance_hz
-    return _check_positive("frequency", frequency)
+    return float(require_positive("frequency", frequency, unit="Hz"))
 
 
 def simplified_amplitude(plant: Plant, amplitude: float, frequency: float | None = None) -> float:
@@ -35,7 +30,7 @@ def simplified_amplitude(plant: Plant, amplitude: float, frequency: float | None
     frequency : float, optional
         Excitation frequency f in Hz; default the closed-damper resonance, Eq. (19).
     """
-    amplitude = _check_positive("amplitude", amplitude)
+    amplitude = float(require_positive("amplitude", amplitude, unit="m"))
     f = excitation_frequency(plant, frequency)
     omega = 2 * math.pi * f
     m, k, c = plant.beam_mass, plant.stiffness, plant.damping
@@ -59,7 +54,7 @@ def simplified_phase(plant: Plant, frequency: float | None = None) -> float:
 
 def closed_amplitude(plant: Plant, amplitude: float, frequency: float | None = None) -> float:
     """Steady amplitude X_ud (m) of the closed damper: one body of mass m_s + m_g, linear."""
-    amplitude = _check_positive("amplitude", amplitude)
+    amplitude = float(require_positive("amplitude", amplitude, unit="m"))
     omega = 2 * math.pi * excitation_frequency(plant, frequency)
     k, c, mass = plant.stiffness, plant.damping, plant.total_mass
     return amplitude * math.hypot(k, c * omega) / math.hypot(k - mass * omega**2, c * omega)
@@ -97,7 +92,7 @@ def predict_height(
     clamp : bool
         Clamp to [2r, max_height] (SPEC §3); ``clamp_height`` tells whether it bit.
     """
-    a_pred = _check_positive("response_amplitude", response_amplitude)
+    a_pred = float(require_positive("response_amplitude", response_amplitude, unit="m"))
     f = excitation_frequency(plant, frequency)
     velocity = 2 * math.pi * f * a_pred  # Eq. (16)
     half_period = 1.0 / (2.0 * f)

@@ -15,6 +15,8 @@ import pandas as pd
 from joblib import Parallel, delayed
 from scipy.optimize import minimize_scalar
 
+from .settings import require_positive
+
 
 @dataclass(frozen=True)
 class TuningSettings:
@@ -34,11 +36,8 @@ class TuningSettings:
 
     def __post_init__(self) -> None:
         for name in ("step_fraction", "turn_divisor", "tolerance"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"tuning.{name}={value!r}: must be a finite number > 0")
-        if not (isinstance(self.max_iterations, int) and self.max_iterations >= 1):
-            raise ValueError(f"tuning.max_iterations={self.max_iterations!r}: must be an integer >= 1")
+            require_positive(f"tuning.{name}", getattr(self, name))
+        require_positive("tuning.max_iterations", self.max_iterations, integer=True)
 
 
 @dataclass(frozen=True)

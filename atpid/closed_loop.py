@@ -114,9 +114,7 @@ class Excitation:
     @classmethod
     def build(cls, amplitude: float, schedule: list, frequency: float) -> Excitation:
         if not schedule:
-            if not (math.isfinite(amplitude) and amplitude > 0):
-                raise ValueError(f"amplitude={amplitude!r}: must be a finite number > 0 (m)")
-            return cls((0.0,), (float(amplitude),))
+            return cls((0.0,), (float(require_positive("amplitude", amplitude, unit="m")),))
         ControlSettings(schedule=[list(e) for e in schedule])  # validates the entries
         half = 1 / (2 * frequency)
         times = [math.ceil(t / half - 1e-9) * half for t, _ in schedule]
@@ -251,11 +249,12 @@ class MeasuredResponseController(Controller):
         f = measured_frequency(ts, xs)
         if not math.isfinite(f):
             return None
-        h = predict_height(self.plant, measured_amplitude(xs), f)
+        amplitude = measured_amplitude(xs)
+        h = predict_height(self.plant, amplitude, f)
         if abs(h - self.target) <= self.deadband * self.target:
             return None
         self.target = h
-        return Command(h, f"Eq. 15 on A = {measured_amplitude(xs):.4f} m, f = {f:.3f} Hz", time.perf_counter() - start)
+        return Command(h, f"Eq. 15 on A = {amplitude:.4f} m, f = {f:.3f} Hz", time.perf_counter() - start)
 
 
 class ModelBasedController(Controller):
@@ -417,7 +416,7 @@ def run_closed_loop(
     *,
     amplitude: float,
     control: ControlSettings = ControlSettings(),
-    sensor: SensorSettings = SensorSettings(),
+    sensor: SensorSettings | Sensor = SensorSettings(),
     solver: SolverSettings | None = None,
     frequency: float | None = None,
     on_tick=None,
@@ -431,13 +430,15 @@ def run_closed_loop(
     controller : Controller
     amplitude : float
         Excitation amplitude (m) when ``control.schedule`` is empty.
+    sensor : SensorSettings or Sensor
+        The laser's settings, or a sensor object of one's own (``sample(run, times)``).
     on_tick : callable, optional
         ``on_tick(t, segment_trajectory, commands)`` after each tick (progress, live recording).
     """
     f = excitation_frequency(plant, frequency)
     T = 1 / f
     excitation = Excitation.build(amplitude, control.schedule, f)
-    probe = Sensor(sensor)
+    probe = sensor if isinstance(sensor, Sensor) else Sensor(sensor)
     controller.reset(plant, f)
     h0 = clamp_height(plant, controller.initial_height())[0]
     schedule = HeightSchedule(h0)

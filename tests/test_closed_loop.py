@@ -102,15 +102,8 @@ def test_non_finite_sensor_samples_are_a_clear_error(stand):
             values[-1] = np.nan
             return values
 
-    import atpid.closed_loop as cl
-
-    original = cl.Sensor
-    cl.Sensor = BrokenSensor
-    try:
-        with pytest.raises(ValueError, match="sensor returned a non-finite sample"):
-            run_closed_loop(stand, ClosedController(), amplitude=0.01, control=SHORT)
-    finally:
-        cl.Sensor = original
+    with pytest.raises(ValueError, match="sensor returned a non-finite sample"):
+        run_closed_loop(stand, ClosedController(), amplitude=0.01, control=SHORT, sensor=BrokenSensor(SensorSettings()))
 
 
 def test_sensor_noise_is_seeded(stand):

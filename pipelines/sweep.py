@@ -112,7 +112,7 @@ class Recording:
         result.row["recording"] = str(self.path)
 
 
-class progress_bar:
+class ProgressBar:
     """A bar over simulated time for a closed-loop job, on a terminal only (tqdm's own test)."""
 
     def __init__(self, point: OperatingPoint, label: str):
@@ -149,7 +149,7 @@ def run_job(cfg: DictConfig, job_dir: Path, overrides: list[str] = ()) -> dict:
         log.info(f"{job_dir.name}: done already, skipped")
         return pd.read_parquet(job_dir / RESULT).iloc[0].to_dict()
     recording = Recording(point, job_dir) if point.extra["record"].rerun else None
-    with progress_bar(point, job_dir.name):
+    with ProgressBar(point, job_dir.name):
         result = run_point(point)
     result.row = {**swept_columns(cfg, list(overrides)), **result.row}
     if recording is not None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import subprocess
@@ -15,8 +16,10 @@ RESULT = "result.parquet"
 MERGED = "results.parquet"
 
 
+@functools.cache
 def code_revision() -> str:
-    """The git revision of the code that ran (with '-dirty' for uncommitted changes)."""
+    """The git revision of the code that ran (with '-dirty' for uncommitted changes); asked once
+    per process."""
     root = Path(__file__).resolve().parents[1]
     try:
         rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True)

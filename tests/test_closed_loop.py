@@ -128,6 +128,16 @@ def test_paper_targets_closed_loop(stand):
     closed = run_closed_loop(stand, ClosedController(), amplitude=0.01, control=control).segment_amplitudes()[0]
     measured = run_closed_loop(stand, MeasuredResponseController(control), amplitude=0.01, control=control)
     assert 1 - measured.segment_amplitudes()[0] / closed >= 0.75
+    model_1 = run_closed_loop(
+        stand,
+        ModelBasedController(stand, control, atpid.PCASettings(), atpid.TuningSettings()),
+        amplitude=0.01,
+        control=control,
+    )
+    search = run_closed_loop(stand, SearchController(control), amplitude=0.01, control=control)
+    settle_search = search.settle_times(control.settle_band)[0]
+    assert 2 * measured.settle_times(control.settle_band)[0] <= settle_search
+    assert 2 * model_1.settle_times(control.settle_band)[0] <= settle_search
     noisy = run_closed_loop(
         stand,
         MeasuredResponseController(control),

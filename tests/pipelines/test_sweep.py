@@ -90,11 +90,21 @@ def test_bad_input_stops_before_any_simulation(tmp_path, override, key):
     assert not list(out.glob("**/result.parquet"))
 
 
-def test_bad_point_inside_a_sweep_is_caught_up_front(tmp_path):
+@pytest.mark.parametrize(
+    "sweep_values, shown",
+    [
+        ("grain_mass=0.1,1.5", "grain_mass=1.5"),  # out of range
+        ("grain_mass=0.1,abc", "grain_mass='abc'"),  # wrong type
+        ("control_mode=model,foo", "control_mode='foo'"),  # not a mode
+        ("sim.rtol=1e-5,0", "sim.rtol=0"),  # a group's value
+    ],
+)
+def test_bad_point_inside_a_sweep_is_caught_up_front(tmp_path, sweep_values, shown):
+    """The second point is checked on a copy of the first's composition: still caught."""
     out = tmp_path / "bad"
-    proc = run_sweep("grain_mass=0.1,1.5", *SMALL, f"hydra.sweep.dir={out}", "-m")
+    proc = run_sweep(sweep_values, *SMALL, f"hydra.sweep.dir={out}", "-m")
     assert proc.returncode != 0
-    assert "grain_mass=1.5" in proc.stderr
+    assert shown in proc.stderr
     assert not list(out.glob("**/result.parquet"))
 
 

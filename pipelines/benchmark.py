@@ -338,10 +338,38 @@ def _sweep(n_jobs: int, out: Path, extra: list[str]) -> tuple[float, float]:
     return wall, (end.max() - begin.min()).total_seconds()
 
 
+def _busy(_=None) -> float:
+    plant = atpid.Plant()
+    start = time.perf_counter()
+    for _ in range(300):
+        atpid.simulate(plant, 0.02, 0.3922, 5.0)
+    return time.perf_counter() - start
+
+
+def machine_ceiling() -> float:
+    """Speed-up of two identical CPU-bound processes over running them one after the other:
+    what two cores give on this machine at this moment."""
+    import multiprocessing
+
+    _busy()
+    with multiprocessing.get_context("fork").Pool(2) as pool:
+        pool.map(_busy, [0, 0])
+        ratios = []
+        for _ in range(3):
+            start = time.perf_counter()
+            _busy(), _busy()
+            serial = time.perf_counter() - start
+            start = time.perf_counter()
+            pool.map(_busy, [0, 0])
+            ratios.append(serial / (time.perf_counter() - start))
+    return statistics.median(ratios)
+
+
 @section("sweep")
 def bench_sweep(args) -> str:
     import tempfile
 
+    ceiling_before = machine_ceiling()
     rows, speedups = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for label, extra in SWEEP_SIZES.items():
@@ -367,7 +395,8 @@ def bench_sweep(args) -> str:
         + table(["sweep", "workers", "median wall s", "job phase s", "repeats"], rows)
         + "\n\nSpeed-up with 2 workers:\n\n"
         + "\n".join(f"- {s}" for s in speedups)
-        + "\n"
+        + "\n- the machine's own ceiling, two identical CPU-bound processes against one after the other: "
+        + f"{ceiling_before:.2f}× before the sweeps, {machine_ceiling():.2f}× after (the host is shared)\n"
     )
 
 

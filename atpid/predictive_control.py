@@ -235,6 +235,7 @@ class _Objective:
     """Steady amplitude of a CM run from one fixed start, by height; counts its runs."""
 
     def __init__(self, plant, amplitude, frequency, state, t0, duration, periods, solver):
+        self.state, self.t0 = state, t0  # the common start of every run
         self.args = (plant, amplitude)
         self.kw = dict(frequency=frequency, state=state, t0=t0, solver=solver)
         self.t_end = t0 + duration
@@ -318,7 +319,7 @@ def optimise_height(
     h_raw = predict_height(plant, a_pred, f, clamp=False)
     h_pred, clamped = clamp_height(plant, h_raw)
     objective = tuning_objective(plant, amplitude, frequency=f, pca=pca, solver=solver)
-    state, t0 = objective.kw["state"], objective.kw["t0"]
+    state, t0 = objective.state, objective.t0  # CM_1 starts where every tuning run starts
 
     rows = []
     h = starting_height(plant, a_pred, f)

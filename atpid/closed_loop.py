@@ -352,15 +352,8 @@ class ClosedLoopRun:
 
     def segment_amplitudes(self, periods: float = 2.0) -> list[float]:
         """Steady amplitude at the end of each excitation segment (m)."""
-        T = self.trajectory.period
-        out = []
-        for a, b in self.segment_bounds():
-            lo = max(a, b - periods * T)
-            _, xr = self.trajectory.beam_extrema(lo, b)
-            ends = self.trajectory.at(np.array([lo, b]))[:, 0]
-            vals = np.concatenate([xr, ends])
-            out.append(0.5 * float(vals.max() - vals.min()))
-        return out
+        run = self.trajectory
+        return [run.amplitude_between(max(a, b - periods * run.period), b) for a, b in self.segment_bounds()]
 
     def delays(self) -> list[tuple[float, float]]:
         """Per excitation change: (detection delay, adaptation delay) in s; the adaptation

@@ -94,15 +94,12 @@ class HeightSchedule:
         """This schedule with one more move appended (moves must not overlap)."""
         return HeightSchedule(self.initial, self.moves + ((float(t1), float(height), float(duration)),))
 
-    @functools.cached_property
-    def _breakpoints(self) -> tuple[np.ndarray, np.ndarray]:
-        return self._compute_breakpoints()
-
     def breakpoints(self) -> tuple[np.ndarray, np.ndarray]:
         """Times and heights of the piecewise-linear h(t)."""
         return self._breakpoints
 
-    def _compute_breakpoints(self) -> tuple[np.ndarray, np.ndarray]:
+    @functools.cached_property
+    def _breakpoints(self) -> tuple[np.ndarray, np.ndarray]:  # a frozen schedule: computed once
         times = [-np.inf]
         heights = [self.initial]
         for t1, h_new, duration in self.moves:
@@ -325,8 +322,12 @@ class Trajectory:
         t_from = self.t_end - periods * self.period
         if t_from < self.t0:
             raise ValueError(f"periods={periods!r}: the run is shorter than {periods} periods")
-        _, xr = self.beam_extrema(t_from, self.t_end)
-        ends = self.at(np.array([t_from, self.t_end]))[:, 0]
+        return self.amplitude_between(t_from, self.t_end)
+
+    def amplitude_between(self, t_from: float, t_to: float) -> float:
+        """Half the peak-to-peak of x_s over [t_from, t_to] (m): its turning points and the ends."""
+        _, xr = self.beam_extrema(t_from, t_to)
+        ends = self.at(np.array([t_from, t_to]))[:, 0]
         values = np.concatenate([xr, ends])
         return 0.5 * float(values.max() - values.min())
 

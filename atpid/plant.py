@@ -10,6 +10,8 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
+from .settings import require_positive
+
 # The paper's "plant: paper" configuration (SPEC §1).
 PAPER_DEFAULTS: dict[str, float] = {
     "beam_mass": 0.3258,
@@ -79,11 +81,10 @@ class Plant:
                 and math.isfinite(value),
                 "must be a finite number",
             )
-        positive = ("beam_mass", "stiffness", "grain_radius", "grain_youngs", "wall_youngs")
-        for name in positive:
-            _require(name, getattr(self, name), getattr(self, name) > 0, "must be > 0")
-        _require("damping", self.damping, self.damping >= 0, "must be >= 0")
-        _require("gravity", self.gravity, self.gravity >= 0, "must be >= 0 (0 switches gravity off)")
+        for name in ("beam_mass", "stiffness", "grain_radius", "grain_youngs", "wall_youngs"):
+            require_positive(name, float(getattr(self, name)))  # numeric and finite: checked above
+        for name in ("damping", "gravity", "contact_damping_factor"):  # 0: undamped, no gravity
+            require_positive(name, float(getattr(self, name)), allow_zero=True)
         _require(
             "grain_mass",
             self.grain_mass,
@@ -98,12 +99,6 @@ class Plant:
             self.max_height,
             self.max_height > self.closed_height,
             f"must exceed the closed height 2r = {self.closed_height:g} m",
-        )
-        _require(
-            "contact_damping_factor",
-            self.contact_damping_factor,
-            self.contact_damping_factor >= 0,
-            "must be >= 0",
         )
 
     # --- derived quantities -------------------------------------------------------------

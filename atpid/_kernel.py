@@ -467,7 +467,21 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
     y_out = np.empty(10)
     for i in range(10):
         y_out[i] = y[i]
-    return status, t, y_out, mode, hs, kt[:n], ky[:n], kf[:n], km[:n], imp[:n_imp], steps
+    # Copies, not views: a view would keep the whole buffer alive, and a closed loop keeps
+    # tens of thousands of short runs (a 30 min loop held 1.2 GB of mostly empty buffers).
+    return (
+        status,
+        t,
+        y_out,
+        mode,
+        hs,
+        kt[:n].copy(),
+        ky[:n].copy(),
+        kf[:n].copy(),
+        km[:n].copy(),
+        imp[:n_imp].copy(),
+        steps,
+    )
 
 
 @nb.njit(cache=True, nogil=True)

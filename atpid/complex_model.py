@@ -473,7 +473,7 @@ def simulate(
     y = np.zeros(8)
     y[:4] = y0
     h_init = min(solver.max_step, 1e-4)
-    capacity = max(1024, int((t_end - t0) * 2000))
+    capacity = max(256, int((t_end - t0) * 1000))  # knots; the kernel grows it when needed
     code, t, y_end, mode_end, _, kt, ky, kf, km, imp, attempts = K.integrate(
         p, y, mode, float(t0), float(t_end), h_init, bt, bh, solver.max_steps, capacity
     )

@@ -102,8 +102,10 @@ def open_stream(path: Path | None, settings: RecordSettings, name: str = "atpid"
     return rec, where
 
 
-def log_static(rec: rr.RecordingStream, plant: Plant) -> None:
-    """Styling and geometry that do not change: logged once."""
+@functools.cache
+def _static_items(grain_radius: float) -> tuple[tuple[str, object], ...]:
+    """Styling and geometry that do not change, built once per grain size (building the
+    archetypes converts them to Arrow, which costs more than sending them)."""
     series = {
         "plot/beam": ([40, 40, 40], "beam tip x_s"),
         "plot/floor": ([31, 119, 180], "floor"),
@@ -111,33 +113,30 @@ def log_static(rec: rr.RecordingStream, plant: Plant) -> None:
         "plot/height": ([148, 103, 189], "height h"),
         "plot/base": ([150, 150, 150], "base u"),
     }
-    for path, (color, name) in series.items():
-        rec.log(path, rr.SeriesLines(colors=[color], names=[name], widths=[1.5]), static=True)
-    rec.log(
-        "plot/grain",
-        rr.SeriesLines(colors=[[44, 160, 44], [23, 190, 207]], names=["grain bottom", "grain top"]),
-        static=True,
-    )
-    rec.log("plot/impacts", rr.SeriesPoints(colors=[[255, 127, 14]], names=["impact"], marker_sizes=[3.0]), static=True)
-    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    items = [
+        (path, rr.SeriesLines(colors=[color], names=[name], widths=[1.5])) for path, (color, name) in series.items()
+    ]
+    items += [
+        ("plot/grain", rr.SeriesLines(colors=[[44, 160, 44], [23, 190, 207]], names=["grain bottom", "grain top"])),
+        ("plot/impacts", rr.SeriesPoints(colors=[[255, 127, 14]], names=["impact"], marker_sizes=[3.0])),
+        ("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP),
+    ]
     plate = [CONTAINER_HALF_WIDTH, CONTAINER_HALF_WIDTH, 0.001]
-    rec.log(
-        "world/container/floor",
-        rr.Boxes3D.from_fields(half_sizes=[plate], colors=[[31, 119, 180]], fill_mode="solid"),
-        static=True,
-    )
-    rec.log(
-        "world/container/ceiling",
-        rr.Boxes3D.from_fields(half_sizes=[plate], colors=[[214, 39, 40]], fill_mode="solid"),
-        static=True,
-    )
-    r = plant.grain_radius
-    rec.log(
-        "world/grain",
-        rr.Ellipsoids3D.from_fields(half_sizes=[[r, r, r]], colors=[[44, 160, 44]], fill_mode="solid"),
-        static=True,
-    )
-    rec.log("world/beam", rr.Arrows3D.from_fields(colors=[[40, 40, 40]], radii=[0.002]), static=True)
+    for wall, color in (("floor", [31, 119, 180]), ("ceiling", [214, 39, 40])):
+        box = rr.Boxes3D.from_fields(half_sizes=[plate], colors=[color], fill_mode="solid")
+        items.append((f"world/container/{wall}", box))
+    r = grain_radius
+    items += [
+        ("world/grain", rr.Ellipsoids3D.from_fields(half_sizes=[[r, r, r]], colors=[[44, 160, 44]], fill_mode="solid")),
+        ("world/beam", rr.Arrows3D.from_fields(colors=[[40, 40, 40]], radii=[0.002])),
+    ]
+    return tuple(items)
+
+
+def log_static(rec: rr.RecordingStream, plant: Plant) -> None:
+    """Styling and geometry that do not change: logged once."""
+    for path, archetype in _static_items(plant.grain_radius):
+        rec.log(path, archetype, static=True)
 
 
 def log_trajectory(rec: rr.RecordingStream, run: Trajectory, rate: float, excitation=None) -> int:
@@ -235,6 +234,8 @@ def record(
         Times -> base amplitude, for a closed loop under a schedule.
     """
     path = None if path is None else Path(path)
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
     rec, _ = open_stream(path, settings)
     log_static(rec, run.plant)
     log_trajectory(rec, run, settings.rate, excitation)

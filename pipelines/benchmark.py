@@ -310,8 +310,9 @@ SWEEP_SIZES = {  # label -> extra overrides
 }
 
 
-def _sweep(n_jobs: int, out: Path, extra: list[str]) -> tuple[float, float]:
-    """Whole-command wall time, and the job phase: first job's start to last job's end."""
+def _sweep(n_jobs: int, out: Path, extra: list[str]) -> tuple[float, float, float]:
+    """Whole-command wall time, the job phase (first job's start to last job's end) and the
+    sum of the jobs' own wall times (which grows when two jobs slow each other down)."""
     start = time.perf_counter()
     subprocess.run(
         [
@@ -335,7 +336,7 @@ def _sweep(n_jobs: int, out: Path, extra: list[str]) -> tuple[float, float]:
     rows = pd.read_parquet(out / "results.parquet")
     end = pd.to_datetime(rows.finished)
     begin = end - pd.to_timedelta(rows.wall_s, unit="s")
-    return wall, (end.max() - begin.min()).total_seconds()
+    return wall, (end.max() - begin.min()).total_seconds(), float(rows.wall_s.sum())
 
 
 def _busy(_=None) -> float:
@@ -378,21 +379,25 @@ def bench_sweep(args) -> str:
             for r in range(repeats):
                 for n in (1, 2):  # interleaved, so that load on the shared machine hits both alike
                     runs[n].append(_sweep(n, Path(tmp) / f"{len(rows)}_{n}_{r}", extra))
-            wall = {n: statistics.median(w for w, _ in v) for n, v in runs.items()}
-            phase = {n: statistics.median(p for _, p in v) for n, v in runs.items()}
+            wall, phase, busy = ({n: statistics.median(m[i] for m in v) for n, v in runs.items()} for i in range(3))
             for n in (1, 2):
-                rows.append([label, n, f"{wall[n]:.2f}", f"{phase[n]:.2f}", repeats])
+                rows.append([label, n, f"{wall[n]:.2f}", f"{phase[n]:.2f}", f"{busy[n]:.2f}", repeats])
+            serial = wall[1] - phase[1]  # Python and Hydra start-up, composing and checking, merging
             speedups.append(
-                f"{label}: whole command **{wall[1] / wall[2]:.2f}×**, job phase **{phase[1] / phase[2]:.2f}×**"
+                f"{label}: whole command **{wall[1] / wall[2]:.2f}×**, job phase **{phase[1] / phase[2]:.2f}×**; "
+                f"the jobs together took {100 * (busy[2] / busy[1] - 1):+.1f} % with two at once; "
+                f"at most {wall[1] / (serial + phase[1] / 2):.2f}× were possible for the whole command "
+                f"(its {serial:.1f} s outside the jobs stay serial)"
             )
     return (
         "## Sweeps on both cores (issue: Hydra sweeps)\n\n"
         f"The 12-point sweep `{' '.join(SWEEP_POINTS)}` (control_mode=model: PCA with tuning, then the closed "
-        "loop and its closed-damper reference per point), joblib launcher with 1 and 2 workers. The whole "
-        "command includes Hydra composing and checking every point and, with 2 workers, starting two worker "
-        "processes that each import numpy, scipy, pandas, numba and Hydra and load the cached kernels "
-        "(about 2 s); the job phase runs from the first job's start to the last job's end.\n\n"
-        + table(["sweep", "workers", "median wall s", "job phase s", "repeats"], rows)
+        "loop and its closed-damper reference per point), joblib launcher with 1 and 2 workers. With 1 worker "
+        "joblib runs the jobs in the sweep's own process; with 2 it starts two worker processes that each "
+        "import numpy, scipy, pandas, numba and Hydra and load the cached kernels (about 1.3 s). The whole "
+        "command also includes starting Python and Hydra, composing and checking every point and merging the "
+        "table; the job phase runs from the first job's start to the last job's end.\n\n"
+        + table(["sweep", "workers", "median wall s", "job phase s", "sum of job times s", "repeats"], rows)
         + "\n\nSpeed-up with 2 workers:\n\n"
         + "\n".join(f"- {s}" for s in speedups)
         + "\n- the machine's own ceiling, two identical CPU-bound processes against one after the other: "

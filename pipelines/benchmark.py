@@ -411,7 +411,7 @@ def bench_sweep(args) -> str:
 @section("closed_loop")
 def bench_closed_loop(args) -> str:
     from atpid.closed_loop import ControlSettings, SensorSettings, make_controller, run_closed_loop
-    from atpid.recording import RecordSettings, record
+    from atpid.recording import RecordSettings, open_stream, record
 
     rows = []
     stand = atpid.Plant(grain_mass=0.2)
@@ -442,24 +442,29 @@ def bench_closed_loop(args) -> str:
     model = run_closed_loop(plant, make_controller("model", plant, sched), amplitude=0.02, control=sched)
     red = 100 * (1 - np.array(model.segment_amplitudes()) / np.array(ref.segment_amplitudes()))
     delays = [d for _, d in model.delays()]
-    # recording overhead on a 15 s closed-loop run
-    run = run_closed_loop(stand, make_controller("measured", stand, control), amplitude=0.01, control=control)
+    # recording overhead: a 15 s closed-loop run and a 60 s one, and the floor of an empty file
     import tempfile
 
+    overhead = {}
     with tempfile.TemporaryDirectory() as tmp:
-        rec_s, _ = median_time(
-            lambda: record(
-                run.trajectory, Path(tmp) / "r.rrd", settings=RecordSettings(rerun=True), commands=run.commands
-            ),
-            7,
+        for seconds in (15.0, 60.0):
+            length = ControlSettings(duration=seconds)
+
+            def job(length=length):  # the job's simulations: the run and its closed-damper reference
+                run = run_closed_loop(stand, make_controller("measured", stand, length), amplitude=0.01, control=length)
+                run_closed_loop(stand, make_controller("closed", stand, length), amplitude=0.01, control=length)
+                return run
+
+            run_s, run = median_time(job, 5)
+            rec_s, _ = median_time(
+                lambda run=run: record(run.trajectory, Path(tmp) / "r.rrd", commands=run.commands), 7
+            )
+            overhead[seconds] = (rec_s, run_s)
+        empty_s, _ = median_time(
+            lambda: open_stream(Path(tmp) / "e.rrd", RecordSettings(rerun=True))[0].disconnect(), 7
         )
-    run_s, _ = median_time(
-        lambda: (
-            run_closed_loop(stand, make_controller("measured", stand, control), amplitude=0.01, control=control),
-            run_closed_loop(stand, make_controller("closed", stand, control), amplitude=0.01, control=control),
-        ),
-        5,
-    )
+    rec_s, run_s = overhead[15.0]
+    rec_60, run_60 = overhead[60.0]
     return (
         "## Closed-loop control and recording (issues: Closed-loop control, Rerun)\n\n"
         "Stand case 1 (A = 0.01 m, μ = 0.2), 15 s from rest with the damper closed; reduction of the steady "
@@ -475,7 +480,9 @@ def bench_closed_loop(args) -> str:
         "(paper: 1.2 s delay of which 0.7 s compute).\n"
         f"- recording a 15 s closed-loop run at the default 200 samples/s: {1e3 * rec_s:.1f} ms against "
         f"{1e3 * run_s:.0f} ms for the job's simulations (the run and its closed-damper reference): "
-        f"**{100 * rec_s / run_s:.1f} %** more.\n"
+        f"**{100 * rec_s / run_s:.1f} %** more. An empty recording with the default blueprint alone costs "
+        f"{1e3 * empty_s:.1f} ms ({100 * empty_s / run_s:.1f} % of the run). A 60 s run: "
+        f"{1e3 * rec_60:.1f} ms against {1e3 * run_60:.0f} ms, **{100 * rec_60 / run_60:.1f} %**.\n"
     )
 
 

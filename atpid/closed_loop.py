@@ -499,8 +499,11 @@ def run_closed_loop(
 
 
 def concatenate(runs: list[Trajectory], schedule: HeightSchedule) -> Trajectory:
-    """One Trajectory from chained runs (their knots, impacts and energy joined)."""
+    """One Trajectory from chained runs (their knots, impacts and energy joined, and the base
+    amplitude of each run kept as ``amplitude_steps``)."""
     first, last = runs[0], runs[-1]
+    starts, amplitudes = np.array([r.t0 for r in runs]), np.array([r.amplitude for r in runs])
+    changed = np.r_[True, amplitudes[1:] != amplitudes[:-1]]
     energy = {k: sum(r.energy[k] for r in runs) for k in first.energy if k != "residual"}
     scale = max(abs(energy["base_work"]), 1e-300)
     energy["residual"] = (
@@ -522,6 +525,7 @@ def concatenate(runs: list[Trajectory], schedule: HeightSchedule) -> Trajectory:
         final_mode=last.final_mode,
         energy=energy,
         n_steps=sum(r.n_steps for r in runs),
+        amplitude_steps=(starts[changed], amplitudes[changed]),
     )
 
 

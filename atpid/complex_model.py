@@ -191,6 +191,9 @@ class Trajectory:
     energy : dict
         Base work, beam damping loss, contact loss, motor work, change of mechanical energy
         (J) and the relative residual of the balance.
+    amplitude_steps : (times, amplitudes), optional
+        For runs chained across changes of the excitation (a closed loop under a schedule):
+        the base amplitude from each time on; ``amplitude`` is then the last one.
     """
 
     plant: Plant
@@ -207,6 +210,7 @@ class Trajectory:
     final_mode: int
     energy: dict[str, float]
     n_steps: int  # attempted steps, rejected ones included
+    amplitude_steps: tuple[np.ndarray, np.ndarray] | None = None
     sample_times: np.ndarray | None = None
     _sampled: np.ndarray | None = field(default=None, repr=False)
     _impacts: pd.DataFrame | None = field(default=None, repr=False)
@@ -257,6 +261,19 @@ class Trajectory:
     @property
     def h(self) -> np.ndarray:
         return self.schedule.at(self.t)
+
+    def base_amplitude(self, times: np.ndarray) -> np.ndarray:
+        """Excitation amplitude A (m) in force at the given times."""
+        times = np.asarray(times, dtype=float)
+        if self.amplitude_steps is None:
+            return np.full(times.shape, self.amplitude)
+        starts, values = self.amplitude_steps
+        return values[np.maximum(np.searchsorted(starts, times, side="right") - 1, 0)]
+
+    def base_motion(self, times: np.ndarray) -> np.ndarray:
+        """Base displacement u = A sin(2 pi f t) (m) at the given times."""
+        times = np.asarray(times, dtype=float)
+        return self.base_amplitude(times) * np.sin(2 * np.pi * self.frequency * times)
 
     @property
     def t0(self) -> float:
@@ -356,7 +373,7 @@ class Trajectory:
                 "grain_centre": self.x_g + r,
                 "ceiling": self.x_s + h,
                 "h": h,
-                "excitation": self.amplitude * np.sin(2 * np.pi * self.frequency * self.t),
+                "excitation": self.base_motion(self.t),
             }
         )
 

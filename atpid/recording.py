@@ -139,18 +139,14 @@ def log_static(rec: rr.RecordingStream, plant: Plant) -> None:
         rec.log(path, archetype, static=True)
 
 
-def log_trajectory(rec: rr.RecordingStream, run: Trajectory, rate: float, excitation=None) -> int:
-    """Send a run's samples at ``rate`` Hz as columns; returns the number of samples.
-
-    ``excitation`` maps times to base amplitudes (closed loops); default the run's amplitude.
-    """
+def log_trajectory(rec: rr.RecordingStream, run: Trajectory, rate: float) -> int:
+    """Send a run's samples at ``rate`` Hz as columns; returns the number of samples."""
     sampled = run.resample(rate)
     t = sampled.t
     if len(t) == 0:
         return 0
     x_s, x_g, h = sampled.x_s, sampled.x_g, sampled.h
-    amplitude = run.amplitude if excitation is None else excitation(t)
-    u = amplitude * np.sin(2 * np.pi * run.frequency * t)
+    u = run.base_motion(t)
     r = run.plant.grain_radius
     times = [rr.TimeColumn(TIMELINE, duration=t)]
     for path, values in (
@@ -219,7 +215,6 @@ def record(
     *,
     settings: RecordSettings = RecordSettings(rerun=True),
     commands: pd.DataFrame | None = None,
-    excitation=None,
 ) -> Path | None:
     """Write (or stream) a recording of a run; returns the file's path.
 
@@ -230,15 +225,13 @@ def record(
     path : path of the ``.rrd`` file (None: live only).
     commands : DataFrame, optional
         Height commands (``ClosedLoopRun.commands``), logged as text entries.
-    excitation : callable, optional
-        Times -> base amplitude, for a closed loop under a schedule.
     """
     path = None if path is None else Path(path)
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
     rec, _ = open_stream(path, settings)
     log_static(rec, run.plant)
-    log_trajectory(rec, run, settings.rate, excitation)
+    log_trajectory(rec, run, settings.rate)
     log_impacts(rec, run)
     log_commands(rec, commands)
     rec.disconnect()  # flushes and closes the file
@@ -251,14 +244,14 @@ class LiveRecorder:
     Pass ``on_tick`` to ``run_closed_loop``; ``close`` adds the impacts and commands at the end.
     """
 
-    def __init__(self, plant: Plant, path: Path | None, settings: RecordSettings, excitation=None):
+    def __init__(self, plant: Plant, path: Path | None, settings: RecordSettings):
         self.rec, self.where = open_stream(path, settings)
-        self.settings, self.path, self.excitation = settings, path, excitation
+        self.settings, self.path = settings, path
         self.t_logged = -math.inf
         log_static(self.rec, plant)
 
     def on_tick(self, t: float, segment: Trajectory, commands: list) -> None:
-        log_trajectory(self.rec, segment, self.settings.rate, self.excitation)
+        log_trajectory(self.rec, segment, self.settings.rate)
         self.rec.flush()
 
     def close(self, run: Trajectory, commands: pd.DataFrame | None) -> Path | None:

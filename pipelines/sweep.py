@@ -22,9 +22,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from atpid.closed_loop import Excitation
 from atpid.operating_point import OperatingPoint, PointResult, run_point
-from atpid.simplified_model import excitation_frequency
 
 from .config import register, to_point
 from .results import RESULT, code_revision, dumps, read_metadata, summary_line, write_table
@@ -88,14 +86,10 @@ class Recording:
 
         self.settings = point.extra["record"]
         self.path = job_dir / "recording.rrd"
-        plant = point.build_plant()
-        control = point.extra["control"]
-        f = excitation_frequency(plant, point.frequency)
-        self.excitation = Excitation.build(point.amplitude, control.schedule, f).at_many
         self.live = None
         if self.settings.mode == "live":
             job_dir.mkdir(parents=True, exist_ok=True)
-            self.live = LiveRecorder(plant, self.path, self.settings, self.excitation)
+            self.live = LiveRecorder(point.build_plant(), self.path, self.settings)
             point.extra["on_tick"] = self.live.on_tick
 
     def finish(self, result: PointResult) -> None:
@@ -106,9 +100,7 @@ class Recording:
         if self.live is not None:
             self.live.close(result.trajectory, result.events)
         else:
-            record(
-                result.trajectory, self.path, settings=self.settings, commands=result.events, excitation=self.excitation
-            )
+            record(result.trajectory, self.path, settings=self.settings, commands=result.events)
         result.row["recording"] = str(self.path)
 
 

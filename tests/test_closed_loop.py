@@ -86,6 +86,17 @@ def test_excitation_changes_at_zero_crossings():
     assert exc.at(t_change - 1e-6) == 0.02 and exc.at(t_change) == 0.01
 
 
+def test_stitched_trajectory_carries_the_excitation_schedule(stand):
+    control = ControlSettings(duration=2.0, schedule=[[0.0, 0.01], [1.03, 0.02]])
+    run = run_closed_loop(stand, ClosedController(), amplitude=0.01, control=control)
+    frame = run.trajectory.to_frame()
+    f = run.trajectory.frequency
+    expected = run.excitation.at_many(frame.t.to_numpy()) * np.sin(2 * np.pi * f * frame.t.to_numpy())
+    np.testing.assert_allclose(frame.excitation, expected, atol=1e-12)
+    t_change = run.excitation.changes()[0]
+    assert run.trajectory.base_amplitude([t_change - 0.01, t_change + 0.01]).tolist() == [0.01, 0.02]
+
+
 @pytest.mark.parametrize(
     "schedule, key",
     [([[0.0, -0.01]], "amplitude"), ([[0.0, 0.02], [0.0, 0.01]], "increasing"), ([[1.0]], "schedule")],

@@ -66,11 +66,29 @@ def test_heavy_grain_large_amplitude_efficiency(heavy):
 @pytest.mark.xfail(
     strict=True,
     reason="small amplitude, heavy grain: the loop settles where the grain rides the floor "
-    "(h_PCA ~ 0.10 m) and the local tuning stays there; this model's optimum is 0.16-0.18 m",
+    "(h_PCA ~ 0.10 m) and the local tuning stays there; see the test below for why 0.205 m "
+    "is not a damping height of this model",
 )
 def test_case_2_height_near_the_paper():
     result = atpid.optimise_height(atpid.Plant(grain_mass=0.2), 0.01)
     assert result.h_opt == pytest.approx(0.205, rel=0.20)
+
+
+def test_case_2_paper_height_lies_where_the_grain_no_longer_reaches_the_ceiling():
+    """Case 2 (A = 0.01 m, mu = 0.2): from the common start of every search, no height within
+    20 % of the paper's 0.205 m sees a ceiling impact, so the amplitude there does not depend
+    on the height, and it is more than 5 % above the best of the 60-point scan: in this model
+    the paper's case-2 height and the quality target exclude each other."""
+    plant = atpid.Plant(grain_mass=0.2)
+    objective = tuning_objective(plant, 0.01)
+    window = np.linspace(0.8, 1.2, 6) * 0.205
+    runs = [objective.run(h) for h in window]
+    assert all(not np.any(run.impact_walls == 1) for run in runs)
+    amplitudes = [run.steady_amplitude() for run in runs]
+    assert max(amplitudes) == pytest.approx(min(amplitudes), rel=1e-6)
+    h_pred = atpid.predict_height(plant, atpid.simplified_amplitude(plant, 0.01))
+    scan = brute_force_scan(objective, np.linspace(0.3, 1.5, 60) * h_pred, n_jobs=2)
+    assert min(amplitudes) > 1.05 * scan.amplitude
 
 
 @pytest.mark.parametrize("fixture", ["case_1", "heavy"])

@@ -75,9 +75,9 @@ def test_case_2_height_near_the_paper():
 
 
 def test_case_2_paper_height_lies_where_the_grain_no_longer_reaches_the_ceiling():
-    """Case 2 (A = 0.01 m, mu = 0.2): from the common start of every search, no height within
-    20 % of the paper's 0.205 m sees a ceiling impact, so the amplitude there does not depend
-    on the height, and it is more than 5 % above the best of the 60-point scan: in this model
+    """Case 2 (A = 0.01 m, mu = 0.2): in the 5 s run of every search, no height within 20 % of
+    the paper's 0.205 m sees a ceiling impact, so the amplitude there does not depend on the
+    height, and it is more than 5 % above the best of the 60-point scan: with this objective
     the paper's case-2 height and the quality target exclude each other."""
     plant = atpid.Plant(grain_mass=0.2)
     objective = tuning_objective(plant, 0.01)

@@ -374,7 +374,7 @@ def bench_sweep(args) -> str:
     rows, speedups = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for label, extra in SWEEP_SIZES.items():
-            repeats = 1 if (args.quick or extra) else 3
+            repeats = 1 if args.quick else 3
             runs = {1: [], 2: []}
             for r in range(repeats):
                 for n in (1, 2):  # interleaved, so that load on the shared machine hits both alike

@@ -66,8 +66,8 @@ def test_heavy_grain_large_amplitude_efficiency(heavy):
 @pytest.mark.xfail(
     strict=True,
     reason="small amplitude, heavy grain: the loop settles where the grain rides the floor "
-    "(h_PCA ~ 0.10 m) and the local tuning stays there; see the test below for why 0.205 m "
-    "is not a damping height of this model",
+    "(h_PCA ~ 0.10 m) and the local tuning stays there; see the test below for what this "
+    "model does around 0.205 m",
 )
 def test_case_2_height_near_the_paper():
     result = atpid.optimise_height(atpid.Plant(grain_mass=0.2), 0.01)

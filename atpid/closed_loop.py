@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from .complex_model import HeightSchedule, SolverSettings, Trajectory, simulate
+from .complex_model import HeightSchedule, SolverSettings, Trajectory, simulate, step_values
 from .plant import Plant
 from .predictive_control import PCASettings, optimise_height
 from .settings import require_positive
@@ -123,12 +123,10 @@ class Excitation:
         return cls(tuple(times), tuple(float(a) for _, a in schedule))
 
     def at(self, t: float) -> float:
-        i = int(np.searchsorted(self.times, t, side="right")) - 1
-        return self.amplitudes[max(i, 0)]
+        return float(self.at_many(t))
 
     def at_many(self, t: np.ndarray) -> np.ndarray:
-        i = np.maximum(np.searchsorted(self.times, t, side="right") - 1, 0)
-        return np.asarray(self.amplitudes)[i]
+        return step_values(self.times, self.amplitudes, t)
 
     def changes(self) -> list[float]:
         return list(self.times[1:])

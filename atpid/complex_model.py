@@ -172,6 +172,12 @@ def hermite(t0, y0, d0, t1, y1, d1, t):
     return (2 * s3 - 3 * s2 + 1) * y0 + (s3 - 2 * s2 + s) * dt * d0 + (-2 * s3 + 3 * s2) * y1 + (s3 - s2) * dt * d1
 
 
+def step_values(starts: np.ndarray, values: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """A step function: ``values[k]`` from ``starts[k]`` on (the first value before ``starts[0]``)."""
+    i = np.maximum(np.searchsorted(starts, times, side="right") - 1, 0)
+    return np.asarray(values)[i]
+
+
 @dataclass
 class Trajectory:
     """A Complex Model run: knots of the adaptive solution with dense output.
@@ -267,8 +273,7 @@ class Trajectory:
         times = np.asarray(times, dtype=float)
         if self.amplitude_steps is None:
             return np.full(times.shape, self.amplitude)
-        starts, values = self.amplitude_steps
-        return values[np.maximum(np.searchsorted(starts, times, side="right") - 1, 0)]
+        return step_values(*self.amplitude_steps, times)
 
     def base_motion(self, times: np.ndarray) -> np.ndarray:
         """Base displacement u = A sin(2 pi f t) (m) at the given times."""

@@ -76,6 +76,8 @@ def open_stream(path: Path | None, settings: RecordSettings, name: str = "atpid"
     rec = rr.RecordingStream("atpid", recording_id=f"{name}-{time.time_ns()}")
     rec.disable_timeline("log_time")
     rec.disable_timeline("log_tick")
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
     sinks = [rr.FileSink(str(path))] if path is not None else []
     where = "file"
     if settings.mode == "live":
@@ -227,8 +229,6 @@ def record(
         Height commands (``ClosedLoopRun.commands``), logged as text entries.
     """
     path = None if path is None else Path(path)
-    if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
     rec, _ = open_stream(path, settings)
     log_static(rec, run.plant)
     log_trajectory(rec, run, settings.rate)

@@ -88,7 +88,6 @@ class Recording:
         self.path = job_dir / "recording.rrd"
         self.live = None
         if self.settings.mode == "live":
-            job_dir.mkdir(parents=True, exist_ok=True)
             self.live = LiveRecorder(point.build_plant(), self.path, self.settings)
             point.extra["on_tick"] = self.live.on_tick
 

@@ -142,13 +142,20 @@ def reference_table(data: pd.DataFrame) -> str:
         add("closed damper amplitude (same)", "≈ 0.4 m", f"{c1.x_ud:.4f} m")
         add("optimal height, case 1", "0.3922 m", f"h_PCA {c1.h_pca:.4f} m, h_opt {c1.h_opt:.4f} m")
         add("efficiency d, case 1", "≈ 80 % (Sec. 3.7: ≈ 75 %)", f"{c1.efficiency_pct:.1f} %")
-    c2 = _nearest(model, amplitude=0.01, grain_mass=0.2, gravity=9.81)
-    if c2 is not None:
-        add(
-            "optimal height, case 2 (A = 0.01, μ = 0.2)",
-            "0.205 m",
-            f"h_PCA {c2.h_pca:.4f} m, h_opt {c2.h_opt:.4f} m",
-        )
+    # case 2 as SPEC §9 reads Sec. 3.5, then Sec. 3.5's cases 2 and 3 with the grain masses that
+    # Sec. 2.2 gives them (conf/case/case_2_sec2.yaml)
+    for name, amplitude, mu, paper in (
+        ("case 2", 0.01, 0.2, "0.205 m"),
+        ("case 2 with Sec. 2.2's mass", 0.01, 0.1, "0.205 m"),
+        ("case 3 with Sec. 2.2's mass", 0.02, 0.2, "0.198 m"),
+    ):
+        row = _nearest(model, amplitude=amplitude, grain_mass=mu, gravity=9.81)
+        if row is not None:
+            add(
+                f"optimal height, {name} (A = {amplitude:g}, μ = {mu:g})",
+                paper,
+                f"h_PCA {row.h_pca:.4f} m, h_opt {row.h_opt:.4f} m",
+            )
     c3 = _nearest(model, amplitude=0.09, grain_mass=0.3, gravity=9.81)
     if c3 is not None:
         add("efficiency d, A = 0.09, μ = 0.3", "≈ 92 %", f"{c3.efficiency_pct:.1f} %")

@@ -14,6 +14,12 @@ def case_1():
 
 
 @pytest.fixture(scope="module")
+def case_2_sec2():
+    """The paper's case 2 with the grain mass that its Sec. 2.2 gives it (conf/case/case_2_sec2.yaml)."""
+    return atpid.optimise_height(atpid.Plant(grain_mass=0.1), 0.01)
+
+
+@pytest.fixture(scope="module")
 def heavy():
     return atpid.optimise_height(atpid.Plant(grain_mass=0.3), 0.09)
 
@@ -66,8 +72,8 @@ def test_heavy_grain_large_amplitude_efficiency(heavy):
 @pytest.mark.xfail(
     strict=True,
     reason="small amplitude, heavy grain: the loop settles where the grain rides the floor "
-    "(h_PCA ~ 0.10 m) and the local tuning stays there; see the test below for what this "
-    "model does around 0.205 m",
+    "(h_PCA ~ 0.10 m) and the local tuning stays there; see the tests below for what this "
+    "model does around 0.205 m, and for the grain mass at which it does give 0.205 m",
 )
 def test_case_2_height_near_the_paper():
     result = atpid.optimise_height(atpid.Plant(grain_mass=0.2), 0.01)
@@ -91,7 +97,19 @@ def test_case_2_paper_height_lies_where_the_grain_no_longer_reaches_the_ceiling(
     assert min(amplitudes) > 1.05 * scan.amplitude
 
 
-@pytest.mark.parametrize("fixture", ["case_1", "heavy"])
+def test_paper_cases_2_and_3_with_the_grain_masses_of_section_2(case_2_sec2, case_1):
+    """Sec. 3.5 gives case 2 as A = 0.01 m, mu = 0.2 and case 3 as A = 0.02 m, mu = 0.1, which is
+    case 1's point, where it reports 0.3922 m, not case 3's 0.198 m. Its Sec. 2.2 defines the same
+    two cases with the masses the other way round (case 2: mu = 0.1, case 3: mu = 0.2). Read so,
+    both heights come out within a few per cent (the issue asks 20 % for case 2), and case 2's
+    height is about half of case 1's, as the linear law of Fig. 27a has it for half the amplitude."""
+    assert case_2_sec2.h_opt == pytest.approx(0.205, rel=0.05)
+    case_3 = atpid.optimise_height(atpid.Plant(grain_mass=0.2), 0.02)
+    assert case_3.h_opt == pytest.approx(0.198, rel=0.05)
+    assert case_2_sec2.h_opt / case_1.h_opt == pytest.approx(0.5, rel=0.10)
+
+
+@pytest.mark.parametrize("fixture", ["case_1", "case_2_sec2", "heavy"])
 def test_pca_beats_a_brute_force_scan_at_a_quarter_of_its_cost(fixture, request):
     result = request.getfixturevalue(fixture)
     plant = atpid.Plant(grain_mass=result.grain_mass)

@@ -242,9 +242,11 @@ class _Objective:
         self.periods = periods
         self.runs = 0
 
-    def run(self, height: float) -> Trajectory:
+    def run(self, height: float, duration: float | None = None) -> Trajectory:
+        """The CM run at ``height`` from the common start; ``duration`` overrides the run length."""
         self.runs += 1
-        return simulate(*self.args, height, self.t_end, **self.kw)
+        t_end = self.t_end if duration is None else self.t0 + duration
+        return simulate(*self.args, height, t_end, **self.kw)
 
     def __call__(self, height: float) -> float:
         run = self.run(height)

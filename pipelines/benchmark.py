@@ -235,7 +235,23 @@ def bench_integrator(args) -> str:
 
 # --- predictive control -------------------------------------------------------------------
 
-PCA_CASES = [("case 1", 0.1, 0.02), ("case 2", 0.2, 0.01), ("A = 0.09, mu = 0.3", 0.3, 0.09)]
+PCA_CASES = [
+    ("case 1", 0.1, 0.02),
+    ("case 2", 0.2, 0.01),
+    ("A = 0.09, mu = 0.3", 0.3, 0.09),
+    # Sec. 3.5's cases 2 and 3 with the grain masses of Sec. 2.2 (conf/case/case_2_sec2.yaml)
+    ("case 2, mu = 0.1", 0.1, 0.01),
+    ("case 3, mu = 0.2", 0.2, 0.02),
+]
+
+
+def long_run_amplitude(objective, height: float, duration: float = 30.0, transient: float = 5.0) -> float:
+    """Median of the objective's measure (amplitude over two periods) over the successive two-period
+    windows from ``transient`` to ``duration`` of a run from the objective's start."""
+    run = objective.run(height, duration)
+    window = objective.periods * run.period
+    starts = np.arange(run.t0 + transient, run.t_end - window, window)
+    return float(np.median([run.amplitude_between(t, t + window) for t in starts]))
 
 
 @section("pca")
@@ -253,47 +269,55 @@ def bench_pca(args) -> str:
             lambda o=objective, h=result.h_pred: atpid.bounded_minimum(o, (0.3 * h, 1.5 * h), xatol=0.005 * h),
             3,
         )
-        rows += [
-            [
-                label,
-                "PCA + tuning (1 core)",
-                result.cm_runs,
-                f"{1e3 * secs:.1f}",
-                f"{result.h_opt:.4f}",
-                f"{result.x_od:.4f}",
-                f"{result.x_od / scan.amplitude:.3f}",
-                f"{result.efficiency_pct:.1f}",
-            ],
-            [
-                label,
+        methods = [
+            ("PCA + tuning (1 core)", result.cm_runs, f"{1e3 * secs:.1f}", result.h_opt, result.x_od),
+            (
                 "60-point scan (2 threads)",
                 scan.evaluations,
                 f"{1e3 * scan_s:.1f} ({1e3 * serial_s:.1f} on 1)",
-                f"{scan.height:.4f}",
-                f"{scan.amplitude:.4f}",
-                "1.000",
-                f"{100 * (1 - scan.amplitude / result.x_ud):.1f}",
-            ],
+                scan.height,
+                scan.amplitude,
+            ),
+            ("scipy bounded Brent (1 core)", brent.evaluations, f"{1e3 * brent_s:.1f}", brent.height, brent.amplitude),
+        ]
+        rows += [
             [
                 label,
-                "scipy bounded Brent (1 core)",
-                brent.evaluations,
-                f"{1e3 * brent_s:.1f}",
-                f"{brent.height:.4f}",
-                f"{brent.amplitude:.4f}",
-                f"{brent.amplitude / scan.amplitude:.3f}",
-                f"{100 * (1 - brent.amplitude / result.x_ud):.1f}",
-            ],
+                method,
+                runs,
+                ms,
+                f"{height:.4f}",
+                f"{amp:.4f}",
+                f"{amp / scan.amplitude:.3f}",
+                f"{100 * (1 - amp / result.x_ud):.1f}",
+                f"{long_run_amplitude(objective, height):.4f}",
+            ]
+            for method, runs, ms, height, amp in methods
         ]
         notes.append(
             f"{label}: h_pred = {result.h_pred:.4f} m, h_PCA = {result.h_pca:.4f} m after {result.pca_iterations} "
             f"CM runs ({result.status}), {result.tuning_iterations} tuning steps."
         )
-    header = ["case", "method", "CM runs", "median ms", "h (m)", "amplitude (m)", "vs scan best", "d %"]
+    header = [
+        "case",
+        "method",
+        "CM runs",
+        "median ms",
+        "h (m)",
+        "amplitude (m)",
+        "vs scan best",
+        "d %",
+        "30 s median (m)",
+    ]
     return (
         "## Model-based PCA against the classical searches (issue: Predictive Control Algorithm)\n\n"
         "Every method minimises the same objective: the steady amplitude after a 5 s CM run from the "
-        "analytic first-cycle state. The paper's controller needed 0.7 s for PCA plus tuning.\n\n"
+        "analytic first-cycle state. The paper's controller needed 0.7 s for PCA plus tuning. The last "
+        "column runs the height each method chose for 30 s from the same start and gives the median "
+        "of the same measure over its successive two-period windows after 5 s: where the motion is "
+        "intermittent, the 5 s objective is one draw of it. The last two cases are the paper's Sec. 3.5 "
+        "cases 2 and 3 with the grain masses of its "
+        "Sec. 2.2 (conf/case/case_2_sec2.yaml says why).\n\n"
         + table(header, rows)
         + "\n\n"
         + "\n".join(f"- {n}" for n in notes)

@@ -119,6 +119,20 @@ def test_pca_beats_a_brute_force_scan_at_a_quarter_of_its_cost(fixture, request)
     assert result.cm_runs <= scan.evaluations / 4
 
 
+def test_a_longer_objective_run_continues_the_objectives_own(paper_plant):
+    """The objective judges a height by its 5 s run; run longer from the same start, the same
+    motion goes on, so its first 5 s give the objective's amplitude to rounding."""
+    objective = tuning_objective(paper_plant, 0.02)
+    height, duration = 0.3887, objective.t_end - objective.t0
+    long = objective.run(height, duration=3 * duration)
+    assert long.t_end == pytest.approx(objective.t0 + 3 * duration)
+    window = 2 * long.period
+    assert long.amplitude_between(objective.t_end - window, objective.t_end) == pytest.approx(
+        objective(height), rel=1e-9
+    )
+    assert objective.runs == 2
+
+
 def test_result_row_has_the_contract_fields(case_1):
     row = case_1.to_row()
     for key in (

@@ -237,11 +237,11 @@ def bench_integrator(args) -> str:
 
 PCA_CASES = [
     ("case 1", 0.1, 0.02),
-    ("case 2", 0.2, 0.01),
+    ("case 2 (mu = 0.2)", 0.2, 0.01),
     ("A = 0.09, mu = 0.3", 0.3, 0.09),
     # Sec. 3.5's cases 2 and 3 with the grain masses of Sec. 2.2 (conf/case/case_2_sec2.yaml)
-    ("case 2, mu = 0.1", 0.1, 0.01),
-    ("case 3, mu = 0.2", 0.2, 0.02),
+    ("case 2, Sec. 2.2's mu = 0.1", 0.1, 0.01),
+    ("case 3, Sec. 2.2's mu = 0.2", 0.2, 0.02),
 ]
 
 

@@ -316,8 +316,7 @@ def bench_pca(args) -> str:
         "column runs the height each method chose for 30 s from the same start and gives the median "
         "of the same measure over its successive two-period windows after 5 s: where the motion is "
         "intermittent, the 5 s objective is one draw of it. The last two cases are the paper's Sec. 3.5 "
-        "cases 2 and 3 with the grain masses of its "
-        "Sec. 2.2 (conf/case/case_2_sec2.yaml says why).\n\n"
+        "cases 2 and 3 with the grain masses of its Sec. 2.2 (conf/case/case_2_sec2.yaml says why).\n\n"
         + table(header, rows)
         + "\n\n"
         + "\n".join(f"- {n}" for n in notes)

@@ -126,7 +126,7 @@ def test_a_longer_objective_run_continues_the_objectives_own(paper_plant):
     height, duration = 0.3887, objective.t_end - objective.t0
     long = objective.run(height, duration=3 * duration)
     assert long.t_end == pytest.approx(objective.t0 + 3 * duration)
-    window = 2 * long.period
+    window = objective.periods * long.period  # the objective's own measure
     assert long.amplitude_between(objective.t_end - window, objective.t_end) == pytest.approx(
         objective(height), rel=1e-9
     )

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import functools
+import hashlib
+import importlib.util
 import json
 import os
 import subprocess
@@ -33,6 +35,26 @@ def code_revision() -> str:
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
     return rev.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
+
+
+# The code that computes a row: the library, and the pipeline modules that build and store it.
+# (report, benchmark, collect and demo only read rows.)
+ROW_SOURCES = ("atpid", "pipelines.sweep", "pipelines.config", "pipelines.results", "pipelines.warmup")
+
+
+@functools.cache
+def source_hash() -> str:
+    """Hash of the Python sources that compute a row (``ROW_SOURCES``), read from the files
+    that this process imports: an uncommitted edit changes it as a commit does, and an
+    installed package has one without git."""
+    digest = hashlib.sha256()
+    for name in ROW_SOURCES:
+        origin = Path(importlib.util.find_spec(name).origin)
+        files = sorted(origin.parent.rglob("*.py")) if origin.name == "__init__.py" else [origin]
+        for path in files:
+            digest.update(f"{name}/{path.relative_to(origin.parent)}\0".encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
 
 
 def write_table(frame: pd.DataFrame, path: Path, metadata: dict[str, str] | None = None) -> None:
@@ -85,9 +107,11 @@ def merge(sweep_dir: Path) -> Path | None:
         return None
     merged = pd.concat(rows, ignore_index=True)
     merged = merged.sort_values("finished").drop_duplicates("config_hash", keep="last")
+    # a row computed by other code than the merging one (kept by resume=reuse_stale) says so
+    merged["stale"] = merged.get("source_hash", pd.Series(index=merged.index, dtype=object)) != source_hash()
     merged = _typed(merged.sort_values("job").reset_index(drop=True))
     config = sweep_dir / "multirun.yaml"
-    metadata = {"revision": code_revision(), "points": str(len(merged))}
+    metadata = {"revision": code_revision(), "source_hash": source_hash(), "points": str(len(merged))}
     if config.exists():
         metadata["config"] = config.read_text()
     out = sweep_dir / MERGED

@@ -19,13 +19,14 @@ from pathlib import Path
 import hydra
 import pandas as pd
 from hydra.core.hydra_config import HydraConfig
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf
 from tqdm import tqdm
 
 from atpid.operating_point import OperatingPoint, PointResult, run_point
 
 from .config import register, to_point
-from .results import RESULT, code_revision, dumps, read_metadata, summary_line, write_table
+from .results import RESULT, code_revision, dumps, read_metadata, source_hash, summary_line, write_table
+from .warmup import compile_kernels
 
 log = logging.getLogger("atpid.sweep")
 
@@ -38,29 +39,45 @@ if not OmegaConf.has_resolver("job_dir"):
 def config_hash(cfg: DictConfig) -> str:
     """Hash of the resolved job config, less what does not change the result."""
     data = OmegaConf.to_container(cfg, resolve=True)
-    for key in ("name", "n_jobs_inner"):
+    for key in ("name", "n_jobs_inner", "resume"):
         data.pop(key, None)
     data.get("record", {}).pop("mode", None)
     return hashlib.sha256(dumps(data).encode()).hexdigest()[:16]
 
 
-def already_done(job_dir: Path, key: str) -> bool:
+def reusable_row(job_dir: Path, key: str, policy: str) -> dict | None:
+    """The job's stored row if resume may keep it: same config, not failed, and computed by
+    the same code (``resume=same_code``) or by any code (``resume=reuse_stale``; the merged
+    table marks such rows ``stale``). ``resume=never`` recomputes every point."""
     path = job_dir / RESULT
-    if not path.exists():
-        return False
+    if policy == "never" or not path.exists():
+        return None
     meta = read_metadata(path)
-    return meta.get("config_hash") == key and pd.read_parquet(path, columns=["status"]).status.iloc[0] != "failed"
+    if meta.get("config_hash") != key:
+        return None
+    row = pd.read_parquet(path).iloc[0].to_dict()
+    if row["status"] == "failed":
+        return None
+    if meta.get("source_hash") == source_hash():
+        log.info(f"{job_dir.name}: done already, skipped")
+        return row
+    if policy == "reuse_stale":
+        log.info(f"{job_dir.name}: done by other code (source {meta.get('source_hash')}), kept: resume=reuse_stale")
+        return row
+    log.info(f"{job_dir.name}: computed by other code (source {meta.get('source_hash')}), recomputing")
+    return None
 
 
 def write_job(job_dir: Path, result: PointResult, key: str, cfg: DictConfig) -> None:
     """Traces first, the row last: a row on disk means the job's outputs are complete."""
     for name, frame in result.traces.items():
         write_table(frame, job_dir / "traces" / f"{name}.parquet")
-    row = {**result.row, "config_hash": key, "finished": dt.datetime.now(dt.UTC).isoformat()}
+    code = {"source_hash": source_hash(), "revision": code_revision()}
+    row = {**result.row, "config_hash": key, **code, "finished": dt.datetime.now(dt.UTC).isoformat()}
     write_table(
         pd.DataFrame([row]),
         job_dir / RESULT,
-        {"config_hash": key, "revision": code_revision(), "config": OmegaConf.to_yaml(cfg, resolve=True)},
+        {"config_hash": key, **code, "config": OmegaConf.to_yaml(cfg, resolve=True)},
     )
 
 
@@ -69,10 +86,10 @@ def swept_columns(cfg: DictConfig, overrides: list[str]) -> dict[str, object]:
     columns = {}
     for item in overrides:
         key = item.split("=", 1)[0].lstrip("+~")
-        if key in ("name", "experiment", "n_jobs_inner") or key.startswith("hydra"):
+        if key in ("name", "experiment", "n_jobs_inner", "resume") or key.startswith("hydra"):
             continue
         value = OmegaConf.select(cfg, key, default=item.split("=", 1)[1])
-        if isinstance(value, DictConfig):  # a config group choice, e.g. +case=case_1
+        if isinstance(value, (DictConfig, ListConfig)):  # a group choice (+case=case_1) or a list: as typed
             value = item.split("=", 1)[1]
         columns[key] = value.name if hasattr(value, "name") and not isinstance(value, str) else value
     return columns
@@ -136,9 +153,10 @@ class ProgressBar:
 def run_job(cfg: DictConfig, job_dir: Path, overrides: list[str] = ()) -> dict:
     point = to_point(cfg)  # range checks before any work; raises ValueError naming the key
     key = config_hash(cfg)
-    if already_done(job_dir, key):
-        log.info(f"{job_dir.name}: done already, skipped")
-        return pd.read_parquet(job_dir / RESULT).iloc[0].to_dict()
+    row = reusable_row(job_dir, key, cfg.resume)
+    if row is not None:
+        return row
+    compile_kernels()  # a cache load in a sweep's workers: the sweeper compiled before fanning out
     recording = Recording(point, job_dir) if point.extra["record"].rerun else None
     with ProgressBar(point, job_dir.name):
         result = run_point(point)

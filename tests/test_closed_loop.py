@@ -64,7 +64,9 @@ def test_model_controller_commands_once_per_excitation(stand):
     period = 1 / stand.resonance_hz
     detection, adaptation = run.delays()[0]
     assert detection <= period  # the measured excitation shows the change within a period
-    assert adaptation == pytest.approx(detection + run.commands.compute_s.iloc[1] + 0.3, abs=1e-9)
+    # the decision waits the configured compute delay in simulated time, then the 0.3 s move
+    assert adaptation == pytest.approx(detection + control.compute_delay + 0.3, abs=1e-9)
+    assert run.commands.delay_s.to_numpy() == pytest.approx(control.compute_delay, abs=1e-12)
     assert [r.amplitude for r in ctrl.results] == pytest.approx([0.01, 0.02], rel=1e-3)
 
 
@@ -168,8 +170,8 @@ def test_paper_targets_closed_loop(stand):
     )
     reductions = 1 - np.array(model.segment_amplitudes()) / np.array(ref)
     assert (reductions >= 0.70).all()
-    assert max(d for _, d in model.delays()) <= 0.6
-    assert model.commands.compute_s.max() < 0.05
+    # detection (within a period) + the paper's 0.7 s of computing + the 0.3 s move: ~1.2 s
+    assert max(d for _, d in model.delays()) <= 0.7 + 0.3 + 1 / plant.resonance_hz
 
 
 def test_sweep_row_of_a_closed_loop_mode(stand):

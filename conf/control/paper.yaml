@@ -10,4 +10,5 @@ search_step: 0.25            # m, first step of the search controller
 search_wait_periods: 10
 settle_band: 0.05
 model_stiffness_error: 0.0   # model-based controller: k_s of its model off by this fraction
-compute_delay: null          # s; null: a model-based decision waits its measured compute time
+compute_delay: 0.7           # s of simulated time a model-based decision takes (the paper's stand)
+measured_delay: false        # true: wait the decision's measured wall-clock time instead (not reproducible)

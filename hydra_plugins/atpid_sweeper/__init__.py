@@ -56,3 +56,7 @@ class ValidatingSweeper(BasicSweeper):
                 to_point(cfg)
             except ValueError as exc:
                 raise HydraException(f"{where}: {exc}") from None
+        # every point is valid: compile once here, before the launcher fans the jobs out
+        from pipelines.warmup import compile_kernels
+
+        compile_kernels()

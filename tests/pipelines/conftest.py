@@ -19,11 +19,13 @@ SMALL = [
 TIMING = ["wall_s", "compute_s", "loop_compute_s", "max_compute_s", "finished", "config_hash"]
 
 
-def run_sweep(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    env = {**os.environ, "HYDRA_FULL_ERROR": "0"}
+def run_sweep(
+    *args: str, timeout: float = 300, cwd: Path = ROOT, env: dict | None = None
+) -> subprocess.CompletedProcess:
+    env = {**os.environ, "HYDRA_FULL_ERROR": "0", **(env or {})}
     return subprocess.run(
         [sys.executable, "-m", "pipelines.sweep", *args],
-        cwd=ROOT,
+        cwd=cwd,
         capture_output=True,
         text=True,
         timeout=timeout,

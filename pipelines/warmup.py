@@ -1,0 +1,46 @@
+"""The integrator's one-off compile, done once before any job and shown while it runs.
+
+numba compiles the kernels on first use after an install or a change of ``atpid/_kernel.py``
+(~15 s on this project's two cores) and caches them on disk; every later process, a sweep's
+workers included, only loads them (~0.3 s). Doing it here, before the jobs are fanned out,
+keeps two workers from compiling the same kernels at once and keeps the compile out of every
+timing column.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+
+import atpid
+
+log = logging.getLogger("atpid.compile")
+
+QUIET_S = 2.0  # a cache load stays silent; anything longer is announced
+HEARTBEAT_S = 5.0
+
+
+def compile_kernels() -> float:
+    """Compile or load the kernels (once per process), with a heartbeat while it takes; returns s."""
+    done = threading.Event()
+    start = time.perf_counter()
+
+    def heartbeat() -> None:
+        if done.wait(QUIET_S):
+            return
+        log.info("numba: compiling the integrator's kernels, a one-off (about 15 s; later runs load the cache)")
+        while not done.wait(HEARTBEAT_S):
+            log.info(f"numba: still compiling ({time.perf_counter() - start:.0f} s)")
+
+    thread = threading.Thread(target=heartbeat, name="compile-heartbeat", daemon=True)
+    thread.start()
+    try:
+        atpid.compile_kernels()
+    finally:
+        done.set()
+        thread.join()
+    elapsed = time.perf_counter() - start
+    if elapsed > QUIET_S:
+        log.info(f"numba: kernels ready in {elapsed:.1f} s (cached)")
+    return elapsed

@@ -7,10 +7,18 @@ from .closed_loop import (
     make_controller,
     run_closed_loop,
 )
-from .complex_model import HeightSchedule, SolverSettings, Status, Trajectory, simulate
+from .complex_model import HeightSchedule, SolverSettings, Status, Trajectory, compile_kernels, simulate
 from .criteria import CriteriaResult, check_impacts, check_run
 from .plant import PAPER_DEFAULTS, Plant
-from .predictive_control import OptimisationResult, PCASettings, first_cycle, general_height, optimise_height
+from .predictive_control import (
+    LoopOutcome,
+    ObjectiveSettings,
+    OptimisationResult,
+    PCASettings,
+    first_cycle,
+    general_height,
+    optimise_height,
+)
 from .simplified_model import (
     clamp_height,
     closed_amplitude,
@@ -18,7 +26,7 @@ from .simplified_model import (
     simplified_amplitude,
     simplified_phase,
 )
-from .tuning import SearchResult, TuningSettings, bounded_minimum, brute_force_scan, precise_tuning
+from .tuning import SearchResult, TuningSettings, bounded_minimum, brute_force_scan, cliff_search, precise_tuning
 
 __all__ = [
     "PAPER_DEFAULTS",
@@ -28,6 +36,8 @@ __all__ = [
     "SensorSettings",
     "make_controller",
     "run_closed_loop",
+    "LoopOutcome",
+    "ObjectiveSettings",
     "OptimisationResult",
     "PCASettings",
     "SearchResult",
@@ -36,6 +46,7 @@ __all__ = [
     "brute_force_scan",
     "check_impacts",
     "check_run",
+    "cliff_search",
     "first_cycle",
     "general_height",
     "optimise_height",
@@ -46,6 +57,7 @@ __all__ = [
     "Status",
     "Trajectory",
     "clamp_height",
+    "compile_kernels",
     "closed_amplitude",
     "predict_height",
     "simplified_amplitude",

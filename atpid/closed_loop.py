@@ -17,7 +17,7 @@ import pandas as pd
 
 from .complex_model import HeightSchedule, SolverSettings, Trajectory, simulate, step_values
 from .plant import Plant
-from .predictive_control import PCASettings, optimise_height
+from .predictive_control import ObjectiveSettings, PCASettings, optimise_height
 from .settings import require_positive
 from .simplified_model import clamp_height, excitation_frequency, predict_height
 from .tuning import TuningSettings
@@ -41,8 +41,10 @@ class ControlSettings:
     search_wait_periods : periods the search controller waits after a move before measuring.
     settle_band : the amplitude has settled once it stays within this fraction of its final value.
     model_stiffness_error : the model-based controller's model has k_s (1 + this) (robustness).
-    compute_delay : delay of a model-based decision in simulated time, s; None: its measured
-        compute time (the default; set a number for bit-reproducible runs).
+    compute_delay : delay of a model-based decision in simulated time, s (paper's stand:
+        0.7 s, Sec. 3.7). A fixed number, so that a run never depends on the machine's load.
+    measured_delay : opt-in: delay each model-based decision by its measured wall-clock
+        compute time instead (the run then differs from one machine, and one load, to another).
     """
 
     duration: float = 15.0
@@ -56,11 +58,13 @@ class ControlSettings:
     search_wait_periods: int = 10
     settle_band: float = 0.05
     model_stiffness_error: float = 0.0
-    compute_delay: float | None = None
+    compute_delay: float = 0.7
+    measured_delay: bool = False
 
     def __post_init__(self) -> None:
-        if self.compute_delay is not None:
-            require_positive("control.compute_delay", self.compute_delay, allow_zero=True)
+        require_positive("control.compute_delay", self.compute_delay, allow_zero=True)
+        if not isinstance(self.measured_delay, bool):
+            raise ValueError(f"control.measured_delay={self.measured_delay!r}: must be true or false")
         if not (isinstance(self.model_stiffness_error, (int, float)) and -1 < self.model_stiffness_error < 1):
             raise ValueError(f"control.model_stiffness_error={self.model_stiffness_error!r}: must lie in (-1, 1)")
         for name in ("duration", "actuator_time", "detection_threshold", "search_step", "settle_band"):
@@ -258,7 +262,8 @@ class MeasuredResponseController(Controller):
 class ModelBasedController(Controller):
     """The well-known-system PCA (Sec. 3.7): on start and whenever the measured excitation
     amplitude changes, run the model-based PCA with tuning on the controller's own model and
-    command its height. Its compute time delays the command in simulated time."""
+    command its height, after ``control.compute_delay`` s of simulated time (or, with
+    ``control.measured_delay``, after its measured compute time)."""
 
     mode = "model"
 
@@ -269,11 +274,13 @@ class ModelBasedController(Controller):
         pca: PCASettings,
         tuning: TuningSettings,
         solver: SolverSettings | None = None,
+        objective: ObjectiveSettings = ObjectiveSettings(),
     ):
         self.model = model
         self.threshold = settings.detection_threshold
         self.compute_delay = settings.compute_delay
-        self.pca, self.tuning, self.solver = pca, tuning, solver
+        self.measured_delay = settings.measured_delay
+        self.pca, self.tuning, self.solver, self.objective = pca, tuning, solver, objective
         self.current: float | None = None
         self.results: list = []
 
@@ -284,13 +291,19 @@ class ModelBasedController(Controller):
             return None
         start = time.perf_counter()
         result = optimise_height(
-            self.model, a, frequency=obs.frequency, pca=self.pca, tuning=self.tuning, solver=self.solver
+            self.model,
+            a,
+            frequency=obs.frequency,
+            pca=self.pca,
+            tuning=self.tuning,
+            objective=self.objective,
+            solver=self.solver,
         )
         self.current = a
         self.results.append(result)
         reason = "start" if len(self.results) == 1 else "excitation changed"
         compute = time.perf_counter() - start
-        delay = compute if self.compute_delay is None else self.compute_delay
+        delay = compute if self.measured_delay else self.compute_delay
         return Command(result.h_opt, f"{reason}: A = {a:.4f} m -> h_opt", compute, delay)
 
 
@@ -333,6 +346,11 @@ class SearchController(Controller):
 # --- the closed-loop simulator -------------------------------------------------------------
 
 
+# A command's decision time, when its move starts (decision + delay), target, why, measured
+# compute time (s, wall clock: reported, never simulated unless asked), delay, move end.
+COMMAND_COLUMNS = ["t", "t_apply", "height", "reason", "compute_s", "delay_s", "t_reached"]
+
+
 @dataclass
 class ClosedLoopRun:
     """A closed-loop run: the true trajectory, what was commanded, and the metrics (SPEC §8)."""
@@ -340,7 +358,7 @@ class ClosedLoopRun:
     mode: str
     trajectory: Trajectory
     excitation: Excitation
-    commands: pd.DataFrame  # t (decision), t_apply, height, reason, compute_s, t_reached
+    commands: pd.DataFrame  # COMMAND_COLUMNS
     sensor_t: np.ndarray = field(repr=False)
     sensor_x: np.ndarray = field(repr=False)
 
@@ -464,6 +482,7 @@ def run_closed_loop(
                     height=target,
                     reason=cmd.reason,
                     compute_s=cmd.compute_s,
+                    delay_s=t_apply - t_decided,
                     t_reached=t_apply + duration,
                 )
             )
@@ -492,7 +511,7 @@ def run_closed_loop(
         if on_tick is not None:
             on_tick(t, run, commands)
     trajectory = concatenate(runs, schedule)
-    frame = pd.DataFrame(commands, columns=["t", "t_apply", "height", "reason", "compute_s", "t_reached"])
+    frame = pd.DataFrame(commands, columns=COMMAND_COLUMNS)
     return ClosedLoopRun(controller.mode, trajectory, excitation, frame, sample_t[:taken], sample_x[:taken])
 
 
@@ -538,6 +557,7 @@ def make_controller(
     height: float | None = None,
     pca: PCASettings = PCASettings(),
     tuning: TuningSettings = TuningSettings(),
+    objective: ObjectiveSettings = ObjectiveSettings(),
     solver: SolverSettings | None = None,
 ) -> Controller:
     """The controller of a control mode; ``model`` gets a model with the configured k_s error."""
@@ -551,7 +571,7 @@ def make_controller(
         return SearchController(control)
     if mode == "model":
         model = plant.replace(stiffness=plant.stiffness * (1 + control.model_stiffness_error))
-        return ModelBasedController(model, control, pca, tuning, solver)
+        return ModelBasedController(model, control, pca, tuning, solver, objective)
     raise ValueError(f"control_mode={mode!r}: no controller for this mode")
 
 
@@ -585,6 +605,7 @@ def closed_loop_metrics(run: ClosedLoopRun, closed: ClosedLoopRun, band: float) 
         "moves": len(commands),
         "final_height": float(run.trajectory.schedule.at(run.trajectory.t_end)),
         "max_compute_s": float(commands.compute_s.max()) if len(commands) else 0.0,
+        "max_decision_delay_s": float(commands.delay_s.max()) if len(commands) else 0.0,
     }
     return row, segments
 
@@ -602,7 +623,14 @@ def closed_loop_point(point, plant: Plant):
         row, traces = dict(offline.row), dict(offline.traces)
     start = time.perf_counter()
     controller = make_controller(
-        mode, plant, control, height=point.height, pca=point.pca, tuning=point.tuning, solver=point.sim
+        mode,
+        plant,
+        control,
+        height=point.height,
+        pca=point.pca,
+        tuning=point.tuning,
+        objective=point.objective,
+        solver=point.sim,
     )
     kw = dict(amplitude=point.amplitude, control=control, solver=point.sim, frequency=point.frequency)
     run = run_closed_loop(plant, controller, sensor=sensor, **kw, on_tick=point.extra.get("on_tick"))

@@ -353,6 +353,25 @@ class Trajectory:
         values = np.concatenate([xr, ends])
         return 0.5 * float(values.max() - values.min())
 
+    def mean_amplitude(self, periods: int) -> tuple[float, float]:
+        """Mean of the per-period half peak-to-peak amplitudes of x_s over the run's last
+        ``periods`` whole periods, and its standard error (m): the robust steady response
+        (``atpid.ObjectiveSettings``). The standard error is the spread of the per-period
+        values over sqrt(periods), 0 for a periodic motion."""
+        edges = self.t_end - self.period * np.arange(periods, -1, -1)
+        if edges[0] < self.t0 - 1e-9 * self.period:
+            raise ValueError(f"periods={periods!r}: the run is shorter than {periods} periods")
+        tr, xr = self.beam_extrema(edges[0], self.t_end)
+        ends = self.at(edges)[:, 0]
+        k = np.clip(np.searchsorted(edges, tr, side="right") - 1, 0, periods - 1)  # period of each extremum
+        hi = np.maximum(ends[:-1], ends[1:])
+        lo = np.minimum(ends[:-1], ends[1:])
+        np.maximum.at(hi, k, xr)
+        np.minimum.at(lo, k, xr)
+        window = 0.5 * (hi - lo)
+        error = float(np.std(window, ddof=1) / math.sqrt(periods)) if periods > 1 else math.nan
+        return float(np.mean(window)), error
+
     def amplitude_envelope(self) -> pd.DataFrame:
         """Per vibration period: time and half peak-to-peak of x_s (m)."""
         starts = np.arange(self.t0, self.t_end - self.period + 1e-12, self.period)
@@ -434,6 +453,27 @@ def pack_parameters(
     p[K.P_VREF] = speed_scale
     p[K.P_XREF] = speed_scale / (2 * math.pi * frequency)
     return p
+
+
+_compiled = False
+
+
+def compile_kernels() -> bool:
+    """Compile the integrator's jitted kernels, or load them from numba's on-disk cache.
+
+    Call it before timing anything: the first call in a process takes ~15 s on a fresh install
+    (a compile) or ~0.3 s (a cache load); later calls return at once. Returns whether this
+    call did the work. A tiny real run, so that the signatures are exactly those used later.
+    """
+    global _compiled
+    if _compiled:
+        return False
+    from .plant import Plant
+
+    plant = Plant()
+    simulate(plant, 0.02, 0.3, 2.0 / plant.resonance_hz).steady_amplitude(periods=1)
+    _compiled = True
+    return True
 
 
 def simulate(

@@ -17,10 +17,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from .complex_model import SolverSettings, Trajectory, simulate
+from .complex_model import SolverSettings, Trajectory, compile_kernels, simulate
 from .criteria import check_run
 from .plant import Plant
-from .predictive_control import PCASettings, optimise_height
+from .predictive_control import ObjectiveSettings, PCASettings, optimise_height
 from .settings import require_positive
 from .simplified_model import closed_amplitude, excitation_frequency
 from .tuning import TuningSettings
@@ -85,6 +85,7 @@ class OperatingPoint:
     plant: dict = field(default_factory=dict)
     sim: SolverSettings = SolverSettings()
     pca: PCASettings = PCASettings()
+    objective: ObjectiveSettings = ObjectiveSettings()
     tuning: TuningSettings = TuningSettings()
     run: RunSettings = RunSettings()
     extra: dict = field(default_factory=dict)  # closed loop (control, sensor), recording, hooks
@@ -181,6 +182,7 @@ def _run_model(point: OperatingPoint, plant: Plant) -> PointResult:
         point.amplitude,
         frequency=point.frequency,
         pca=point.pca,
+        objective=point.objective,
         tuning=point.tuning,
         solver=point.sim,
     )
@@ -211,6 +213,7 @@ def run_point(point: OperatingPoint, *, plant: Plant | None = None) -> PointResu
         runner = RUNNERS[mode]
     except KeyError:
         raise ValueError(f"control_mode={mode.value!r}: no runner is available for this mode") from None
+    compile_kernels()  # no timing column includes a one-off compile
     start = time.perf_counter()
     try:
         result = runner(point, plant)

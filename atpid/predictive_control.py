@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import enum
 import math
 import time
 from dataclasses import asdict, dataclass, field
@@ -20,7 +21,7 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import brentq
 
-from .complex_model import SolverSettings, Trajectory, simulate
+from .complex_model import SolverSettings, Trajectory, compile_kernels, simulate
 from .criteria import check_run
 from .plant import Plant
 from .settings import require_positive
@@ -32,7 +33,7 @@ from .simplified_model import (
     simplified_amplitude,
     simplified_phase,
 )
-from .tuning import SearchResult, TuningSettings, precise_tuning
+from .tuning import SearchResult, TuningSettings, cliff_search, precise_tuning
 
 
 @dataclass(frozen=True)
@@ -45,6 +46,8 @@ class PCASettings:
     phase_before, phase_after : Eq. (3) window around a zero crossing of the beam, in periods.
     gamma : Eq. (5), the longest allowed contact in periods (paper: 0.1).
     amplitude_periods : periods at the run's end over which the steady amplitude is taken.
+    fixed_point_tolerance : the loop stops when Eq. (39) returns a height within this fraction
+        of the one it was given (a fixed point: another run would change nothing).
     """
 
     cm_duration: float = 5.0
@@ -54,12 +57,52 @@ class PCASettings:
     phase_after: float = 0.25
     gamma: float = 0.1
     amplitude_periods: float = 2.0
+    fixed_point_tolerance: float = 0.01
 
     def __post_init__(self) -> None:
-        for name in ("cm_duration", "phase_before", "phase_after", "gamma", "amplitude_periods"):
+        for name in (
+            "cm_duration",
+            "phase_before",
+            "phase_after",
+            "gamma",
+            "amplitude_periods",
+            "fixed_point_tolerance",
+        ):
             require_positive(f"pca.{name}", getattr(self, name))
         require_positive("pca.max_iterations", self.max_iterations, integer=True)
         require_positive("pca.transient_periods", self.transient_periods, allow_zero=True)
+
+
+MEASURES = ("robust", "paper")
+
+
+@dataclass(frozen=True)
+class ObjectiveSettings:
+    """How a height is judged: the steady response of a CM run from the common start (the
+    ``objective`` config group).
+
+    measure : ``robust`` (default): the mean of the per-period half peak-to-peak amplitudes
+        over ``window_periods`` periods after ``transient_periods``; ``paper``: the half
+        peak-to-peak over the last ``pca.amplitude_periods`` (2) periods of a
+        ``pca.cm_duration`` (5 s) run, Sec. 3.6, kept to reproduce the paper's numbers.
+    transient_periods, window_periods : the robust measure's run, in vibration periods.
+        The window is long enough that the measure's spread under 1e-6 perturbations of the
+        start state is 0 on the regular branch and at most ~3 % (relative standard deviation)
+        where the motion is intermittent; the paper's two periods spread by 5-11 % there
+        (reports/benchmark.md).
+    """
+
+    measure: str = "robust"
+    transient_periods: int = 10
+    window_periods: int = 40
+
+    def __post_init__(self) -> None:
+        if self.measure not in MEASURES:
+            raise ValueError(f"objective.measure={self.measure!r}: must be one of {', '.join(MEASURES)}")
+        require_positive("objective.transient_periods", self.transient_periods, integer=True, allow_zero=True)
+        require_positive("objective.window_periods", self.window_periods, integer=True)
+        if self.window_periods < 2:
+            raise ValueError(f"objective.window_periods={self.window_periods!r}: must be >= 2 (a standard error)")
 
 
 @dataclass(frozen=True)
@@ -195,15 +238,21 @@ class OptimisationResult:
     h_opt: float
     x_ud: float
     x_od: float
+    x_od_error: float  # standard error of x_od (robust measure; NaN for the paper's)
     x_pca: float
-    criteria_met: bool
-    failed_criteria: str
+    measure: str  # which measure x_od and every candidate's amplitude use
+    search: str  # tuning.method
+    loop_outcome: str  # LoopOutcome
+    criteria_met: bool  # the loop met the criteria (loop_outcome == "criteria_met")
+    failed_criteria: list[str]  # in the loop's last run
+    criteria_at_h_opt: bool  # Eqs. (1)-(5) in h_opt's own run from the common start
+    failed_at_h_opt: list[str]
     pca_iterations: int
     tuning_iterations: int
     cm_runs: int
     compute_s: float
     status: str
-    message: str
+    message: str | None
     iterations: pd.DataFrame = field(repr=False)
     candidates: pd.DataFrame = field(repr=False)
 
@@ -232,15 +281,31 @@ class OptimisationResult:
 
 
 class _Objective:
-    """Steady amplitude of a CM run from one fixed start, by height; counts its runs."""
+    """Steady response of a CM run from one fixed start, by height (m -> m); counts its runs
+    and keeps each run, so that the chosen height's run can be checked afterwards."""
 
-    def __init__(self, plant, amplitude, frequency, state, t0, duration, periods, solver):
+    def __init__(self, plant, amplitude, frequency, state, t0, pca: PCASettings, measure: ObjectiveSettings, solver):
         self.state, self.t0 = state, t0  # the common start of every run
         self.args = (plant, amplitude)
         self.kw = dict(frequency=frequency, state=state, t0=t0, solver=solver)
-        self.t_end = t0 + duration
-        self.periods = periods
+        self.settings = measure
+        if measure.measure == "paper":
+            self.duration, self.periods = pca.cm_duration, pca.amplitude_periods
+        else:
+            self.periods = measure.window_periods
+            self.duration = (measure.transient_periods + measure.window_periods + 1e-9) / frequency
+        self.t_end = t0 + self.duration
         self.runs = 0
+        self.trajectories: dict[float, Trajectory] = {}
+        self.errors: dict[float, float] = {}  # standard error of the robust measure by height
+
+    @property
+    def label(self) -> str:
+        """Which measure a number uses, as the tables say it."""
+        s = self.settings
+        if s.measure == "paper":
+            return f"paper: half peak-to-peak, last {self.periods:g} periods of {self.duration:g} s"
+        return f"robust: mean per-period amplitude, periods {s.transient_periods}-{s.transient_periods + self.periods}"
 
     def run(self, height: float, duration: float | None = None) -> Trajectory:
         """The CM run at ``height`` from the common start; ``duration`` overrides the run length."""
@@ -250,7 +315,13 @@ class _Objective:
 
     def __call__(self, height: float) -> float:
         run = self.run(height)
-        return run.steady_amplitude(self.periods) if run.ok else math.inf
+        self.trajectories[height] = run
+        if not run.ok:
+            return math.inf
+        if self.settings.measure == "paper":
+            return run.steady_amplitude(self.periods)
+        value, self.errors[height] = run.mean_amplitude(self.periods)
+        return value
 
 
 def tuning_objective(
@@ -259,14 +330,15 @@ def tuning_objective(
     *,
     frequency: float | None = None,
     pca: PCASettings = PCASettings(),
+    objective: ObjectiveSettings = ObjectiveSettings(),
     solver: SolverSettings | None = None,
 ) -> _Objective:
-    """The objective every search uses: steady amplitude after ``pca.cm_duration`` from the
-    analytic first-cycle state (the start of CM_1), as a function of the height."""
+    """The objective every search uses: the steady response (``objective.measure``) of a CM
+    run from the analytic first-cycle state (the start of CM_1), as a function of the height."""
     f = excitation_frequency(plant, frequency)
     a_pred = simplified_amplitude(plant, amplitude, f)
     cycle = first_cycle(plant, a_pred, starting_height(plant, a_pred, f), f)
-    return _Objective(plant, amplitude, f, cycle.state, cycle.t0, pca.cm_duration, pca.amplitude_periods, solver)
+    return _Objective(plant, amplitude, f, cycle.state, cycle.t0, pca, objective, solver)
 
 
 def cycle_end_state(run: Trajectory, period: float) -> tuple[float, np.ndarray] | None:
@@ -274,23 +346,40 @@ def cycle_end_state(run: Trajectory, period: float) -> tuple[float, np.ndarray] 
 
     Decision: the first cycle is the grain's first round trip, up to its first ceiling impact
     and back to the floor (the paper's Fig. 19b, whose state gives its 0.3922 m); it ends at
-    the last floor release before the next ceiling impact. Without a ceiling impact in the
-    first 1.5 periods it is the first period. None when no floor contact ends there.
+    the last floor release before the next ceiling impact that follows the grain's return to
+    the floor (the grain may hit the ceiling more than once before it comes back). Without a
+    ceiling impact in the first 1.5 periods it is the first period. None when no floor
+    contact ends there.
     """
     t0 = run.t0
     walls, times = run.impact_walls, run.impact_times
     ceiling = times[(walls == 1) & (times > t0)]
+    ends = run.releases(0)
     if len(ceiling) and ceiling[0] <= t0 + 1.5 * period:
         lo = ceiling[0]
-        hi = ceiling[1] if len(ceiling) > 1 else lo + period
+        back = ends[ends > lo]  # floor releases after the first ceiling impact
+        if not len(back):
+            return None
+        later = ceiling[ceiling > back[0]]
+        hi = later[0] if len(later) else back[0] + period
     else:
         lo, hi = t0, t0 + period
-    ends = run.releases(0)
     ends = ends[(ends > lo) & (ends <= hi)]
     if not len(ends):
         return None
     t = float(ends[-1])
     return t, run.at([t])[0]
+
+
+class LoopOutcome(enum.Enum):
+    """How the model-based loop ended (SPEC §7 step 3); the value is what the table says."""
+
+    CRITERIA_MET = "criteria_met"  # Eqs. (1)-(5) hold in CM_i
+    FIXED_POINT = "fixed_point"  # Eq. (39) returned h_i within pca.fixed_point_tolerance
+    ITERATION_LIMIT = "iteration_limit"  # pca.max_iterations runs without either
+    NO_CYCLE_END = "no_cycle_end"  # CM_i has no floor impact ending its first cycle
+    CLAMPED_CLOSED = "clamped_closed"  # Eq. (39) asked for h <= 2r: a closed damper
+    RUN_FAILED = "run_failed"  # the integrator stopped (a status of atpid.Status)
 
 
 def optimise_height(
@@ -300,9 +389,10 @@ def optimise_height(
     frequency: float | None = None,
     pca: PCASettings = PCASettings(),
     tuning: TuningSettings = TuningSettings(),
+    objective: ObjectiveSettings = ObjectiveSettings(),
     solver: SolverSettings | None = None,
 ) -> OptimisationResult:
-    """The model-based PCA with precise tuning for one operating point (SPEC §7).
+    """The model-based PCA and the height search for one operating point (SPEC §7).
 
     Parameters
     ----------
@@ -311,36 +401,41 @@ def optimise_height(
         Base excitation amplitude A in m.
     frequency : float, optional
         Excitation frequency in Hz; default the closed-damper resonance, Eq. (19).
-    pca, tuning, solver : settings
-        The loop, the tuning rule and the integrator; the paper's values by default.
+    pca, tuning, objective, solver : settings
+        The loop, the search after it (``TuningSettings.paper()`` for the paper's precise
+        tuning), the measure that judges a height (``ObjectiveSettings(measure="paper")`` for
+        the paper's), and the integrator. ``status`` is ``ok`` when a height with a finite
+        response was found, ``failed`` otherwise; ``loop_outcome`` says how the loop ended and
+        ``criteria_at_h_opt`` whether Eqs. (1)-(5) hold in h_opt's own run.
     """
+    compile_kernels()  # compute_s times the decision, never a one-off compile
     start = time.perf_counter()
     f = excitation_frequency(plant, frequency)
     period = 1 / f
     a_pred = simplified_amplitude(plant, amplitude, f)
     h_raw = predict_height(plant, a_pred, f, clamp=False)
     h_pred, clamped = clamp_height(plant, h_raw)
-    objective = tuning_objective(plant, amplitude, frequency=f, pca=pca, solver=solver)
-    state, t0 = objective.state, objective.t0  # CM_1 starts where every tuning run starts
+    measure = tuning_objective(plant, amplitude, frequency=f, pca=pca, objective=objective, solver=solver)
+    state, t0 = measure.state, measure.t0  # CM_1 starts where every tuning run starts
+    criteria = dict(
+        transient_periods=pca.transient_periods,
+        phase_before=pca.phase_before,
+        phase_after=pca.phase_after,
+        gamma=pca.gamma,
+    )
 
     rows = []
     h = starting_height(plant, a_pred, f)
-    met, failed, message = False, "", ""
+    outcome, failed, message = LoopOutcome.ITERATION_LIMIT, "", ""
     pca_amplitude = math.nan
     for i in range(1, pca.max_iterations + 1):
         run = simulate(plant, amplitude, h, t0 + pca.cm_duration, frequency=f, state=state, t0=t0, solver=solver)
-        objective.runs += 1
+        measure.runs += 1
         if not run.ok:
-            message = f"CM_{i} at h={h:.4g} m: {run.status.value}"
+            outcome, message = LoopOutcome.RUN_FAILED, f"CM_{i} at h={h:.4g} m: {run.status.value}"
             break
-        crit = check_run(
-            run,
-            transient_periods=pca.transient_periods,
-            phase_before=pca.phase_before,
-            phase_after=pca.phase_after,
-            gamma=pca.gamma,
-        )
-        met, failed = crit.met, ",".join(crit.failed)
+        crit = check_run(run, **criteria)
+        failed = ",".join(crit.failed)
         amp = run.steady_amplitude(pca.amplitude_periods)
         rows.append(
             dict(
@@ -351,33 +446,48 @@ def optimise_height(
                 v_s=state[1],
                 x_g=state[2],
                 v_g=state[3],
-                criteria_met=met,
+                criteria_met=crit.met,
                 failed=failed,
                 amplitude=amp,
             )
         )
-        if met:
-            pca_amplitude = amp
+        if crit.met:
+            outcome, pca_amplitude = LoopOutcome.CRITERIA_MET, amp
             break
         nxt = cycle_end_state(run, period)
         if nxt is None:
+            outcome = LoopOutcome.NO_CYCLE_END
             message = f"CM_{i}: no floor impact ends its first cycle; the loop stops at h={h:.4g} m"
             break
         t0, state = nxt
-        h = clamp_height(
-            plant, general_height(plant, a_pred, state[0] - plant.beam_equilibrium, state[1], state[3], f)
-        )[0]
+        h_raw = general_height(plant, a_pred, state[0] - plant.beam_equilibrium, state[1], state[3], f)
+        h_next, at_bound = clamp_height(plant, h_raw)
+        if at_bound and h_next == plant.closed_height:
+            outcome = LoopOutcome.CLAMPED_CLOSED
+            message = f"CM_{i}: Eq. (39) gives {h_raw:.4g} m <= 2r; the loop stops at h={h:.4g} m"
+            break
+        if abs(h_next - h) <= pca.fixed_point_tolerance * h:
+            outcome, h = LoopOutcome.FIXED_POINT, h_next
+            break
+        h = h_next
     h_pca = h
-    if not met and not message:
-        message = f"criteria not met within {pca.max_iterations} iterations; tuning starts from the last prediction"
-    # Tuning starts from the objective's own start, so every candidate is judged alike.
+    if outcome is LoopOutcome.ITERATION_LIMIT:
+        message = f"criteria not met within {pca.max_iterations} iterations; the search starts from the last prediction"
     bounds = (plant.closed_height, plant.max_height)
-    search: SearchResult = precise_tuning(objective, h_pca, settings=tuning, bounds=bounds)
+    # Every candidate is judged alike: a run from the objective's common start.
+    if tuning.method == "paper":
+        search: SearchResult = precise_tuning(measure, h_pca, settings=tuning, bounds=bounds)
+    else:
+        search = cliff_search(measure, h_pca, settings=tuning, bounds=bounds)
     compute_s = time.perf_counter() - start
     x_ud = closed_amplitude(plant, amplitude, f)
-    status = "ok" if met else "criteria_not_met"
-    if not math.isfinite(search.amplitude):
-        status, message = "failed", message or "no candidate height gave a finite amplitude"
+    status = "ok"
+    at_opt = measure.trajectories.get(search.height)
+    if not math.isfinite(search.amplitude) or at_opt is None:
+        status, message = "failed", message or "no candidate height gave a finite response"
+        opt_crit = None
+    else:
+        opt_crit = check_run(at_opt, **criteria)
     return OptimisationResult(
         amplitude=float(amplitude),
         grain_mass=plant.grain_mass,
@@ -390,15 +500,21 @@ def optimise_height(
         h_opt=search.height,
         x_ud=x_ud,
         x_od=search.amplitude,
+        x_od_error=measure.errors.get(search.height, math.nan),
         x_pca=pca_amplitude,
-        criteria_met=met,
-        failed_criteria=failed,
+        measure=measure.label,
+        search=tuning.method,
+        loop_outcome=outcome.value,
+        criteria_met=outcome is LoopOutcome.CRITERIA_MET,
+        failed_criteria=failed.split(",") if failed else [],
+        criteria_at_h_opt=bool(opt_crit is not None and opt_crit.met),
+        failed_at_h_opt=[] if opt_crit is None else opt_crit.failed,
         pca_iterations=len(rows),
         tuning_iterations=search.evaluations - 1,
-        cm_runs=objective.runs,
+        cm_runs=measure.runs,
         compute_s=compute_s,
         status=status,
-        message=message,
+        message=message or None,
         iterations=pd.DataFrame(rows),
         candidates=search.candidates,
     )

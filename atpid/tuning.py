@@ -17,27 +17,52 @@ from scipy.optimize import minimize_scalar
 
 from .settings import require_positive
 
+METHODS = ("cliff", "paper")
+
 
 @dataclass(frozen=True)
 class TuningSettings:
-    """The paper's tuning rule (the ``tuning`` config group).
+    """The height search after the PCA loop (the ``tuning`` config group).
 
-    step_fraction : first step, as a fraction of h_PCA (paper: 10 %).
-    turn_divisor : after the n-th turn the step is ``step_fraction h_PCA / (turn_divisor n)``
+    method : ``cliff`` (default): bracket from h_PCA, locate the cliff edge where the regular
+        branch ends, probe the plateau above it (``cliff_search``); ``paper``: the paper's
+        precise tuning (Sec. 3.6, ``precise_tuning``), kept to reproduce its numbers.
+    step_fraction : first step, as a fraction of h_PCA (paper: 10 %); the cliff search
+        brackets with heights in the ratio 1 + step_fraction.
+    turn_divisor : paper: after the n-th turn the step is ``step_fraction h_PCA / (turn_divisor n)``
         (paper: 1.5).
-    tolerance : stop when successive amplitudes differ by less than this fraction (paper: 1 %).
+    tolerance : paper: stop when successive amplitudes differ by less than this fraction
+        (1 %); cliff: a plateau height must beat the edge by this fraction to be taken.
+    height_tolerance : cliff: the edge is located to this fraction of the height.
+    probes, probe_ratio : cliff: heights probed above the edge, up to ``probe_ratio`` times it.
     max_iterations : candidate heights evaluated at most (each one CM run).
     """
 
+    method: str = "cliff"
     step_fraction: float = 0.1
     turn_divisor: float = 1.5
     tolerance: float = 0.01
-    max_iterations: int = 12
+    height_tolerance: float = 0.005
+    probes: int = 3
+    probe_ratio: float = 2.0
+    max_iterations: int = 24
 
     def __post_init__(self) -> None:
-        for name in ("step_fraction", "turn_divisor", "tolerance"):
+        if self.method not in METHODS:
+            raise ValueError(f"tuning.method={self.method!r}: must be one of {', '.join(METHODS)}")
+        for name in ("step_fraction", "turn_divisor", "tolerance", "height_tolerance"):
             require_positive(f"tuning.{name}", getattr(self, name))
         require_positive("tuning.max_iterations", self.max_iterations, integer=True)
+        require_positive("tuning.probes", self.probes, integer=True, allow_zero=True)
+        if not (
+            isinstance(self.probe_ratio, (int, float)) and math.isfinite(self.probe_ratio) and self.probe_ratio > 1
+        ):
+            raise ValueError(f"tuning.probe_ratio={self.probe_ratio!r}: must be a number > 1")
+
+    @classmethod
+    def paper(cls, **kw) -> TuningSettings:
+        """The paper's precise tuning with its own limits (``conf/tuning/paper.yaml``)."""
+        return cls(**{"method": "paper", "max_iterations": 12, **kw})
 
 
 @dataclass(frozen=True)
@@ -46,7 +71,7 @@ class SearchResult:
 
     height: float
     amplitude: float
-    candidates: pd.DataFrame  # iteration, height, amplitude, kept (the best so far), step
+    candidates: pd.DataFrame  # iteration, height, amplitude, kept; step (paper) or stage (cliff)
 
     @property
     def evaluations(self) -> int:
@@ -109,6 +134,128 @@ def precise_tuning(
             break
         previous = amp
     frame = pd.DataFrame(rows, columns=["iteration", "height", "amplitude", "kept", "step"])
+    return SearchResult(best_h, best_amp, frame)
+
+
+_GOLDEN = 0.3819660112501051  # 2 - the golden ratio
+
+
+class _Evaluations:
+    """Each height evaluated once, in order, with the search stage that asked for it."""
+
+    def __init__(self, objective: Callable[[float], float], bounds: tuple[float, float], budget: int):
+        self.objective, self.bounds, self.budget = objective, bounds, budget
+        self.values: dict[float, float] = {}
+        self.rows: list[tuple] = []
+
+    @property
+    def exhausted(self) -> bool:
+        return len(self.rows) >= self.budget
+
+    def __call__(self, h: float, stage: str) -> float:
+        h = float(np.clip(h, *self.bounds))
+        if h not in self.values:
+            if self.exhausted:
+                return math.inf
+            amp = self.objective(h)
+            self.values[h] = amp
+            best = min(self.values.values())
+            self.rows.append((len(self.rows), h, amp, amp == best, stage))
+        return self.values[h]
+
+    def best(self) -> tuple[float, float]:
+        h = min(self.values, key=self.values.get)
+        return h, self.values[h]
+
+
+def _bracket(f: _Evaluations, h0: float, ratio: float) -> tuple[float, float, float]:
+    """(lo, mid, hi) with f(mid) below both ends: walk from h0 in the falling direction."""
+    lo, hi = f.bounds
+    up, down = min(h0 * ratio, hi), max(h0 / ratio, lo)
+    if f(up, "bracket") < f(h0, "bracket"):
+        a, b = h0, up
+        while b < hi and not f.exhausted:
+            c = min(b * ratio, hi)
+            if f(c, "bracket") >= f(b, "bracket"):
+                return a, b, c
+            a, b = b, c
+        return a, b, b
+    if f(down, "bracket") < f(h0, "bracket"):
+        b, c = down, h0
+        while b > lo and not f.exhausted:
+            a = max(b / ratio, lo)
+            if f(a, "bracket") >= f(b, "bracket"):
+                return a, b, c
+            b, c = a, b
+        return b, b, c
+    return down, h0, up
+
+
+def _golden(f: _Evaluations, a: float, b: float, c: float, tolerance: float, stage: str) -> None:
+    """Shrink the bracket (a, b, c), f(b) lowest, by golden sections to ``tolerance`` of b.
+    On a falling branch that ends at a cliff the lowest point converges to the edge."""
+    while c - a > tolerance * b and not f.exhausted:
+        if c - b > b - a:
+            x = b + _GOLDEN * (c - b)
+            if f(x, stage) < f(b, stage):
+                a, b = b, x
+            else:
+                c = x
+        else:
+            x = b - _GOLDEN * (b - a)
+            if f(x, stage) < f(b, stage):
+                b, c = x, b
+            else:
+                a = x
+
+
+def cliff_search(
+    objective: Callable[[float], float],
+    h_start: float,
+    *,
+    settings: TuningSettings = TuningSettings(),
+    bounds: tuple[float, float] = (0.0, math.inf),
+) -> SearchResult:
+    """A height search that knows the landscape's shape (the default tuning).
+
+    On the regular branch (one ceiling impact per period) the response falls as the height
+    grows, up to a cliff where regular impacts stop; above it the motion is intermittent, or
+    the grain rides the floor, on a plateau that is usually higher and occasionally lower.
+    So: bracket from ``h_start`` in steps of the ratio ``1 + step_fraction`` in the falling
+    direction; shrink the bracket by golden sections until it is ``height_tolerance`` of the
+    height wide, which on a falling branch closes on the cliff edge; then probe the plateau
+    at ``probes`` heights up to ``probe_ratio`` times the edge and, where one beats the edge
+    by more than ``tolerance``, refine between its neighbours. Every value is the robust
+    measure of the objective, so no lucky window decides.
+
+    Parameters
+    ----------
+    objective : callable
+        Height (m) -> steady response (m).
+    h_start : float
+        Starting height (m), h_PCA.
+    bounds : (float, float)
+        Heights are clamped to this interval (m).
+    """
+    if not (math.isfinite(h_start) and h_start > 0):
+        raise ValueError(f"h_start={h_start!r}: must be a finite height > 0")
+    f = _Evaluations(objective, bounds, settings.max_iterations)
+    ratio = 1 + settings.step_fraction
+    _golden(f, *_bracket(f, float(np.clip(h_start, *bounds)), ratio), settings.height_tolerance, "edge")
+    edge, edge_amp = f.best()
+    if settings.probes:
+        probes = [edge * settings.probe_ratio ** (k / settings.probes) for k in range(settings.probes + 1)]
+        for h in probes[1:]:
+            f(h, "plateau")
+        values = [f(h, "plateau") for h in probes]
+        k = int(np.argmin(values))
+        if k > 0 and values[k] < (1 - settings.tolerance) * edge_amp:
+            step = settings.probe_ratio ** (1 / settings.probes)
+            hi = probes[k + 1] if k + 1 < len(probes) else min(probes[k] * step, bounds[1])
+            _golden(f, probes[k - 1], probes[k], hi, 4 * settings.height_tolerance, "plateau")
+    best_h, best_amp = f.best()
+    frame = pd.DataFrame(f.rows, columns=["iteration", "height", "amplitude", "kept", "stage"])
+    frame["kept"] = frame.height == best_h
     return SearchResult(best_h, best_amp, frame)
 
 

@@ -5,7 +5,8 @@ defaults:
   - plant: paper
   - sim: default
   - pca: paper
-  - tuning: paper
+  - tuning: cliff
+  - objective: robust
   - control: paper
   - sensor: laser
   - record: default
@@ -21,6 +22,7 @@ height: null             # container height for control_mode=fixed (m)
 frequency: null          # excitation frequency (Hz); null: the closed-damper resonance, Eq. (19)
 name: ${now:%Y-%m-%d_%H-%M-%S}   # the sweep's folder: data/sweeps/<name>/
 n_jobs_inner: 1          # cores for scans inside one job (keep 1 under a parallel launcher)
+resume: same_code        # re-run into a name: same_code skips points this code did | reuse_stale | never
 
 hydra:
   run:
@@ -32,7 +34,7 @@ hydra:
     chdir: false
     config:
       override_dirname:
-        exclude_keys: [name, experiment, n_jobs_inner, record.mode]
+        exclude_keys: [name, experiment, n_jobs_inner, record.mode, resume]
   callbacks:
     merge:
       _target_: pipelines.collect.MergeResults

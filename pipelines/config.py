@@ -37,10 +37,15 @@ def schema_of(name: str, *classes: type) -> type:
 PlantSchema = make_dataclass("PlantSchema", [(k, float, field(default=v)) for k, v in atpid.PAPER_DEFAULTS.items()])
 SimSchema = schema_of("SimSchema", atpid.SolverSettings, RunSettings)
 PCASchema = schema_of("PCASchema", atpid.PCASettings)
+ObjectiveSchema = schema_of("ObjectiveSchema", atpid.ObjectiveSettings)
 TuningSchema = schema_of("TuningSchema", atpid.TuningSettings)
 ControlSchema = schema_of("ControlSchema", ControlSettings)
 SensorSchema = schema_of("SensorSchema", SensorSettings)
 RecordSchema = schema_of("RecordSchema", RecordSettings)
+
+# same_code: skip points done with this config by this code; reuse_stale: by any code (marked
+# stale in the table); never: recompute every point.
+RESUME_POLICIES = ("same_code", "reuse_stale", "never")
 
 # OmegaConf matches enum values by member name: the names are the modes as users type them.
 Mode = enum.Enum("Mode", {m.value: m.value for m in ControlMode})
@@ -56,9 +61,11 @@ class Config:
     frequency: typing.Optional[float] = None  # noqa: UP045
     name: str = "adhoc"
     n_jobs_inner: int = 1
+    resume: str = "same_code"
     plant: PlantSchema = field(default_factory=PlantSchema)
     sim: SimSchema = field(default_factory=SimSchema)
     pca: PCASchema = field(default_factory=PCASchema)
+    objective: ObjectiveSchema = field(default_factory=ObjectiveSchema)
     tuning: TuningSchema = field(default_factory=TuningSchema)
     control: ControlSchema = field(default_factory=ControlSchema)
     sensor: SensorSchema = field(default_factory=SensorSchema)
@@ -92,6 +99,8 @@ def _check_keys(cfg: DictConfig, schema: type, prefix: str = "") -> None:
 def to_point(cfg: DictConfig) -> OperatingPoint:
     """The job's OperatingPoint, validated (ValueError names the offending key and value)."""
     _check_keys(cfg, Config)
+    if cfg.resume not in RESUME_POLICIES:
+        raise ValueError(f"resume={cfg.resume!r}: must be one of {', '.join(RESUME_POLICIES)}")
     mode = cfg.control_mode
     mode = mode.value if isinstance(mode, enum.Enum) else mode
     point = OperatingPoint(
@@ -104,6 +113,7 @@ def to_point(cfg: DictConfig) -> OperatingPoint:
         plant=dict(OmegaConf.to_container(cfg.plant, resolve=True)),
         sim=_build(atpid.SolverSettings, cfg.sim),
         pca=_build(atpid.PCASettings, cfg.pca),
+        objective=_build(atpid.ObjectiveSettings, cfg.objective),
         tuning=_build(atpid.TuningSettings, cfg.tuning),
         run=_build(RunSettings, cfg.sim),
         extra={

@@ -19,7 +19,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from .results import MERGED  # noqa: E402
+from .results import MERGED, source_hash  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -139,9 +139,12 @@ def reference_table(data: pd.DataFrame) -> str:
     if c1 is not None:
         add("A_pred (A = 0.02, μ = 0.1)", "0.1826 m", f"{c1.a_pred:.4f} m")
         add("h_pred, Eq. 15 (same)", "0.549 m", f"{c1.h_pred:.4f} m")
-        add("closed damper amplitude (same)", "≈ 0.4 m", f"{c1.x_ud:.4f} m")
+        add("closed damper amplitude (same)", "not given", f"{c1.x_ud:.4f} m")
         add("optimal height, case 1", "0.3922 m", f"h_PCA {c1.h_pca:.4f} m, h_opt {c1.h_opt:.4f} m")
-        add("efficiency d, case 1", "≈ 80 % (Sec. 3.7: ≈ 75 %)", f"{c1.efficiency_pct:.1f} %")
+        add("efficiency d, case 1", "not given", f"{c1.efficiency_pct:.1f} %")
+    stand = _nearest(model, amplitude=0.01, grain_mass=0.2, gravity=9.81)
+    if stand is not None:  # the stand's Fig. 10: "approximately 0.4 m" with the damper closed
+        add("closed damper amplitude (A = 0.01, μ = 0.2, Fig. 10)", "≈ 0.4 m", f"{stand.x_ud:.4f} m")
     # case 2 as SPEC §9 reads Sec. 3.5, then Sec. 3.5's cases 2 and 3 with the grain masses that
     # Sec. 2.2 gives them (conf/case/case_2_sec2.yaml)
     for name, amplitude, mu, paper in (
@@ -199,7 +202,7 @@ def reference_table(data: pd.DataFrame) -> str:
             add(
                 "schedule: adaptation delay (change to ceiling in place)",
                 "≈ 1.2 s (0.7 s compute)",
-                f"{row.max_delay_s:.2f} s ({1e3 * row.max_compute_s:.0f} ms compute)",
+                f"{row.max_delay_s:.2f} s ({row.max_decision_delay_s:g} s compute, `control.compute_delay`)",
             )
     return "\n".join(lines)
 
@@ -253,6 +256,16 @@ COLUMNS = [
 ]
 
 
+def provenance(data: pd.DataFrame) -> str:
+    """Which code computed the rows (source hash and git revision of each, see pipelines.results)."""
+    if "source_hash" not in data:
+        return "Rows from code of unknown source (tables written before rows recorded their source hash)."
+    codes = data.groupby(["source_hash", "revision"], dropna=False).size()
+    made = "; ".join(f"source `{h}` (revision `{r}`): {n} rows" for (h, r), n in codes.items())
+    current = "the current code" if set(data.source_hash) == {source_hash()} else f"not the current `{source_hash()}`"
+    return f"Computed by {made}; that is {current}."
+
+
 def summary(data: pd.DataFrame, written: list[Path], out: Path) -> Path:
     cols = [c for c in COLUMNS if c in data.columns]
     table = data[cols].sort_values(
@@ -266,6 +279,8 @@ def summary(data: pd.DataFrame, written: list[Path], out: Path) -> Path:
         "Regenerate with `python -m pipelines.report "
         + " ".join(f"data/sweeps/{s}" for s in sorted(data.sweep.unique()))
         + f" --out {out.relative_to(ROOT) if out.is_relative_to(ROOT) else out}`.",
+        "",
+        provenance(data),
         "",
         "## The paper's numbers beside ours",
         "",

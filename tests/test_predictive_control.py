@@ -4,8 +4,20 @@ import numpy as np
 import pytest
 
 import atpid
-from atpid.predictive_control import PCASettings, first_cycle, general_height, tuning_objective
+from atpid.predictive_control import (
+    LoopOutcome,
+    ObjectiveSettings,
+    PCASettings,
+    cycle_end_state,
+    first_cycle,
+    general_height,
+    tuning_objective,
+)
 from atpid.tuning import TuningSettings, brute_force_scan, precise_tuning
+
+# The paper's precise tuning judged by the paper's two-period measure: its numbers, reproduced.
+PAPER = dict(tuning=TuningSettings.paper(), objective=ObjectiveSettings(measure="paper"))
+PAPER_MEASURE = ObjectiveSettings(measure="paper")
 
 
 @pytest.fixture(scope="module")
@@ -14,9 +26,14 @@ def case_1():
 
 
 @pytest.fixture(scope="module")
+def case_1_paper():
+    return atpid.optimise_height(atpid.Plant(grain_mass=0.1), 0.02, **PAPER)
+
+
+@pytest.fixture(scope="module")
 def case_2_sec2():
     """The paper's case 2 with the grain mass that its Sec. 2.2 gives it (conf/case/case_2_sec2.yaml)."""
-    return atpid.optimise_height(atpid.Plant(grain_mass=0.1), 0.01)
+    return atpid.optimise_height(atpid.Plant(grain_mass=0.1), 0.01, **PAPER)
 
 
 @pytest.fixture(scope="module")
@@ -54,15 +71,21 @@ def test_eq_39_with_the_papers_cm1_state(paper_plant):
     assert with_gravity == pytest.approx(0.017 - 0.0029 + 4.114 * dt - 9.81 * dt**2 / 2, rel=1e-9)
 
 
-def test_case_1_reproduces_the_paper(case_1):
-    assert case_1.h_pred == pytest.approx(0.5496, rel=1e-3)
-    first = case_1.iterations.iloc[0]
-    assert first.height == pytest.approx(case_1.h_pred) and not first.criteria_met  # Fig. 19
-    assert case_1.criteria_met and case_1.status == "ok"
-    assert 2 <= case_1.pca_iterations <= 3  # the paper needs two
-    assert case_1.h_opt == pytest.approx(0.3922, rel=0.10)
-    assert case_1.efficiency_pct >= 75
-    assert case_1.x_ud == pytest.approx(0.4448, rel=1e-3)
+def test_case_1_reproduces_the_paper(case_1, case_1_paper):
+    for result in (case_1, case_1_paper):
+        assert result.h_pred == pytest.approx(0.5496, rel=1e-3)
+        first = result.iterations.iloc[0]
+        assert first.height == pytest.approx(result.h_pred) and not first.criteria_met  # Fig. 19
+        assert result.loop_outcome == "criteria_met" and result.criteria_met and result.status == "ok"
+        assert result.pca_iterations == 2  # the paper needs two
+        assert result.h_opt == pytest.approx(0.3922, rel=0.02)
+        assert result.x_ud == pytest.approx(0.4448, rel=1e-3)
+        assert result.criteria_at_h_opt
+    # with the paper's tuning and measure, the paper-mode figures stay as they were published here
+    assert case_1_paper.h_opt == pytest.approx(0.3887, abs=5e-5)
+    assert case_1_paper.efficiency_pct == pytest.approx(80.6, abs=0.05)
+    assert case_1.efficiency_pct == pytest.approx(80.6, abs=0.5)
+    assert "robust" in case_1.measure and "paper" in case_1_paper.measure
 
 
 def test_heavy_grain_large_amplitude_efficiency(heavy):
@@ -71,9 +94,10 @@ def test_heavy_grain_large_amplitude_efficiency(heavy):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="small amplitude, heavy grain: the loop settles where the grain rides the floor "
-    "(h_PCA ~ 0.10 m) and the local tuning stays there; see the tests below for what this "
-    "model does around 0.205 m, and for the grain mass at which it does give 0.205 m",
+    reason="small amplitude, heavy grain: the loop reaches a fixed point at ~0.10 m; the cliff "
+    "search then finds the best of the landscape at ~0.157 m (intermittent impacts), and no "
+    "height within 20 % of 0.205 m reaches the ceiling; see the tests below, and the grain "
+    "mass at which this model does give 0.205 m",
 )
 def test_case_2_height_near_the_paper():
     result = atpid.optimise_height(atpid.Plant(grain_mass=0.2), 0.01)
@@ -86,7 +110,7 @@ def test_case_2_paper_height_lies_where_the_grain_no_longer_reaches_the_ceiling(
     height, and it is more than 5 % above the best of the 60-point scan: with this objective
     the paper's case-2 height and the quality target exclude each other."""
     plant = atpid.Plant(grain_mass=0.2)
-    objective = tuning_objective(plant, 0.01)
+    objective = tuning_objective(plant, 0.01, objective=PAPER_MEASURE)
     window = np.linspace(0.8, 1.2, 6) * 0.205
     runs = [objective.run(h) for h in window]
     assert all(not np.any(run.impact_walls == 1) for run in runs)
@@ -97,32 +121,37 @@ def test_case_2_paper_height_lies_where_the_grain_no_longer_reaches_the_ceiling(
     assert min(amplitudes) > 1.05 * scan.amplitude
 
 
-def test_paper_cases_2_and_3_with_the_grain_masses_of_section_2(case_2_sec2, case_1):
+def test_paper_cases_2_and_3_with_the_grain_masses_of_section_2(case_2_sec2, case_1_paper):
     """Sec. 3.5 gives case 2 as A = 0.01 m, mu = 0.2 and case 3 as A = 0.02 m, mu = 0.1, which is
     case 1's point, where it reports 0.3922 m, not case 3's 0.198 m. Its Sec. 2.2 defines the same
     two cases with the masses the other way round (case 2: mu = 0.1, case 3: mu = 0.2). Read so,
     both heights come out within a few per cent (the issue asks 20 % for case 2), and case 2's
     height is about half of case 1's, as the linear law of Fig. 27a has it for half the amplitude."""
     assert case_2_sec2.h_opt == pytest.approx(0.205, rel=0.05)
-    case_3 = atpid.optimise_height(atpid.Plant(grain_mass=0.2), 0.02)
+    case_3 = atpid.optimise_height(atpid.Plant(grain_mass=0.2), 0.02, **PAPER)
     assert case_3.h_opt == pytest.approx(0.198, rel=0.05)
-    assert case_2_sec2.h_opt / case_1.h_opt == pytest.approx(0.5, rel=0.10)
+    assert case_2_sec2.h_opt / case_1_paper.h_opt == pytest.approx(0.5, rel=0.10)
 
 
-@pytest.mark.parametrize("fixture", ["case_1", "case_2_sec2", "heavy"])
-def test_pca_beats_a_brute_force_scan_at_a_quarter_of_its_cost(fixture, request):
-    result = request.getfixturevalue(fixture)
-    plant = atpid.Plant(grain_mass=result.grain_mass)
-    objective = tuning_objective(plant, result.amplitude)
-    scan = brute_force_scan(objective, np.linspace(0.3, 1.5, 60) * result.h_pred, n_jobs=2)
-    assert result.x_od <= 1.05 * scan.amplitude
+@pytest.mark.parametrize(
+    "amplitude, grain_mass, gravity",
+    [(0.02, 0.1, 9.81), (0.01, 0.2, 9.81), (0.01, 0.1, 9.81), (0.09, 0.3, 9.81), (0.02, 0.3, 0.0)],
+)
+def test_search_matches_a_dense_scan_at_a_fifth_of_its_cost(amplitude, grain_mass, gravity):
+    """The default search (robust measure, cliff search) against 120 heights from 0.4 to 2.5
+    h_PCA judged by the same measure: within 1 % of the scan's best, at most 30 CM runs in all
+    (loop and search)."""
+    plant = atpid.Plant(grain_mass=grain_mass, gravity=gravity)
+    result = atpid.optimise_height(plant, amplitude)
+    scan = brute_force_scan(tuning_objective(plant, amplitude), np.geomspace(0.4, 2.5, 120) * result.h_pca, n_jobs=2)
+    assert result.x_od <= 1.01 * scan.amplitude
     assert result.cm_runs <= scan.evaluations / 4
 
 
 def test_a_longer_objective_run_continues_the_objectives_own(paper_plant):
     """The objective judges a height by its 5 s run; run longer from the same start, the same
     motion goes on, so its first 5 s give the objective's amplitude to rounding."""
-    objective = tuning_objective(paper_plant, 0.02)
+    objective = tuning_objective(paper_plant, 0.02, objective=PAPER_MEASURE)
     height, duration = 0.3887, objective.t_end - objective.t0
     long = objective.run(height, duration=3 * duration)
     assert long.t_end == pytest.approx(objective.t0 + 3 * duration)
@@ -221,3 +250,108 @@ def test_small_amplitude_without_flight_still_optimises():
     result = atpid.optimise_height(plant, 0.0025)
     assert result.status != "failed"
     assert result.h_opt > plant.closed_height and result.efficiency_pct > 30
+
+
+def test_the_robust_measure_converges_with_its_window(paper_plant):
+    """Case 1, 1e-6 m perturbations of the start state. On the regular branch (0.38 m) every
+    window gives the same value; in the intermittent band above the cliff (0.50 m) the paper's
+    two periods spread by ~10 %, and the per-period mean's spread falls with the window to the
+    default's <= 3 % (relative standard deviation over twelve starts)."""
+    objective = tuning_objective(paper_plant, 0.02)
+    rng = np.random.default_rng(1)
+    starts = [objective.state + rng.normal(0, 1e-6, 4) for _ in range(12)]
+    period = objective.t_end - objective.t0  # transient + window, in s
+    per = period / (objective.settings.transient_periods + objective.settings.window_periods)
+
+    def spread(height, window):
+        values = []
+        for state in starts:
+            run = atpid.simulate(paper_plant, 0.02, height, objective.t0 + period, state=state, t0=objective.t0)
+            values.append(run.mean_amplitude(window)[0] if window > 2 else run.steady_amplitude(2))
+        return np.std(values) / np.mean(values)
+
+    assert spread(0.38, 2) < 1e-4 and spread(0.38, 40) < 1e-4
+    paper, short, default = spread(0.50, 2), spread(0.50, 10), spread(0.50, 40)
+    assert paper > 0.05  # one lucky window
+    assert default <= 0.03 and default < paper / 3
+    assert per == pytest.approx(1 / paper_plant.resonance_hz)
+    del short
+
+
+def synthetic_cliff(edge: float, plateau: float, rise: float = 1.0):
+    """The model's landscape in outline: a regular branch 1 - h/2 falling up to ``edge``, then
+    an intermittent plateau from ``plateau`` rising by ``rise`` per m, with a deterministic
+    pseudo-noise of +-2 %."""
+
+    def response(h: float) -> float:
+        if h < edge:
+            return 1.0 - 0.5 * h
+        return plateau * (1 + rise * (h - edge)) * (1 + 0.02 * math.sin(1e4 * h))
+
+    return response
+
+
+@pytest.mark.parametrize("start", [0.3, 0.65, 0.9, 1.4])
+def test_cliff_search_closes_on_a_known_edge(start):
+    """From below or above the cliff at 0.7, with a higher plateau: the edge to 0.5 %."""
+    result = atpid.cliff_search(synthetic_cliff(0.7, 0.9), start, settings=TuningSettings(), bounds=(0.017, 5.0))
+    assert 0.7 * (1 - 0.006) <= result.height < 0.7
+    assert result.evaluations <= TuningSettings().max_iterations
+    assert set(result.candidates.stage) >= {"bracket", "edge", "plateau"}
+
+
+def test_cliff_search_takes_a_lower_plateau():
+    """Where the plateau above the cliff is lower than the edge (the grain riding the floor at
+    small amplitudes), the probes find it."""
+    result = atpid.cliff_search(synthetic_cliff(0.7, 0.5, rise=0.0), 0.5, bounds=(0.017, 5.0))
+    assert result.height > 0.7 and result.amplitude <= 0.5 * 1.02
+
+
+class _Impacts:
+    """A run's impacts and floor releases, as cycle_end_state reads them."""
+
+    def __init__(self, t0, walls_times, releases):
+        self.t0 = t0
+        self.impact_walls = np.array([w for w, _ in walls_times])
+        self.impact_times = np.array([t for _, t in walls_times])
+        self._releases = np.array(releases)
+
+    def releases(self, wall):
+        return self._releases
+
+    def at(self, times):
+        return np.array([[t, 0.0, 0.0, 0.0] for t in times])
+
+
+def test_the_first_cycle_ends_after_repeated_ceiling_impacts():
+    """Two ceiling impacts before the grain comes back to the floor: the cycle ends at the last
+    floor release before the ceiling impact that follows the return (it used to end nowhere)."""
+    run = _Impacts(0.0, [(1, 0.05), (1, 0.08), (0, 0.15), (0, 0.17), (1, 0.30)], releases=[0.1501, 0.1702])
+    t, state = cycle_end_state(run, period=0.18)
+    assert t == pytest.approx(0.1702) and state[0] == pytest.approx(0.1702)
+    # no return to the floor at all: no cycle end
+    assert cycle_end_state(_Impacts(0.0, [(1, 0.05), (1, 0.08)], releases=[]), period=0.18) is None
+
+
+@pytest.mark.parametrize(
+    "amplitude, grain_mass, settings, outcome",
+    [
+        (0.02, 0.1, {}, LoopOutcome.CRITERIA_MET),
+        (0.01, 0.2, {}, LoopOutcome.FIXED_POINT),
+        (0.01, 0.1, {}, LoopOutcome.ITERATION_LIMIT),
+        (0.0025, 0.3, {}, LoopOutcome.NO_CYCLE_END),
+        (0.005, 0.3, {}, LoopOutcome.CLAMPED_CLOSED),
+        (0.02, 0.1, {"solver": atpid.SolverSettings(max_steps=200)}, LoopOutcome.RUN_FAILED),
+    ],
+)
+def test_every_loop_outcome_is_reached(amplitude, grain_mass, settings, outcome):
+    result = atpid.optimise_height(atpid.Plant(grain_mass=grain_mass), amplitude, **settings)
+    assert result.loop_outcome == outcome.value
+    # only what can happen: status says whether a height was found and verified
+    assert result.status in ("ok", "failed")
+    assert result.criteria_met == (outcome is LoopOutcome.CRITERIA_MET)
+    if outcome is LoopOutcome.RUN_FAILED:
+        assert result.status == "failed" and "step limit" in result.message
+    else:
+        assert result.status == "ok" and result.message != ""
+        assert math.isfinite(result.x_od) and result.efficiency_pct > 30

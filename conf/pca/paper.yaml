@@ -6,3 +6,4 @@ phase_before: 0.05           # Eq. (3) window, periods before a zero crossing of
 phase_after: 0.25            # ... and after
 gamma: 0.1                   # Eq. (5): contacts shorter than gamma T
 amplitude_periods: 2.0       # steady amplitude over the last periods of a run
+fixed_point_tolerance: 0.01   # stop when Eq. (39) returns the same height within 1 % (a fixed point)

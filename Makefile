@@ -8,8 +8,8 @@ STAMP := $(VENV)/.installed
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev]'
+	$(PY) -m pip install --progress-bar off --upgrade pip
+	$(PY) -m pip install --progress-bar off -e '.[dev]'
 	touch $(STAMP)
 
 # The main job: a small real sweep over the three grain masses (model-based PCA and closed loop).
@@ -38,9 +38,10 @@ lint: $(STAMP)
 clean:
 	rm -rf $(VENV) .pytest_cache
 
-# The paper's studies at full size -> reports/paper/ (about a minute on two cores).
+# The paper's studies at full size -> reports/paper/ (a few minutes on two cores).
 paper: $(STAMP)
-	for e in paper_cases amplitude_sensitivity mass_sensitivity gravity_sensitivity measured_cases schedule robustness; do \
+	for e in paper_cases paper_mode amplitude_sensitivity mass_sensitivity gravity_sensitivity measured_cases schedule robustness; do \
 		$(PY) -m pipelines.sweep +experiment=$$e -m || exit 1; done
-	$(PY) -m pipelines.report data/sweeps/paper_cases data/sweeps/amplitude_sensitivity data/sweeps/mass_sensitivity \
+	$(PY) -m pipelines.report data/sweeps/paper_cases data/sweeps/paper_mode data/sweeps/amplitude_sensitivity data/sweeps/mass_sensitivity \
 		data/sweeps/gravity_sensitivity data/sweeps/measured_cases data/sweeps/schedule data/sweeps/robustness --out reports/paper
+	$(PY) -m pipelines.impact_phase --out reports/paper

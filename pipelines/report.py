@@ -72,7 +72,7 @@ def figures(model: pd.DataFrame, out: Path) -> list[Path]:
         ax.legend()
         _save(fig, out, "optimal_height_vs_amplitude", written)
 
-        fig, axes = plt.subplots(1, 2, figsize=(11, 4.4), sharey=True)
+        fig, axes = plt.subplots(1, 2, figsize=(12.5, 4.4), sharey=True)
         for ax, col, title in (
             (axes[0], "error_pct", "h_PCA (loop)"),
             (axes[1], "error_pred_pct", "h_pred (Eq. 15)"),
@@ -83,7 +83,7 @@ def figures(model: pd.DataFrame, out: Path) -> list[Path]:
             ax.set(xscale="log", xlabel="excitation amplitude A (m)", title=f"error of {title}")
             ax.grid(True, which="both", alpha=0.3)
         axes[0].set_ylabel("|h - h_opt| / h_opt (%)")
-        axes[0].legend()
+        axes[1].legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))  # outside: no data hidden
         fig.suptitle("PCA error against amplitude (Figs. 27b-29b)")
         _save(fig, out, "pca_error_vs_amplitude", written)
     if ok.grain_mass.nunique() > 1:
@@ -127,9 +127,16 @@ def _nearest(frame: pd.DataFrame, **where) -> pd.Series | None:
     return None if rows.empty else rows.iloc[0]
 
 
+def paper_mode(data: pd.DataFrame) -> pd.Series:
+    """Rows searched with the paper's precise tuning (``tuning=paper``), not the default search."""
+    return data["search"].eq("paper").fillna(False) if "search" in data else pd.Series(False, index=data.index)
+
+
 def reference_table(data: pd.DataFrame) -> str:
-    """The paper's numbers (SPEC §9) beside ours, where the data has the point."""
-    model = data[data.control_mode == "model"]
+    """The paper's numbers (SPEC §9) beside ours, where the data has the point: the default
+    search and robust measure, and the paper's tuning and measure where a sweep ran them."""
+    model = data[(data.control_mode == "model") & ~paper_mode(data)]
+    reproduced = data[(data.control_mode == "model") & paper_mode(data)]
     lines = ["| quantity | paper | atpid |", "|---|---|---|"]
 
     def add(name, paper, value):
@@ -158,6 +165,18 @@ def reference_table(data: pd.DataFrame) -> str:
                 f"optimal height, {name} (A = {amplitude:g}, μ = {mu:g})",
                 paper,
                 f"h_PCA {row.h_pca:.4f} m, h_opt {row.h_opt:.4f} m",
+            )
+    for name, amplitude, mu, paper in (
+        ("case 1", 0.02, 0.1, "0.3922 m"),
+        ("case 2 with Sec. 2.2's mass", 0.01, 0.1, "0.205 m"),
+        ("case 3 with Sec. 2.2's mass", 0.02, 0.2, "0.198 m"),
+    ):
+        row = _nearest(reproduced, amplitude=amplitude, grain_mass=mu, gravity=9.81)
+        if row is not None:
+            add(
+                f"optimal height, {name}, the paper's tuning and measure (A = {amplitude:g}, μ = {mu:g})",
+                paper,
+                f"h_opt {row.h_opt:.4f} m, d {row.efficiency_pct:.1f} %",
             )
     c3 = _nearest(model, amplitude=0.09, grain_mass=0.3, gravity=9.81)
     if c3 is not None:
@@ -239,6 +258,8 @@ COLUMNS = [
     "gravity",
     "control_mode",
     "status",
+    "loop_outcome",
+    "criteria_at_h_opt",
     "h_pred",
     "h_pca",
     "h_opt",
@@ -247,8 +268,7 @@ COLUMNS = [
     "efficiency_pct",
     "error_pct",
     "error_pred_pct",
-    "cm_runs",
-    "compute_s",
+    "cm_runs",  # deterministic; wall-clock costs are in reports/benchmark.md
     "reduction_pct",
     "steady_amplitude",
     "max_delay_s",
@@ -272,10 +292,21 @@ def summary(data: pd.DataFrame, written: list[Path], out: Path) -> Path:
         [c for c in ("sweep", "control_mode", "grain_mass", "gravity", "amplitude") if c in cols]
     )
     status = data.status.value_counts().to_dict()
+    counts = [f"{len(data)} points; status: " + ", ".join(f"{k} {v}" for k, v in status.items()) + "."]
+    if "loop_outcome" in data:
+        outcomes = data.loop_outcome.value_counts().to_dict()
+        counts.append("Loop outcomes (model-based rows): " + ", ".join(f"{k} {v}" for k, v in outcomes.items()) + ".")
+    if "measure" in data:
+        measures = data.groupby(["search", "measure"]).size()
+        counts.append(
+            "Heights searched and judged by: "
+            + "; ".join(f"`tuning.method={s}`, {m} ({n} rows)" for (s, m), n in measures.items())
+            + ". Efficiencies and x_od use the same measure as their search."
+        )
     text = [
         f"# Sweep report: {', '.join(sorted(data.sweep.unique()))}",
         "",
-        f"{len(data)} points; status: " + ", ".join(f"{k} {v}" for k, v in status.items()) + ".",
+        *counts,
         "Regenerate with `python -m pipelines.report "
         + " ".join(f"data/sweeps/{s}" for s in sorted(data.sweep.unique()))
         + f" --out {out.relative_to(ROOT) if out.is_relative_to(ROOT) else out}`.",
@@ -314,7 +345,7 @@ def main(argv: list[str] | None = None) -> None:
     data = load(args.sweep_dirs)
     out = args.out or ROOT / "reports" / data.sweep.iloc[0]
     out.mkdir(parents=True, exist_ok=True)
-    written = figures(data[data.control_mode == "model"], out)
+    written = figures(data[(data.control_mode == "model") & ~paper_mode(data)], out)
     path = summary(data, written, out)
     print(f"{len(written)} figures and {path} written to {out}")
 

@@ -165,7 +165,7 @@ def run_job(cfg: DictConfig, job_dir: Path, overrides: list[str] = ()) -> dict:
         recording.finish(result)
     write_job(job_dir, result, key, cfg)
     row = result.row
-    log.info(f"{job_dir.name}: {row['status']} {summary_line(row)} ({row['wall_s']:.2f} s) {row.get('message', '')}")
+    log.info(f"{job_dir.name}: {row['status']} {summary_line(row)} ({row['wall_s']:.2f} s) {row.get('message') or ''}")
     return row
 
 

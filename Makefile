@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run demo test test-all benchmark lint clean paper
+.PHONY: run demo test test-all benchmark lint clean paper wheel-check
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -45,3 +45,18 @@ paper: $(STAMP)
 	$(PY) -m pipelines.report data/sweeps/paper_cases data/sweeps/paper_mode data/sweeps/amplitude_sensitivity data/sweeps/mass_sensitivity \
 		data/sweeps/gravity_sensitivity data/sweeps/measured_cases data/sweeps/schedule data/sweeps/robustness --out reports/paper
 	$(PY) -m pipelines.impact_phase --out reports/paper
+
+# The installed package outside the checkout: build the wheel, install it into a fresh venv, run
+# the main sweep and its report from an empty folder (CI runs this after the tests).
+WHEEL_TMP := $(shell mktemp -d -u /tmp/atpid-wheel.XXXXXX)
+wheel-check: $(STAMP)
+	rm -rf dist && $(PY) -m build --wheel --outdir dist . && rm -rf build
+	$(PYTHON) -m venv $(WHEEL_TMP)/venv
+	$(WHEEL_TMP)/venv/bin/pip install --progress-bar off dist/*.whl
+	cd $(WHEEL_TMP) && ./venv/bin/atpid-sweep grain_mass=0.1,0.2,0.3 name=wheel pca.cm_duration=2 control.duration=3 -m
+	cd $(WHEEL_TMP) && ./venv/bin/atpid-report data/sweeps/wheel
+	test -f $(WHEEL_TMP)/data/sweeps/wheel/results.parquet && test -f $(WHEEL_TMP)/reports/wheel/summary.md
+	$(WHEEL_TMP)/venv/bin/python -c "import pandas as pd; t = pd.read_parquet('$(WHEEL_TMP)/data/sweeps/wheel/results.parquet'); \
+		assert len(t) == 3 and (t.status == 'ok').all() and t.source_hash.nunique() == 1, t; print(t[['grain_mass', 'h_opt', 'source_hash']])"
+	rm -rf $(WHEEL_TMP) dist
+	@echo "wheel-check: the installed package ran a sweep and its report from an empty folder"

@@ -637,7 +637,7 @@ def closed_loop_point(point, plant: Plant):
     closed = run_closed_loop(plant, ClosedController(), **kw)
     metrics, segments = closed_loop_metrics(run, closed, control.settle_band)
     row.setdefault("status", "ok")
-    row.setdefault("message", "")
+    row.setdefault("message", None)
     row.update(metrics, loop_compute_s=time.perf_counter() - start, energy_residual=run.trajectory.energy_residual)
     traces.update(commands=run.commands, segments=segments, time_series=run.time_series(point.run.trace_rate))
     if isinstance(controller, ModelBasedController) and controller.results:

@@ -129,7 +129,7 @@ class OperatingPoint:
             "gravity": float(self.gravity),
             "control_mode": mode.value,
             "height": np.nan if self.height is None else float(self.height),
-            "frequency": np.nan if self.frequency is None else float(self.frequency),
+            "frequency": np.nan if self.frequency is None else float(self.frequency),  # run_point fills it
         }
 
 
@@ -160,11 +160,14 @@ def _run_open_loop(point: OperatingPoint, plant: Plant) -> PointResult:
     start = time.perf_counter()
     run = simulate(plant, point.amplitude, height, point.run.duration, frequency=point.frequency, solver=point.sim)
     compute = time.perf_counter() - start
-    x_ud = closed_amplitude(plant, point.amplitude, point.frequency)
     amp = run.steady_amplitude() if run.t_end - run.t0 > 2 * run.period else math.nan
+    # the closed damper is its own reference: exactly 0 % reduction, not the 0.05 % by which its
+    # simulated steady state differs from the linear closed-damper amplitude
+    closed = ControlMode(point.control_mode) is ControlMode.CLOSED and math.isfinite(amp)
+    x_ud = amp if closed else closed_amplitude(plant, point.amplitude, point.frequency)
     row = {
         "status": "ok" if run.ok else "failed",
-        "message": "" if run.ok else run.status.value,
+        "message": None if run.ok else run.status.value,
         "x_ud": x_ud,
         "steady_amplitude": amp,
         "reduction_pct": 100 * (1 - amp / x_ud),
@@ -220,5 +223,6 @@ def run_point(point: OperatingPoint, *, plant: Plant | None = None) -> PointResu
     except Exception as exc:  # a failed job must leave a row, and the sweep goes on
         detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
         result = PointResult({"status": "failed", "message": detail})
+    params["frequency"] = excitation_frequency(plant, point.frequency)  # the one used, Hz
     result.row = {**params, **result.row, "wall_s": time.perf_counter() - start}
     return result

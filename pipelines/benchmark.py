@@ -275,12 +275,10 @@ PCA_CASES = [
 
 
 def long_run_amplitude(objective, height: float, duration: float = 30.0, transient: float = 5.0) -> float:
-    """Median of the objective's measure (amplitude over two periods) over the successive two-period
-    windows from ``transient`` to ``duration`` of a run from the objective's start."""
+    """The robust measure over a longer window: the mean per-period amplitude from ``transient``
+    to ``duration`` of a run from the objective's start."""
     run = objective.run(height, duration)
-    window = objective.periods * run.period
-    starts = np.arange(run.t0 + transient, run.t_end - window, window)
-    return float(np.median([run.amplitude_between(t, t + window) for t in starts]))
+    return run.mean_amplitude(int((duration - transient) / run.period))[0]
 
 
 @section("pca")
@@ -299,7 +297,7 @@ def bench_pca(args) -> str:
             3,
         )
         methods = [
-            ("PCA + tuning (1 core)", result.cm_runs, f"{1e3 * secs:.1f}", result.h_opt, result.x_od),
+            ("PCA + cliff search (1 core)", result.cm_runs, f"{1e3 * secs:.1f}", result.h_opt, result.x_od),
             (
                 "60-point scan (2 threads)",
                 scan.evaluations,
@@ -325,7 +323,7 @@ def bench_pca(args) -> str:
         ]
         notes.append(
             f"{label}: h_pred = {result.h_pred:.4f} m, h_PCA = {result.h_pca:.4f} m after {result.pca_iterations} "
-            f"CM runs ({result.status}), {result.tuning_iterations} tuning steps."
+            f"CM runs ({result.loop_outcome}), {result.tuning_iterations} search steps."
         )
     header = [
         "case",
@@ -336,15 +334,15 @@ def bench_pca(args) -> str:
         "amplitude (m)",
         "vs scan best",
         "d %",
-        "30 s median (m)",
+        "30 s mean (m)",
     ]
     return (
         "## Model-based PCA against the classical searches (issue: Predictive Control Algorithm)\n\n"
-        "Every method minimises the same objective: the steady amplitude after a 5 s CM run from the "
-        "analytic first-cycle state. The paper's controller needed 0.7 s for PCA plus tuning. The last "
-        "column runs the height each method chose for 30 s from the same start and gives the median "
-        "of the same measure over its successive two-period windows after 5 s: where the motion is "
-        "intermittent, the 5 s objective is one draw of it. The last two cases are the paper's Sec. 3.5 "
+        "Every method minimises the same objective, the default robust measure: the mean per-period "
+        "amplitude over periods 10-50 of a CM run from the analytic first-cycle state. The paper's "
+        "controller needed 0.7 s for PCA plus tuning. The last column runs the height each method chose "
+        "for 30 s from the same start and gives the mean per-period amplitude from 5 s to 30 s (the same "
+        "measure over a window three times longer). The last two cases are the paper's Sec. 3.5 "
         "cases 2 and 3 with the grain masses of its Sec. 2.2 (conf/case/case_2_sec2.yaml says why).\n\n"
         + table(header, rows)
         + "\n\n"

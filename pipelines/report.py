@@ -21,7 +21,7 @@ import pandas as pd  # noqa: E402
 
 from .results import MERGED, source_hash  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path.cwd()  # outputs go under the folder the command runs in, never into the installed package
 
 
 def load(sweep_dirs: list[Path]) -> pd.DataFrame:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import importlib.metadata
 import importlib.util
 import json
 import os
@@ -40,6 +41,15 @@ def code_revision() -> str:
 # The code that computes a row: the library, and the pipeline modules that build and store it.
 # (report, benchmark, collect and demo only read rows.)
 ROW_SOURCES = ("atpid", "pipelines.sweep", "pipelines.config", "pipelines.results", "pipelines.warmup")
+
+
+@functools.cache
+def package_version() -> str:
+    """The installed atpid's version (its metadata), 'unknown' when it runs uninstalled."""
+    try:
+        return importlib.metadata.version("atpid")
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
 
 
 @functools.cache

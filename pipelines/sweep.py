@@ -10,7 +10,6 @@ Results: each job's row and traces as Parquet in its folder, merged at the end i
 
 from __future__ import annotations
 
-import datetime as dt
 import hashlib
 import logging
 import sys
@@ -25,7 +24,16 @@ from tqdm import tqdm
 from atpid.operating_point import OperatingPoint, PointResult, run_point
 
 from .config import register, to_point
-from .results import RESULT, code_revision, dumps, read_metadata, source_hash, summary_line, write_table
+from .results import (
+    RESULT,
+    code_revision,
+    dumps,
+    package_version,
+    read_metadata,
+    source_hash,
+    summary_line,
+    write_table,
+)
 from .warmup import compile_kernels
 
 log = logging.getLogger("atpid.sweep")
@@ -72,8 +80,8 @@ def write_job(job_dir: Path, result: PointResult, key: str, cfg: DictConfig) -> 
     """Traces first, the row last: a row on disk means the job's outputs are complete."""
     for name, frame in result.traces.items():
         write_table(frame, job_dir / "traces" / f"{name}.parquet")
-    code = {"source_hash": source_hash(), "revision": code_revision()}
-    row = {**result.row, "config_hash": key, **code, "finished": dt.datetime.now(dt.UTC).isoformat()}
+    code = {"source_hash": source_hash(), "revision": code_revision(), "atpid_version": package_version()}
+    row = {**result.row, "config_hash": key, **code, "finished": pd.Timestamp.now(tz="UTC")}
     write_table(
         pd.DataFrame([row]),
         job_dir / RESULT,
@@ -169,7 +177,7 @@ def run_job(cfg: DictConfig, job_dir: Path, overrides: list[str] = ()) -> dict:
     return row
 
 
-@hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+@hydra.main(config_path="pkg://pipelines.conf", config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> dict:
     try:
         hydra_cfg = HydraConfig.get()

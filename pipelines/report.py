@@ -152,32 +152,28 @@ def reference_table(data: pd.DataFrame) -> str:
     stand = _nearest(model, amplitude=0.01, grain_mass=0.2, gravity=9.81)
     if stand is not None:  # the stand's Fig. 10: "approximately 0.4 m" with the damper closed
         add("closed damper amplitude (A = 0.01, μ = 0.2, Fig. 10)", "≈ 0.4 m", f"{stand.x_ud:.4f} m")
+
+    def cases(frame, points, suffix, value):
+        for name, amplitude, mu, paper in points:
+            row = _nearest(frame, amplitude=amplitude, grain_mass=mu, gravity=9.81)
+            if row is not None:
+                add(f"optimal height, {name}{suffix} (A = {amplitude:g}, μ = {mu:g})", paper, value(row))
+
     # case 2 as SPEC §9 reads Sec. 3.5, then Sec. 3.5's cases 2 and 3 with the grain masses that
-    # Sec. 2.2 gives them (conf/case/case_2_sec2.yaml)
-    for name, amplitude, mu, paper in (
-        ("case 2", 0.01, 0.2, "0.205 m"),
+    # Sec. 2.2 gives them (conf/case/case_2_sec2.yaml); then case 1 and those two in paper mode
+    sec2 = [
         ("case 2 with Sec. 2.2's mass", 0.01, 0.1, "0.205 m"),
         ("case 3 with Sec. 2.2's mass", 0.02, 0.2, "0.198 m"),
-    ):
-        row = _nearest(model, amplitude=amplitude, grain_mass=mu, gravity=9.81)
-        if row is not None:
-            add(
-                f"optimal height, {name} (A = {amplitude:g}, μ = {mu:g})",
-                paper,
-                f"h_PCA {row.h_pca:.4f} m, h_opt {row.h_opt:.4f} m",
-            )
-    for name, amplitude, mu, paper in (
-        ("case 1", 0.02, 0.1, "0.3922 m"),
-        ("case 2 with Sec. 2.2's mass", 0.01, 0.1, "0.205 m"),
-        ("case 3 with Sec. 2.2's mass", 0.02, 0.2, "0.198 m"),
-    ):
-        row = _nearest(reproduced, amplitude=amplitude, grain_mass=mu, gravity=9.81)
-        if row is not None:
-            add(
-                f"optimal height, {name}, the paper's tuning and measure (A = {amplitude:g}, μ = {mu:g})",
-                paper,
-                f"h_opt {row.h_opt:.4f} m, d {row.efficiency_pct:.1f} %",
-            )
+    ]
+    cases(
+        model, [("case 2", 0.01, 0.2, "0.205 m"), *sec2], "", lambda r: f"h_PCA {r.h_pca:.4f} m, h_opt {r.h_opt:.4f} m"
+    )
+    cases(
+        reproduced,
+        [("case 1", 0.02, 0.1, "0.3922 m"), *sec2],
+        ", the paper's tuning and measure",
+        lambda r: f"h_opt {r.h_opt:.4f} m, d {r.efficiency_pct:.1f} %",
+    )
     c3 = _nearest(model, amplitude=0.09, grain_mass=0.3, gravity=9.81)
     if c3 is not None:
         add("efficiency d, A = 0.09, μ = 0.3", "≈ 92 %", f"{c3.efficiency_pct:.1f} %")

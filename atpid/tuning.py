@@ -159,8 +159,7 @@ class _Evaluations:
                 return math.inf
             amp = self.objective(h)
             self.values[h] = amp
-            best = min(self.values.values())
-            self.rows.append((len(self.rows), h, amp, amp == best, stage))
+            self.rows.append((len(self.rows), h, amp, False, stage))  # kept: set once the search ends
         return self.values[h]
 
     def best(self) -> tuple[float, float]:

@@ -120,8 +120,8 @@ class OperatingPoint:
                 )
         return plant
 
-    def parameters(self) -> dict[str, object]:
-        """The point's identifying parameters, as flat columns."""
+    def parameters(self, plant: Plant) -> dict[str, object]:
+        """The point's identifying parameters, as flat columns; ``frequency`` is the one used (Hz)."""
         mode = ControlMode(self.control_mode)
         return {
             "amplitude": float(self.amplitude),
@@ -129,7 +129,7 @@ class OperatingPoint:
             "gravity": float(self.gravity),
             "control_mode": mode.value,
             "height": np.nan if self.height is None else float(self.height),
-            "frequency": np.nan if self.frequency is None else float(self.frequency),  # run_point fills it
+            "frequency": excitation_frequency(plant, self.frequency),
         }
 
 
@@ -211,7 +211,7 @@ def run_point(point: OperatingPoint, *, plant: Plant | None = None) -> PointResu
     point = point.with_defaults()
     plant = plant or point.validate()
     mode = ControlMode(point.control_mode)
-    params = point.parameters()
+    params = point.parameters(plant)
     try:
         runner = RUNNERS[mode]
     except KeyError:
@@ -223,6 +223,5 @@ def run_point(point: OperatingPoint, *, plant: Plant | None = None) -> PointResu
     except Exception as exc:  # a failed job must leave a row, and the sweep goes on
         detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
         result = PointResult({"status": "failed", "message": detail})
-    params["frequency"] = excitation_frequency(plant, point.frequency)  # the one used, Hz
     result.row = {**params, **result.row, "wall_s": time.perf_counter() - start}
     return result

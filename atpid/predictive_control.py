@@ -250,6 +250,7 @@ class OptimisationResult:
     pca_iterations: int
     tuning_iterations: int
     cm_runs: int
+    simulated_s: float  # simulated time of all those CM runs, s
     compute_s: float
     status: str
     message: str | None
@@ -282,7 +283,7 @@ class OptimisationResult:
 
 class _Objective:
     """Steady response of a CM run from one fixed start, by height (m -> m); counts its runs
-    and keeps each run, so that the chosen height's run can be checked afterwards."""
+    and keeps the best one (``best``), so that the chosen height's run can be checked."""
 
     def __init__(self, plant, amplitude, frequency, state, t0, pca: PCASettings, measure: ObjectiveSettings, solver):
         self.state, self.t0 = state, t0  # the common start of every run
@@ -295,9 +296,8 @@ class _Objective:
             self.periods = measure.window_periods
             self.duration = (measure.transient_periods + measure.window_periods + 1e-9) / frequency
         self.t_end = t0 + self.duration
-        self.runs = 0
-        self.trajectories: dict[float, Trajectory] = {}
-        self.errors: dict[float, float] = {}  # standard error of the robust measure by height
+        self.runs, self.simulated_s = 0, 0.0  # every CM run of the decision, the loop's included
+        self.best: tuple[float, float, float, Trajectory] | None = None  # height, value, its error, run
 
     @property
     def label(self) -> str:
@@ -309,19 +309,30 @@ class _Objective:
 
     def run(self, height: float, duration: float | None = None) -> Trajectory:
         """The CM run at ``height`` from the common start; ``duration`` overrides the run length."""
-        self.runs += 1
         t_end = self.t_end if duration is None else self.t0 + duration
-        return simulate(*self.args, height, t_end, **self.kw)
+        return self.count(simulate(*self.args, height, t_end, **self.kw))
+
+    def count(self, run: Trajectory) -> Trajectory:
+        """Book a CM run of this decision (one of the loop's, or of the search's)."""
+        self.runs += 1
+        self.simulated_s += run.t_end - run.t0
+        return run
+
+    def judge(self, height: float) -> tuple[float, float, Trajectory]:
+        """The measure at ``height``, its standard error (NaN for the paper's) and the run."""
+        run = self.run(height)
+        if not run.ok:
+            value, error = math.inf, math.nan
+        elif self.settings.measure == "paper":
+            value, error = run.steady_amplitude(self.periods), math.nan
+        else:
+            value, error = run.mean_amplitude(self.periods)
+        if self.best is None or value < self.best[1]:
+            self.best = (height, value, error, run)
+        return value, error, run
 
     def __call__(self, height: float) -> float:
-        run = self.run(height)
-        self.trajectories[height] = run
-        if not run.ok:
-            return math.inf
-        if self.settings.measure == "paper":
-            return run.steady_amplitude(self.periods)
-        value, self.errors[height] = run.mean_amplitude(self.periods)
-        return value
+        return self.judge(height)[0]
 
 
 def tuning_objective(
@@ -426,16 +437,17 @@ def optimise_height(
 
     rows = []
     h = starting_height(plant, a_pred, f)
-    outcome, failed, message = LoopOutcome.ITERATION_LIMIT, "", ""
+    outcome, failed, message = LoopOutcome.ITERATION_LIMIT, [], ""
     pca_amplitude = math.nan
     for i in range(1, pca.max_iterations + 1):
-        run = simulate(plant, amplitude, h, t0 + pca.cm_duration, frequency=f, state=state, t0=t0, solver=solver)
-        measure.runs += 1
+        run = measure.count(
+            simulate(plant, amplitude, h, t0 + pca.cm_duration, frequency=f, state=state, t0=t0, solver=solver)
+        )
         if not run.ok:
             outcome, message = LoopOutcome.RUN_FAILED, f"CM_{i} at h={h:.4g} m: {run.status.value}"
             break
         crit = check_run(run, **criteria)
-        failed = ",".join(crit.failed)
+        failed = crit.failed
         amp = run.steady_amplitude(pca.amplitude_periods)
         rows.append(
             dict(
@@ -447,7 +459,7 @@ def optimise_height(
                 x_g=state[2],
                 v_g=state[3],
                 criteria_met=crit.met,
-                failed=failed,
+                failed=",".join(failed),
                 amplitude=amp,
             )
         )
@@ -481,13 +493,13 @@ def optimise_height(
         search = cliff_search(measure, h_pca, settings=tuning, bounds=bounds)
     compute_s = time.perf_counter() - start
     x_ud = closed_amplitude(plant, amplitude, f)
-    status = "ok"
-    at_opt = measure.trajectories.get(search.height)
-    if not math.isfinite(search.amplitude) or at_opt is None:
-        status, message = "failed", message or "no candidate height gave a finite response"
-        opt_crit = None
-    else:
+    status, x_od_error, opt_crit = "ok", math.nan, None
+    # every search returns the lowest value it evaluated: the objective's best run is h_opt's
+    if measure.best is not None and measure.best[0] == search.height and math.isfinite(search.amplitude):
+        _, _, x_od_error, at_opt = measure.best
         opt_crit = check_run(at_opt, **criteria)
+    else:
+        status, message = "failed", message or "no candidate height gave a finite response"
     return OptimisationResult(
         amplitude=float(amplitude),
         grain_mass=plant.grain_mass,
@@ -500,18 +512,19 @@ def optimise_height(
         h_opt=search.height,
         x_ud=x_ud,
         x_od=search.amplitude,
-        x_od_error=measure.errors.get(search.height, math.nan),
+        x_od_error=x_od_error,
         x_pca=pca_amplitude,
         measure=measure.label,
         search=tuning.method,
         loop_outcome=outcome.value,
         criteria_met=outcome is LoopOutcome.CRITERIA_MET,
-        failed_criteria=failed.split(",") if failed else [],
+        failed_criteria=failed,
         criteria_at_h_opt=bool(opt_crit is not None and opt_crit.met),
         failed_at_h_opt=[] if opt_crit is None else opt_crit.failed,
         pca_iterations=len(rows),
         tuning_iterations=search.evaluations - 1,
         cm_runs=measure.runs,
+        simulated_s=measure.simulated_s,
         compute_s=compute_s,
         status=status,
         message=message or None,

@@ -10,6 +10,7 @@ Times are medians of repeated runs after warm-up; this machine is shared, so rea
 from __future__ import annotations
 
 import argparse
+import collections
 import datetime as dt
 import os
 import platform
@@ -422,11 +423,7 @@ def judge_point(point: tuple[float, float, float, float]) -> dict:
         h_dense=dense.height,
         error_pct=ours.error_pct,
         error_dense_pct=100 * abs(ours.h_pca - dense.height) / dense.height,
-        simulated_s=ours.cm_runs
-        and (
-            ours.pca_iterations * atpid.PCASettings().cm_duration
-            + (ours.cm_runs - ours.pca_iterations) * (objective.t_end - objective.t0)
-        ),
+        simulated_s=ours.simulated_s,
     )
 
 
@@ -460,9 +457,7 @@ def bench_search(args) -> str:
                 f"{runs.max()}",
             ]
         )
-    outcomes = {}
-    for j in judged:
-        outcomes[j["outcome"]] = outcomes.get(j["outcome"], 0) + 1
+    outcomes = collections.Counter(j["outcome"] for j in judged)
     sim = np.array([j["simulated_s"] for j in judged])
     err, err_dense = np.array([j["error_pct"] for j in judged]), np.array([j["error_dense_pct"] for j in judged])
     large = np.array([j["point"][0] >= 0.3 and j["point"][1] == 0.1 and j["point"][2] > 0 for j in judged])

@@ -31,7 +31,8 @@ CASES = [(0.02, 0.1), (0.09, 0.3)]  # (A, mu), g = 0
 def ceiling_phase(run: atpid.Trajectory, t_from: float) -> float:
     """Mean phase (periods) of the ceiling impacts after ``t_from``, from the beam's previous
     downward crossing of its equilibrium; NaN without ceiling impacts."""
-    down = np.array([t for t, v in zip(beam_zero_crossings(run), run.at(beam_zero_crossings(run))[:, 1]) if v < 0])
+    crossings = beam_zero_crossings(run)
+    down = crossings[run.at(crossings)[:, 1] < 0]
     times = run.impact_times[(run.impact_walls == 1) & (run.impact_times >= t_from)]
     if not len(times) or not len(down):
         return float("nan")
@@ -48,8 +49,9 @@ def study(amplitude: float, grain_mass: float, n: int = 57) -> dict[str, np.ndar
     ratio = np.linspace(0.7, 1.4, n)
     response, phase = [], []
     for r in ratio:
-        response.append(objective(r * h_pca))
-        phase.append(ceiling_phase(objective.trajectories[r * h_pca], t_from))
+        value, _, run = objective.judge(r * h_pca)
+        response.append(value)
+        phase.append(ceiling_phase(run, t_from))
     return {"ratio": ratio, "response": np.array(response), "phase": np.array(phase), "h_pca": h_pca}
 
 

@@ -181,6 +181,13 @@ def test_result_row_has_the_contract_fields(case_1):
     assert row["error_pct"] == pytest.approx(100 * abs(row["h_pca"] - row["h_opt"]) / row["h_opt"])
     # every CM run is counted: the loop's, and each tuning candidate (h_PCA re-judged from the common start)
     assert case_1.cm_runs == case_1.pca_iterations + len(case_1.candidates)
+    # and their simulated time: 5 s per loop run, the objective's run length per candidate
+    run_length = (
+        atpid.ObjectiveSettings().transient_periods + atpid.ObjectiveSettings().window_periods
+    ) / case_1.frequency
+    assert case_1.simulated_s == pytest.approx(
+        case_1.pca_iterations * PCASettings().cm_duration + len(case_1.candidates) * run_length, rel=1e-6
+    )
     frame = case_1.to_frame()
     assert len(frame) == 1 and frame.h_opt.iloc[0] == case_1.h_opt
     assert set(case_1.candidates.columns) >= {"iteration", "height", "amplitude", "kept"}

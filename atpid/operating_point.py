@@ -58,17 +58,21 @@ class RecordSettings:
     mode : ``file`` (save) or ``live`` (stream to a viewer, spawned or connected, and save).
     rate : samples per second of the recorded time series (decimation of the dense output).
     connect_url : viewer to connect to in live mode; empty spawns a local viewer.
+    live_batch : live mode sends the samples in batches of this much simulated time, s (one
+        chunk per series and batch; a chunk per half-period tick made files 40x larger).
     """
 
     rerun: bool = False
     mode: str = "file"
     rate: float = 200.0
     connect_url: str = ""
+    live_batch: float = 1.0
 
     def __post_init__(self) -> None:
         if self.mode not in ("file", "live"):
             raise ValueError(f"record.mode={self.mode!r}: must be 'file' or 'live'")
         require_positive("record.rate", self.rate)
+        require_positive("record.live_batch", self.live_batch)
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@
 
 On the ``sim_time`` timeline (s):
 
-- ``plot/beam`` x_s, ``plot/floor`` (the floor rides on the beam tip), ``plot/ceiling``
+- ``plot/beam`` x_s, which is also the floor (it rides on the beam tip), ``plot/ceiling``
   x_s + h, ``plot/grain`` (its bottom and top), ``plot/height`` h, ``plot/base`` the base
   motion u, ``plot/impacts`` a marker at each impact;
 - ``world/`` the container's floor and ceiling, the grain as a sphere of its radius, the beam
@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import functools
 import logging
-import math
 import os
 import shutil
 import socket
@@ -109,8 +108,7 @@ def _static_items(grain_radius: float) -> tuple[tuple[str, object], ...]:
     """Styling and geometry that do not change, built once per grain size (building the
     archetypes converts them to Arrow, which costs more than sending them)."""
     series = {
-        "plot/beam": ([40, 40, 40], "beam tip x_s"),
-        "plot/floor": ([31, 119, 180], "floor"),
+        "plot/beam": ([40, 40, 40], "beam tip x_s = floor"),
         "plot/ceiling": ([214, 39, 40], "ceiling x_s + h"),
         "plot/height": ([148, 103, 189], "height h"),
         "plot/base": ([150, 150, 150], "base u"),
@@ -141,19 +139,29 @@ def log_static(rec: rr.RecordingStream, plant: Plant) -> None:
         rec.log(path, archetype, static=True)
 
 
+SAMPLED = ("t", "x_s", "x_g", "h", "u")
+
+
+def samples(run: Trajectory, rate: float) -> dict[str, np.ndarray]:
+    """A run's time series at ``rate`` Hz: time, beam tip, grain bottom, height, base motion."""
+    sampled = run.resample(rate)
+    return dict(zip(SAMPLED, (sampled.t, sampled.x_s, sampled.x_g, sampled.h, run.base_motion(sampled.t)), strict=True))
+
+
 def log_trajectory(rec: rr.RecordingStream, run: Trajectory, rate: float) -> int:
     """Send a run's samples at ``rate`` Hz as columns; returns the number of samples."""
-    sampled = run.resample(rate)
-    t = sampled.t
+    return log_samples(rec, samples(run, rate), run.plant.grain_radius)
+
+
+def log_samples(rec: rr.RecordingStream, s: dict[str, np.ndarray], grain_radius: float) -> int:
+    """Send sampled series (``samples``) as one chunk per entity; returns the number of samples."""
+    t, x_s, x_g, h, u = (s[k] for k in SAMPLED)
     if len(t) == 0:
         return 0
-    x_s, x_g, h = sampled.x_s, sampled.x_g, sampled.h
-    u = run.base_motion(t)
-    r = run.plant.grain_radius
+    r = grain_radius
     times = [rr.TimeColumn(TIMELINE, duration=t)]
     for path, values in (
         ("plot/beam", x_s),
-        ("plot/floor", x_s),
         ("plot/ceiling", x_s + h),
         ("plot/height", h),
         ("plot/base", u),
@@ -207,7 +215,7 @@ def log_commands(rec: rr.RecordingStream, commands: pd.DataFrame) -> None:
     rec.send_columns(
         "events/commands",
         indexes=[rr.TimeColumn(TIMELINE, duration=t)],
-        columns=rr.TextLog.columns(text=text, level=["WARN"] * len(t)),
+        columns=rr.TextLog.columns(text=text, level=["INFO"] * len(t)),
     )
 
 
@@ -239,22 +247,37 @@ def record(
 
 
 class LiveRecorder:
-    """Streams a closed-loop run as it unfolds: one chunk per controller tick.
+    """Streams a closed-loop run as it unfolds, in batches of ``settings.live_batch`` s of
+    simulated time (one chunk per series and batch).
 
-    Pass ``on_tick`` to ``run_closed_loop``; ``close`` adds the impacts and commands at the end.
+    Pass ``on_tick`` to ``run_closed_loop``; ``close`` sends the rest, the impacts and the
+    commands at the end.
     """
 
     def __init__(self, plant: Plant, path: Path | None, settings: RecordSettings):
         self.rec, self.where = open_stream(path, settings)
         self.settings, self.path = settings, path
-        self.t_logged = -math.inf
+        self.radius = plant.grain_radius
+        self.pending: list[dict[str, np.ndarray]] = []
+        self.t_sent = 0.0
         log_static(self.rec, plant)
 
     def on_tick(self, t: float, segment: Trajectory, commands: list) -> None:
-        log_trajectory(self.rec, segment, self.settings.rate)
+        self.pending.append(samples(segment, self.settings.rate))
+        if t - self.t_sent >= self.settings.live_batch - 1e-9:
+            self.send()
+            self.t_sent = t
+
+    def send(self) -> None:
+        """Send what the ticks since the last batch produced, as one batch, and flush."""
+        if self.pending:
+            batch = {k: np.concatenate([p[k] for p in self.pending]) for k in SAMPLED}
+            log_samples(self.rec, batch, self.radius)
+            self.pending = []
         self.rec.flush()
 
     def close(self, run: Trajectory, commands: pd.DataFrame | None) -> Path | None:
+        self.send()
         log_impacts(self.rec, run)
         log_commands(self.rec, commands)
         self.rec.flush()

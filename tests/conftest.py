@@ -1,6 +1,44 @@
+import os
+import time
+import uuid
+
+import psutil
 import pytest
 
 import atpid
+
+# Every process the suite starts inherits this mark, so that one left running (re-parented to
+# init after its parent died, say) can still be told apart from the rest of the machine.
+MARK = "ATPID_TEST_SESSION"
+
+
+@pytest.fixture(scope="session", autouse=True)
+def no_process_outlives_the_suite():
+    os.environ[MARK] = token = uuid.uuid4().hex
+    yield
+    me = os.getpid()
+
+    def leaked() -> list[psutil.Process]:
+        found = []
+        for proc in psutil.process_iter():
+            try:
+                if proc.pid != me and proc.environ().get(MARK) == token:
+                    found.append(proc)
+            except (psutil.NoSuchProcess, psutil.AccessDenied, psutil.ZombieProcess):
+                continue
+        return found
+
+    deadline = time.time() + 10  # workers of a finished sweep may take a moment to exit
+    while (left := leaked()) and time.time() < deadline:
+        time.sleep(0.2)
+    described = []
+    for proc in left:
+        try:
+            described.append(f"{proc.pid} {' '.join(proc.cmdline()[:3])}")
+            proc.kill()  # leave nothing behind, then say so
+        except psutil.Error:
+            continue
+    assert not described, "processes outlived the test suite: " + "; ".join(described)
 
 
 @pytest.fixture(scope="session")

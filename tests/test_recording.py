@@ -1,8 +1,11 @@
+import importlib.resources
 import os
+import signal
 import socket
 import subprocess
 import sys
 import time
+import urllib.request
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +17,9 @@ from atpid.closed_loop import ControlSettings, MeasuredResponseController, run_c
 from atpid.recording import LiveRecorder, RecordSettings, record
 
 RERUN = str(Path(sys.executable).parent / "rerun")  # installed with rerun-sdk, beside the interpreter
+# The viewer binary itself: the `rerun` script above is a Python wrapper that starts it as a
+# child, so stopping the wrapper would leave the viewer running.
+VIEWER = str(importlib.resources.files("rerun_cli") / "rerun")
 
 
 def read_columns(path):
@@ -45,7 +51,6 @@ def test_recording_holds_the_trajectory(tmp_path, run):
     columns = read_columns(path)
     for entity in (
         "/plot/beam",
-        "/plot/floor",
         "/plot/ceiling",
         "/plot/grain",
         "/plot/height",
@@ -71,6 +76,7 @@ def test_recording_holds_the_trajectory(tmp_path, run):
     np.testing.assert_allclose(grain[:, 1] - grain[:, 0], 2 * run.plant.grain_radius)
     centres = np.array(columns["/world/grain"]["Ellipsoids3D:centers"])[:, 0]  # one sphere a row (float32)
     np.testing.assert_allclose(centres[:, 2], sampled.x_g + run.plant.grain_radius, atol=1e-6)
+    assert "/plot/floor" not in columns  # the floor is the beam tip: one series, not two
     texts = [row[0] for row in columns["/events/impacts"]["TextLog:text"]]
     assert len(texts) == len(run.impacts)
     assert any(text.startswith("floor impact") for text in texts)
@@ -120,22 +126,62 @@ def test_live_mode_without_a_viewer_falls_back_to_the_file(tmp_path, caplog):
     assert recorder.where == "file"
     assert "no rerun viewer" in caplog.text
     columns = read_columns(path)
-    # streamed tick by tick, and nothing lost: the samples cover the whole run
+    # streamed in batches, and nothing lost: the samples cover the whole run
     times = np.array([t.total_seconds() for t in columns["/plot/beam"]["sim_time"]])
     assert times.min() <= 1 / 200.0 and times.max() >= result.trajectory.t_end - 1 / 200.0
     assert np.all(np.diff(times) <= 1 / 200.0 + 1e-9)  # no gap
     chunks = [c for c in rrc.RrdReader(path).stream() if c.entity_path == "/plot/beam" and not c.is_static]
-    assert len(chunks) >= len(ticks) // 2  # one chunk a tick (rerun may merge small ones)
+    # one chunk per second of simulated time (record.live_batch), not one per half-period tick
+    assert 2 <= len(chunks) <= 3 < len(ticks) // 4
     assert len(columns["/events/commands"]["TextLog:text"]) == len(result.commands)
+    assert set(columns["/events/commands"]["TextLog:level"][0]) <= {"INFO"}  # commands are news, not warnings
+
+
+def test_live_file_is_about_as_large_as_a_file_mode_one(tmp_path):
+    """Batched sends: the live recording of a closed loop stays within twice the size of the same
+    run recorded at the end (a chunk per tick made it 40 times larger)."""
+    url = f"rerun+http://127.0.0.1:{_free_port()}/proxy"
+    _, result, live, _ = _closed_loop_live(tmp_path, RecordSettings(rerun=True, mode="live", connect_url=url))
+    whole = record(result.trajectory, tmp_path / "file.rrd", commands=result.commands)
+    assert live.stat().st_size <= 2 * whole.stat().st_size
+
+
+def test_a_headless_machine_serves_a_recording_to_the_web_viewer(tmp_path, run):
+    """The README's way to look at a recording without a display: the viewer binary serves the
+    web viewer over HTTP and the recording over gRPC; both answer."""
+    path = record(run, tmp_path / "run.rrd")
+    web, grpc = _free_port(), _free_port()
+    server = subprocess.Popen(
+        [VIEWER, "--serve-web", "--web-viewer-port", str(web), "--port", str(grpc), "--bind", "127.0.0.1", str(path)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, "RERUN_ANALYTICS": "false"},
+        start_new_session=True,
+    )
+    try:
+        page = None
+        deadline = time.time() + 20
+        while page is None and time.time() < deadline:
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=1) as response:
+                    page = (response.status, response.read(2000).decode(errors="replace"))
+            except OSError:
+                time.sleep(0.2)
+        assert page is not None and page[0] == 200 and "web viewer" in page[1].lower()
+        socket.create_connection(("127.0.0.1", grpc), timeout=2).close()  # the recording's gRPC server
+    finally:
+        os.killpg(server.pid, signal.SIGTERM)
+        server.wait(timeout=10)
 
 
 def test_live_mode_streams_to_a_running_viewer(tmp_path):
     port = _free_port()
     server = subprocess.Popen(
-        [RERUN, "--serve-grpc", "--port", str(port)],
+        [VIEWER, "--serve-grpc", "--port", str(port)],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         env={**os.environ, "RERUN_ANALYTICS": "false"},
+        start_new_session=True,  # its own process group, stopped whole below
     )
     try:
         deadline = time.time() + 20
@@ -152,5 +198,5 @@ def test_live_mode_streams_to_a_running_viewer(tmp_path):
         assert recorder.where == "live+file"
         assert "/plot/beam" in read_columns(path)  # the file is kept as well
     finally:
-        server.terminate()
+        os.killpg(server.pid, signal.SIGTERM)
         server.wait(timeout=10)

@@ -38,6 +38,108 @@ def code_revision() -> str:
     return rev.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
 
 
+# Every column of the tables a sweep writes: its unit ("" for none) and meaning. Written into each
+# Parquet file's metadata (key atpid.columns, JSON) for the columns it has; README, "Tables".
+SCHEMA: dict[str, tuple[str, str]] = {
+    # parameters and bookkeeping
+    "amplitude": ("m", "base excitation amplitude A"),
+    "grain_mass": ("", "grain mass as a fraction mu of the whole mass"),
+    "gravity": ("m/s^2", "gravitational acceleration g"),
+    "control_mode": ("", "closed | fixed | measured | model | search"),
+    "height": ("m", "container height of a fixed run (null in other modes)"),
+    "frequency": ("Hz", "excitation frequency used (the closed-damper resonance unless set)"),
+    "case": ("", "the paper's case the point comes from (+case=...)"),
+    "status": ("", "ok: a result was found and verified; failed: not (see message)"),
+    "message": ("", "why a row failed or how the loop ended; null when there is nothing to say"),
+    "job": ("", "the job's folder under the sweep folder"),
+    "config_hash": ("", "hash of the job's resolved config (resume key)"),
+    "source_hash": ("", "hash of the code that computed the row (resume key; see pipelines.results)"),
+    "revision": ("", "git revision of that code, -dirty with uncommitted edits; unknown without git"),
+    "atpid_version": ("", "installed atpid version"),
+    "finished": ("UTC", "when the job wrote its row"),
+    "stale": ("", "row computed by other code than the merging one (kept by resume=reuse_stale)"),
+    "recording": ("", "path of the job's rerun recording"),
+    "wall_s": ("s", "wall-clock time of the job (measured; varies run to run)"),
+    # model-based PCA (atpid.optimise_height)
+    "a_pred": ("m", "Simplified Model amplitude, Eq. (23)"),
+    "h_pred": ("m", "Eq. (15) height, clamped to [2r, max_height]"),
+    "h_pred_clamped": ("", "whether the clamp changed h_pred"),
+    "h_pca": ("m", "height the PCA loop hands to the search"),
+    "h_opt": ("m", "height chosen by the search"),
+    "x_ud": ("m", "closed-damper steady amplitude"),
+    "x_od": ("m", "steady response at h_opt, by the row's measure"),
+    "x_od_error": ("m", "standard error of x_od (robust measure; null for the paper's)"),
+    "x_pca": ("m", "two-period amplitude of the loop run that met the criteria"),
+    "measure": ("", "the measure that judged every height of the row"),
+    "search": ("", "tuning.method: cliff | paper"),
+    "loop_outcome": ("", "criteria_met | fixed_point | iteration_limit | no_cycle_end | clamped_closed | run_failed"),
+    "criteria_met": ("", "the optimality criteria Eqs. (1)-(5) held (loop run, or an open-loop run)"),
+    "failed_criteria": ("", "criteria failed in the loop's last run"),
+    "criteria_at_h_opt": ("", "Eqs. (1)-(5) hold in h_opt's own run from the common start"),
+    "failed_at_h_opt": ("", "criteria failed there"),
+    "pca_iterations": ("", "CM runs of the loop"),
+    "tuning_iterations": ("", "search steps after h_PCA"),
+    "cm_runs": ("", "Complex Model runs of the decision, loop and search"),
+    "simulated_s": ("s", "simulated time of those runs"),
+    "compute_s": ("s", "wall-clock time of the decision or run (measured; varies run to run)"),
+    "efficiency_pct": ("%", "damping efficiency (x_ud - x_od) / x_ud"),
+    "error_pct": ("%", "PCA error |h_pca - h_opt| / h_opt"),
+    "error_pred_pct": ("%", "error of Eq. (15), |h_pred - h_opt| / h_opt"),
+    # open and closed loops
+    "steady_amplitude": ("m", "last two periods' half peak-to-peak of the run (last segment)"),
+    "closed_amplitude": ("m", "the same for the closed damper under the same excitation"),
+    "reduction_pct": ("%", "1 - steady_amplitude / closed-damper amplitude"),
+    "min_segment_reduction_pct": ("%", "worst reduction over the excitation segments"),
+    "impacts": ("", "impacts in an open-loop run"),
+    "energy_residual": ("", "relative residual of the energy balance"),
+    "max_delay_s": ("s", "longest adaptation delay: excitation change to ceiling in place"),
+    "max_detection_s": ("s", "longest detection delay of an excitation change"),
+    "settle_s": ("s", "longest time to settle within control.settle_band of the final amplitude"),
+    "moves": ("", "ceiling moves commanded"),
+    "final_height": ("m", "container height at the end"),
+    "max_compute_s": ("s", "longest measured compute time of a decision (wall clock)"),
+    "max_decision_delay_s": ("s", "longest simulated delay of a decision (control.compute_delay)"),
+    "loop_compute_s": ("s", "wall-clock time of the closed-loop simulation"),
+    # traces
+    "t": ("s", "time"),
+    "t0": ("s", "start time of a loop run"),
+    "t_apply": ("s", "when a commanded move starts"),
+    "t_reached": ("s", "when it ends"),
+    "t_start": ("s", "start of an excitation segment"),
+    "delay_s": ("s", "simulated delay between decision and move"),
+    "reason": ("", "why a command was given"),
+    "iteration": ("", "loop iteration or search candidate number"),
+    "stage": ("", "cliff search stage: bracket | edge | plateau"),
+    "kept": ("", "the candidate the search chose"),
+    "step": ("m", "paper tuning step"),
+    "failed": ("", "criteria failed in that loop run"),
+    "x_s": ("m", "beam tip (container floor), absolute"),
+    "v_s": ("m/s", "beam tip velocity"),
+    "x_g": ("m", "grain's lowest point, absolute"),
+    "v_g": ("m/s", "grain velocity"),
+    "grain_centre": ("m", "grain centre"),
+    "ceiling": ("m", "ceiling x_s + h"),
+    "h": ("m", "container height"),
+    "excitation": ("m", "base motion u"),
+    "excitation_amplitude": ("m", "excitation amplitude in force"),
+    "detection_delay_s": ("s", "time from an excitation change to its detection"),
+    "adaptation_delay_s": ("s", "time from an excitation change to the ceiling in place"),
+}
+# Where a trace uses a name for something else than the row does.
+TRACE_SCHEMA: dict[str, dict[str, tuple[str, str]]] = {
+    "tuning_candidates": {"amplitude": ("m", "steady response at the candidate height, by the row's measure")},
+    "pca_iterations": {"amplitude": ("m", "two-period amplitude at the end of the loop run")},
+    "segments": {"settle_s": ("s", "time from the segment's start to settle")},
+}
+
+
+def column_metadata(frame: pd.DataFrame, trace: str | None = None) -> str:
+    """JSON {column: {unit, description}} for the frame's columns (unknown ones say so)."""
+    schema = {**SCHEMA, **TRACE_SCHEMA.get(trace, {})}
+    known = {c: schema.get(c, ("", "a swept config override" if "." in c else "not documented")) for c in frame.columns}
+    return json.dumps({c: {"unit": u, "description": d} for c, (u, d) in known.items()}, ensure_ascii=False)
+
+
 # The code that computes a row: the library, and the pipeline modules that build and store it.
 # (report, benchmark, collect and demo only read rows.)
 ROW_SOURCES = ("atpid", "pipelines.sweep", "pipelines.config", "pipelines.results", "pipelines.warmup")
@@ -67,13 +169,16 @@ def source_hash() -> str:
     return digest.hexdigest()[:16]
 
 
-def write_table(frame: pd.DataFrame, path: Path, metadata: dict[str, str] | None = None) -> None:
-    """Write Parquet atomically (a temporary name, then rename), with string metadata."""
+def write_table(
+    frame: pd.DataFrame, path: Path, metadata: dict[str, str] | None = None, trace: str | None = None
+) -> None:
+    """Write Parquet atomically (a temporary name, then rename), with string metadata and each
+    column's unit and meaning (``atpid.columns``; ``trace`` names the trace table, if it is one)."""
     table = pa.Table.from_pandas(frame, preserve_index=False)
-    if metadata:
-        meta = dict(table.schema.metadata or {})
-        meta.update({f"atpid.{k}".encode(): str(v).encode() for k, v in metadata.items()})
-        table = table.replace_schema_metadata(meta)
+    meta = dict(table.schema.metadata or {})
+    items = {**(metadata or {}), "columns": column_metadata(frame, trace)}
+    meta.update({f"atpid.{k}".encode(): str(v).encode() for k, v in items.items()})
+    table = table.replace_schema_metadata(meta)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     pq.write_table(table, tmp)

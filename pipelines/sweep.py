@@ -78,9 +78,9 @@ def reusable_row(job_dir: Path, key: str, policy: str) -> dict | None:
 
 def write_job(job_dir: Path, result: PointResult, key: str, cfg: DictConfig) -> None:
     """Traces first, the row last: a row on disk means the job's outputs are complete."""
-    for name, frame in result.traces.items():
-        write_table(frame, job_dir / "traces" / f"{name}.parquet")
     code = {"source_hash": source_hash(), "revision": code_revision(), "atpid_version": package_version()}
+    for name, frame in result.traces.items():
+        write_table(frame, job_dir / "traces" / f"{name}.parquet", {"trace": name, "config_hash": key, **code}, name)
     row = {**result.row, "config_hash": key, **code, "finished": pd.Timestamp.now(tz="UTC")}
     write_table(
         pd.DataFrame([row]),

@@ -4,6 +4,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pandas as pd
 import pandas.testing as pdt
 import pytest
@@ -195,3 +196,32 @@ def test_a_recorded_job_leaves_its_file_and_path(tmp_path):
     assert row.recording.endswith("recording.rrd")
     assert (out / row.job / "recording.rrd").exists()
     assert os.path.samefile(row.recording, out / row.job / "recording.rrd")
+
+
+def test_tables_carry_units_and_the_dtypes_a_pandas_user_expects(tmp_path):
+    """Every column of the merged table and of every trace has its unit and meaning in the file's
+    metadata; timestamps, lists and nulls have their own dtypes; the frequency used is there."""
+    import json
+
+    import pyarrow.parquet as pq
+
+    out = tmp_path / "tables"
+    proc = run_sweep("control_mode=model,measured,closed", *SMALL, f"hydra.sweep.dir={out}", "-m")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    files = [out / "results.parquet", *sorted(out.glob("*/traces/*.parquet"))]
+    assert len(files) > 5
+    for path in files:
+        meta = pq.read_schema(path).metadata
+        columns = json.loads(meta[b"atpid.columns"])
+        assert set(columns) == set(pq.read_schema(path).names), path
+        undocumented = [c for c, v in columns.items() if v["description"] == "not documented"]
+        assert not undocumented, (path.name, undocumented)
+        if "traces" in path.parts:
+            assert meta[b"atpid.trace"].decode() == path.stem and b"atpid.source_hash" in meta
+    table = pd.read_parquet(out / "results.parquet")
+    assert str(table.finished.dtype).startswith("datetime64") and str(table.finished.dt.tz) == "UTC"
+    model = table[table.control_mode == "model"].iloc[0]
+    assert isinstance(model.failed_criteria, (list, np.ndarray)) and pd.isna(model.message)
+    assert np.allclose(table.frequency, 5.469966853598278)  # the closed-damper resonance at mu = 0.1
+    closed = table[table.control_mode == "closed"].iloc[0]
+    assert closed.reduction_pct == 0.0  # the closed damper against itself

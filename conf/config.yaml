@@ -12,6 +12,7 @@ defaults:
   - record: default
   - override hydra/launcher: cores
   - override hydra/sweeper: validating
+  - override hydra/help: atpid
   - _self_
 
 amplitude: 0.02          # base excitation amplitude A (m)

@@ -7,7 +7,6 @@ and ``to_point`` runs atpid's range checks, so a bad value fails before any simu
 
 from __future__ import annotations
 
-import enum
 import typing
 from dataclasses import MISSING, dataclass, field, fields, make_dataclass
 
@@ -47,16 +46,13 @@ RecordSchema = schema_of("RecordSchema", RecordSettings)
 # stale in the table); never: recompute every point.
 RESUME_POLICIES = ("same_code", "reuse_stale", "never")
 
-# OmegaConf matches enum values by member name: the names are the modes as users type them.
-Mode = enum.Enum("Mode", {m.value: m.value for m in ControlMode})
-
 
 @dataclass
 class Config:
     amplitude: float = 0.02
     grain_mass: float = 0.1
     gravity: float = 9.81
-    control_mode: Mode = Mode.model
+    control_mode: str = "model"  # a str, not an enum: shell completion then offers valid input
     height: typing.Optional[float] = None  # noqa: UP045 (OmegaConf reads typing.Optional)
     frequency: typing.Optional[float] = None  # noqa: UP045
     name: str = "adhoc"
@@ -102,7 +98,8 @@ def to_point(cfg: DictConfig) -> OperatingPoint:
     if cfg.resume not in RESUME_POLICIES:
         raise ValueError(f"resume={cfg.resume!r}: must be one of {', '.join(RESUME_POLICIES)}")
     mode = cfg.control_mode
-    mode = mode.value if isinstance(mode, enum.Enum) else mode
+    if mode not in {m.value for m in ControlMode}:
+        raise ValueError(f"control_mode={mode!r}: must be one of {', '.join(m.value for m in ControlMode)}")
     point = OperatingPoint(
         amplitude=cfg.amplitude,
         grain_mass=cfg.grain_mass,

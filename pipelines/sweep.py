@@ -18,6 +18,7 @@ from pathlib import Path
 import hydra
 import pandas as pd
 from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from omegaconf import DictConfig, ListConfig, OmegaConf
 from tqdm import tqdm
 
@@ -181,7 +182,11 @@ def run_job(cfg: DictConfig, job_dir: Path, overrides: list[str] = ()) -> dict:
 def main(cfg: DictConfig) -> dict:
     try:
         hydra_cfg = HydraConfig.get()
-        return run_job(cfg, Path(hydra_cfg.runtime.output_dir), list(hydra_cfg.overrides.task))
+        job_dir = Path(hydra_cfg.runtime.output_dir)
+        row = run_job(cfg, job_dir, list(hydra_cfg.overrides.task))
+        if hydra_cfg.mode == RunMode.RUN:  # a sweep says where its table is when it merges
+            log.info(f"output: {job_dir} (the row: {job_dir / RESULT}, traces: {job_dir / 'traces'})")
+        return row
     except ValueError as exc:  # bad input: a clear message and a non-zero exit, no traceback
         log.error(str(exc))
         sys.exit(2)

@@ -1,10 +1,19 @@
 """Hydra sweeper plugin of atpid (Hydra finds sweepers only in the hydra_plugins package).
 
 Hydra's basic sweeper, with every point's values checked before the first job starts.
+
+Why a private import: Hydra 1.3 exposes the sweeper interface (``hydra.plugins.sweeper.Sweeper``)
+but not its basic implementation, which expands the override grammar (ranges, choices, globs)
+into batches. Subclassing ``BasicSweeper`` from ``hydra._internal`` keeps that expansion
+Hydra's own; re-implementing it on the public interface would copy ~150 lines of Hydra. The
+risk is bounded by the pin ``hydra-core>=1.3.2,<1.4`` in pyproject.toml, and
+``tests/pipelines/test_sweep.py`` exercises the sweeper on every run.
 """
 
 from __future__ import annotations
 
+import shutil
+import sys
 from collections.abc import Sequence
 
 from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
@@ -25,6 +34,31 @@ class ValidatingSweeper(BasicSweeper):
     """
 
     def validate_batch_is_legal(self, batch: Sequence[Sequence[str]]) -> None:
+        """Bad input or a missing launcher backend: one line on stderr and exit 2, before any
+        job, as a single run does (Hydra would print its traceback and exit 1)."""
+        try:
+            self._check_launcher()
+            self._check_points(batch)
+        except (HydraException, OmegaConfBaseException, ValueError) as exc:
+            print(f"error: {' '.join(str(exc).split()) or type(exc).__name__}", file=sys.stderr)
+            sys.exit(2)
+        # every point is valid: compile once here, before the launcher fans the jobs out
+        from pipelines.warmup import compile_kernels
+
+        compile_kernels()
+
+    def _check_launcher(self) -> None:
+        launcher = self.config.hydra.launcher
+        if "SlurmLauncher" in str(launcher.get("_target_", "")) and shutil.which("srun") is None:
+            raise ValueError(
+                "hydra/launcher=slurm: no SLURM on this machine (srun not found); run from a cluster's "
+                "login node, or use hydra/launcher=local (the same path on this machine)"
+            )
+        n_jobs = launcher.get("n_jobs")
+        if n_jobs is not None and (not isinstance(n_jobs, int) or n_jobs == 0 or n_jobs < -1):
+            raise ValueError(f"hydra.launcher.n_jobs={n_jobs!r}: must be a positive integer (or -1: every core)")
+
+    def _check_points(self, batch: Sequence[Sequence[str]]) -> None:
         from pipelines.config import to_point
 
         loader = self.hydra_context.config_loader
@@ -42,9 +76,12 @@ class ValidatingSweeper(BasicSweeper):
             key = (structural, tuple(o.key_or_group for o in plain))
             where = f"invalid sweep point [{' '.join(overrides)}]"
             if key not in composed:
-                composed[key] = cfg = loader.load_sweep_config(
-                    master_config=self.config, sweep_overrides=list(overrides)
-                )
+                try:
+                    composed[key] = cfg = loader.load_sweep_config(
+                        master_config=self.config, sweep_overrides=list(overrides)
+                    )
+                except (HydraException, OmegaConfBaseException) as exc:
+                    raise HydraException(f"{where}: {exc}") from None
             else:
                 cfg = composed[key].copy()
                 for o in plain:
@@ -56,7 +93,3 @@ class ValidatingSweeper(BasicSweeper):
                 to_point(cfg)
             except ValueError as exc:
                 raise HydraException(f"{where}: {exc}") from None
-        # every point is valid: compile once here, before the launcher fans the jobs out
-        from pipelines.warmup import compile_kernels
-
-        compile_kernels()

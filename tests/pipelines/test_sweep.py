@@ -3,6 +3,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -106,6 +107,24 @@ def test_bad_point_inside_a_sweep_is_caught_up_front(tmp_path, sweep_values, sho
     proc = run_sweep(sweep_values, *SMALL, f"hydra.sweep.dir={out}", "-m")
     assert proc.returncode != 0
     assert shown in proc.stderr
+    assert not list(out.glob("**/result.parquet"))
+
+
+@pytest.mark.parametrize(
+    "override, shown",
+    [
+        ("grain_mass=0.1,1.5", "grain_mass=1.5"),
+        ("hydra.launcher.n_jobs=0", "hydra.launcher.n_jobs=0"),
+        ("hydra/launcher=slurm", "no SLURM on this machine"),
+    ],
+)
+def test_a_sweep_stops_with_one_line_and_exit_2(tmp_path, override, shown):
+    """As a single run does: the error names the key and value on one line, no traceback."""
+    out = tmp_path / "bad"
+    proc = run_sweep(override, "amplitude=0.01,0.02", *SMALL, f"hydra.sweep.dir={out}", "-m")
+    assert proc.returncode == 2
+    assert shown in proc.stderr and "Traceback" not in proc.stderr + proc.stdout
+    assert [line for line in proc.stderr.splitlines() if line.startswith("error:")] == [proc.stderr.strip()]
     assert not list(out.glob("**/result.parquet"))
 
 
@@ -225,3 +244,40 @@ def test_tables_carry_units_and_the_dtypes_a_pandas_user_expects(tmp_path):
     assert np.allclose(table.frequency, 5.469966853598278)  # the closed-damper resonance at mu = 0.1
     closed = table[table.control_mode == "closed"].iloc[0]
     assert closed.reduction_pct == 0.0  # the closed damper against itself
+
+
+def test_shell_completion_offers_valid_input():
+    """Bash completion suggests values the command accepts (it used to offer Mode.model)."""
+    script = str(Path(sys.executable).parent / "atpid-sweep")
+    for line, expected in (("control_mode=", "control_mode=model"), ("tuning=", "tuning=cliff")):
+        proc = subprocess.run(
+            [script, "-sc", "query=bash"],
+            capture_output=True,
+            text=True,
+            env={**os.environ, "COMP_LINE": f"atpid-sweep {line}"},
+        )
+        suggestions = proc.stdout.split()
+        assert expected in suggestions and not any("Mode." in s for s in suggestions), proc.stdout
+        check = run_sweep(*suggestions[:1], "--cfg", "job")  # each suggestion composes
+        assert check.returncode == 0, check.stderr
+
+
+def test_help_names_every_key():
+    """--help lists every key of the config (with its unit and range), so none is hidden."""
+    import yaml
+
+    proc = run_sweep("--help")
+    assert proc.returncode == 0
+    job = yaml.safe_load(run_sweep("--cfg", "job").stdout)
+    keys = [k for k, v in job.items() if not isinstance(v, dict)]
+    keys += [k for v in job.values() if isinstance(v, dict) for k in v]
+    missing = [k for k in keys if k not in proc.stdout]
+    assert not missing, missing
+
+
+def test_a_single_run_says_where_its_output_went(tmp_path):
+    out = tmp_path / "single"
+    proc = run_sweep("control_mode=fixed", "height=0.39", "sim.duration=2.0", f"hydra.run.dir={out}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert f"output: {out}" in proc.stdout + proc.stderr
+    assert (out / "result.parquet").exists()

@@ -18,7 +18,8 @@ run: $(STAMP)
 	@echo
 	@echo "Results: data/sweeps/quickstart/results.parquet"
 	@echo "Open them with:  $(PY) -c \"import pandas as pd; print(pd.read_parquet('data/sweeps/quickstart/results.parquet'))\""
-	@echo "Figures:         $(PY) -m pipelines.report data/sweeps/quickstart"
+	$(PY) -m pipelines.report data/sweeps/quickstart
+	@echo "Figures and summary: reports/quickstart/ (closed_loop_responses.png, summary.md)"
 
 demo: $(STAMP)
 	$(PY) -m pipelines.demo

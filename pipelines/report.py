@@ -32,8 +32,15 @@ def load(sweep_dirs: list[Path]) -> pd.DataFrame:
             raise SystemExit(f"sweep_dir={str(d)!r}: no {MERGED} there (run python -m pipelines.collect {d})")
         frame = pd.read_parquet(path)
         frame["sweep"] = path.parent.name
+        frame["sweep_dir"] = str(path.parent)
         frames.append(frame)
     return pd.concat(frames, ignore_index=True)
+
+
+def trace(row: pd.Series, name: str) -> pd.DataFrame | None:
+    """A job's trace table (``traces/<name>.parquet``), None when the job has none."""
+    path = Path(row.sweep_dir) / row.job / "traces" / f"{name}.parquet"
+    return pd.read_parquet(path) if path.exists() else None
 
 
 def _series_label(grain_mass: float, gravity: float, vary_g: bool) -> str:
@@ -41,12 +48,77 @@ def _series_label(grain_mass: float, gravity: float, vary_g: bool) -> str:
     return label + (f", g = {gravity:g} m/s²" if vary_g else "")
 
 
-def _save(fig, out: Path, name: str, written: list[Path]) -> None:
-    fig.tight_layout()
+def _save(fig, out: Path, name: str, written: list[Path], layout: bool = True) -> None:
+    if layout:
+        fig.tight_layout()
     path = out / f"{name}.png"
-    fig.savefig(path, dpi=130)
+    legends = [a for ax in fig.axes for a in ax.get_children() if isinstance(a, matplotlib.legend.Legend)]
+    legends += fig.get_default_bbox_extra_artists()  # an explicit list replaces the default one
+    fig.savefig(path, dpi=130, bbox_inches="tight", bbox_extra_artists=legends)  # legends outside the axes kept
     plt.close(fig)
     written.append(path)
+
+
+# Each figure's paper counterpart, by file name (summary.md says it beside the figure).
+PAPER_FIGURE = {
+    "fig09-12_stand_responses": "Figs. 9-12: the stand's beam response, PCA (unknown system) against the closed damper",
+    "fig24_tuning_candidates": "Fig. 24: the precise-tuning candidates around h_PCA (red points)",
+    "fig25_schedule_height": "Fig. 25: excitation amplitude and damper height against time under the schedule",
+    "fig26_schedule_response": "Fig. 26: the controlled beam against the closed damper under the schedule",
+    "fig27-29a_optimal_height_vs_amplitude": "Figs. 27a-29a: optimal height against amplitude (mu, g)",
+    "fig27-29b_pca_error_vs_amplitude": "Figs. 27b-29b: PCA error against amplitude",
+    "fig30_optimal_height_vs_grain_mass": "Fig. 30: optimal height against grain mass",
+    "fig31_efficiency_vs_grain_mass": "Fig. 31: damping efficiency against grain mass",
+    "closed_loop_responses": "no counterpart: this sweep's closed loops, beam and height against time",
+    "impact_phase_vs_height": "no counterpart: why h_PCA lies below the optimum (python -m pipelines.impact_phase)",
+}
+# The loop outcome in the marker: filled where the criteria were met, open otherwise.
+OUTCOME_MARKER = {
+    "criteria_met": ("o", True),
+    "fixed_point": ("s", False),
+    "iteration_limit": ("^", False),
+    "no_cycle_end": ("v", False),
+    "clamped_closed": ("D", False),
+    "run_failed": ("x", False),
+}
+PAPER_AMPLITUDES = (0.09, 0.03, 0.01, 0.0025)  # the amplitudes A1-A4 of the paper's Figs. 30-31
+
+
+def _outcome_points(ax, x, y, outcomes, colour) -> None:
+    """Markers by loop outcome over a line already drawn."""
+    for outcome, (marker, filled) in OUTCOME_MARKER.items():
+        sel = np.asarray(outcomes) == outcome
+        if sel.any():
+            ax.scatter(
+                np.asarray(x)[sel],
+                np.asarray(y)[sel],
+                marker=marker,
+                s=30,
+                facecolors=colour if filled else "white",
+                edgecolors=colour,
+                zorder=3,
+            )
+
+
+def _outcome_legend(ax, present, **where) -> None:
+    """A second legend for the markers, beside the series legend already on ``ax``."""
+    series = ax.get_legend()
+    handles = [
+        plt.Line2D([], [], ls="", marker=m, markerfacecolor="0.3" if f else "white", markeredgecolor="0.3", label=o)
+        for o, (m, f) in OUTCOME_MARKER.items()
+        if o in set(present)
+    ]
+    ax.legend(handles=handles, title="loop outcome", fontsize=7, title_fontsize=7, **(where or {"loc": "lower right"}))
+    if series is not None:
+        ax.add_artist(series)
+
+
+def _log_if_wide(ax, values, axis: str = "y") -> None:
+    """A log axis only where the values span more than a decade."""
+    values = np.asarray(values, float)
+    values = values[np.isfinite(values) & (values > 0)]
+    if len(values) and values.max() > 10 * values.min():
+        (ax.set_yscale if axis == "y" else ax.set_xscale)("log")
 
 
 def figures(model: pd.DataFrame, out: Path) -> list[Path]:
@@ -54,77 +126,199 @@ def figures(model: pd.DataFrame, out: Path) -> list[Path]:
     several studies share points, e.g. the robustness study's, and agree on them)."""
     written: list[Path] = []
     ok = model[model.h_opt.notna()].drop_duplicates(["amplitude", "grain_mass", "gravity"], keep="last")
+    outcome = ok.loop_outcome if "loop_outcome" in ok else pd.Series("criteria_met", index=ok.index)
+    ok = ok.assign(outcome=outcome.fillna("run_failed"))
     vary_g = ok.gravity.nunique() > 1
     groups = list(ok.groupby(["grain_mass", "gravity"]))
+    colours = {key: f"C{i}" for i, (key, _) in enumerate(groups)}
     if ok.amplitude.nunique() > 1:
-        fig, ax = plt.subplots(figsize=(6.4, 4.6))
+        fig, ax = plt.subplots(figsize=(7.4, 4.8))
         for (mu, g), d in groups:
             d = d.sort_values("amplitude")
-            ax.plot(d.amplitude, d.h_opt, "o-", label=_series_label(mu, g, vary_g))
-        ax.set(
-            xscale="log",
-            yscale="log",
-            xlabel="excitation amplitude A (m)",
-            ylabel="optimal height h_opt (m)",
-            title="Optimal ATPID height against amplitude (Figs. 27a-29a)",
-        )
+            ax.plot(d.amplitude, d.h_opt, "-", color=colours[mu, g], label=_series_label(mu, g, vary_g))
+            _outcome_points(ax, d.amplitude, d.h_opt, d.outcome, colours[mu, g])
+        _log_if_wide(ax, ok.amplitude, "x")
+        _log_if_wide(ax, ok.h_opt)
+        ax.set(xlabel="excitation amplitude A (m)", ylabel="optimal height h_opt (m)")
+        ax.set_title("Optimal ATPID height against amplitude (Figs. 27a-29a)")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend()
-        _save(fig, out, "optimal_height_vs_amplitude", written)
+        ax.legend(fontsize=8, loc="upper left")
+        _outcome_legend(ax, ok.outcome)
+        _save(fig, out, "fig27-29a_optimal_height_vs_amplitude", written)
 
-        fig, axes = plt.subplots(1, 2, figsize=(12.5, 4.4), sharey=True)
+        fig, axes = plt.subplots(1, 2, figsize=(12.5, 4.6), sharey=True)
         for ax, col, title in (
             (axes[0], "error_pct", "h_PCA (loop)"),
             (axes[1], "error_pred_pct", "h_pred (Eq. 15)"),
         ):
             for (mu, g), d in groups:
                 d = d.sort_values("amplitude")
-                ax.plot(d.amplitude, d[col], "o-", label=_series_label(mu, g, vary_g))
-            ax.set(xscale="log", xlabel="excitation amplitude A (m)", title=f"error of {title}")
+                ax.plot(d.amplitude, d[col], "-", color=colours[mu, g], label=_series_label(mu, g, vary_g))
+                _outcome_points(ax, d.amplitude, d[col], d.outcome, colours[mu, g])
+            _log_if_wide(ax, ok.amplitude, "x")
+            ax.set(xlabel="excitation amplitude A (m)", title=f"error of {title}")
             ax.grid(True, which="both", alpha=0.3)
         axes[0].set_ylabel("|h - h_opt| / h_opt (%)")
-        axes[1].legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))  # outside: no data hidden
+        axes[1].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # outside: no data hidden
+        _outcome_legend(axes[1], ok.outcome, loc="lower left", bbox_to_anchor=(1.01, 0.0))
         fig.suptitle("PCA error against amplitude (Figs. 27b-29b)")
-        _save(fig, out, "pca_error_vs_amplitude", written)
+        _save(fig, out, "fig27-29b_pca_error_vs_amplitude", written)
     if ok.grain_mass.nunique() > 1:
+        lines = [(key, d.sort_values("grain_mass")) for key, d in ok.groupby(["amplitude", "gravity"]) if len(d) > 1]
+        chosen = [x for x in lines if any(np.isclose(x[0][0], a) for a in PAPER_AMPLITUDES)]
+        lines = chosen or lines  # the paper's four amplitudes where the study has them
+        several_g = len({g for (_, g), _ in lines}) > 1
+        line_colours = plt.cm.viridis(np.linspace(0, 0.9, len(lines)))  # ordered by amplitude
         for col, ylabel, name, title in (
-            (
-                "h_opt",
-                "optimal height h_opt (m)",
-                "optimal_height_vs_grain_mass",
-                "Optimal height against μ (Fig. 30)",
-            ),
-            (
-                "efficiency_pct",
-                "efficiency d (%)",
-                "efficiency_vs_grain_mass",
-                "Damping efficiency against μ (Fig. 31)",
-            ),
+            ("h_opt", "optimal height h_opt (m)", "fig30_optimal_height_vs_grain_mass", "against μ (Fig. 30)"),
+            ("efficiency_pct", "efficiency d (%)", "fig31_efficiency_vs_grain_mass", "against μ (Fig. 31)"),
         ):
-            fig, ax = plt.subplots(figsize=(7.6, 4.6))
-            lines = [
-                (key, d.sort_values("grain_mass")) for key, d in ok.groupby(["amplitude", "gravity"]) if len(d) > 1
-            ]
-            several_g = len({g for (_, g), _ in lines}) > 1
-            colours = plt.cm.viridis(np.linspace(0, 0.9, len(lines)))  # ordered by amplitude
-            for ((a, g), d), colour in zip(lines, colours, strict=True):
+            fig, ax = plt.subplots(figsize=(7.8, 4.8))
+            for ((a, g), d), colour in zip(lines, line_colours, strict=True):
                 label = f"A = {a:g} m" + (f", g = {g:g}" if several_g else "")
-                ax.plot(d.grain_mass, d[col], "o-", color=colour, label=label)
-            ax.set(xlabel="grain mass μ (fraction of the whole mass)", ylabel=ylabel, title=title)
+                ax.plot(d.grain_mass, d[col], "-", color=colour, label=label)
+                _outcome_points(ax, d.grain_mass, d[col], d.outcome, colour)
+            ax.set(xlabel="grain mass μ (fraction of the whole mass)", ylabel=ylabel)
+            ax.set_title(("Optimal height " if col == "h_opt" else "Damping efficiency ") + title)
             if col == "h_opt":
-                ax.set_yscale("log")
+                _log_if_wide(ax, pd.concat([d[col] for _, d in lines]))
             ax.grid(True, alpha=0.3)
-            ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))
+            ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+            _outcome_legend(ax, pd.concat([d.outcome for _, d in lines]), loc="lower left", bbox_to_anchor=(1.01, 0.0))
             _save(fig, out, name, written)
     return written
 
 
-def _nearest(frame: pd.DataFrame, **where) -> pd.Series | None:
-    sel = np.ones(len(frame), bool)
+def _nearest(data: pd.DataFrame, **where) -> pd.Series | None:
+    """The first row with these values (floats compared with a tolerance)."""
+    sel = np.ones(len(data), bool)
     for key, value in where.items():
-        sel &= np.isclose(frame[key].to_numpy(float), value)
-    rows = frame[sel]
+        column = data[key]
+        sel &= np.isclose(column.to_numpy(float), value) if isinstance(value, float) else (column == value).to_numpy()
+    rows = data[sel]
     return None if rows.empty else rows.iloc[0]
+
+
+def tuning_figure(data: pd.DataFrame, out: Path, written: list[Path]) -> None:
+    """Fig. 24: every candidate of the search at case 1 (A = 0.02 m, mu = 0.1), in order, for
+    the default search and, where a sweep ran it, the paper's tuning."""
+    model = data[(data.control_mode == "model") & data.h_opt.notna()]
+    found = []
+    for mode, label in ((False, "default: cliff search, robust measure"), (True, "paper's tuning and measure")):
+        row = _nearest(model[paper_mode(model) == mode], amplitude=0.02, grain_mass=0.1, gravity=9.81)
+        candidates = None if row is None else trace(row, "tuning_candidates")
+        if candidates is not None:
+            found.append((label, row, candidates))
+    if not found:
+        return
+    fig, axes = plt.subplots(1, len(found), figsize=(6.2 * len(found), 4.4), squeeze=False)
+    for ax, (label, row, c) in zip(axes[0], found, strict=True):
+        ax.plot(c.height, c.amplitude, "o", color="C3", ms=5, label="candidates")
+        for i, h, a in zip(c.iteration, c.height, c.amplitude, strict=True):
+            ax.annotate(str(i), (h, a), textcoords="offset points", xytext=(3, 3), fontsize=6, color="0.35")
+        best = c[c.kept]
+        ax.plot(best.height, best.amplitude, "*", ms=14, color="k", label=f"h_opt = {row.h_opt:.4f} m")
+        ax.axvline(row.h_pca, color="0.5", ls="--", lw=0.8, label=f"h_PCA = {row.h_pca:.4f} m")
+        ax.set(xlabel="container height h (m)", ylabel="steady response (m)", title=label)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="upper center")
+    fig.suptitle("Case 1 (A = 0.02 m, μ = 0.1): the search's candidates in order (Fig. 24)")
+    _save(fig, out, "fig24_tuning_candidates", written)
+
+
+def schedule_figures(data: pd.DataFrame, out: Path, written: list[Path]) -> None:
+    """Figs. 25-26 from the schedule sweep: the model-based controller's height and the
+    excitation against time, and its beam against the closed damper's."""
+    sched = data[data.sweep == "schedule"]
+    model, closed = _nearest(sched, control_mode="model"), _nearest(sched, control_mode="closed")
+    ts = None if model is None else trace(model, "time_series")
+    ref = None if closed is None else trace(closed, "time_series")
+    if ts is None or ref is None:
+        return
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8.4, 5.4), sharex=True)
+    top.plot(ts.t, ts.excitation_amplitude, color="0.4")
+    top.set(ylabel="excitation A (m)", title="Excitation and damper height under the schedule (Fig. 25)")
+    bottom.plot(ts.t, ts.h, color="C4")
+    bottom.set(xlabel="time (s)", ylabel="container height h (m)")
+    for ax in (top, bottom):
+        ax.grid(True, alpha=0.3)
+    _save(fig, out, "fig25_schedule_height", written)
+
+    fig, ax = plt.subplots(figsize=(8.4, 4.2))
+    ax.plot(ref.t, ref.x_s - ref.x_s.mean(), color="k", lw=0.7, label="closed damper")
+    ax.plot(ts.t, ts.x_s - ts.x_s.mean(), color="C3", lw=0.7, label="model-based PCA")
+    ax.set(xlabel="time (s)", ylabel="beam tip about its mean (m)")
+    ax.set_title("Controlled beam against the closed damper, A = 0.02 → 0.01 → 0.015 m (Fig. 26)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="upper right", ncol=2)
+    ax.set_ylim(top=1.35 * max(abs(ref.x_s - ref.x_s.mean()).max(), 1e-9))  # room for the legend
+    _save(fig, out, "fig26_schedule_response", written)
+
+
+def response_figure(rows: pd.DataFrame, out: Path, written: list[Path], name: str, title: str) -> None:
+    """Per point: the controlled beam against the closed damper's and the height, from the
+    traces (closed-loop time series; the closed damper's own run where the sweep has it)."""
+    panels = []
+    for _, row in rows.iterrows():
+        ts = trace(row, "time_series")
+        if ts is None:
+            continue
+        keys = {k: row[k] for k in ("amplitude", "grain_mass", "gravity") if k in row}
+        same = rows
+        for k, v in keys.items():
+            same = same[np.isclose(same[k], v)]
+        closed_row = _nearest(same, control_mode="closed")
+        ref = None
+        if closed_row is not None:
+            ref = trace(closed_row, "time_series")
+            ref = ref if ref is not None else trace(closed_row, "trajectory")
+        panels.append((row, ts, ref))
+    if not panels:
+        return
+    fig, axes = plt.subplots(
+        len(panels), 1, figsize=(8.4, 2.3 * len(panels) + 0.9), squeeze=False, sharex=True, layout="constrained"
+    )
+    for ax, (row, ts, ref) in zip(axes[:, 0], panels, strict=True):
+        if ref is not None:
+            ax.plot(ref.t, ref.x_s - ref.x_s.mean(), color="k", lw=0.6, label="closed damper")
+        ax.plot(ts.t, ts.x_s - ts.x_s.mean(), color="C3", lw=0.6, label=f"{row.control_mode} controller")
+        ax.set_ylabel("beam (m)")
+        height = ax.twinx()
+        height.plot(ts.t, ts.h, color="C4", lw=1.2, label="height h")
+        height.set_ylabel("h (m)", color="C4")
+        case = f"{row['case']}: " if "case" in row and isinstance(row["case"], str) else ""
+        ax.set_title(
+            f"{case}A = {row.amplitude:g} m, μ = {row.grain_mass:g}: reduction {row.reduction_pct:.0f} %", fontsize=9
+        )
+        ax.grid(True, alpha=0.3)
+    axes[-1, 0].set_xlabel("time (s)")
+    handles = [h for ax in (axes[0, 0], height) for h in ax.get_legend_handles_labels()[0]]
+    labels = [lab for ax in (axes[0, 0], height) for lab in ax.get_legend_handles_labels()[1]]
+    fig.suptitle(title)
+    fig.legend(handles, labels, loc="outside lower center", ncol=3, fontsize=8)  # below the panels: no data hidden
+    _save(fig, out, name, written, layout=False)
+
+
+def closed_loop_figures(data: pd.DataFrame, out: Path, written: list[Path]) -> None:
+    stand = data[(data.sweep == "measured_cases") & data.control_mode.isin(["measured", "closed"])]
+    if len(stand):
+        response_figure(
+            stand.sort_values("case"),
+            out,
+            written,
+            "fig09-12_stand_responses",
+            "The stand's cases, measured-response PCA against the closed damper (Sec. 2.2, Figs. 9-12)",
+        )
+    others = data[~data.sweep.isin(["measured_cases", "schedule", "robustness"]) & data.reduction_pct.notna()]
+    others = others[others.control_mode != "closed"] if "reduction_pct" in others else others.iloc[:0]
+    if 0 < len(others) <= 6:  # a small sweep of closed loops (make run's): each one's response
+        response_figure(
+            others.sort_values(["grain_mass", "amplitude"]),
+            out,
+            written,
+            "closed_loop_responses",
+            "Closed-loop runs: the beam and the ceiling height against time",
+        )
 
 
 def paper_mode(data: pd.DataFrame) -> pd.Series:
@@ -247,6 +441,18 @@ def closed_loop_tables(data: pd.DataFrame) -> list[str]:
     return parts
 
 
+def closed_loop_section(data: pd.DataFrame) -> list[str]:
+    """The closed-loop tables under their heading, or nothing where the data has none."""
+    tables = closed_loop_tables(data)
+    if not tables:
+        return []
+    intro = (
+        "Reduction of the steady amplitude against the closed damper under the same excitation (last "
+        "segment, and the worst segment), adaptation delay, settling time, moves, final height."
+    )
+    return ["## Closed-loop runs", "", intro, "", *tables]
+
+
 COLUMNS = [
     "sweep",
     "amplitude",
@@ -315,14 +521,12 @@ def summary(data: pd.DataFrame, written: list[Path], out: Path) -> Path:
         "",
         "## Figures",
         "",
-        *[f"![{p.stem}]({p.name})" for p in written],
+        *[
+            f"- **{p.stem}** ({PAPER_FIGURE.get(p.stem, 'no counterpart')})\n\n  ![{p.stem}]({p.name})\n"
+            for p in written
+        ],
         "",
-        "## Closed-loop runs",
-        "",
-        "Reduction of the steady amplitude against the closed damper under the same excitation (last "
-        "segment, and the worst segment), adaptation delay, settling time, moves, final height.",
-        "",
-        *closed_loop_tables(data),
+        *closed_loop_section(data),
         "## All points",
         "",
         table.to_markdown(index=False, floatfmt=".4g"),
@@ -342,6 +546,10 @@ def main(argv: list[str] | None = None) -> None:
     out = args.out or ROOT / "reports" / data.sweep.iloc[0]
     out.mkdir(parents=True, exist_ok=True)
     written = figures(data[(data.control_mode == "model") & ~paper_mode(data)], out)
+    tuning_figure(data, out, written)
+    schedule_figures(data, out, written)
+    closed_loop_figures(data, out, written)
+    written += [p for p in [out / "impact_phase_vs_height.png"] if p.exists()]  # made by pipelines.impact_phase
     path = summary(data, written, out)
     print(f"{len(written)} figures and {path} written to {out}")
 

@@ -3,6 +3,8 @@
 name: measured_cases
 control:
   duration: 15.0
+sim:
+  duration: 15.0   # the closed damper's own run as long as the closed loops
 hydra:
   sweeper:
     params:

@@ -178,25 +178,44 @@ def test_collect_merges_by_hand(tmp_path):
     pdt.assert_frame_equal(comparable(table), comparable(pd.read_parquet(out / "results.parquet")))
 
 
-def test_report_writes_every_figure(tmp_path):
-    out, _ = smoke(tmp_path)
+def report_of(tmp_path, *sweeps):
     report = tmp_path / "report"
     proc = subprocess.run(
-        [sys.executable, "-m", "pipelines.report", str(out), "--out", str(report)],
+        [sys.executable, "-m", "pipelines.report", *map(str, sweeps), "--out", str(report)],
         cwd=ROOT,
         capture_output=True,
         text=True,
     )
     assert proc.returncode == 0, proc.stderr
-    names = {p.name for p in report.glob("*.png")}
+    return report, {p.stem for p in report.glob("*.png")}, (report / "summary.md").read_text()
+
+
+def test_report_writes_every_figure(tmp_path):
+    """The smoke sweep's model rows give the sensitivity figures and Fig. 24 (it has case 1's
+    point); every figure is named after its paper counterpart in summary.md."""
+    out, _ = smoke(tmp_path)
+    report, names, text = report_of(tmp_path, out)
     assert names == {
-        "optimal_height_vs_amplitude.png",
-        "pca_error_vs_amplitude.png",
-        "optimal_height_vs_grain_mass.png",
-        "efficiency_vs_grain_mass.png",
+        "fig24_tuning_candidates",
+        "fig27-29a_optimal_height_vs_amplitude",
+        "fig27-29b_pca_error_vs_amplitude",
+        "fig30_optimal_height_vs_grain_mass",
+        "fig31_efficiency_vs_grain_mass",
     }
-    text = (report / "summary.md").read_text()
     assert "| quantity | paper | atpid |" in text and "0.3922 m" in text
+    for name in names:
+        assert f"**{name}** (Fig" in text, name  # its counterpart, beside it
+    assert "## Closed-loop runs" not in text  # no empty heading: the smoke sweep has no closed-loop table
+
+
+def test_report_of_closed_loops_draws_them(tmp_path):
+    """The main command's sweep (model mode: each point also runs its closed loop) gets a figure
+    of its closed loops, as make run shows."""
+    out = tmp_path / "user"
+    proc = run_sweep("grain_mass=0.1,0.3", *SMALL, f"hydra.sweep.dir={out}", "-m")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    _, names, text = report_of(tmp_path, out)
+    assert "closed_loop_responses" in names and "no counterpart" in text
 
 
 def test_a_recorded_job_leaves_its_file_and_path(tmp_path):

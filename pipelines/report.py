@@ -309,7 +309,7 @@ def closed_loop_figures(data: pd.DataFrame, out: Path, written: list[Path]) -> N
             "fig09-12_stand_responses",
             "The stand's cases, measured-response PCA against the closed damper (Sec. 2.2, Figs. 9-12)",
         )
-    others = data[~data.sweep.isin(["measured_cases", "schedule", "robustness"]) & data.reduction_pct.notna()]
+    others = data[~data.sweep.isin(["measured_cases", "schedule", "robustness_sensor", "robustness_model"]) & data.reduction_pct.notna()]
     others = others[others.control_mode != "closed"] if "reduction_pct" in others else others.iloc[:0]
     if 0 < len(others) <= 6:  # a small sweep of closed loops (make run's): each one's response
         response_figure(

@@ -491,9 +491,9 @@ def bench_search(args) -> str:
 # --- sweeps on two cores -----------------------------------------------------------------
 
 SWEEP_POINTS = ["grain_mass=0.1,0.2,0.3", "amplitude=0.01,0.02,0.05,0.09"]  # 12 points
-SWEEP_SIZES = {  # label -> extra overrides
-    "default jobs (15 s closed loop per point)": [],
-    "long jobs (30 min closed loop per point)": ["control.duration=1800"],
+SWEEP_SIZES = {  # label -> (extra overrides, repeats): the long jobs are repeated less, for time
+    "default jobs (15 s closed loop per point)": ([], 3),
+    "long jobs (10 min closed loop per point)": (["control.duration=600"], 2),
 }
 
 
@@ -560,8 +560,8 @@ def bench_sweep(args) -> str:
     ceiling_before = machine_ceiling()
     rows, speedups = [], []
     with tempfile.TemporaryDirectory() as tmp:
-        for label, extra in SWEEP_SIZES.items():
-            repeats = 1 if args.quick else 3
+        for label, (extra, repeats) in SWEEP_SIZES.items():
+            repeats = 1 if args.quick else repeats
             runs = {1: [], 2: []}
             for r in range(repeats):
                 for n in (1, 2):  # interleaved, so that load on the shared machine hits both alike

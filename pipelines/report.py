@@ -61,6 +61,12 @@ def _save(fig, out: Path, name: str, written: list[Path], layout: bool = True) -
 
 # Each figure's paper counterpart, by file name (summary.md says it beside the figure).
 PAPER_FIGURE = {
+    "fig16_simplified_against_complex_model": "Fig. 16: Simplified Model against the Complex Model, ceiling out of reach",
+    "fig17_beam_at_h_pred": "Fig. 17: the beam's response at h_pred",
+    "fig18_first_cycle": "Fig. 18: the grain's analytic first cycle at h_pred",
+    "fig19_cm1_at_h_pred": "Fig. 19: grain and walls in CM_1 at h_pred",
+    "fig20_cm2_at_h_pca": "Fig. 20: grain and walls at the loop's new height",
+    "fig21-23_motion_at_h_opt": "Figs. 21-23: grain and walls from the start, cases 1-3",
     "fig09-12_stand_responses": "Figs. 9-12: the stand's beam response, PCA (unknown system) against the closed damper",
     "fig24_tuning_candidates": "Fig. 24: the precise-tuning candidates around h_PCA (red points)",
     "fig25_schedule_height": "Fig. 25: excitation amplitude and damper height against time under the schedule",
@@ -309,7 +315,10 @@ def closed_loop_figures(data: pd.DataFrame, out: Path, written: list[Path]) -> N
             "fig09-12_stand_responses",
             "The stand's cases, measured-response PCA against the closed damper (Sec. 2.2, Figs. 9-12)",
         )
-    others = data[~data.sweep.isin(["measured_cases", "schedule", "robustness_sensor", "robustness_model"]) & data.reduction_pct.notna()]
+    others = data[
+        ~data.sweep.isin(["measured_cases", "schedule", "robustness_sensor", "robustness_model"])
+        & data.reduction_pct.notna()
+    ]
     others = others[others.control_mode != "closed"] if "reduction_pct" in others else others.iloc[:0]
     if 0 < len(others) <= 6:  # a small sweep of closed loops (make run's): each one's response
         response_figure(
@@ -549,7 +558,8 @@ def main(argv: list[str] | None = None) -> None:
     tuning_figure(data, out, written)
     schedule_figures(data, out, written)
     closed_loop_figures(data, out, written)
-    written += [p for p in [out / "impact_phase_vs_height.png"] if p.exists()]  # made by pipelines.impact_phase
+    # figures of single runs, made beforehand by pipelines.motion_figures and pipelines.impact_phase
+    written += sorted(p for p in out.glob("*.png") if p.stem in PAPER_FIGURE and p not in written)
     path = summary(data, written, out)
     print(f"{len(written)} figures and {path} written to {out}")
 

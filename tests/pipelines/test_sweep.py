@@ -300,3 +300,14 @@ def test_a_single_run_says_where_its_output_went(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert f"output: {out}" in proc.stdout + proc.stderr
     assert (out / "result.parquet").exists()
+
+
+def test_the_single_run_figures_are_the_papers(tmp_path):
+    """pipelines.motion_figures draws Figs. 16-23 of the worked example, each under a name the
+    report knows with its paper counterpart."""
+    from pipelines import motion_figures
+    from pipelines.report import PAPER_FIGURE
+
+    motion_figures.main(["--out", str(tmp_path)])
+    names = {p.stem for p in tmp_path.glob("*.png")}
+    assert names == {n for n in PAPER_FIGURE if n.startswith(("fig16", "fig17", "fig18", "fig19", "fig20", "fig21"))}

@@ -61,7 +61,7 @@ def _save(fig, out: Path, name: str, written: list[Path], layout: bool = True) -
 
 # Each figure's paper counterpart, by file name (summary.md says it beside the figure).
 PAPER_FIGURE = {
-    "fig16_simplified_against_complex_model": "Fig. 16: Simplified Model against the Complex Model, ceiling out of reach",
+    "fig16_simplified_against_complex_model": "Fig. 16: Simplified against Complex Model, ceiling out of reach",
     "fig17_beam_at_h_pred": "Fig. 17: the beam's response at h_pred",
     "fig18_first_cycle": "Fig. 18: the grain's analytic first cycle at h_pred",
     "fig19_cm1_at_h_pred": "Fig. 19: grain and walls in CM_1 at h_pred",

@@ -36,6 +36,3 @@ hydra:
     config:
       override_dirname:
         exclude_keys: [name, experiment, n_jobs_inner, record.mode, resume]
-  callbacks:
-    merge:
-      _target_: pipelines.collect.MergeResults

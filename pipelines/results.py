@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import importlib.metadata
@@ -14,6 +15,7 @@ from pathlib import Path
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
+from omegaconf import OmegaConf
 
 RESULT = "result.parquet"
 MERGED = "results.parquet"
@@ -60,6 +62,8 @@ SCHEMA: dict[str, tuple[str, str]] = {
     "stale": ("", "row computed by other code than the merging one (kept by resume=reuse_stale)"),
     "recording": ("", "path of the job's rerun recording"),
     "wall_s": ("s", "wall-clock time of the job (measured; varies run to run)"),
+    "recording_error": ("", "why the job's recording could not be made (the result is kept); null when it was"),
+    "trace_error": ("", "traces that could not be written (the row is kept); null when all were"),
     # model-based PCA (atpid.optimise_height)
     "a_pred": ("m", "Simplified Model amplitude, Eq. (23)"),
     "h_pred": ("m", "Eq. (15) height, clamped to [2r, max_height]"),
@@ -169,6 +173,15 @@ def source_hash() -> str:
     return digest.hexdigest()[:16]
 
 
+def config_hash(cfg) -> str:
+    """Hash of the resolved job config, less what does not change the result."""
+    data = OmegaConf.to_container(cfg, resolve=True)
+    for key in ("name", "n_jobs_inner", "resume"):
+        data.pop(key, None)
+    data.get("record", {}).pop("mode", None)
+    return hashlib.sha256(dumps(data).encode()).hexdigest()[:16]
+
+
 def write_table(
     frame: pd.DataFrame, path: Path, metadata: dict[str, str] | None = None, trace: str | None = None
 ) -> None:
@@ -206,20 +219,76 @@ def _typed(frame: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
-def merge(sweep_dir: Path) -> Path | None:
+class CorruptFile(Exception):
+    """A job file that cannot be read back whole; the message names it and says why."""
+
+    def __init__(self, path: Path, reason: str):
+        super().__init__(f"{path}: {reason}")
+        self.path = path
+
+
+def read_table(path: Path) -> pd.DataFrame:
+    """A Parquet file read whole, or ``CorruptFile`` naming it (truncated, garbage, missing)."""
+    try:
+        return pq.read_table(path).to_pandas()
+    except (OSError, pa.ArrowException) as exc:  # ArrowInvalid is a ValueError too: caught here, not as bad input
+        raise CorruptFile(Path(path), " ".join(str(exc).split()) or type(exc).__name__) from None
+
+
+def set_aside(path: Path) -> Path:
+    """Move a corrupt file out of the way (``NAME.corrupt``), so that the next run recomputes it."""
+    target = path.with_name(path.name + ".corrupt")
+    os.replace(path, target)
+    return target
+
+
+def check_job(job_dir: Path) -> pd.DataFrame:
+    """The job's row, after checking that it and every file it lists read back whole: each trace
+    (named in the row file's metadata) and the recording. Raises ``CorruptFile`` otherwise."""
+    path = job_dir / RESULT
+    row = read_table(path)
+    traces = json.loads(read_metadata(path).get("traces", "[]"))
+    for name in traces:
+        read_table(job_dir / "traces" / f"{name}.parquet")
+    recording = row["recording"].iloc[0] if "recording" in row and pd.notna(row["recording"].iloc[0]) else None
+    if recording is not None:
+        rrd = job_dir / "recording.rrd"
+        if not rrd.is_file() or rrd.stat().st_size == 0:
+            raise CorruptFile(rrd, "missing or empty recording")
+    return row
+
+
+@dataclasses.dataclass
+class Merged:
+    """What a merge found: the table's path (None without rows), its rows, and the files that
+    could not be read (moved aside, named)."""
+
+    path: Path | None
+    rows: pd.DataFrame
+    corrupt: list[str]
+
+
+def merge(sweep_dir: Path) -> Merged:
     """Merge every job's row under ``sweep_dir`` into ``sweep_dir/results.parquet``.
 
     One row per point (the newest, by config hash); parameters as typed columns; the code
-    revision and the sweep's config in the file's metadata.
+    revision and the sweep's config in the file's metadata. A job whose files do not read back
+    whole is left out, named in ``corrupt`` and its row moved aside, so that a re-run of the
+    sweep recomputes it.
     """
     sweep_dir = Path(sweep_dir)
-    rows = []
+    rows, corrupt = [], []
     for path in sorted(sweep_dir.glob(f"**/{RESULT}")):
-        frame = pd.read_parquet(path)
+        try:
+            frame = check_job(path.parent)
+        except CorruptFile as exc:
+            corrupt.append(str(exc))
+            set_aside(path)
+            continue
         frame["job"] = str(path.parent.relative_to(sweep_dir))
         rows.append(frame)
     if not rows:
-        return None
+        return Merged(None, pd.DataFrame(), corrupt)
     merged = pd.concat(rows, ignore_index=True)
     merged = merged.sort_values("finished").drop_duplicates("config_hash", keep="last")
     # a row computed by other code than the merging one (kept by resume=reuse_stale) says so
@@ -231,7 +300,32 @@ def merge(sweep_dir: Path) -> Path | None:
         metadata["config"] = config.read_text()
     out = sweep_dir / MERGED
     write_table(merged, out, metadata)
-    return out
+    return Merged(out, merged, corrupt)
+
+
+def remove_stale_temporaries(folder: Path) -> list[Path]:
+    """Delete the ``.NAME.PID.tmp`` files under ``folder`` whose writer is no longer alive (a
+    kill during ``write_table``); returns them."""
+    removed = []
+    for tmp in Path(folder).glob("**/.*.tmp"):
+        try:
+            pid = int(tmp.name.rsplit(".", 2)[-2])
+        except (ValueError, IndexError):
+            continue
+        if not pid_alive(pid):
+            tmp.unlink(missing_ok=True)
+            removed.append(tmp)
+    return removed
+
+
+def pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def summary_line(row: dict) -> str:

@@ -10,9 +10,12 @@ Results: each job's row and traces as Parquet in its folder, merged at the end i
 
 from __future__ import annotations
 
-import hashlib
+import json
 import logging
+import os
 import sys
+import threading
+import time
 from pathlib import Path
 
 import hydra
@@ -23,14 +26,20 @@ from omegaconf import DictConfig, ListConfig, OmegaConf
 from tqdm import tqdm
 
 from atpid.operating_point import OperatingPoint, PointResult, run_point
+from hydra_plugins.atpid_sweeper import SWEEP_PID
 
 from .config import register, to_point
 from .results import (
     RESULT,
+    CorruptFile,
+    check_job,
     code_revision,
-    dumps,
+    config_hash,
     package_version,
+    pid_alive,
     read_metadata,
+    remove_stale_temporaries,
+    set_aside,
     source_hash,
     summary_line,
     write_table,
@@ -45,15 +54,6 @@ if not OmegaConf.has_resolver("job_dir"):
     OmegaConf.register_new_resolver("job_dir", lambda overrides: overrides.replace("/", "_") or "default")
 
 
-def config_hash(cfg: DictConfig) -> str:
-    """Hash of the resolved job config, less what does not change the result."""
-    data = OmegaConf.to_container(cfg, resolve=True)
-    for key in ("name", "n_jobs_inner", "resume"):
-        data.pop(key, None)
-    data.get("record", {}).pop("mode", None)
-    return hashlib.sha256(dumps(data).encode()).hexdigest()[:16]
-
-
 def reusable_row(job_dir: Path, key: str, policy: str) -> dict | None:
     """The job's stored row if resume may keep it: same config, not failed, and computed by
     the same code (``resume=same_code``) or by any code (``resume=reuse_stale``; the merged
@@ -61,10 +61,15 @@ def reusable_row(job_dir: Path, key: str, policy: str) -> dict | None:
     path = job_dir / RESULT
     if policy == "never" or not path.exists():
         return None
+    try:
+        row = check_job(job_dir).iloc[0].to_dict()  # the row, its traces and recording read back whole
+    except CorruptFile as exc:
+        set_aside(exc.path)
+        log.warning(f"{job_dir.name}: corrupt job file moved aside, recomputing: {exc}")
+        return None
     meta = read_metadata(path)
     if meta.get("config_hash") != key:
         return None
-    row = pd.read_parquet(path).iloc[0].to_dict()
     if row["status"] == "failed":
         return None
     if meta.get("source_hash") == source_hash():
@@ -78,15 +83,24 @@ def reusable_row(job_dir: Path, key: str, policy: str) -> dict | None:
 
 
 def write_job(job_dir: Path, result: PointResult, key: str, cfg: DictConfig) -> None:
-    """Traces first, the row last: a row on disk means the job's outputs are complete."""
+    """Traces first, the row last: a row on disk means the job's outputs are complete. A trace
+    that cannot be written (a full disk) is named in the row's ``trace_error``; the row is
+    still written, and lists only the traces that are there."""
     code = {"source_hash": source_hash(), "revision": code_revision(), "atpid_version": package_version()}
+    written, errors = [], []
     for name, frame in result.traces.items():
-        write_table(frame, job_dir / "traces" / f"{name}.parquet", {"trace": name, "config_hash": key, **code}, name)
+        try:
+            meta = {"trace": name, "config_hash": key, **code}
+            write_table(frame, job_dir / "traces" / f"{name}.parquet", meta, name)
+            written.append(name)
+        except OSError as exc:
+            errors.append(f"{name}: {exc}")
     row = {**result.row, "config_hash": key, **code, "finished": pd.Timestamp.now(tz="UTC")}
+    row["trace_error"] = "; ".join(errors) or None
     write_table(
         pd.DataFrame([row]),
         job_dir / RESULT,
-        {"config_hash": key, **code, "config": OmegaConf.to_yaml(cfg, resolve=True)},
+        {"config_hash": key, **code, "traces": json.dumps(written), "config": OmegaConf.to_yaml(cfg, resolve=True)},
     )
 
 
@@ -105,28 +119,59 @@ def swept_columns(cfg: DictConfig, overrides: list[str]) -> dict[str, object]:
 
 
 class Recording:
-    """The job's rerun recording: streamed per controller tick in live mode, else written at the end."""
+    """The job's rerun recording: streamed in live mode, else written at the end.
+
+    A recording never costs the job its result: a live viewer that cannot be reached or drops
+    the connection ends the streaming (the file is then written at the end), and a file that
+    cannot be written is reported in the row's ``recording_error`` beside the kept result.
+    """
 
     def __init__(self, point: OperatingPoint, job_dir: Path):
-        from atpid.recording import LiveRecorder  # rerun is a heavy import: only for recorded jobs
-
         self.settings = point.extra["record"]
         self.path = job_dir / "recording.rrd"
         self.live = None
+        self.error: str | None = None
         if self.settings.mode == "live":
-            self.live = LiveRecorder(point.build_plant(), self.path, self.settings)
-            point.extra["on_tick"] = self.live.on_tick
+            try:
+                from atpid.recording import LiveRecorder  # rerun is a heavy import: only for recorded jobs
+
+                self.live = LiveRecorder(point.build_plant(), self.path, self.settings)
+            except Exception as exc:  # noqa: BLE001 (whatever the viewer or the sink raised)
+                self.fail("live streaming", exc)
+            else:
+                point.extra["on_tick"] = self.on_tick
+
+    def fail(self, what: str, exc: Exception) -> None:
+        message = f"{what}: {type(exc).__name__}: {' '.join(str(exc).split())}"
+        self.error = self.error or message
+        log.warning(f"recording: {message}; the result is kept")
+
+    def on_tick(self, t, segment, commands) -> None:
+        if self.live is None:
+            return
+        try:
+            self.live.on_tick(t, segment, commands)
+        except Exception as exc:  # noqa: BLE001
+            self.fail("live streaming", exc)
+            self.live = None  # the file is written whole at the end instead
 
     def finish(self, result: PointResult) -> None:
+        from dataclasses import replace
+
         from atpid.recording import record
 
         if result.trajectory is None:
             return
-        if self.live is not None:
-            self.live.close(result.trajectory, result.events)
-        else:
-            record(result.trajectory, self.path, settings=self.settings, commands=result.events)
-        result.row["recording"] = str(self.path)
+        try:
+            if self.live is not None:
+                self.live.close(result.trajectory, result.events)
+            else:
+                settings = replace(self.settings, mode="file")
+                record(result.trajectory, self.path, settings=settings, commands=result.events)
+            result.row["recording"] = str(self.path)
+        except Exception as exc:  # noqa: BLE001 (a full disk, a folder in the file's place, memory)
+            self.fail("recording file", exc)
+        result.row["recording_error"] = self.error
 
 
 class ProgressBar:
@@ -159,20 +204,83 @@ class ProgressBar:
         self.bar.close()
 
 
+def watch_sweep() -> None:
+    """In a sweep's worker process: exit when the sweep's main process is gone (SIGKILL or
+    SIGTERM of it leaves the workers orphaned, and they would go on computing and writing)."""
+    global _watching
+    pid = int(os.environ.get(SWEEP_PID, "0"))
+    if _watching or pid in (0, os.getpid()):
+        return
+    _watching = True
+
+    def watch() -> None:
+        while pid_alive(pid):
+            time.sleep(WATCH_S)
+        os._exit(1)  # at once: the main process, and whoever would merge, is gone
+
+    threading.Thread(target=watch, name="watch-sweep", daemon=True).start()
+
+
+_watching = False
+WATCH_S = 0.5
+
+
+class Claim:
+    """A job folder claimed by one process while it computes (``.claim`` holds its pid), so that
+    two sweeps into one name do not compute the same point twice. A claim whose process is gone
+    is taken over."""
+
+    def __init__(self, job_dir: Path):
+        self.path = job_dir / ".claim"
+
+    def take(self) -> int | None:
+        """Claim the folder; None when taken, else the pid of the live process that holds it."""
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        for _ in range(2):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            except FileExistsError:
+                try:
+                    holder = int(self.path.read_text() or 0)
+                except (OSError, ValueError):
+                    holder = 0
+                if holder and holder != os.getpid() and pid_alive(holder):
+                    return holder
+                self.path.unlink(missing_ok=True)  # stale: its process died
+                continue
+            with os.fdopen(fd, "w") as f:
+                f.write(str(os.getpid()))
+            return None
+        return None
+
+    def release(self) -> None:
+        self.path.unlink(missing_ok=True)
+
+
 def run_job(cfg: DictConfig, job_dir: Path, overrides: list[str] = ()) -> dict:
     point = to_point(cfg)  # range checks before any work; raises ValueError naming the key
     key = config_hash(cfg)
-    row = reusable_row(job_dir, key, cfg.resume)
-    if row is not None:
-        return row
-    compile_kernels()  # a cache load in a sweep's workers: the sweeper compiled before fanning out
-    recording = Recording(point, job_dir) if point.extra["record"].rerun else None
-    with ProgressBar(point, job_dir.name):
-        result = run_point(point)
-    result.row = {**swept_columns(cfg, list(overrides)), **result.row}
-    if recording is not None:
-        recording.finish(result)
-    write_job(job_dir, result, key, cfg)
+    watch_sweep()
+    remove_stale_temporaries(job_dir)
+    claim = Claim(job_dir)
+    holder = claim.take()
+    if holder is not None:
+        log.info(f"{job_dir.name}: being computed by another process (pid {holder}), left to it")
+        return {"status": "claimed", "holder": holder}
+    try:
+        row = reusable_row(job_dir, key, cfg.resume)
+        if row is not None:
+            return row
+        compile_kernels()  # a cache load in a sweep's workers: the sweeper compiled before fanning out
+        recording = Recording(point, job_dir) if point.extra["record"].rerun else None
+        with ProgressBar(point, job_dir.name):
+            result = run_point(point)
+        result.row = {**swept_columns(cfg, list(overrides)), **result.row}
+        if recording is not None:
+            recording.finish(result)
+        write_job(job_dir, result, key, cfg)
+    finally:
+        claim.release()
     row = result.row
     log.info(f"{job_dir.name}: {row['status']} {summary_line(row)} ({row['wall_s']:.2f} s) {row.get('message') or ''}")
     return row

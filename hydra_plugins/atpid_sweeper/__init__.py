@@ -12,9 +12,13 @@ risk is bounded by the pin ``hydra-core>=1.3.2,<1.4`` in pyproject.toml, and
 
 from __future__ import annotations
 
+import logging
+import os
 import shutil
 import sys
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
 from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
 from hydra.core.override_parser.overrides_parser import OverridesParser
@@ -22,8 +26,13 @@ from hydra.errors import HydraException
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+log = logging.getLogger("atpid.sweep")
+SWEEP_PID = "ATPID_SWEEP_PID"
+
 
 class ValidatingSweeper(BasicSweeper):
+    # Exit codes: 0 the table holds every point; 2 bad input (nothing ran); 3 the table lacks
+    # points (a job died or a file was corrupt; re-running the sweep resumes).
     """Checks every point of the sweep, as composed config and against atpid's range checks,
     so that a bad value anywhere stops the sweep before any simulation.
 
@@ -32,6 +41,24 @@ class ValidatingSweeper(BasicSweeper):
     checked by setting those values on a copy of it, where the typed schema still rejects
     unknown keys and wrong types. Config-group choices, additions and deletions are composed.
     """
+
+    def sweep(self, arguments: list[str]) -> Any:
+        """Hydra's sweep, then the merge, always, and an exit code that says whether the table
+        is complete. A job that raised, or a worker that died, does not lose the other rows."""
+        from pipelines.collect import INCOMPLETE, report_merged
+
+        self.expected: set[str] = set()
+        os.environ[SWEEP_PID] = str(os.getpid())  # the workers watch it (pipelines.sweep.watch_sweep)
+        returns, failure = None, None
+        try:
+            returns = super().sweep(arguments)
+        except Exception as exc:  # a job raised, or the launcher lost a worker
+            failure = " ".join(str(exc).split()) or type(exc).__name__
+            log.error(f"the sweep did not finish: {type(exc).__name__}: {failure}")
+        complete = report_merged(Path(self.config.hydra.sweep.dir), self.expected)
+        if failure is not None or not complete:
+            sys.exit(INCOMPLETE)
+        return returns
 
     def validate_batch_is_legal(self, batch: Sequence[Sequence[str]]) -> None:
         """Bad input or a missing launcher backend: one line on stderr and exit 2, before any
@@ -60,6 +87,7 @@ class ValidatingSweeper(BasicSweeper):
 
     def _check_points(self, batch: Sequence[Sequence[str]]) -> None:
         from pipelines.config import to_point
+        from pipelines.results import config_hash
 
         loader = self.hydra_context.config_loader
         parser = OverridesParser.create(config_loader=loader)
@@ -93,3 +121,5 @@ class ValidatingSweeper(BasicSweeper):
                 to_point(cfg)
             except ValueError as exc:
                 raise HydraException(f"{where}: {exc}") from None
+            job = OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"])
+            self.expected.add(config_hash(job))  # the point's row, as its job will key it

@@ -9,6 +9,7 @@ new ceiling height, which the actuator reaches by the psi ramp of Eqs. (36)-(38)
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from dataclasses import dataclass, field
 
@@ -65,7 +66,7 @@ class ControlSettings:
         require_positive("control.compute_delay", self.compute_delay, allow_zero=True)
         if not isinstance(self.measured_delay, bool):
             raise ValueError(f"control.measured_delay={self.measured_delay!r}: must be true or false")
-        if not (isinstance(self.model_stiffness_error, (int, float)) and -1 < self.model_stiffness_error < 1):
+        if not (isinstance(self.model_stiffness_error, numbers.Real) and -1 < self.model_stiffness_error < 1):
             raise ValueError(f"control.model_stiffness_error={self.model_stiffness_error!r}: must lie in (-1, 1)")
         for name in ("duration", "actuator_time", "detection_threshold", "search_step", "settle_band"):
             require_positive(f"control.{name}", getattr(self, name))
@@ -74,11 +75,15 @@ class ControlSettings:
         if self.max_speed is not None:
             require_positive("control.max_speed", self.max_speed)
         require_positive("control.deadband", self.deadband, allow_zero=True)
+        if self.deadband >= 1:
+            raise ValueError(f"control.deadband={self.deadband!r}: a fraction of the height, must be < 1")
         last = -math.inf
         for entry in self.schedule:
-            if len(entry) != 2:
+            if isinstance(entry, str) or not hasattr(entry, "__len__") or len(entry) != 2:
                 raise ValueError(f"control.schedule entry {entry!r}: must be [time_s, amplitude_m]")
             t, a = entry
+            if not all(isinstance(v, numbers.Real) and not isinstance(v, bool) for v in (t, a)):
+                raise ValueError(f"control.schedule entry {list(entry)!r}: time (s) and amplitude (m) must be numbers")
             if not (math.isfinite(t) and t >= 0 and t > last):
                 raise ValueError(f"control.schedule time {t!r}: times must be >= 0 and increasing")
             if not (math.isfinite(a) and a > 0):
@@ -100,8 +105,7 @@ class SensorSettings:
     def __post_init__(self) -> None:
         require_positive("sensor.rate", self.rate)
         require_positive("sensor.noise_std", self.noise_std, allow_zero=True)
-        if not isinstance(self.seed, int):
-            raise ValueError(f"sensor.seed={self.seed!r}: must be an integer")
+        require_positive("sensor.seed", self.seed, integer=True, allow_zero=True)  # numpy's seeds are >= 0
 
 
 # --- excitation, sensor, commands ------------------------------------------------------------

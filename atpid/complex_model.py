@@ -13,6 +13,7 @@ from __future__ import annotations
 import enum
 import functools
 import math
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -61,6 +62,13 @@ class SolverSettings:
         for name in ("rtol", "atol", "max_step", "contact_step_fraction"):
             require_positive(f"sim.{name}", getattr(self, name))
         require_positive("sim.max_steps", self.max_steps, integer=True)
+        # Looser tolerances break the physics: at rtol 1e-2 the energy balance misses by 44 %.
+        for name, limit, unit in (("rtol", 1e-3, ""), ("atol", 1e-5, " (m, m/s)")):
+            if getattr(self, name) > limit:
+                raise ValueError(
+                    f"sim.{name}={getattr(self, name)!r}: must be <= {limit:g}{unit}; looser tolerances "
+                    "break the energy balance (residual 0.8 % at rtol 1e-3, 44 % at 1e-2)"
+                )
 
 
 @dataclass(frozen=True)
@@ -455,6 +463,12 @@ def pack_parameters(
     return p
 
 
+# Memory a run may take: what one Complex Model period keeps at most (knots, impacts, and in a
+# closed loop the chained runs and sensor samples: a 30 min loop holds 0.5 GB), and a job's share
+# of the 24 GiB machine (two workers and the main process).
+BYTES_PER_PERIOD = 50e3
+JOB_MEMORY = 8 * 2**30
+
 _compiled = False
 
 
@@ -511,13 +525,22 @@ def simulate(
     sample_rate : float, optional
         Sample the returned arrays uniformly at this rate (Hz) instead of at the step ends.
     """
-    if not (isinstance(amplitude, (int, float)) and math.isfinite(amplitude) and amplitude >= 0):
+    if not (isinstance(amplitude, numbers.Real) and math.isfinite(amplitude) and amplitude >= 0):
         raise ValueError(f"amplitude={amplitude!r}: must be a finite number >= 0 (m)")
-    if not (isinstance(t0, (int, float)) and math.isfinite(t0)):
+    if not (isinstance(t0, numbers.Real) and math.isfinite(t0)):
         raise ValueError(f"t0={t0!r}: must be a finite number (s)")
-    if not (isinstance(t_end, (int, float)) and math.isfinite(t_end) and t_end > t0):
+    if not (isinstance(t_end, numbers.Real) and math.isfinite(t_end) and t_end > t0):
         raise ValueError(f"t_end={t_end!r}: must be a finite number > t0 = {t0!r} (s)")
     f = excitation_frequency(plant, frequency)
+    needed = BYTES_PER_PERIOD * (t_end - t0) * f
+    if needed > JOB_MEMORY:
+        raise ValueError(
+            f"t_end={t_end!r}: a run of {t_end - t0:.3g} s needs about {needed / 2**30:.0f} GiB of solver output "
+            f"(~{BYTES_PER_PERIOD / 1e3:.0f} kB per period), more than {JOB_MEMORY / 2**30:.0f} GiB; chain shorter "
+            "runs with state=run.final_state, t0=run.t_end"
+        )
+    if not isinstance(height, (HeightSchedule, numbers.Real)):
+        raise ValueError(f"height={height!r}: must be a number (m) or an atpid.HeightSchedule")
     schedule = height if isinstance(height, HeightSchedule) else HeightSchedule.constant(height)
     schedule.validate(plant)
     solver = solver or SolverSettings()
@@ -535,7 +558,9 @@ def simulate(
     y = np.zeros(8)
     y[:4] = y0
     h_init = min(solver.max_step, 1e-4)
-    capacity = max(256, int((t_end - t0) * 1000))  # knots; the kernel grows it when needed
+    # knots: sized from an estimate (~180 a second), never above a million at first (80 MB);
+    # the kernel doubles the buffers when a run needs more
+    capacity = int(min(max(256, (t_end - t0) * 1000), 1_000_000))
     code, t, y_end, mode_end, _, kt, ky, kf, km, imp, attempts = K.integrate(
         p, y, mode, float(t0), float(t_end), h_init, bt, bh, solver.max_steps, capacity
     )

@@ -8,21 +8,23 @@ setting before any work, ``run_point`` runs the mode and returns a ``PointResult
 from __future__ import annotations
 
 import enum
+import logging
 import math
 import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from urllib.parse import urlparse
 
 import numpy as np
 import pandas as pd
 
-from .complex_model import SolverSettings, Trajectory, compile_kernels, simulate
+from .complex_model import BYTES_PER_PERIOD, JOB_MEMORY, SolverSettings, Trajectory, compile_kernels, simulate
 from .criteria import check_run
 from .plant import Plant
 from .predictive_control import ObjectiveSettings, PCASettings, optimise_height
 from .settings import require_positive
-from .simplified_model import closed_amplitude, excitation_frequency
+from .simplified_model import closed_amplitude, excitation_frequency, predict_height, simplified_amplitude
 from .tuning import TuningSettings
 
 
@@ -32,6 +34,13 @@ class ControlMode(enum.Enum):
     MEASURED = "measured"  # closed loop, unknown system (Sec. 2.2)
     MODEL = "model"  # model-based PCA (Sec. 3)
     SEARCH = "search"  # closed loop, model-free hill climbing (baseline)
+
+
+log = logging.getLogger(__name__)
+
+FREQUENCY_BAND = (0.1, 10.0)  # allowed excitation frequencies, in closed-damper resonances
+MAX_SAMPLES = 2e7  # samples of a trace, the laser or a recording in one run
+NOISE_WARNING = 0.2  # noise above this fraction of the closed-damper amplitude drowns the damped response
 
 
 @dataclass(frozen=True)
@@ -71,6 +80,16 @@ class RecordSettings:
     def __post_init__(self) -> None:
         if self.mode not in ("file", "live"):
             raise ValueError(f"record.mode={self.mode!r}: must be 'file' or 'live'")
+        if self.connect_url:
+            url = urlparse(self.connect_url)
+            try:
+                port = url.port
+            except ValueError:
+                port = None
+            if url.scheme not in ("rerun+http", "rerun+https", "rerun") or not url.hostname or port is None:
+                raise ValueError(
+                    f"record.connect_url={self.connect_url!r}: must look like rerun+http://HOST:PORT/proxy"
+                )
         require_positive("record.rate", self.rate)
         require_positive("record.live_batch", self.live_batch)
 
@@ -115,6 +134,26 @@ class OperatingPoint:
         plant = self.build_plant()
         if self.frequency is not None:
             excitation_frequency(plant, self.frequency)
+            low, high = FREQUENCY_BAND[0] * plant.resonance_hz, FREQUENCY_BAND[1] * plant.resonance_hz
+            if not low <= self.frequency <= high:
+                raise ValueError(
+                    f"frequency={self.frequency!r}: must lie within [{low:.3g}, {high:.3g}] Hz, a tenth to ten times "
+                    f"the closed-damper resonance {plant.resonance_hz:.3f} Hz (far above it a period shrinks to a "
+                    "few contact times and a run takes hours)"
+                )
+        if self.amplitude > plant.max_height:
+            raise ValueError(
+                f"amplitude={self.amplitude!r}: a base motion larger than the ceiling's travel "
+                f"plant.max_height={plant.max_height:g} m is outside the model"
+            )
+        if mode is ControlMode.MODEL:
+            h_raw = predict_height(plant, simplified_amplitude(plant, self.amplitude, self.frequency), clamp=False)
+            if h_raw > plant.max_height:
+                raise ValueError(
+                    f"amplitude={self.amplitude!r}: Eq. (15) asks for a {h_raw:.3g} m container, above "
+                    f"plant.max_height={plant.max_height:g} m; raise plant.max_height (the sensitivity studies use 40)"
+                )
+        self._check_size(plant)
         if mode is ControlMode.FIXED:
             h = self.height
             if h is None or not (math.isfinite(h) and plant.closed_height <= h <= plant.max_height):
@@ -124,6 +163,47 @@ class OperatingPoint:
                 )
         return plant
 
+    def _check_size(self, plant: Plant) -> None:
+        """Memory a run needs, from its length and rates, against what a job may take."""
+        f = excitation_frequency(plant, self.frequency)
+        extra = self.extra
+        control, sensor, record = extra.get("control"), extra.get("sensor"), extra.get("record")
+        closed_loop = ControlMode(self.control_mode) in (ControlMode.MEASURED, ControlMode.SEARCH, ControlMode.MODEL)
+        runs = [("sim.duration", self.run.duration)]
+        if control is not None and (closed_loop or control.schedule):
+            runs.append(("control.duration", control.duration))
+        for key, duration in runs:
+            needed = BYTES_PER_PERIOD * duration * f * (2 if key == "control.duration" else 1)
+            if needed > JOB_MEMORY:
+                raise ValueError(
+                    f"{key}={duration!r}: a run that long needs about {needed / 2**30:.0f} GiB of solver output "
+                    f"(~{BYTES_PER_PERIOD / 1e3:.0f} kB per period), more than a job may take "
+                    f"({JOB_MEMORY / 2**30:.0f} GiB)"
+                )
+            rates = [("sim.trace_rate", self.run.trace_rate)]
+            if key == "control.duration" and sensor is not None:
+                rates.append(("sensor.rate", sensor.rate))
+            if record is not None and record.rerun:
+                rates.append(("record.rate", record.rate))
+            for rate_key, rate in rates:
+                if rate * duration > MAX_SAMPLES:
+                    raise ValueError(
+                        f"{rate_key}={rate!r}: {rate * duration:.3g} samples over {key}={duration!r} s, more than "
+                        f"{MAX_SAMPLES:.0e} (a few GiB); lower the rate"
+                    )
+        if closed_loop and sensor is not None and sensor.rate < 2 * f:
+            raise ValueError(
+                f"sensor.rate={sensor.rate!r}: below twice the vibration frequency ({2 * f:.3g} Hz), the laser cannot "
+                "see the vibration at all"
+            )
+        if closed_loop and sensor is not None and sensor.noise_std > 0:
+            response = NOISE_WARNING * closed_amplitude(plant, self.amplitude, self.frequency)
+            if sensor.noise_std > response:
+                log.warning(
+                    f"sensor.noise_std={sensor.noise_std!r}: larger than the damped response the controllers "
+                    f"must see (~{response:.3g} m); expect them to follow the noise"
+                )
+
     def parameters(self, plant: Plant) -> dict[str, object]:
         """The point's identifying parameters, as flat columns; ``frequency`` is the one used (Hz)."""
         mode = ControlMode(self.control_mode)
@@ -132,7 +212,8 @@ class OperatingPoint:
             "grain_mass": float(self.grain_mass),
             "gravity": float(self.gravity),
             "control_mode": mode.value,
-            "height": np.nan if self.height is None else float(self.height),
+            # height applies to control_mode=fixed only: left out of the other modes' rows
+            "height": float(self.height) if mode is ControlMode.FIXED and self.height is not None else np.nan,
             "frequency": excitation_frequency(plant, self.frequency),
         }
 

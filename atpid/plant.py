@@ -32,6 +32,10 @@ def _require(name: str, value: float, ok: bool, what: str) -> None:
         raise ValueError(f"{name}={value!r}: {what}")
 
 
+MAX_GRAIN_FRACTION = 0.99  # mu = 0.999 leaves the first cycle without a floor return
+MAX_GRAVITY = 100.0  # m/s^2; Jupiter's is 24.8
+
+
 @dataclass(frozen=True)
 class Plant:
     """Beam, grain and container of the ATPID test stand.
@@ -71,6 +75,11 @@ class Plant:
     contact_damping_factor: float = PAPER_DEFAULTS["contact_damping_factor"]
 
     def __post_init__(self) -> None:
+        self._check()
+        for f in fields(self):  # numpy scalars in, plain floats kept
+            object.__setattr__(self, f.name, float(getattr(self, f.name)))
+
+    def _check(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
             _require(
@@ -88,9 +97,11 @@ class Plant:
         _require(
             "grain_mass",
             self.grain_mass,
-            0 < self.grain_mass < 1,
-            "is the grain's fraction of the whole mass and must lie in (0, 1)",
+            0 < self.grain_mass <= MAX_GRAIN_FRACTION,
+            f"is the grain's fraction of the whole mass and must lie in (0, {MAX_GRAIN_FRACTION}] (above, the "
+            "beam is a small appendix of the grain and the Complex Model's first cycle degenerates)",
         )
+        _require("gravity", self.gravity, self.gravity <= MAX_GRAVITY, f"must be <= {MAX_GRAVITY:g} m/s^2")
         for name in ("grain_poisson", "wall_poisson"):
             value = getattr(self, name)
             _require(name, value, -1 < value < 0.5, "a Poisson ratio must lie in (-1, 0.5)")

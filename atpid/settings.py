@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 
 
 def require_positive(key: str, value, *, integer: bool = False, allow_zero: bool = False, unit: str = "") -> float:
@@ -10,7 +11,7 @@ def require_positive(key: str, value, *, integer: bool = False, allow_zero: bool
 
     Raises ``ValueError("key=value: must be ...")`` otherwise; bools are not numbers here.
     """
-    kinds = (int,) if integer else (int, float)
+    kinds = numbers.Integral if integer else numbers.Real  # numpy scalars are numbers too
     ok = isinstance(value, kinds) and not isinstance(value, bool) and math.isfinite(value)
     if not (ok and (value >= 0 if allow_zero else value > 0)):
         kind = "an integer" if integer else "a finite number"

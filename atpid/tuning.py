@@ -7,6 +7,7 @@ of fixed length from a fixed start, as a function of the height.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -55,7 +56,7 @@ class TuningSettings:
         require_positive("tuning.max_iterations", self.max_iterations, integer=True)
         require_positive("tuning.probes", self.probes, integer=True, allow_zero=True)
         if not (
-            isinstance(self.probe_ratio, (int, float)) and math.isfinite(self.probe_ratio) and self.probe_ratio > 1
+            isinstance(self.probe_ratio, numbers.Real) and math.isfinite(self.probe_ratio) and self.probe_ratio > 1
         ):
             raise ValueError(f"tuning.probe_ratio={self.probe_ratio!r}: must be a number > 1")
 

@@ -22,7 +22,6 @@ control_mode: model      # closed | fixed | measured | model | search
 height: null             # container height for control_mode=fixed (m)
 frequency: null          # excitation frequency (Hz); null: the closed-damper resonance, Eq. (19)
 name: ${now:%Y-%m-%d_%H-%M-%S}   # the sweep's folder: data/sweeps/<name>/
-n_jobs_inner: 1          # cores for scans inside one job (keep 1 under a parallel launcher)
 resume: same_code        # re-run into a name: same_code skips points this code did | reuse_stale | never
 
 hydra:
@@ -35,4 +34,4 @@ hydra:
     chdir: false
     config:
       override_dirname:
-        exclude_keys: [name, experiment, n_jobs_inner, record.mode, resume]
+        exclude_keys: [name, experiment, record.mode, resume]

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import typing
 from dataclasses import MISSING, dataclass, field, fields, make_dataclass
+from pathlib import Path
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
@@ -56,7 +57,6 @@ class Config:
     height: typing.Optional[float] = None  # noqa: UP045 (OmegaConf reads typing.Optional)
     frequency: typing.Optional[float] = None  # noqa: UP045
     name: str = "adhoc"
-    n_jobs_inner: int = 1
     resume: str = "same_code"
     plant: PlantSchema = field(default_factory=PlantSchema)
     sim: SimSchema = field(default_factory=SimSchema)
@@ -95,6 +95,9 @@ def _check_keys(cfg: DictConfig, schema: type, prefix: str = "") -> None:
 def to_point(cfg: DictConfig) -> OperatingPoint:
     """The job's OperatingPoint, validated (ValueError names the offending key and value)."""
     _check_keys(cfg, Config)
+    name = str(cfg.name)
+    if not name.strip() or name.startswith("/") or ".." in Path(name).parts:
+        raise ValueError(f"name={name!r}: must name a folder inside data/sweeps/ (not empty, not absolute, no '..')")
     if cfg.resume not in RESUME_POLICIES:
         raise ValueError(f"resume={cfg.resume!r}: must be one of {', '.join(RESUME_POLICIES)}")
     mode = cfg.control_mode
@@ -117,7 +120,6 @@ def to_point(cfg: DictConfig) -> OperatingPoint:
             "control": _build(ControlSettings, cfg.control),
             "sensor": _build(SensorSettings, cfg.sensor),
             "record": _build(RecordSettings, cfg.record),
-            "n_jobs": cfg.n_jobs_inner,
         },
     )
     point.validate()

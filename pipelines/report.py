@@ -10,6 +10,7 @@ the paper's reference numbers (SPEC §9) beside ours.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import matplotlib
@@ -19,7 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from .results import MERGED, source_hash  # noqa: E402
+from .results import MERGED, CorruptFile, read_table, source_hash  # noqa: E402
 
 ROOT = Path.cwd()  # outputs go under the folder the command runs in, never into the installed package
 
@@ -30,7 +31,10 @@ def load(sweep_dirs: list[Path]) -> pd.DataFrame:
         path = d / MERGED if d.is_dir() else d
         if not path.exists():
             raise SystemExit(f"sweep_dir={str(d)!r}: no {MERGED} there (run python -m pipelines.collect {d})")
-        frame = pd.read_parquet(path)
+        try:
+            frame = read_table(path)
+        except CorruptFile as exc:
+            raise SystemExit(f"error: cannot read the sweep's table {exc} (re-merge: python -m pipelines.collect {d})")
         frame["sweep"] = path.parent.name
         frame["sweep_dir"] = str(path.parent)
         frames.append(frame)
@@ -40,7 +44,13 @@ def load(sweep_dirs: list[Path]) -> pd.DataFrame:
 def trace(row: pd.Series, name: str) -> pd.DataFrame | None:
     """A job's trace table (``traces/<name>.parquet``), None when the job has none."""
     path = Path(row.sweep_dir) / row.job / "traces" / f"{name}.parquet"
-    return pd.read_parquet(path) if path.exists() else None
+    if not path.exists():
+        return None
+    try:
+        return read_table(path)
+    except CorruptFile as exc:
+        print(f"warning: figure drawn without a trace that cannot be read: {exc}", file=sys.stderr)
+        return None
 
 
 def _series_label(grain_mass: float, gravity: float, vary_g: bool) -> str:

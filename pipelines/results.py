@@ -176,7 +176,7 @@ def source_hash() -> str:
 def config_hash(cfg) -> str:
     """Hash of the resolved job config, less what does not change the result."""
     data = OmegaConf.to_container(cfg, resolve=True)
-    for key in ("name", "n_jobs_inner", "resume"):
+    for key in ("name", "resume"):
         data.pop(key, None)
     data.get("record", {}).pop("mode", None)
     return hashlib.sha256(dumps(data).encode()).hexdigest()[:16]

@@ -109,7 +109,7 @@ def swept_columns(cfg: DictConfig, overrides: list[str]) -> dict[str, object]:
     columns = {}
     for item in overrides:
         key = item.split("=", 1)[0].lstrip("+~")
-        if key in ("name", "experiment", "n_jobs_inner", "resume") or key.startswith("hydra"):
+        if key in ("name", "experiment", "resume") or key.startswith("hydra"):
             continue
         value = OmegaConf.select(cfg, key, default=item.split("=", 1)[1])
         if isinstance(value, (DictConfig, ListConfig)):  # a group choice (+case=case_1) or a list: as typed

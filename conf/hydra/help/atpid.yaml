@@ -18,7 +18,6 @@ template: |
     height=null            container height for control_mode=fixed, m, in [2r, plant.max_height]
     frequency=null         excitation frequency, Hz, > 0 (null: the closed-damper resonance, Eq. 19)
     name=<timestamp>       the sweep's folder data/sweeps/<name>/
-    n_jobs_inner=1         cores for scans inside one job, integer >= 1
     resume=same_code       same_code | reuse_stale | never (re-running into a name)
 
   Groups (choose with group=option; set a key with group.key=value):

@@ -300,5 +300,48 @@ def main(cfg: DictConfig) -> dict:
         sys.exit(2)
 
 
-if __name__ == "__main__":
+def composition_error(argv: list[str]) -> str | None:
+    """One line for input that Hydra itself cannot compose (an unknown key, a wrong type, a
+    missing option), found on a sweep's first point before Hydra starts: Hydra would print a
+    few lines and exit 1 where atpid's own checks print one and exit 2. None when it composes
+    (or when the arguments ask Hydra for something else: --help, --cfg, completion)."""
+    from hydra import compose, initialize_config_module
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    if any(a.startswith("-") and a not in ("-m", "--multirun") for a in argv):
+        return None
+    try:
+        parsed = OverridesParser.create().parse_overrides([a for a in argv if not a.startswith("-")])
+        first = []
+        for o in parsed:
+            if not o.is_sweep_override():
+                first.append(o.input_line)
+                continue
+            prefix = "~" if o.is_delete() else "++" if o.is_force_add() else "+" if o.is_add() else ""
+            first.append(f"{prefix}{o.key_or_group}={next(o.sweep_string_iterator())}")
+    except HydraException:
+        return None  # the grammar (or a glob over groups): Hydra says it itself
+    try:
+        with initialize_config_module("pipelines.conf", version_base="1.3"):
+            compose("config", overrides=first)
+    except (HydraException, OmegaConfBaseException) as exc:
+        lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+        keep = [line for line in lines if not line.startswith(("full_key:", "object_type=", "reference_type="))]
+        return " ".join(keep).split(" Config search path:")[0] or type(exc).__name__
+    return None
+
+
+def cli() -> None:
+    """``atpid-sweep`` and ``python -m pipelines.sweep``: Hydra's command line, with input it
+    cannot compose reported in one line and exit code 2, as atpid's own checks do."""
+    problem = composition_error(sys.argv[1:])
+    if problem is not None:
+        print(f"error: {problem}", file=sys.stderr)
+        sys.exit(2)
     main()
+
+
+if __name__ == "__main__":
+    cli()

@@ -1,0 +1,226 @@
+"""The bad-input corpus: every category of wrong value, on the command line and through the
+Python API, gets a clear error naming the key before any work, and valid input is accepted.
+The counts are in the README's reliability section."""
+
+import math
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_module
+from hydra.errors import HydraException
+from omegaconf.errors import OmegaConfBaseException
+
+import atpid
+from atpid.closed_loop import ControlSettings, SensorSettings
+from atpid.operating_point import RecordSettings
+from pipelines.config import register, to_point
+
+from .conftest import SMALL, run_sweep
+
+# override -> the key its message must name
+COMMAND_LINE = {
+    # types
+    "grain_mass=abc": "grain_mass",
+    "amplitude=[1,2]": "amplitude",
+    "sensor.seed=1.5": "sensor.seed",
+    "control.measure_periods=2.5": "control.measure_periods",
+    "record.rerun=maybe": "record.rerun",
+    "control.schedule=[[0,abc]]": "control.schedule",
+    "control.schedule=[abc]": "control.schedule",
+    "control.schedule=5": "control.schedule",
+    # ranges of single keys
+    "grain_mass=0": "grain_mass",
+    "grain_mass=1.5": "grain_mass",
+    "grain_mass=0.999": "grain_mass",
+    "amplitude=-0.01": "amplitude",
+    "amplitude=0": "amplitude",
+    "amplitude=nan": "amplitude",
+    "amplitude=inf": "amplitude",
+    "gravity=-1": "gravity",
+    "gravity=1e9": "gravity",
+    "control_mode=foo": "control_mode",
+    "control_mode=fixed": "height",
+    "control_mode=fixed height=0.001": "height",
+    "control_mode=fixed height=99": "height",
+    "frequency=0": "frequency",
+    "frequency=-5": "frequency",
+    "frequency=1000": "frequency",
+    "frequency=1e6": "frequency",
+    "frequency=0.01": "frequency",
+    "plant.stiffness=-1": "stiffness",
+    "plant.beam_mass=0": "beam_mass",
+    "plant.damping=-0.1": "damping",
+    "plant.grain_radius=0": "grain_radius",
+    "plant.grain_radius=10": "max_height",
+    "plant.max_height=0.001": "max_height",
+    "plant.grain_poisson=0.7": "grain_poisson",
+    "plant.wall_youngs=0": "wall_youngs",
+    "plant.contact_damping_factor=-1": "contact_damping_factor",
+    "sim.rtol=0": "sim.rtol",
+    "sim.rtol=1": "sim.rtol",
+    "sim.atol=1": "sim.atol",
+    "sim.max_step=0": "sim.max_step",
+    "sim.max_steps=0": "sim.max_steps",
+    "sim.duration=0": "sim.duration",
+    "sim.trace_rate=-1": "sim.trace_rate",
+    "pca.cm_duration=0": "pca.cm_duration",
+    "pca.max_iterations=0": "pca.max_iterations",
+    "pca.gamma=-1": "pca.gamma",
+    "pca.transient_periods=-1": "pca.transient_periods",
+    "pca.fixed_point_tolerance=0": "pca.fixed_point_tolerance",
+    "objective.measure=best": "objective.measure",
+    "objective.window_periods=1": "objective.window_periods",
+    "objective.transient_periods=-1": "objective.transient_periods",
+    "tuning.method=magic": "tuning.method",
+    "tuning.tolerance=0": "tuning.tolerance",
+    "tuning.probe_ratio=1": "tuning.probe_ratio",
+    "tuning.probes=-1": "tuning.probes",
+    "tuning.max_iterations=0": "tuning.max_iterations",
+    "control.duration=0": "control.duration",
+    "control.actuator_time=0": "control.actuator_time",
+    "control.max_speed=0": "control.max_speed",
+    "control.measure_periods=0": "control.measure_periods",
+    "control.deadband=-0.1": "control.deadband",
+    "control.deadband=5": "control.deadband",
+    "control.detection_threshold=0": "control.detection_threshold",
+    "control.model_stiffness_error=1": "control.model_stiffness_error",
+    "control.compute_delay=-1": "control.compute_delay",
+    "control.schedule=[[0,0.02],[0,0.01]]": "control.schedule",
+    "control.schedule=[[0,-0.02]]": "control.schedule",
+    "sensor.rate=0": "sensor.rate",
+    "sensor.noise_std=-1": "sensor.noise_std",
+    "sensor.seed=-1": "sensor.seed",
+    "record.mode=stream": "record.mode",
+    "record.rate=0": "record.rate",
+    "record.live_batch=0": "record.live_batch",
+    "record.connect_url=notaurl": "record.connect_url",
+    "record.connect_url=http://host:abc": "record.connect_url",
+    "resume=sometimes": "resume",
+    "name=": "name",
+    "name=../elsewhere": "name",
+    "no_such_key=1": "no_such_key",
+    "+no_such_key=1": "no_such_key",
+    "plant.no_such=1": "no_such",
+    # checks that combine keys
+    "amplitude=1": "amplitude",  # Eq. (15) above plant.max_height in model mode
+    "amplitude=1e9 control_mode=closed": "amplitude",  # a base motion beyond the ceiling's travel
+    "sim.duration=1e9 control_mode=closed": "sim.duration",  # memory from duration
+    "control.duration=1e9 control_mode=measured": "control.duration",
+    "sim.trace_rate=1e12 control_mode=closed": "sim.trace_rate",  # memory from duration and rate
+    "sensor.rate=1e12 control_mode=measured": "sensor.rate",
+    "sensor.rate=2 control_mode=measured": "sensor.rate",  # below the vibration it must see
+    "record=rerun record.rate=1e9 control_mode=measured": "record.rate",
+}
+VALID = [
+    "grain_mass=0.99",
+    "gravity=0",
+    "gravity=24.8",
+    "frequency=5.0",
+    "control_mode=fixed height=0.39",
+    "control_mode=closed height=-1",  # height applies to fixed only: left out of the row
+    "sim.rtol=1e-3",
+    "control.deadband=0",
+    "sensor.noise_std=1 control_mode=measured",  # warned, not refused
+    "record.connect_url=rerun+http://127.0.0.1:9876/proxy",
+    "amplitude=0.9 plant.max_height=40",
+    "control.schedule=[[0,0.02],[5,0.01]]",
+    "name=nested/study",
+]
+
+
+@pytest.fixture(scope="module")
+def composer():
+    register()
+    with initialize_config_module("pipelines.conf", version_base="1.3"):
+        yield lambda line: to_point(compose("config", overrides=line.split()))
+
+
+@pytest.mark.parametrize("line, key", COMMAND_LINE.items())
+def test_bad_command_line_input_names_its_key(composer, line, key):
+    """Composition (types, unknown keys) or atpid's checks (ranges, combinations) reject it; the
+    sweeper prints either as one line and exits 2 (test_sweep checks that path end to end)."""
+    with pytest.raises((ValueError, HydraException, OmegaConfBaseException)) as info:
+        composer(line)
+    assert key in str(info.value), str(info.value)
+
+
+@pytest.mark.parametrize("line", VALID)
+def test_valid_command_line_input_is_accepted(composer, line):
+    point = composer(line)
+    assert point.amplitude > 0
+
+
+@pytest.mark.parametrize(
+    "line", ["control.schedule=[[0,abc]]", "sim.rtol=1", "frequency=1000", "name=", "no_such_key=1", "tuning=foo"]
+)
+@pytest.mark.parametrize("multirun", [False, True])
+def test_one_line_and_exit_2_in_both_modes(tmp_path, line, multirun):
+    proc = run_sweep(
+        *line.split(), *SMALL, f"hydra.sweep.dir={tmp_path}", f"hydra.run.dir={tmp_path}", *(["-m"] if multirun else [])
+    )
+    assert proc.returncode == 2
+    out = proc.stderr + proc.stdout
+    assert "Traceback" not in out and not list(tmp_path.glob("**/result.parquet"))
+    errors = [line for line in out.splitlines() if "error" in line.lower()]
+    assert len(errors) == 1, out
+
+
+def plant(**kw):
+    return lambda: atpid.Plant(**kw)
+
+
+API = {
+    "Plant(grain_mass='a')": (plant(grain_mass="a"), "grain_mass"),
+    "Plant(grain_mass=None)": (plant(grain_mass=None), "grain_mass"),
+    "Plant(grain_mass=True)": (plant(grain_mass=True), "grain_mass"),
+    "Plant(grain_mass=1.0)": (plant(grain_mass=1.0), "grain_mass"),
+    "Plant(gravity=nan)": (plant(gravity=math.nan), "gravity"),
+    "Plant(stiffness=[1])": (plant(stiffness=[1]), "stiffness"),
+    "Plant(max_height=0.01)": (plant(max_height=0.01), "max_height"),
+    "simulate(amplitude='x')": (lambda: atpid.simulate(atpid.Plant(), "x", 0.3, 1.0), "amplitude"),
+    "simulate(height='x')": (lambda: atpid.simulate(atpid.Plant(), 0.02, "x", 1.0), "height"),
+    "simulate(height=0.001)": (lambda: atpid.simulate(atpid.Plant(), 0.02, 0.001, 1.0), "height"),
+    "simulate(t_end=None)": (lambda: atpid.simulate(atpid.Plant(), 0.02, 0.3, None), "t_end"),
+    "simulate(t_end=-1)": (lambda: atpid.simulate(atpid.Plant(), 0.02, 0.3, -1.0), "t_end"),
+    "simulate(t_end=1e6)": (lambda: atpid.simulate(atpid.Plant(), 0.02, 0.3, 1e6), "t_end"),
+    "simulate(t0=nan)": (lambda: atpid.simulate(atpid.Plant(), 0.02, 0.3, 1.0, t0=math.nan), "t0"),
+    "simulate(frequency=0)": (lambda: atpid.simulate(atpid.Plant(), 0.02, 0.3, 1.0, frequency=0), "frequency"),
+    "simulate(sample_rate=0)": (lambda: atpid.simulate(atpid.Plant(), 0.02, 0.3, 1.0, sample_rate=0), "sample_rate"),
+    "optimise_height(amplitude='0.02')": (lambda: atpid.optimise_height(atpid.Plant(), "0.02"), "amplitude"),
+    "optimise_height(amplitude=-1)": (lambda: atpid.optimise_height(atpid.Plant(), -1.0), "amplitude"),
+    "predict_height(response=nan)": (lambda: atpid.predict_height(atpid.Plant(), math.nan), "amplitude"),
+    "SolverSettings(rtol='1')": (lambda: atpid.SolverSettings(rtol="1"), "sim.rtol"),
+    "SolverSettings(rtol=0.1)": (lambda: atpid.SolverSettings(rtol=0.1), "sim.rtol"),
+    "SolverSettings(max_steps=1.5)": (lambda: atpid.SolverSettings(max_steps=1.5), "sim.max_steps"),
+    "PCASettings(max_iterations=0)": (lambda: atpid.PCASettings(max_iterations=0), "pca.max_iterations"),
+    "TuningSettings(method='x')": (lambda: atpid.TuningSettings(method="x"), "tuning.method"),
+    "ObjectiveSettings(measure='x')": (lambda: atpid.ObjectiveSettings(measure="x"), "objective.measure"),
+    "ControlSettings(schedule=[[0,'a']])": (lambda: ControlSettings(schedule=[[0, "a"]]), "control.schedule"),
+    "ControlSettings(deadband=2)": (lambda: ControlSettings(deadband=2.0), "control.deadband"),
+    "SensorSettings(seed=-1)": (lambda: SensorSettings(seed=-1), "sensor.seed"),
+    "SensorSettings(seed=1.5)": (lambda: SensorSettings(seed=1.5), "sensor.seed"),
+    "RecordSettings(connect_url='x')": (lambda: RecordSettings(connect_url="x"), "record.connect_url"),
+}
+API_VALID = {
+    "Plant(grain_mass=np.float32(0.1))": lambda: atpid.Plant(grain_mass=np.float32(0.1)),
+    "Plant(stiffness=np.int64(427))": lambda: atpid.Plant(stiffness=np.int64(427)),
+    "simulate(np.float32 amplitude and height, np.int64 t_end)": lambda: atpid.simulate(
+        atpid.Plant(), np.float32(0.02), np.float64(0.39), np.int64(1)
+    ),
+    "SolverSettings(max_steps=np.int64(1000))": lambda: atpid.SolverSettings(max_steps=np.int64(1000)),
+    "SensorSettings(seed=np.int64(3))": lambda: SensorSettings(seed=np.int64(3)),
+}
+
+
+@pytest.mark.parametrize("name", API)
+def test_bad_api_input_is_a_one_line_value_error_naming_the_key(name):
+    call, key = API[name]
+    with pytest.raises(ValueError) as info:
+        call()
+    message = str(info.value)
+    assert key in message and "\n" not in message, message
+
+
+@pytest.mark.parametrize("name", API_VALID)
+def test_the_api_takes_numbers_of_any_kind(name):
+    assert API_VALID[name]() is not None

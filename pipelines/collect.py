@@ -11,31 +11,37 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
-from collections.abc import Collection
+from collections.abc import Mapping
 from pathlib import Path
 
-from .results import merge
+import pandas as pd
+
+from .results import MISSING_JOB, merge, missing_rows
 
 log = logging.getLogger("atpid.collect")
 
 INCOMPLETE = 3  # exit code of a sweep or a merge whose table lacks points
 
 
-def report_merged(sweep_dir: Path, expected: Collection[str] = ()) -> bool:
+def report_merged(sweep_dir: Path, expected: Mapping[str, dict] | None = None, cause: str | None = None) -> bool:
     """Merge, say where the table is and what is missing from it; True when it is complete.
 
-    ``expected`` are the config hashes of the points the sweep asked for (empty: whatever the
-    folder holds counts as complete, unless a file was corrupt)."""
-    merged = merge(sweep_dir)
+    ``expected`` maps the config hashes of the points the sweep asked for to their parameters
+    (None: whatever the folder holds counts, unless a file was corrupt). A point without a row
+    (its worker died, its job raised) gets a ``failed`` row in the merged table with ``cause``,
+    and none on disk in its folder, so that a re-run of the sweep computes it."""
+    merged = merge(sweep_dir, missing_rows(expected or {}, cause))
     for problem in merged.corrupt:
         log.error(f"corrupt job file, moved aside (the next run recomputes it): {problem}")
     if merged.path is None:
         log.error(f"no job results under {sweep_dir}")
         return False
-    have = set(merged.rows.config_hash)
-    missing = [h for h in expected if h not in have]
+    missing = int((merged.rows.get("job", pd.Series(dtype=object)) == MISSING_JOB).sum())
     if missing:
-        log.error(f"{len(missing)} of {len(expected)} points have no row in {merged.path} (re-run the sweep to resume)")
+        log.error(
+            f"{missing} of {len(expected)} points have no job row ({cause or 'no cause known'}); "
+            f"they are failed rows in {merged.path}: re-run the sweep to compute them"
+        )
     log.info(f"results: {merged.path}  (pandas.read_parquet('{merged.path}'))")
     return not merged.corrupt and not missing
 

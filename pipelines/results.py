@@ -10,12 +10,13 @@ import importlib.util
 import json
 import os
 import subprocess
+from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf
 
 RESULT = "result.parquet"
 MERGED = "results.parquet"
@@ -182,6 +183,20 @@ def config_hash(cfg) -> str:
     return hashlib.sha256(dumps(data).encode()).hexdigest()[:16]
 
 
+def swept_columns(cfg: DictConfig, overrides: list[str]) -> dict[str, object]:
+    """The job's overrides as columns, typed by the config (``sensor.noise_std`` -> 0.002)."""
+    columns = {}
+    for item in overrides:
+        key = item.split("=", 1)[0].lstrip("+~")
+        if key in ("name", "experiment", "resume") or key.startswith("hydra"):
+            continue
+        value = OmegaConf.select(cfg, key, default=item.split("=", 1)[1])
+        if isinstance(value, (DictConfig, ListConfig)):  # a group choice (+case=case_1) or a list: as typed
+            value = item.split("=", 1)[1]
+        columns[key] = value.name if hasattr(value, "name") and not isinstance(value, str) else value
+    return columns
+
+
 def write_table(
     frame: pd.DataFrame, path: Path, metadata: dict[str, str] | None = None, trace: str | None = None
 ) -> None:
@@ -268,7 +283,24 @@ class Merged:
     corrupt: list[str]
 
 
-def merge(sweep_dir: Path) -> Merged:
+MISSING_JOB = "(no job row)"  # the job column of a point whose job left no row
+
+
+def missing_rows(expected: dict[str, dict], cause: str | None) -> Callable[[pd.DataFrame], pd.DataFrame]:
+    """For ``merge``: failed rows for the expected points the jobs' rows lack."""
+
+    def rows(have: pd.DataFrame) -> pd.DataFrame:
+        known = set(have.config_hash) if "config_hash" in have else set()
+        lacking = [(h, p) for h, p in expected.items() if h not in known]
+        message = f"the job left no row: {cause}" if cause else "the job left no row"
+        return pd.DataFrame(
+            [{**p, "status": "failed", "message": message, "config_hash": h, "job": MISSING_JOB} for h, p in lacking]
+        )
+
+    return rows
+
+
+def merge(sweep_dir: Path, add: Callable[[pd.DataFrame], pd.DataFrame] | None = None) -> Merged:
     """Merge every job's row under ``sweep_dir`` into ``sweep_dir/results.parquet``.
 
     One row per point (the newest, by config hash); parameters as typed columns; the code
@@ -287,12 +319,15 @@ def merge(sweep_dir: Path) -> Merged:
             continue
         frame["job"] = str(path.parent.relative_to(sweep_dir))
         rows.append(frame)
-    if not rows:
-        return Merged(None, pd.DataFrame(), corrupt)
-    merged = pd.concat(rows, ignore_index=True)
+    merged = pd.concat(rows, ignore_index=True) if rows else pd.DataFrame({"config_hash": [], "finished": []})
     merged = merged.sort_values("finished").drop_duplicates("config_hash", keep="last")
+    if add is not None:  # rows for points without a job row (``missing_rows``)
+        merged = pd.concat([frame for frame in (merged, add(merged)) if len(frame)], ignore_index=True)
+    if merged.empty:
+        return Merged(None, merged, corrupt)
     # a row computed by other code than the merging one (kept by resume=reuse_stale) says so
-    merged["stale"] = merged.get("source_hash", pd.Series(index=merged.index, dtype=object)) != source_hash()
+    computed = merged.get("source_hash", pd.Series(index=merged.index, dtype=object))
+    merged["stale"] = (computed != source_hash()) & (merged.job != MISSING_JOB)
     merged = _typed(merged.sort_values("job").reset_index(drop=True))
     config = sweep_dir / "multirun.yaml"
     metadata = {"revision": code_revision(), "source_hash": source_hash(), "points": str(len(merged))}

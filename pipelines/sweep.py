@@ -22,7 +22,7 @@ import hydra
 import pandas as pd
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
-from omegaconf import DictConfig, ListConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
 from atpid.operating_point import OperatingPoint, PointResult, run_point
@@ -42,6 +42,7 @@ from .results import (
     set_aside,
     source_hash,
     summary_line,
+    swept_columns,
     write_table,
 )
 from .warmup import compile_kernels
@@ -102,20 +103,6 @@ def write_job(job_dir: Path, result: PointResult, key: str, cfg: DictConfig) -> 
         job_dir / RESULT,
         {"config_hash": key, **code, "traces": json.dumps(written), "config": OmegaConf.to_yaml(cfg, resolve=True)},
     )
-
-
-def swept_columns(cfg: DictConfig, overrides: list[str]) -> dict[str, object]:
-    """The job's overrides as columns, typed by the config (``sensor.noise_std`` -> 0.002)."""
-    columns = {}
-    for item in overrides:
-        key = item.split("=", 1)[0].lstrip("+~")
-        if key in ("name", "experiment", "resume") or key.startswith("hydra"):
-            continue
-        value = OmegaConf.select(cfg, key, default=item.split("=", 1)[1])
-        if isinstance(value, (DictConfig, ListConfig)):  # a group choice (+case=case_1) or a list: as typed
-            value = item.split("=", 1)[1]
-        columns[key] = value.name if hasattr(value, "name") and not isinstance(value, str) else value
-    return columns
 
 
 class Recording:

@@ -28,6 +28,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 log = logging.getLogger("atpid.sweep")
 SWEEP_PID = "ATPID_SWEEP_PID"
+RETRIES = 1  # a worker killed once (the OOM killer, a signal) costs its points one more run, not the sweep
 
 
 class ValidatingSweeper(BasicSweeper):
@@ -44,18 +45,24 @@ class ValidatingSweeper(BasicSweeper):
 
     def sweep(self, arguments: list[str]) -> Any:
         """Hydra's sweep, then the merge, always, and an exit code that says whether the table
-        is complete. A job that raised, or a worker that died, does not lose the other rows."""
+        is complete. A job that raised, or a worker that died (joblib then stops every job in
+        flight), does not lose the other rows: the sweep runs once more, skipping the points
+        done, and whatever still has no row is a ``failed`` row naming the cause."""
         from pipelines.collect import INCOMPLETE, report_merged
 
-        self.expected: set[str] = set()
+        self.expected: dict[str, dict] = {}  # config hash -> the point's parameters
         os.environ[SWEEP_PID] = str(os.getpid())  # the workers watch it (pipelines.sweep.watch_sweep)
         returns, failure = None, None
-        try:
-            returns = super().sweep(arguments)
-        except Exception as exc:  # a job raised, or the launcher lost a worker
-            failure = " ".join(str(exc).split()) or type(exc).__name__
-            log.error(f"the sweep did not finish: {type(exc).__name__}: {failure}")
-        complete = report_merged(Path(self.config.hydra.sweep.dir), self.expected)
+        for attempt in range(1 + RETRIES):
+            self.batch_index = 0  # Hydra's batch cursor: a retry walks the points again
+            try:
+                returns, failure = super().sweep(arguments), None
+                break
+            except Exception as exc:  # a job raised, or the launcher lost a worker (and its jobs with it)
+                failure = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+                again = "; running the points without a row once more" if attempt < RETRIES else ""
+                log.error(f"the sweep did not finish: {failure}{again}")
+        complete = report_merged(Path(self.config.hydra.sweep.dir), self.expected, cause=failure)
         if failure is not None or not complete:
             sys.exit(INCOMPLETE)
         return returns
@@ -87,7 +94,7 @@ class ValidatingSweeper(BasicSweeper):
 
     def _check_points(self, batch: Sequence[Sequence[str]]) -> None:
         from pipelines.config import to_point
-        from pipelines.results import config_hash
+        from pipelines.results import config_hash, swept_columns
 
         loader = self.hydra_context.config_loader
         parser = OverridesParser.create(config_loader=loader)
@@ -118,8 +125,12 @@ class ValidatingSweeper(BasicSweeper):
                     except OmegaConfBaseException as exc:
                         raise HydraException(f"{where}: {o.key_or_group}={o.value()!r}: {exc}") from None
             try:
-                to_point(cfg)
+                point = to_point(cfg)
             except ValueError as exc:
                 raise HydraException(f"{where}: {exc}") from None
             job = OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"])
-            self.expected.add(config_hash(job))  # the point's row, as its job will key it
+            # the point's row, as its job will key it; its parameters, for a row if the job dies
+            self.expected[config_hash(job)] = {
+                **swept_columns(job, list(overrides)),
+                **point.parameters(point.validate()),
+            }

@@ -166,25 +166,53 @@ def wait_for(condition, timeout=120):
     return condition()
 
 
-def test_a_worker_killed_mid_sweep_loses_only_its_point(tmp_path, reference):
-    """The OOM killer's SIGKILL of a worker: the sweep says so, merges every finished row and
-    exits 3; the next run computes the rest, and the table is whole."""
-    out = tmp_path / "sweep"
-    proc = start_sweep(out, "control.duration=1200")  # jobs of several seconds, to kill one mid-way
-    assert wait_for(lambda: jobs_running(out))
-    workers = [
+def killed_sweep(out, kills: int):
+    """A sweep whose loky workers get SIGKILLed (the OOM killer) ``kills`` times, once per attempt."""
+    proc = start_sweep(out, "control.duration=1200")  # jobs of several seconds, to kill them mid-way
+    for k in range(kills):
+        assert wait_for(lambda: jobs_running(out) if k == 0 else busy_workers(proc.pid))
+        victims = busy_workers(proc.pid)
+        assert victims
+        victims[0].kill()
+        time.sleep(0.5)
+    output, _ = proc.communicate(timeout=300)
+    return proc, output
+
+
+def busy_workers(pid):
+    return [
         p
-        for p in children_of(proc.pid)
+        for p in children_of(pid)
         if "loky" in " ".join(p.cmdline()) and "resource_tracker" not in " ".join(p.cmdline())
     ]
-    assert workers
-    workers[0].kill()
-    output, _ = proc.communicate(timeout=300)
+
+
+def test_a_worker_killed_once_costs_a_rerun_not_the_sweep(tmp_path):
+    """joblib stops every job in flight when a worker dies; the sweep runs the points without a
+    row once more and the table is whole."""
+    out = tmp_path / "sweep"
+    proc, output = killed_sweep(out, kills=1)
+    assert proc.returncode == 0, output[-3000:]
+    assert "the sweep did not finish" in output and "once more" in output and "Traceback" not in output
+    table = pd.read_parquet(out / "results.parquet")
+    assert len(table) == 3 and (table.status == "ok").all()
+
+
+def test_a_worker_killed_every_time_leaves_failed_rows_naming_the_cause(tmp_path):
+    """Killed again on the second attempt: every row already computed is kept, the lost points
+    are failed rows naming the cause, the exit code says the table is incomplete, and the next
+    run of the sweep computes them."""
+    out = tmp_path / "sweep"
+    proc, output = killed_sweep(out, kills=2)
     assert proc.returncode == INCOMPLETE, output[-3000:]
-    assert "the sweep did not finish" in output and "Traceback" not in output
+    table = pd.read_parquet(out / "results.parquet")
+    assert len(table) == 3
+    lost = table[table.status == "failed"]
+    assert len(lost) >= 1 and lost.message.str.contains("TerminatedWorkerError").all()
+    assert set(lost.amplitude) <= {0.01, 0.02, 0.03} and not lost.stale.any()
     again = run_sweep(*POINTS, *SMALL, "control.duration=1200", f"hydra.sweep.dir={out}", "-m", timeout=600)
     assert again.returncode == 0, again.stderr[-3000:]
-    assert len(pd.read_parquet(out / "results.parquet")) == 3
+    assert (pd.read_parquet(out / "results.parquet").status == "ok").all()
 
 
 def test_workers_die_with_a_terminated_sweep(tmp_path):

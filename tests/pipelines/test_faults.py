@@ -250,3 +250,15 @@ def test_stale_temporary_files_are_removed(tmp_path):
     stale.write_bytes(b"x" * 1000)
     assert sweep_into(out)[0].returncode == 0
     assert not stale.exists()
+
+
+def test_report_names_an_unreadable_table(tmp_path):
+    (tmp_path / "results.parquet").write_bytes(b"not parquet")
+    proc = subprocess.run(
+        [sys.executable, "-m", "pipelines.report", str(tmp_path), "--out", str(tmp_path / "r")],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode != 0 and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and str(tmp_path / "results.parquet") in proc.stderr

@@ -88,6 +88,15 @@ PAPER_FIGURE = {
     "closed_loop_responses": "no counterpart: this sweep's closed loops, beam and height against time",
     "impact_phase_vs_height": "no counterpart: why h_PCA lies below the optimum (python -m pipelines.impact_phase)",
 }
+
+
+def counterpart(stem: str) -> str:
+    """A figure's paper counterpart, and whether it shows the paper's tuning and measure."""
+    base = stem.removesuffix(PAPER_MODE_SUFFIX)
+    text = PAPER_FIGURE.get(base, "no counterpart")
+    return text + (", with the paper's tuning and measure" if base != stem else "")
+
+
 # The loop outcome in the marker: filled where the criteria were met, open otherwise.
 OUTCOME_MARKER = {
     "criteria_met": ("o", True),
@@ -137,10 +146,15 @@ def _log_if_wide(ax, values, axis: str = "y") -> None:
         (ax.set_yscale if axis == "y" else ax.set_xscale)("log")
 
 
-def figures(model: pd.DataFrame, out: Path) -> list[Path]:
+PAPER_MODE_SUFFIX = "_paper_mode"  # the same figures from rows of the paper's tuning and measure
+
+
+def figures(model: pd.DataFrame, out: Path, suffix: str = "") -> list[Path]:
     """The sensitivity figures of the paper's Sec. 4 from the model-based rows (one per point:
-    several studies share points, e.g. the robustness study's, and agree on them)."""
+    several studies share points, e.g. the robustness study's, and agree on them). With
+    ``suffix`` (the paper-mode rows) the file names and titles say so."""
     written: list[Path] = []
+    tag = " [paper's tuning and measure]" if suffix else ""
     ok = model[model.h_opt.notna()].drop_duplicates(["amplitude", "grain_mass", "gravity"], keep="last")
     outcome = ok.loop_outcome if "loop_outcome" in ok else pd.Series("criteria_met", index=ok.index)
     ok = ok.assign(outcome=outcome.fillna("run_failed"))
@@ -156,11 +170,11 @@ def figures(model: pd.DataFrame, out: Path) -> list[Path]:
         _log_if_wide(ax, ok.amplitude, "x")
         _log_if_wide(ax, ok.h_opt)
         ax.set(xlabel="excitation amplitude A (m)", ylabel="optimal height h_opt (m)")
-        ax.set_title("Optimal ATPID height against amplitude (Figs. 27a-29a)")
+        ax.set_title("Optimal ATPID height against amplitude (Figs. 27a-29a)" + tag, fontsize=10 if tag else None)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8, loc="upper left")
         _outcome_legend(ax, ok.outcome)
-        _save(fig, out, "fig27-29a_optimal_height_vs_amplitude", written)
+        _save(fig, out, "fig27-29a_optimal_height_vs_amplitude" + suffix, written)
 
         fig, axes = plt.subplots(1, 2, figsize=(12.5, 4.6), sharey=True)
         for ax, col, title in (
@@ -177,8 +191,8 @@ def figures(model: pd.DataFrame, out: Path) -> list[Path]:
         axes[0].set_ylabel("|h - h_opt| / h_opt (%)")
         axes[1].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # outside: no data hidden
         _outcome_legend(axes[1], ok.outcome, loc="lower left", bbox_to_anchor=(1.01, 0.0))
-        fig.suptitle("PCA error against amplitude (Figs. 27b-29b)")
-        _save(fig, out, "fig27-29b_pca_error_vs_amplitude", written)
+        fig.suptitle("PCA error against amplitude (Figs. 27b-29b)" + tag)
+        _save(fig, out, "fig27-29b_pca_error_vs_amplitude" + suffix, written)
     if ok.grain_mass.nunique() > 1:
         lines = [(key, d.sort_values("grain_mass")) for key, d in ok.groupby(["amplitude", "gravity"]) if len(d) > 1]
         chosen = [x for x in lines if any(np.isclose(x[0][0], a) for a in PAPER_AMPLITUDES)]
@@ -195,13 +209,13 @@ def figures(model: pd.DataFrame, out: Path) -> list[Path]:
                 ax.plot(d.grain_mass, d[col], "-", color=colour, label=label)
                 _outcome_points(ax, d.grain_mass, d[col], d.outcome, colour)
             ax.set(xlabel="grain mass μ (fraction of the whole mass)", ylabel=ylabel)
-            ax.set_title(("Optimal height " if col == "h_opt" else "Damping efficiency ") + title)
+            ax.set_title(("Optimal height " if col == "h_opt" else "Damping efficiency ") + title + tag)
             if col == "h_opt":
                 _log_if_wide(ax, pd.concat([d[col] for _, d in lines]))
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
             _outcome_legend(ax, pd.concat([d.outcome for _, d in lines]), loc="lower left", bbox_to_anchor=(1.01, 0.0))
-            _save(fig, out, name, written)
+            _save(fig, out, name + suffix, written)
     return written
 
 
@@ -515,8 +529,13 @@ def summary(data: pd.DataFrame, written: list[Path], out: Path) -> Path:
     status = data.status.value_counts().to_dict()
     counts = [f"{len(data)} points; status: " + ", ".join(f"{k} {v}" for k, v in status.items()) + "."]
     if "loop_outcome" in data:
-        outcomes = data.loop_outcome.value_counts().to_dict()
-        counts.append("Loop outcomes (model-based rows): " + ", ".join(f"{k} {v}" for k, v in outcomes.items()) + ".")
+        for search, rows in data[data.loop_outcome.notna()].groupby("search"):
+            outcomes = rows.loop_outcome.value_counts().to_dict()
+            counts.append(
+                f"Loop outcomes, `tuning.method={search}` ({len(rows)} rows): "
+                + ", ".join(f"{k} {v}" for k, v in outcomes.items())
+                + "."
+            )
     if "measure" in data:
         measures = data.groupby(["search", "measure"]).size()
         counts.append(
@@ -540,10 +559,7 @@ def summary(data: pd.DataFrame, written: list[Path], out: Path) -> Path:
         "",
         "## Figures",
         "",
-        *[
-            f"- **{p.stem}** ({PAPER_FIGURE.get(p.stem, 'no counterpart')})\n\n  ![{p.stem}]({p.name})\n"
-            for p in written
-        ],
+        *[f"- **{p.stem}** ({counterpart(p.stem)})\n\n  ![{p.stem}]({p.name})\n" for p in written],
         "",
         *closed_loop_section(data),
         "## All points",
@@ -565,6 +581,9 @@ def main(argv: list[str] | None = None) -> None:
     out = args.out or ROOT / "reports" / data.sweep.iloc[0]
     out.mkdir(parents=True, exist_ok=True)
     written = figures(data[(data.control_mode == "model") & ~paper_mode(data)], out)
+    reproduced = data[(data.control_mode == "model") & paper_mode(data)]
+    if reproduced.amplitude.nunique() > 3:  # a sensitivity study run in paper mode too: its figures beside
+        written += figures(reproduced, out, PAPER_MODE_SUFFIX)
     tuning_figure(data, out, written)
     schedule_figures(data, out, written)
     closed_loop_figures(data, out, written)

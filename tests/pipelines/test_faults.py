@@ -215,14 +215,15 @@ def test_a_worker_killed_every_time_leaves_failed_rows_naming_the_cause(tmp_path
     assert (pd.read_parquet(out / "results.parquet").status == "ok").all()
 
 
-def test_workers_die_with_a_terminated_sweep(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_workers_die_with_a_terminated_sweep(tmp_path, sig):
     """SIGTERM (or SIGKILL) of the sweep's main process: its workers notice and exit; no job goes
     on writing into the folder."""
     out = tmp_path / "sweep"
     proc = start_sweep(out, "control.duration=1800")
     assert wait_for(lambda: jobs_running(out))
     workers = children_of(proc.pid)
-    os.kill(proc.pid, signal.SIGKILL)
+    os.kill(proc.pid, sig)
     proc.wait(timeout=30)
     gone = wait_for(lambda: not any(w.is_running() and w.status() != psutil.STATUS_ZOMBIE for w in workers), 30)
     for w in workers:  # whatever is left, so that the suite leaves nothing behind

@@ -9,7 +9,10 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --progress-bar off --upgrade pip
-	$(PY) -m pip install --progress-bar off -e '.[dev]'
+	@# pip says nothing while it unpacks the wheels (~25 s on a fresh machine): a line every 5 s meanwhile
+	$(PY) -m pip install --progress-bar off -e '.[dev]' & pid=$$!; \
+		while kill -0 $$pid 2>/dev/null; do sleep 5; kill -0 $$pid 2>/dev/null && echo "  ... pip is still installing"; done; \
+		wait $$pid
 	touch $(STAMP)
 
 # The main job: a small real sweep over the three grain masses (model-based PCA and closed loop).

@@ -39,7 +39,8 @@ def test_case_1_headline_of_the_committed_report(tmp_path):
 
 @pytest.mark.slow
 def test_every_headline_of_the_committed_report(tmp_path):
-    """Cases 1-3 in both readings, A = 0.09 m with mu = 0.3, the stand cases, the schedule."""
-    studies = ("paper_cases", "measured_cases", "schedule")
+    """Cases 1-3 in both readings and in paper mode, A = 0.09 m with mu = 0.3, the stand cases,
+    the schedule."""
+    studies = ("paper_cases", "paper_mode", "measured_cases", "schedule")
     fresh = recomputed(tmp_path, {name: [f"+experiment={name}"] for name in studies})
-    assert_committed(fresh, expected_rows=14)
+    assert_committed(fresh, expected_rows=16)

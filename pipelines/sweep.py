@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import socket
 import sys
 import threading
 import time
@@ -195,8 +196,10 @@ def watch_sweep() -> None:
     """In a sweep's worker process: exit when the sweep's main process is gone (SIGKILL or
     SIGTERM of it leaves the workers orphaned, and they would go on computing and writing)."""
     global _watching
-    pid = int(os.environ.get(SWEEP_PID, "0"))
-    if _watching or pid in (0, os.getpid()):
+    pid, _, host = os.environ.get(SWEEP_PID, "0@").partition("@")
+    pid = int(pid or 0)
+    # a job in the sweep's own process, or on another machine (a cluster node), has no parent to watch
+    if _watching or pid in (0, os.getpid()) or host != socket.gethostname():
         return
     _watching = True
 

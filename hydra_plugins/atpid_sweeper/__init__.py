@@ -15,6 +15,7 @@ from __future__ import annotations
 import logging
 import os
 import shutil
+import socket
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -51,7 +52,8 @@ class ValidatingSweeper(BasicSweeper):
         from pipelines.collect import INCOMPLETE, report_merged
 
         self.expected: dict[str, dict] = {}  # config hash -> the point's parameters
-        os.environ[SWEEP_PID] = str(os.getpid())  # the workers watch it (pipelines.sweep.watch_sweep)
+        # the workers on this machine watch it (pipelines.sweep.watch_sweep); a cluster's do not
+        os.environ[SWEEP_PID] = f"{os.getpid()}@{socket.gethostname()}"
         returns, failure = None, None
         for attempt in range(1 + RETRIES):
             self.batch_index = 0  # Hydra's batch cursor: a retry walks the points again

@@ -1,14 +1,10 @@
 """atpid: simulation and predictive control of the Adaptive Tuned Particle Impact Damper."""
 
-from .closed_loop import (
-    ClosedLoopRun,
-    ControlSettings,
-    SensorSettings,
-    make_controller,
-    run_closed_loop,
-)
+from .closed_loop import ClosedLoopRun, SensorSettings, run_closed_loop
 from .complex_model import HeightSchedule, SolverSettings, Status, Trajectory, compile_kernels, simulate
+from .controllers import ControlSettings, make_controller
 from .criteria import CriteriaResult, check_impacts, check_run
+from .operating_point import ControlMode, OperatingPoint, PointResult, RecordSettings, RunSettings, run_point
 from .plant import PAPER_DEFAULTS, Plant
 from .predictive_control import (
     LoopOutcome,
@@ -30,6 +26,12 @@ from .tuning import SearchResult, TuningSettings, bounded_minimum, brute_force_s
 
 __all__ = [
     "PAPER_DEFAULTS",
+    "ControlMode",
+    "OperatingPoint",
+    "PointResult",
+    "RecordSettings",
+    "RunSettings",
+    "run_point",
     "ClosedLoopRun",
     "ControlSettings",
     "CriteriaResult",

@@ -1,4 +1,4 @@
-"""Closed-loop control: the Complex Model plays the test stand, a controller sees the sensor.
+"""The closed-loop simulator: the Complex Model plays the test stand, a controller sees the sensor.
 
 ``run_closed_loop`` advances the CM in ticks of half a vibration period, chaining states
 exactly; after each tick the controller gets the new laser samples of the beam tip and of
@@ -9,86 +9,16 @@ new ceiling height, which the actuator reaches by the psi ramp of Eqs. (36)-(38)
 from __future__ import annotations
 
 import math
-import numbers
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
 
 from .complex_model import HeightSchedule, SolverSettings, Trajectory, simulate, step_values
+from .controllers import Controller, ControlSettings, Observations
 from .plant import Plant
-from .predictive_control import ObjectiveSettings, PCASettings, optimise_height
 from .settings import require_positive
-from .simplified_model import clamp_height, excitation_frequency, predict_height
-from .tuning import TuningSettings
-
-
-@dataclass(frozen=True)
-class ControlSettings:
-    """The controllers and the actuator (the ``control`` config group).
-
-    duration : length of a closed-loop run, s.
-    schedule : excitation amplitude by time, ``[[t, A], ...]`` (s, m); empty: ``amplitude``
-        throughout. Decision: a change takes effect at the next zero crossing of the excitation.
-    actuator_time : duration of a ceiling move, s (paper: 0.3 s).
-    max_speed : optional ceiling speed limit, m/s (a longer move when it binds).
-    measure_periods : periods per measurement of the measured-response controller (paper: 3).
-    deadband : the measured-response controller skips a move smaller than this fraction of the
-        current height (0: move on every measurement, as the paper's stand did).
-    detection_threshold : relative change of the measured excitation amplitude that counts as
-        a new excitation (model-based controller).
-    search_step : first step of the search controller, m.
-    search_wait_periods : periods the search controller waits after a move before measuring.
-    settle_band : the amplitude has settled once it stays within this fraction of its final value.
-    model_stiffness_error : the model-based controller's model has k_s (1 + this) (robustness).
-    compute_delay : delay of a model-based decision in simulated time, s (paper's stand:
-        0.7 s, Sec. 3.7). A fixed number, so that a run never depends on the machine's load.
-    measured_delay : opt-in: delay each model-based decision by its measured wall-clock
-        compute time instead (the run then differs from one machine, and one load, to another).
-    """
-
-    duration: float = 15.0
-    schedule: list = field(default_factory=list)
-    actuator_time: float = 0.3
-    max_speed: float | None = None
-    measure_periods: int = 3
-    deadband: float = 0.1
-    detection_threshold: float = 0.05
-    search_step: float = 0.25
-    search_wait_periods: int = 10
-    settle_band: float = 0.05
-    model_stiffness_error: float = 0.0
-    compute_delay: float = 0.7
-    measured_delay: bool = False
-
-    def __post_init__(self) -> None:
-        require_positive("control.compute_delay", self.compute_delay, allow_zero=True)
-        if not isinstance(self.measured_delay, bool):
-            raise ValueError(f"control.measured_delay={self.measured_delay!r}: must be true or false")
-        if not (isinstance(self.model_stiffness_error, numbers.Real) and -1 < self.model_stiffness_error < 1):
-            raise ValueError(f"control.model_stiffness_error={self.model_stiffness_error!r}: must lie in (-1, 1)")
-        for name in ("duration", "actuator_time", "detection_threshold", "search_step", "settle_band"):
-            require_positive(f"control.{name}", getattr(self, name))
-        for name in ("measure_periods", "search_wait_periods"):
-            require_positive(f"control.{name}", getattr(self, name), integer=True)
-        if self.max_speed is not None:
-            require_positive("control.max_speed", self.max_speed)
-        require_positive("control.deadband", self.deadband, allow_zero=True)
-        if self.deadband >= 1:
-            raise ValueError(f"control.deadband={self.deadband!r}: a fraction of the height, must be < 1")
-        last = -math.inf
-        for entry in self.schedule:
-            if isinstance(entry, str) or not hasattr(entry, "__len__") or len(entry) != 2:
-                raise ValueError(f"control.schedule entry {entry!r}: must be [time_s, amplitude_m]")
-            t, a = entry
-            if not all(isinstance(v, numbers.Real) and not isinstance(v, bool) for v in (t, a)):
-                raise ValueError(f"control.schedule entry {list(entry)!r}: time (s) and amplitude (m) must be numbers")
-            if not (math.isfinite(t) and t >= 0 and t > last):
-                raise ValueError(f"control.schedule time {t!r}: times must be >= 0 and increasing")
-            if not (math.isfinite(a) and a > 0):
-                raise ValueError(f"control.schedule amplitude {a!r} at t={t!r}: must be a finite number > 0 (m)")
-            last = t
+from .simplified_model import clamp_height, excitation_frequency
 
 
 @dataclass(frozen=True)
@@ -153,198 +83,6 @@ class Sensor:
         if self.noise_std > 0:
             values = values + self.rng.normal(0.0, self.noise_std, len(values))
         return values
-
-
-@dataclass(frozen=True)
-class Command:
-    """A height command: target (m), why, the computing time it took (s), and the delay (s)
-    before the actuator starts (the computation, where it is not negligible)."""
-
-    height: float
-    reason: str
-    compute_s: float = 0.0
-    delay_s: float = 0.0
-
-
-@dataclass
-class Observations:
-    """What a controller has seen so far: sampled beam tip and excitation signals."""
-
-    t: np.ndarray
-    x: np.ndarray
-    u: np.ndarray
-    frequency: float  # the drive frequency set on the shaker (Hz)
-
-    def window(self, duration: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The samples of the last ``duration`` seconds (views)."""
-        i = int(np.searchsorted(self.t, self.t[-1] - duration - 1e-12, side="right"))
-        return self.t[i:], self.x[i:], self.u[i:]
-
-
-def measured_amplitude(x: np.ndarray) -> float:
-    """Half the peak-to-peak of a sampled signal (m)."""
-    return 0.5 * float(np.max(x) - np.min(x))
-
-
-def measured_frequency(t: np.ndarray, x: np.ndarray) -> float:
-    """Frequency (Hz) from the spacing of the signal's crossings of its mean (linear between samples)."""
-    y = x - 0.5 * (np.max(x) + np.min(x))
-    i = np.nonzero(np.sign(y[:-1]) != np.sign(y[1:]))[0]
-    if len(i) < 3:
-        return math.nan
-    tc = t[i] - y[i] * (t[i + 1] - t[i]) / (y[i + 1] - y[i])
-    return 1.0 / (2.0 * float(np.mean(np.diff(tc))))
-
-
-# --- controllers ----------------------------------------------------------------------------
-
-
-class Controller:
-    """Decides, after each tick, whether to move the ceiling. Subclasses set ``mode``."""
-
-    mode = "closed"
-
-    def reset(self, plant: Plant, frequency: float) -> None:
-        self.plant, self.frequency = plant, frequency
-
-    def initial_height(self) -> float:
-        return self.plant.closed_height
-
-    def decide(self, t: float, obs: Observations) -> Command | None:
-        return None
-
-
-class ClosedController(Controller):
-    """The closed damper throughout (h = 2r)."""
-
-
-class FixedController(Controller):
-    """One height throughout."""
-
-    mode = "fixed"
-
-    def __init__(self, height: float):
-        self.height = height
-
-    def initial_height(self) -> float:
-        return self.height
-
-
-class MeasuredResponseController(Controller):
-    """The unknown-system PCA (Sec. 2.2): every ``measure_periods`` periods, amplitude and
-    frequency from the sampled response, Eqs. (15)-(16) on them, command; repeat."""
-
-    mode = "measured"
-
-    def __init__(self, settings: ControlSettings):
-        self.periods = settings.measure_periods
-        self.deadband = settings.deadband
-        self.next_t = 0.0
-
-    def reset(self, plant, frequency):
-        super().reset(plant, frequency)
-        self.next_t = self.periods / frequency
-        self.target = plant.closed_height
-
-    def decide(self, t, obs):
-        if t < self.next_t - 1e-9:
-            return None
-        start = time.perf_counter()
-        self.next_t = t + self.periods / self.frequency
-        ts, xs, _ = obs.window(self.periods / self.frequency)
-        f = measured_frequency(ts, xs)
-        if not math.isfinite(f):
-            return None
-        amplitude = measured_amplitude(xs)
-        h = predict_height(self.plant, amplitude, f)
-        if abs(h - self.target) <= self.deadband * self.target:
-            return None
-        self.target = h
-        return Command(h, f"Eq. 15 on A = {amplitude:.4f} m, f = {f:.3f} Hz", time.perf_counter() - start)
-
-
-class ModelBasedController(Controller):
-    """The well-known-system PCA (Sec. 3.7): on start and whenever the measured excitation
-    amplitude changes, run the model-based PCA with tuning on the controller's own model and
-    command its height, after ``control.compute_delay`` s of simulated time (or, with
-    ``control.measured_delay``, after its measured compute time)."""
-
-    mode = "model"
-
-    def __init__(
-        self,
-        model: Plant,
-        settings: ControlSettings,
-        pca: PCASettings,
-        tuning: TuningSettings,
-        solver: SolverSettings | None = None,
-        objective: ObjectiveSettings = ObjectiveSettings(),
-    ):
-        self.model = model
-        self.threshold = settings.detection_threshold
-        self.compute_delay = settings.compute_delay
-        self.measured_delay = settings.measured_delay
-        self.pca, self.tuning, self.solver, self.objective = pca, tuning, solver, objective
-        self.current: float | None = None
-        self.results: list = []
-
-    def decide(self, t, obs):
-        _, _, us = obs.window(0.5 / self.frequency)  # the last half period of the excitation
-        a = float(np.max(np.abs(us)))
-        if self.current is not None and abs(a - self.current) <= self.threshold * self.current:
-            return None
-        start = time.perf_counter()
-        result = optimise_height(
-            self.model,
-            a,
-            frequency=obs.frequency,
-            pca=self.pca,
-            tuning=self.tuning,
-            objective=self.objective,
-            solver=self.solver,
-        )
-        self.current = a
-        self.results.append(result)
-        reason = "start" if len(self.results) == 1 else "excitation changed"
-        compute = time.perf_counter() - start
-        delay = compute if self.measured_delay else self.compute_delay
-        return Command(result.h_opt, f"{reason}: A = {a:.4f} m -> h_opt", compute, delay)
-
-
-class SearchController(Controller):
-    """The model-free iterative search that the PCA replaces: step the height, wait for a
-    steady state, keep it if the measured amplitude fell, otherwise go back, halve the step and
-    turn."""
-
-    mode = "search"
-
-    def __init__(self, settings: ControlSettings):
-        self.step = settings.search_step
-        self.wait = settings.search_wait_periods
-        self.periods = settings.measure_periods
-
-    def reset(self, plant, frequency):
-        super().reset(plant, frequency)
-        self.best_h, self.best_amp = plant.closed_height, math.inf
-        self.h = plant.closed_height
-        self.direction = 1.0
-        self.next_t = (self.wait + self.periods) / frequency
-
-    def decide(self, t, obs):
-        if t < self.next_t - 1e-9:
-            return None
-        _, xs, _ = obs.window(self.periods / self.frequency)
-        amp = measured_amplitude(xs)
-        if amp < self.best_amp:
-            self.best_h, self.best_amp = self.h, amp
-            reason = f"better ({amp:.4f} m): keep going"
-        else:
-            self.direction = -self.direction
-            self.step /= 2
-            reason = f"worse ({amp:.4f} m): back, half step, turn"
-        self.h = clamp_height(self.plant, self.best_h + self.direction * self.step)[0]
-        self.next_t = t + (self.wait + self.periods) / self.frequency
-        return Command(self.h, reason)
 
 
 # --- the closed-loop simulator -------------------------------------------------------------
@@ -550,35 +288,6 @@ def concatenate(runs: list[Trajectory], schedule: HeightSchedule) -> Trajectory:
     )
 
 
-# --- as a mode of an operating point ---------------------------------------------------------
-
-
-def make_controller(
-    mode: str,
-    plant: Plant,
-    control: ControlSettings,
-    *,
-    height: float | None = None,
-    pca: PCASettings = PCASettings(),
-    tuning: TuningSettings = TuningSettings(),
-    objective: ObjectiveSettings = ObjectiveSettings(),
-    solver: SolverSettings | None = None,
-) -> Controller:
-    """The controller of a control mode; ``model`` gets a model with the configured k_s error."""
-    if mode == "closed":
-        return ClosedController()
-    if mode == "fixed":
-        return FixedController(height)
-    if mode == "measured":
-        return MeasuredResponseController(control)
-    if mode == "search":
-        return SearchController(control)
-    if mode == "model":
-        model = plant.replace(stiffness=plant.stiffness * (1 + control.model_stiffness_error))
-        return ModelBasedController(model, control, pca, tuning, solver, objective)
-    raise ValueError(f"control_mode={mode!r}: no controller for this mode")
-
-
 def closed_loop_metrics(run: ClosedLoopRun, closed: ClosedLoopRun, band: float) -> tuple[dict, pd.DataFrame]:
     """The row fields of a closed-loop run against the closed damper under the same schedule,
     and the per-segment table."""
@@ -612,55 +321,3 @@ def closed_loop_metrics(run: ClosedLoopRun, closed: ClosedLoopRun, band: float) 
         "max_decision_delay_s": float(commands.delay_s.max()) if len(commands) else 0.0,
     }
     return row, segments
-
-
-def closed_loop_point(point, plant: Plant):
-    """Runner of the closed-loop modes for ``atpid.operating_point``."""
-    from .operating_point import ControlMode, PointResult, _run_model
-
-    control: ControlSettings = point.extra["control"]
-    sensor: SensorSettings = point.extra["sensor"]
-    mode = ControlMode(point.control_mode).value
-    row, traces = {}, {}
-    if mode == "model" and not control.schedule:  # the sensitivity studies' row, then the loop
-        offline = _run_model(point, plant)
-        row, traces = dict(offline.row), dict(offline.traces)
-    start = time.perf_counter()
-    controller = make_controller(
-        mode,
-        plant,
-        control,
-        height=point.height,
-        pca=point.pca,
-        tuning=point.tuning,
-        objective=point.objective,
-        solver=point.sim,
-    )
-    kw = dict(amplitude=point.amplitude, control=control, solver=point.sim, frequency=point.frequency)
-    run = run_closed_loop(plant, controller, sensor=sensor, **kw, on_tick=point.extra.get("on_tick"))
-    closed = run_closed_loop(plant, ClosedController(), **kw)
-    metrics, segments = closed_loop_metrics(run, closed, control.settle_band)
-    row.setdefault("status", "ok")
-    row.setdefault("message", None)
-    row.update(metrics, loop_compute_s=time.perf_counter() - start, energy_residual=run.trajectory.energy_residual)
-    traces.update(commands=run.commands, segments=segments, time_series=run.time_series(point.run.trace_rate))
-    if isinstance(controller, ModelBasedController) and controller.results:
-        traces["decisions"] = pd.DataFrame([r.to_row() for r in controller.results])
-    return PointResult(row, traces, run.trajectory, run.commands)
-
-
-def _register() -> None:
-    from .operating_point import RUNNERS, ControlMode
-
-    for mode in (ControlMode.MEASURED, ControlMode.SEARCH, ControlMode.MODEL):
-        RUNNERS[mode] = closed_loop_point
-    for mode in (ControlMode.CLOSED, ControlMode.FIXED):  # under a schedule, they run the loop too
-        open_loop = RUNNERS[mode]
-
-        def runner(point, plant, open_loop=open_loop):
-            return closed_loop_point(point, plant) if point.extra["control"].schedule else open_loop(point, plant)
-
-        RUNNERS[mode] = runner
-
-
-_register()

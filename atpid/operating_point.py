@@ -19,7 +19,9 @@ from urllib.parse import urlparse
 import numpy as np
 import pandas as pd
 
+from .closed_loop import ClosedController, SensorSettings, closed_loop_metrics, run_closed_loop
 from .complex_model import BYTES_PER_PERIOD, JOB_MEMORY, SolverSettings, Trajectory, compile_kernels, simulate
+from .controllers import ControlSettings, ModelBasedController, make_controller
 from .criteria import check_run
 from .plant import Plant
 from .predictive_control import ObjectiveSettings, PCASettings, optimise_height
@@ -97,7 +99,8 @@ class RecordSettings:
 @dataclass(frozen=True)
 class OperatingPoint:
     """Everything one job needs. ``plant`` holds the Plant's fields other than grain_mass and
-    gravity; settings are atpid's own dataclasses."""
+    gravity; settings are atpid's own dataclasses (``control`` and ``sensor`` for the closed
+    loop, ``record`` for the rerun recording a sweep makes of it)."""
 
     amplitude: float = 0.02
     grain_mass: float = 0.1
@@ -111,17 +114,21 @@ class OperatingPoint:
     objective: ObjectiveSettings = ObjectiveSettings()
     tuning: TuningSettings = TuningSettings()
     run: RunSettings = RunSettings()
-    extra: dict = field(default_factory=dict)  # closed loop (control, sensor), recording, hooks
+    control: ControlSettings = ControlSettings()
+    sensor: SensorSettings = SensorSettings()
+    record: RecordSettings = RecordSettings()
 
     def build_plant(self) -> Plant:
         return Plant(grain_mass=self.grain_mass, gravity=self.gravity, **self.plant)
 
-    def with_defaults(self) -> OperatingPoint:
-        """This point with default closed-loop settings where none are given."""
-        from .closed_loop import ControlSettings, SensorSettings
+    @property
+    def mode(self) -> ControlMode:
+        return ControlMode(self.control_mode)
 
-        extra = {"control": ControlSettings(), "sensor": SensorSettings(), **self.extra}
-        return OperatingPoint(**{**self.__dict__, "extra": extra})
+    @property
+    def runs_closed_loop(self) -> bool:
+        """The point runs the closed-loop simulator: a controller's mode, or any under a schedule."""
+        return self.mode in (ControlMode.MEASURED, ControlMode.SEARCH, ControlMode.MODEL) or bool(self.control.schedule)
 
     def validate(self) -> Plant:
         """Check every value before any simulation; the error names the key and the value."""
@@ -166,11 +173,10 @@ class OperatingPoint:
     def _check_size(self, plant: Plant) -> None:
         """Memory a run needs, from its length and rates, against what a job may take."""
         f = excitation_frequency(plant, self.frequency)
-        extra = self.extra
-        control, sensor, record = extra.get("control"), extra.get("sensor"), extra.get("record")
-        closed_loop = ControlMode(self.control_mode) in (ControlMode.MEASURED, ControlMode.SEARCH, ControlMode.MODEL)
+        control, sensor, record = self.control, self.sensor, self.record
+        closed_loop = self.mode in (ControlMode.MEASURED, ControlMode.SEARCH, ControlMode.MODEL)
         runs = [("sim.duration", self.run.duration)]
-        if control is not None and (closed_loop or control.schedule):
+        if self.runs_closed_loop:
             runs.append(("control.duration", control.duration))
         for key, duration in runs:
             needed = BYTES_PER_PERIOD * duration * f * (2 if key == "control.duration" else 1)
@@ -181,9 +187,9 @@ class OperatingPoint:
                     f"({JOB_MEMORY / 2**30:.0f} GiB)"
                 )
             rates = [("sim.trace_rate", self.run.trace_rate)]
-            if key == "control.duration" and sensor is not None:
+            if key == "control.duration":
                 rates.append(("sensor.rate", sensor.rate))
-            if record is not None and record.rerun:
+            if record.rerun:
                 rates.append(("record.rate", record.rate))
             for rate_key, rate in rates:
                 if rate * duration > MAX_SAMPLES:
@@ -191,12 +197,12 @@ class OperatingPoint:
                         f"{rate_key}={rate!r}: {rate * duration:.3g} samples over {key}={duration!r} s, more than "
                         f"{MAX_SAMPLES:.0e} (a few GiB); lower the rate"
                     )
-        if closed_loop and sensor is not None and sensor.rate < 2 * f:
+        if closed_loop and sensor.rate < 2 * f:
             raise ValueError(
                 f"sensor.rate={sensor.rate!r}: below twice the vibration frequency ({2 * f:.3g} Hz), the laser cannot "
                 "see the vibration at all"
             )
-        if closed_loop and sensor is not None and sensor.noise_std > 0:
+        if closed_loop and sensor.noise_std > 0:
             response = NOISE_WARNING * closed_amplitude(plant, self.amplitude, self.frequency)
             if sensor.noise_std > response:
                 log.warning(
@@ -264,7 +270,8 @@ def _run_open_loop(point: OperatingPoint, plant: Plant) -> PointResult:
     return PointResult(row, {"trajectory": trajectory_trace(run, point.run.trace_rate)}, run)
 
 
-def _run_model(point: OperatingPoint, plant: Plant) -> PointResult:
+def _run_model(point: OperatingPoint, plant: Plant) -> tuple[PointResult, object]:
+    """The model-based decision of a point (the sensitivity studies' row) and its result."""
     result = optimise_height(
         plant,
         point.amplitude,
@@ -277,34 +284,71 @@ def _run_model(point: OperatingPoint, plant: Plant) -> PointResult:
     row = result.to_row()
     for key in ("amplitude", "grain_mass", "gravity", "frequency"):
         row.pop(key)
-    return PointResult(row, {"pca_iterations": result.iterations, "tuning_candidates": result.candidates})
+    return PointResult(row, {"pca_iterations": result.iterations, "tuning_candidates": result.candidates}), result
 
 
-# Mode -> runner; closed-loop modes register theirs (atpid.closed_loop) without changing callers.
-RUNNERS: dict[ControlMode, Callable[[OperatingPoint, Plant], PointResult]] = {
-    ControlMode.CLOSED: _run_open_loop,
-    ControlMode.FIXED: _run_open_loop,
-    ControlMode.MODEL: _run_model,
-}
+def _run_closed_loop(point: OperatingPoint, plant: Plant, on_tick: Tick | None, decided=None) -> PointResult:
+    """The stand under the point's controller, against the closed damper under the same
+    excitation; ``decided`` is the point's own model-based decision, which the controller then
+    takes again instead of deciding twice at the same amplitude."""
+    control = point.control
+    start = time.perf_counter()
+    controller = make_controller(
+        point.mode.value,
+        plant,
+        control,
+        height=point.height,
+        pca=point.pca,
+        tuning=point.tuning,
+        objective=point.objective,
+        solver=point.sim,
+        known=decided,
+    )
+    kw = dict(amplitude=point.amplitude, control=control, solver=point.sim, frequency=point.frequency)
+    run = run_closed_loop(plant, controller, sensor=point.sensor, **kw, on_tick=on_tick)
+    closed = run_closed_loop(plant, ClosedController(), **kw)
+    metrics, segments = closed_loop_metrics(run, closed, control.settle_band)
+    row = {"status": "ok", "message": None, **metrics}
+    row.update(loop_compute_s=time.perf_counter() - start, energy_residual=run.trajectory.energy_residual)
+    traces = dict(commands=run.commands, segments=segments, time_series=run.time_series(point.run.trace_rate))
+    own = [r for r in getattr(controller, "results", []) if r is not decided]  # not the row's own again
+    if isinstance(controller, ModelBasedController) and own:
+        traces["decisions"] = pd.DataFrame([r.to_row() for r in own])
+    return PointResult(row, traces, run.trajectory, run.commands)
 
 
-def run_point(point: OperatingPoint, *, plant: Plant | None = None) -> PointResult:
+# on_tick(t, segment_trajectory, commands) after each closed-loop tick (progress, live recording)
+Tick = Callable[[float, Trajectory, list], None]
+
+
+def _dispatch(point: OperatingPoint, plant: Plant, on_tick: Tick | None) -> PointResult:
+    """The one place a control mode chooses what runs."""
+    match point.mode:
+        case ControlMode.CLOSED | ControlMode.FIXED if not point.control.schedule:
+            return _run_open_loop(point, plant)
+        case ControlMode.MODEL if not point.control.schedule:
+            # the sensitivity studies' row, then the closed loop that applies that same decision
+            offline, decided = _run_model(point, plant)
+            loop = _run_closed_loop(point, plant, on_tick, decided if decided.status == "ok" else None)
+            loop.row = {**offline.row, **{k: v for k, v in loop.row.items() if k not in ("status", "message")}}
+            loop.traces = {**offline.traces, **loop.traces}
+            return loop
+        case _:  # the controllers' modes, and every mode under an excitation schedule
+            return _run_closed_loop(point, plant, on_tick)
+
+
+def run_point(point: OperatingPoint, *, plant: Plant | None = None, on_tick: Tick | None = None) -> PointResult:
     """Run one operating point; any failure becomes a row with status 'failed' and the message.
 
     Invalid settings raise ``ValueError`` (call ``validate`` first to fail before any work).
+    ``on_tick`` is called after each tick of a closed loop (progress, live recording).
     """
-    point = point.with_defaults()
     plant = plant or point.validate()
-    mode = ControlMode(point.control_mode)
     params = point.parameters(plant)
-    try:
-        runner = RUNNERS[mode]
-    except KeyError:
-        raise ValueError(f"control_mode={mode.value!r}: no runner is available for this mode") from None
     compile_kernels()  # no timing column includes a one-off compile
     start = time.perf_counter()
     try:
-        result = runner(point, plant)
+        result = _dispatch(point, plant, on_tick)
     except Exception as exc:  # a failed job must leave a row, and the sweep goes on
         detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
         result = PointResult({"status": "failed", "message": detail})

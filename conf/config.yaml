@@ -11,7 +11,7 @@ defaults:
   - sensor: laser
   - record: default
   - override hydra/launcher: cores
-  - override hydra/sweeper: validating
+  - override hydra/sweeper: atpid
   - override hydra/help: atpid
   - _self_
 
@@ -29,7 +29,6 @@ hydra:
     dir: data/runs/${name}
   sweep:
     dir: data/sweeps/${name}
-    subdir: ${job_dir:${hydra.job.override_dirname}}
   job:
     chdir: false
     config:

@@ -597,7 +597,8 @@ def bench_sweep(args) -> str:
 
 @section("closed_loop")
 def bench_closed_loop(args) -> str:
-    from atpid.closed_loop import ControlSettings, SensorSettings, make_controller, run_closed_loop
+    from atpid.closed_loop import SensorSettings, run_closed_loop
+    from atpid.controllers import ControlSettings, make_controller
     from atpid.recording import RecordSettings, open_stream, record
 
     rows = []

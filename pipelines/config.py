@@ -7,15 +7,18 @@ and ``to_point`` runs atpid's range checks, so a bad value fails before any simu
 
 from __future__ import annotations
 
+import functools
+import json
 import typing
+from collections.abc import Mapping
 from dataclasses import MISSING, dataclass, field, fields, make_dataclass
-from pathlib import Path
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
 import atpid
-from atpid.closed_loop import ControlSettings, SensorSettings
+from atpid.closed_loop import SensorSettings
+from atpid.controllers import ControlSettings
 from atpid.operating_point import ControlMode, OperatingPoint, RecordSettings, RunSettings
 
 
@@ -73,54 +76,80 @@ def register() -> None:
     store.store(name="config_schema", node=Config)
 
 
-def _build(cls, section: DictConfig):
-    data = OmegaConf.to_container(section, resolve=True)
+@functools.lru_cache(maxsize=4096)
+def _build_cached(cls, text: str):
+    data = json.loads(text)
     names = {f.name for f in fields(cls)}
     return cls(**{k: v for k, v in data.items() if k in names})
 
 
-def _check_keys(cfg: DictConfig, schema: type, prefix: str = "") -> None:
+def _build(cls, section: Mapping):
+    """The settings object of a config section (built once per distinct section: a sweep's
+    points mostly share them)."""
+    return _build_cached(cls, json.dumps(section, sort_keys=True))
+
+
+@functools.cache
+def _hints(schema: type) -> tuple[frozenset, dict]:
+    return frozenset(f.name for f in fields(schema)), typing.get_type_hints(schema)
+
+
+def _check_keys(cfg: Mapping, schema: type, prefix: str = "") -> None:
     """Reject keys the schema does not know (``+key=value`` adds them past OmegaConf)."""
-    known = {f.name: f for f in fields(schema)}
+    known, hints = _hints(schema)
     for key in cfg.keys():
         if key == "hydra" and not prefix:  # present while the sweeper composes a point
             continue
         if key not in known:
             raise ValueError(f"{prefix}{key}: unknown key (known: {', '.join(sorted(known))})")
-        sub = typing.get_type_hints(schema).get(key)
+        sub = hints.get(key)
         if isinstance(sub, type) and hasattr(sub, "__dataclass_fields__"):
             _check_keys(cfg[key], sub, f"{prefix}{key}.")
 
 
-def to_point(cfg: DictConfig) -> OperatingPoint:
-    """The job's OperatingPoint, validated (ValueError names the offending key and value)."""
+def check_name(name: object) -> str:
+    """``name=`` is one plain folder name: no separators, not '.' or '..', bounded, so that
+    nothing a sweep writes lands outside ``data/sweeps/<name>/``."""
+    text = str(name)
+    bad = not text.strip() or text in (".", "..") or text.startswith("-") or len(text) > NAME_MAX
+    if bad or any(c in text for c in "/\\\0"):
+        raise ValueError(
+            f"name={text!r}: must be one plain folder name (no '/', not '.' or '..', at most {NAME_MAX} characters)"
+        )
+    return text
+
+
+NAME_MAX = 100  # characters of a sweep's name
+
+
+def to_point(cfg: Mapping | DictConfig) -> OperatingPoint:
+    """The job's OperatingPoint from its resolved config, validated (ValueError names the
+    offending key and value)."""
+    if isinstance(cfg, DictConfig):
+        cfg = OmegaConf.to_container(cfg, resolve=True)
     _check_keys(cfg, Config)
-    name = str(cfg.name)
-    if not name.strip() or name.startswith("/") or ".." in Path(name).parts:
-        raise ValueError(f"name={name!r}: must name a folder inside data/sweeps/ (not empty, not absolute, no '..')")
-    if cfg.resume not in RESUME_POLICIES:
-        raise ValueError(f"resume={cfg.resume!r}: must be one of {', '.join(RESUME_POLICIES)}")
-    mode = cfg.control_mode
+    check_name(cfg["name"])
+    if cfg["resume"] not in RESUME_POLICIES:
+        raise ValueError(f"resume={cfg['resume']!r}: must be one of {', '.join(RESUME_POLICIES)}")
+    mode = cfg["control_mode"]
     if mode not in {m.value for m in ControlMode}:
         raise ValueError(f"control_mode={mode!r}: must be one of {', '.join(m.value for m in ControlMode)}")
     point = OperatingPoint(
-        amplitude=cfg.amplitude,
-        grain_mass=cfg.grain_mass,
-        gravity=cfg.gravity,
+        amplitude=cfg["amplitude"],
+        grain_mass=cfg["grain_mass"],
+        gravity=cfg["gravity"],
         control_mode=ControlMode(mode),
-        height=cfg.height,
-        frequency=cfg.frequency,
-        plant=dict(OmegaConf.to_container(cfg.plant, resolve=True)),
-        sim=_build(atpid.SolverSettings, cfg.sim),
-        pca=_build(atpid.PCASettings, cfg.pca),
-        objective=_build(atpid.ObjectiveSettings, cfg.objective),
-        tuning=_build(atpid.TuningSettings, cfg.tuning),
-        run=_build(RunSettings, cfg.sim),
-        extra={
-            "control": _build(ControlSettings, cfg.control),
-            "sensor": _build(SensorSettings, cfg.sensor),
-            "record": _build(RecordSettings, cfg.record),
-        },
+        height=cfg["height"],
+        frequency=cfg["frequency"],
+        plant=dict(cfg["plant"]),
+        sim=_build(atpid.SolverSettings, cfg["sim"]),
+        pca=_build(atpid.PCASettings, cfg["pca"]),
+        objective=_build(atpid.ObjectiveSettings, cfg["objective"]),
+        tuning=_build(atpid.TuningSettings, cfg["tuning"]),
+        run=_build(RunSettings, cfg["sim"]),
+        control=_build(ControlSettings, cfg["control"]),
+        sensor=_build(SensorSettings, cfg["sensor"]),
+        record=_build(RecordSettings, cfg["record"]),
     )
     point.validate()
     return point

@@ -21,6 +21,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from .results import MERGED, CorruptFile, read_table, source_hash  # noqa: E402
+from .store import read_trace  # noqa: E402
 
 ROOT = Path.cwd()  # outputs go under the folder the command runs in, never into the installed package
 
@@ -42,12 +43,9 @@ def load(sweep_dirs: list[Path]) -> pd.DataFrame:
 
 
 def trace(row: pd.Series, name: str) -> pd.DataFrame | None:
-    """A job's trace table (``traces/<name>.parquet``), None when the job has none."""
-    path = Path(row.sweep_dir) / row.job / "traces" / f"{name}.parquet"
-    if not path.exists():
-        return None
+    """A point's trace table (``traces/<name>/``, its rows of the point), None when it has none."""
     try:
-        return read_table(path)
+        return read_trace(Path(row.sweep_dir), name, row.point)
     except CorruptFile as exc:
         print(f"warning: figure drawn without a trace that cannot be read: {exc}", file=sys.stderr)
         return None

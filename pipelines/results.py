@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import hashlib
 import importlib.metadata
@@ -10,13 +9,12 @@ import importlib.util
 import json
 import os
 import subprocess
-from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
-from omegaconf import DictConfig, ListConfig, OmegaConf
 
 RESULT = "result.parquet"
 MERGED = "results.parquet"
@@ -54,8 +52,10 @@ SCHEMA: dict[str, tuple[str, str]] = {
     "case": ("", "the paper's case the point comes from (+case=...)"),
     "status": ("", "ok: a result was found and verified; failed: not (see message)"),
     "message": ("", "why a row failed or how the loop ended; null when there is nothing to say"),
-    "job": ("", "the job's folder under the sweep folder"),
-    "config_hash": ("", "hash of the job's resolved config (resume key)"),
+    "job": ("", "the point's name, from its overrides (its recording is recordings/<job>.rrd)"),
+    "point": ("", "the point's key: a hash of its resolved config (the resume key; the traces' key column)"),
+    "overrides": ("", "the overrides that made the point"),
+    "traces": ("", "the trace kinds the point has (traces/<kind>/, rows with its point key)"),
     "source_hash": ("", "hash of the code that computed the row (resume key; see pipelines.results)"),
     "revision": ("", "git revision of that code, -dirty with uncommitted edits; unknown without git"),
     "atpid_version": ("", "installed atpid version"),
@@ -147,7 +147,17 @@ def column_metadata(frame: pd.DataFrame, trace: str | None = None) -> str:
 
 # The code that computes a row: the library, and the pipeline modules that build and store it.
 # (report, benchmark, collect and demo only read rows.)
-ROW_SOURCES = ("atpid", "pipelines.sweep", "pipelines.config", "pipelines.results", "pipelines.warmup")
+ROW_SOURCES = (
+    "atpid",
+    "pipelines.sweep",
+    "pipelines.config",
+    "pipelines.plan",
+    "pipelines.point",
+    "pipelines.execute",
+    "pipelines.store",
+    "pipelines.results",
+    "pipelines.warmup",
+)
 
 
 @functools.cache
@@ -174,27 +184,17 @@ def source_hash() -> str:
     return digest.hexdigest()[:16]
 
 
-def config_hash(cfg) -> str:
-    """Hash of the resolved job config, less what does not change the result."""
-    data = OmegaConf.to_container(cfg, resolve=True)
-    for key in ("name", "resume"):
-        data.pop(key, None)
-    data.get("record", {}).pop("mode", None)
+def config_hash(config) -> str:
+    """Hash of the resolved job config (plain data or a DictConfig), less what does not change
+    the result: the point's key."""
+    if not isinstance(config, dict):
+        from omegaconf import OmegaConf
+
+        config = OmegaConf.to_container(config, resolve=True)
+    data = {k: v for k, v in config.items() if k not in ("name", "resume", "hydra")}
+    if "record" in data:
+        data["record"] = {k: v for k, v in data["record"].items() if k != "mode"}
     return hashlib.sha256(dumps(data).encode()).hexdigest()[:16]
-
-
-def swept_columns(cfg: DictConfig, overrides: list[str]) -> dict[str, object]:
-    """The job's overrides as columns, typed by the config (``sensor.noise_std`` -> 0.002)."""
-    columns = {}
-    for item in overrides:
-        key = item.split("=", 1)[0].lstrip("+~")
-        if key in ("name", "experiment", "resume") or key.startswith("hydra"):
-            continue
-        value = OmegaConf.select(cfg, key, default=item.split("=", 1)[1])
-        if isinstance(value, (DictConfig, ListConfig)):  # a group choice (+case=case_1) or a list: as typed
-            value = item.split("=", 1)[1]
-        columns[key] = value.name if hasattr(value, "name") and not isinstance(value, str) else value
-    return columns
 
 
 def write_table(
@@ -218,18 +218,29 @@ def read_metadata(path: Path) -> dict[str, str]:
     return {k.decode()[6:]: v.decode() for k, v in meta.items() if k.startswith(b"atpid.")}
 
 
-def _typed(frame: pd.DataFrame) -> pd.DataFrame:
-    """Nullable dtypes, so that failed rows (missing values) keep every column typed."""
+def typed(frame: pd.DataFrame) -> pd.DataFrame:
+    """One dtype per kind of column, whatever the sweep: nullable booleans, integers and
+    strings (failed rows, with missing values, keep every column typed); a column of nothing
+    but nulls is a string column (Arrow would call it type null)."""
     out = frame.copy()
     for col in out.columns:
+        dtype = out[col].dtype
+        if pd.api.types.is_bool_dtype(dtype):
+            out[col] = out[col].astype("boolean")
+        elif pd.api.types.is_integer_dtype(dtype):
+            out[col] = out[col].astype("Int64")
+        elif pd.api.types.is_string_dtype(dtype) and not pd.api.types.is_object_dtype(dtype):
+            out[col] = out[col].astype("string")
+        if not pd.api.types.is_object_dtype(dtype):
+            continue
         values = out[col].dropna()
         if not len(values):
-            continue
-        if all(isinstance(v, bool) for v in values):
+            out[col] = out[col].astype("string")
+        elif all(isinstance(v, (bool, np.bool_)) for v in values):
             out[col] = out[col].astype("boolean")
         elif all(isinstance(v, str) for v in values):
             out[col] = out[col].astype("string")
-        elif all(isinstance(v, int) and not isinstance(v, bool) for v in values):
+        elif all(isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) for v in values):
             out[col] = out[col].astype("Int64")
     return out
 
@@ -248,109 +259,6 @@ def read_table(path: Path) -> pd.DataFrame:
         return pq.read_table(path).to_pandas()
     except (OSError, pa.ArrowException) as exc:  # ArrowInvalid is a ValueError too: caught here, not as bad input
         raise CorruptFile(Path(path), " ".join(str(exc).split()) or type(exc).__name__) from None
-
-
-def set_aside(path: Path) -> Path:
-    """Move a corrupt file out of the way (``NAME.corrupt``), so that the next run recomputes it."""
-    target = path.with_name(path.name + ".corrupt")
-    os.replace(path, target)
-    return target
-
-
-def check_job(job_dir: Path) -> pd.DataFrame:
-    """The job's row, after checking that it and every file it lists read back whole: each trace
-    (named in the row file's metadata) and the recording. Raises ``CorruptFile`` otherwise."""
-    path = job_dir / RESULT
-    row = read_table(path)
-    traces = json.loads(read_metadata(path).get("traces", "[]"))
-    for name in traces:
-        read_table(job_dir / "traces" / f"{name}.parquet")
-    recording = row["recording"].iloc[0] if "recording" in row and pd.notna(row["recording"].iloc[0]) else None
-    if recording is not None:
-        rrd = job_dir / "recording.rrd"
-        if not rrd.is_file() or rrd.stat().st_size == 0:
-            raise CorruptFile(rrd, "missing or empty recording")
-    return row
-
-
-@dataclasses.dataclass
-class Merged:
-    """What a merge found: the table's path (None without rows), its rows, and the files that
-    could not be read (moved aside, named)."""
-
-    path: Path | None
-    rows: pd.DataFrame
-    corrupt: list[str]
-
-
-MISSING_JOB = "(no job row)"  # the job column of a point whose job left no row
-
-
-def missing_rows(expected: dict[str, dict], cause: str | None) -> Callable[[pd.DataFrame], pd.DataFrame]:
-    """For ``merge``: failed rows for the expected points the jobs' rows lack."""
-
-    def rows(have: pd.DataFrame) -> pd.DataFrame:
-        known = set(have.config_hash) if "config_hash" in have else set()
-        lacking = [(h, p) for h, p in expected.items() if h not in known]
-        message = f"the job left no row: {cause}" if cause else "the job left no row"
-        return pd.DataFrame(
-            [{**p, "status": "failed", "message": message, "config_hash": h, "job": MISSING_JOB} for h, p in lacking]
-        )
-
-    return rows
-
-
-def merge(sweep_dir: Path, add: Callable[[pd.DataFrame], pd.DataFrame] | None = None) -> Merged:
-    """Merge every job's row under ``sweep_dir`` into ``sweep_dir/results.parquet``.
-
-    One row per point (the newest, by config hash); parameters as typed columns; the code
-    revision and the sweep's config in the file's metadata. A job whose files do not read back
-    whole is left out, named in ``corrupt`` and its row moved aside, so that a re-run of the
-    sweep recomputes it.
-    """
-    sweep_dir = Path(sweep_dir)
-    rows, corrupt = [], []
-    for path in sorted(sweep_dir.glob(f"**/{RESULT}")):
-        try:
-            frame = check_job(path.parent)
-        except CorruptFile as exc:
-            corrupt.append(str(exc))
-            set_aside(path)
-            continue
-        frame["job"] = str(path.parent.relative_to(sweep_dir))
-        rows.append(frame)
-    merged = pd.concat(rows, ignore_index=True) if rows else pd.DataFrame({"config_hash": [], "finished": []})
-    merged = merged.sort_values("finished").drop_duplicates("config_hash", keep="last")
-    if add is not None:  # rows for points without a job row (``missing_rows``)
-        merged = pd.concat([frame for frame in (merged, add(merged)) if len(frame)], ignore_index=True)
-    if merged.empty:
-        return Merged(None, merged, corrupt)
-    # a row computed by other code than the merging one (kept by resume=reuse_stale) says so
-    computed = merged.get("source_hash", pd.Series(index=merged.index, dtype=object))
-    merged["stale"] = (computed != source_hash()) & (merged.job != MISSING_JOB)
-    merged = _typed(merged.sort_values("job").reset_index(drop=True))
-    config = sweep_dir / "multirun.yaml"
-    metadata = {"revision": code_revision(), "source_hash": source_hash(), "points": str(len(merged))}
-    if config.exists():
-        metadata["config"] = config.read_text()
-    out = sweep_dir / MERGED
-    write_table(merged, out, metadata)
-    return Merged(out, merged, corrupt)
-
-
-def remove_stale_temporaries(folder: Path) -> list[Path]:
-    """Delete the ``.NAME.PID.tmp`` files under ``folder`` whose writer is no longer alive (a
-    kill during ``write_table``); returns them."""
-    removed = []
-    for tmp in Path(folder).glob("**/.*.tmp"):
-        try:
-            pid = int(tmp.name.rsplit(".", 2)[-2])
-        except (ValueError, IndexError):
-            continue
-        if not pid_alive(pid):
-            tmp.unlink(missing_ok=True)
-            removed.append(tmp)
-    return removed
 
 
 def pid_alive(pid: int) -> bool:

@@ -4,17 +4,14 @@ import numpy as np
 import pytest
 
 import atpid
-from atpid.closed_loop import (
+from atpid.closed_loop import Excitation, Sensor, SensorSettings, run_closed_loop
+from atpid.controllers import (
     ClosedController,
     ControlSettings,
-    Excitation,
     FixedController,
     MeasuredResponseController,
     ModelBasedController,
     SearchController,
-    Sensor,
-    SensorSettings,
-    run_closed_loop,
 )
 
 SHORT = ControlSettings(duration=4.0)
@@ -176,7 +173,7 @@ def test_paper_targets_closed_loop(stand):
 
 def test_sweep_row_of_a_closed_loop_mode(stand):
     point = atpid.operating_point.OperatingPoint(
-        amplitude=0.01, grain_mass=0.2, control_mode="measured", extra={"control": SHORT, "sensor": SensorSettings()}
+        amplitude=0.01, grain_mass=0.2, control_mode="measured", control=SHORT, sensor=SensorSettings()
     )
     result = atpid.operating_point.run_point(point)
     assert result.status == "ok"
@@ -184,3 +181,22 @@ def test_sweep_row_of_a_closed_loop_mode(stand):
         assert key in result.row
     assert set(result.traces) >= {"commands", "segments", "time_series"}
     assert result.row["reduction_pct"] > 50
+
+
+def test_a_model_point_decides_once_and_its_closed_loop_applies_that_decision():
+    """The row's decision and the closed loop's first are one: the controller, measuring the
+    same excitation within its detection threshold, takes the row's h_opt instead of computing
+    it again, so the loop commands exactly that height."""
+    from atpid.operating_point import OperatingPoint, run_point
+
+    small = dict(pca=atpid.PCASettings(cm_duration=2.0, max_iterations=2), control=ControlSettings(duration=3.0))
+    result = run_point(OperatingPoint(amplitude=0.02, grain_mass=0.1, control_mode="model", **small))
+    commands = result.traces["commands"]
+    assert len(commands) == 1 and "reused" in commands.reason.iloc[0]
+    assert commands.height.iloc[0] == result.row["h_opt"] == result.row["final_height"]
+    assert commands.compute_s.iloc[0] == 0.0 and result.row["max_decision_delay_s"] == 0.7  # the stand's delay
+    # a model 10 % off is a different model: its controller decides for itself
+    off = ControlSettings(duration=3.0, model_stiffness_error=0.1)
+    other = run_point(OperatingPoint(amplitude=0.02, grain_mass=0.1, control_mode="model", **{**small, "control": off}))
+    assert "reused" not in other.traces["commands"].reason.iloc[0]
+    assert other.traces["commands"].height.iloc[0] != other.row["h_opt"]

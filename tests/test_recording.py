@@ -13,7 +13,8 @@ import pytest
 import rerun.chunk as rrc
 
 import atpid
-from atpid.closed_loop import ControlSettings, MeasuredResponseController, run_closed_loop
+from atpid.closed_loop import run_closed_loop
+from atpid.controllers import ControlSettings, MeasuredResponseController
 from atpid.recording import LiveRecorder, RecordSettings, record
 
 RERUN = str(Path(sys.executable).parent / "rerun")  # installed with rerun-sdk, beside the interpreter

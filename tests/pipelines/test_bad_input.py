@@ -11,7 +11,8 @@ from hydra.errors import HydraException
 from omegaconf.errors import OmegaConfBaseException
 
 import atpid
-from atpid.closed_loop import ControlSettings, SensorSettings
+from atpid.closed_loop import SensorSettings
+from atpid.controllers import ControlSettings
 from atpid.operating_point import RecordSettings
 from pipelines.config import register, to_point
 

@@ -85,7 +85,7 @@ def test_a_recording_that_cannot_be_written_keeps_the_result(tmp_path):
 def test_a_live_viewer_that_drops_out_costs_only_the_stream(tmp_path, monkeypatch):
     """A viewer that fails mid-run: streaming stops, the run goes on, the file is written whole."""
     import atpid
-    from atpid.closed_loop import ControlSettings
+    from atpid.controllers import ControlSettings
     from atpid.operating_point import OperatingPoint, RecordSettings, run_point
     from pipelines.sweep import Recording
 
@@ -94,7 +94,9 @@ def test_a_live_viewer_that_drops_out_costs_only_the_stream(tmp_path, monkeypatc
         amplitude=0.01,
         grain_mass=0.2,
         control_mode="measured",
-        extra={"control": ControlSettings(duration=3.0), "sensor": atpid.SensorSettings(), "record": record},
+        control=ControlSettings(duration=3.0),
+        sensor=atpid.SensorSettings(),
+        record=record,
     )
     recording = Recording(point, tmp_path)
     ticks = []

@@ -1,4 +1,5 @@
-# The default launcher: joblib on both cores of the machine (hydra.launcher.n_jobs=N to change).
-defaults:
-  - joblib
+# The default: joblib's worker processes on both cores of the machine, each taking a chunk of
+# points at a time (hydra.launcher.n_jobs=N to change; hydra/launcher=basic runs in one process).
+kind: joblib
 n_jobs: 2
+points_per_chunk: null       # points a worker takes at a time; null: ~16 chunks per worker, at most 256

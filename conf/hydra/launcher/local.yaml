@@ -1,6 +1,6 @@
-# submitit's local executor: the cluster path without a cluster (used by the tests).
-defaults:
-  - submitit_local
+# submitit's local executor: the cluster path without a cluster (tests, a workstation).
+kind: submitit_local
+points_per_task: null        # points per task; null: the points split over the machine's cores
 timeout_min: 30
 cpus_per_task: 1
 submitit_folder: ${hydra.sweep.dir}/.submitit/%j

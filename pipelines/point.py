@@ -1,0 +1,28 @@
+"""One point of a sweep, as its planner made it and its worker runs it (light to import: a
+worker process unpickles these without Hydra)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from atpid.operating_point import OperatingPoint
+
+
+@dataclass(frozen=True)
+class Point:
+    """One point of a sweep.
+
+    key : hash of its resolved config: the resume key and the ``point`` column of every table.
+    job : its name, from its overrides (bounded), as the ``job`` column and its recording's name.
+    overrides : the overrides that made it.
+    config : its resolved job config as plain data.
+    parameters : the columns a row of it has (for a failed row if its job leaves none).
+    spec : the validated operating point its worker runs.
+    """
+
+    key: str
+    job: str
+    overrides: tuple[str, ...]
+    config: dict = field(repr=False)
+    parameters: dict = field(repr=False)
+    spec: OperatingPoint = field(repr=False)

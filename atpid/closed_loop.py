@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 from .complex_model import HeightSchedule, SolverSettings, Trajectory, simulate, step_values
-from .controllers import Controller, ControlSettings, Observations
+from .controllers import Command, Controller, ControlSettings, Observations
 from .plant import Plant
 from .settings import require_positive
 from .simplified_model import clamp_height, excitation_frequency

@@ -19,9 +19,9 @@ from urllib.parse import urlparse
 import numpy as np
 import pandas as pd
 
-from .closed_loop import ClosedController, SensorSettings, closed_loop_metrics, run_closed_loop
+from .closed_loop import SensorSettings, closed_loop_metrics, run_closed_loop
 from .complex_model import BYTES_PER_PERIOD, JOB_MEMORY, SolverSettings, Trajectory, compile_kernels, simulate
-from .controllers import ControlSettings, ModelBasedController, make_controller
+from .controllers import ClosedController, ControlSettings, ModelBasedController, make_controller
 from .criteria import check_run
 from .plant import Plant
 from .predictive_control import ObjectiveSettings, PCASettings, optimise_height

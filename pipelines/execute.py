@@ -279,11 +279,6 @@ class Pool:
         return chunked(points, self.points_per_chunk) if self.points_per_chunk else guided(points, self.n_jobs)
 
     def run(self, root: Path, points: Sequence[Point], progress: Progress) -> Iterator[list[Done]]:
-        import multiprocessing
-        from concurrent.futures import as_completed
-
-        from joblib.externals.loky import get_reusable_executor
-
         todo = list(points)
         if not todo:
             return
@@ -295,7 +290,17 @@ class Pool:
                 log.info(f"{len(todo)} more points of ~{per_point:.2f} s: faster here than on worker processes")
             yield from Serial().run(root, todo, progress)
             return
-        executor = get_reusable_executor(max_workers=self.n_jobs)
+        executor = _pool(self.n_jobs)
+        try:
+            yield from self._fan_out(executor, root, todo, progress)
+        finally:
+            if not KEEP_WORKERS:
+                shutdown_workers()
+
+    def _fan_out(self, executor, root: Path, todo: list[Point], progress: Progress) -> Iterator[list[Done]]:
+        import multiprocessing
+        from concurrent.futures import as_completed
+
         warm = [executor.submit(_warm) for _ in range(self.n_jobs)]
         while todo and not all(f.done() for f in warm):  # this process works while they start
             yield run_chunk(root, todo[:1], progress.advance, progress.tick)
@@ -320,6 +325,27 @@ class Pool:
             finally:
                 queue.put(None)
                 drain.join(timeout=5)
+
+
+KEEP_WORKERS = False  # a batch of sweeps in one process (pipelines.paper) keeps its workers between them
+_executor = None
+
+
+def _pool(n_jobs: int):
+    """joblib's reusable loky executor with ``n_jobs`` workers (started on first use)."""
+    from joblib.externals.loky import get_reusable_executor
+
+    global _executor
+    _executor = get_reusable_executor(max_workers=n_jobs)
+    return _executor
+
+
+def shutdown_workers() -> None:
+    """Stop the worker processes this process started, if any."""
+    global _executor
+    if _executor is not None:
+        _executor.shutdown(wait=True, kill_workers=True)
+        _executor = None
 
 
 @dataclass

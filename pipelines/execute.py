@@ -95,12 +95,14 @@ class Recording:
 
 
 Tick = Callable[[float, object, list], None]
+UNKEYED = ("name", "resume", "record.mode")  # overrides that change no result (nor the point's key)
 
 
 def compute(point: Point, root: Path, on_tick: Tick | None = None) -> PointResult:
     """One point: its run (and recording), its row with the point's key, name and overrides."""
     spec = point.spec
-    recording = Recording(spec, root / RECORDINGS / f"{point.job}.rrd") if spec.record.rerun else None
+    path = root / RECORDINGS / f"{point.job}_{point.key[:8]}.rrd"  # the key: one file per point, whatever the sweep
+    recording = Recording(spec, path) if spec.record.rerun else None
     hooks = [h for h in (on_tick, recording.on_tick if recording and recording.live else None) if h]
 
     def tick(t, segment, commands):
@@ -115,7 +117,7 @@ def compute(point: Point, root: Path, on_tick: Tick | None = None) -> PointResul
         "point": point.key,
         **point.parameters,
         **result.row,
-        "overrides": list(point.overrides),
+        "overrides": [o for o in point.overrides if o.split("=", 1)[0].lstrip("+~") not in UNKEYED],
         "traces": sorted(result.traces),
     }
     return result
@@ -270,6 +272,7 @@ class Pool:
 
     n_jobs: int
     points_per_chunk: int | None = None
+    always: bool = False  # fan out whatever the first point's time (hydra.launcher.fan_out=always)
 
     @property
     def name(self) -> str:
@@ -285,7 +288,7 @@ class Pool:
         start = time.perf_counter()
         yield run_chunk(root, todo[:1], progress.advance, progress.tick)
         per_point, todo = time.perf_counter() - start, todo[1:]
-        if not worth_workers(len(todo), per_point, self.n_jobs):
+        if not self.always and not worth_workers(len(todo), per_point, self.n_jobs):
             if todo:
                 log.info(f"{len(todo)} more points of ~{per_point:.2f} s: faster here than on worker processes")
             yield from Serial().run(root, todo, progress)
@@ -410,7 +413,10 @@ def dispatcher(launcher, n_points: int) -> Serial | Pool | Cluster:
             n_jobs = cores
         per_chunk = launcher.get("points_per_chunk")
         _check_count("hydra.launcher.points_per_chunk", per_chunk)
-        return Pool(n_jobs, per_chunk)
+        fan_out = launcher.get("fan_out", "auto")
+        if fan_out not in ("auto", "always"):
+            raise ValueError(f"hydra.launcher.fan_out={fan_out!r}: must be auto or always")
+        return Pool(n_jobs, per_chunk, fan_out == "always")
     if kind in ("submitit_local", "submitit_slurm"):
         cluster = kind.removeprefix("submitit_")
         if cluster == "slurm" and shutil.which("srun") is None:
@@ -441,7 +447,7 @@ def _check_count(key: str, value) -> None:
 def worth_workers(n_left: int, seconds_per_point: float, n_jobs: int) -> bool:
     """Whether workers pay off for the rest of a sweep: with ``n_jobs`` workers it takes their
     start-up plus its work shared; alone, its work. Measured on its first point."""
-    if n_jobs < 2:
+    if n_jobs < 2 or n_left < 2:
         return False
     work = n_left * seconds_per_point
     return WORKER_START_S + work / min(n_jobs, n_left) < work

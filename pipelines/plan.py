@@ -114,6 +114,7 @@ def _interpolations(node) -> Iterator[str]:
 def job_config(cfg: DictConfig) -> dict:
     """The job's resolved config as plain data, less Hydra's own node."""
     job = OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"])
+    OmegaConf.copy_cache(from_config=cfg, to_config=job)  # the same ${now:...} as the sweep's
     return OmegaConf.to_container(job, resolve=True)
 
 
@@ -140,12 +141,17 @@ class Planner:
 
     def __init__(self, master: DictConfig, loader: ConfigLoader):
         self.master, self.loader = master, loader
+        # resolved once here, so that every point's copy of the master's cache has the same
+        # time stamp in its name (${now:...}), as Hydra's own jobs do
+        self.name = str(master.name)
+        self.dir = Path(str(master.hydra.sweep.dir))
         self.parser = OverridesParser.create(config_loader=loader)
         self.exclude = list(master.hydra.job.config.override_dirname.exclude_keys)
         self.compositions: dict[tuple, _Composition] = {}
         self.composed_by_hydra = 0
         self.parsed: dict[str, Override] = {}  # an override's text -> parsed, once
         self.groups: dict[str, bool] = {}  # a key -> whether it names a config group
+        self.varying: set[str] = set()  # the keys that take more than one value
 
     def _parse(self, overrides: list[str]) -> list[Override]:
         new = [o for o in overrides if o not in self.parsed]
@@ -171,6 +177,8 @@ class Planner:
     def points(self, params: Sequence[str], arguments: Sequence[str]) -> list[Point]:
         """Every point, composed and checked; the first bad one stops it (``BadInput``)."""
         choices, count = self.parse(params, arguments)
+        # a point is named by what varies in the sweep (the rest is the same for every point)
+        self.varying = {c[0].split("=", 1)[0].lstrip("+~") for c in choices if len(c) > 1}
         start = last = time.perf_counter()
         points, seen = [], {}
         for overrides in itertools.product(*choices):
@@ -216,7 +224,7 @@ class Planner:
             raise BadInput(f"{where}: {exc}") from None
         return Point(
             key=config_hash(config),
-            job=job_name(overrides, self.exclude),
+            job=job_name([o for o in overrides if o.split("=", 1)[0].lstrip("+~") in self.varying], self.exclude),
             overrides=tuple(overrides),
             config=config,
             parameters={**swept_columns(config, overrides), **parameters},
@@ -286,7 +294,3 @@ def swept_columns(config: Mapping, overrides: Sequence[str]) -> dict[str, object
         value = select(config, key, default=text)
         columns[key] = text if isinstance(value, (Mapping, list)) else value
     return columns
-
-
-def sweep_dir(master: DictConfig) -> Path:
-    return Path(str(master.hydra.sweep.dir))

@@ -29,7 +29,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from .config import register
 from .execute import SWEEP_PID, Progress, dispatcher, run_chunk
-from .plan import BadInput, Planner, single_point, sweep_dir
+from .plan import BadInput, Planner, single_point
 from .point import Point
 from .store import MISSING_JOB, claimed, done, load, merge, old_layout, remove_stale_temporaries
 
@@ -69,7 +69,7 @@ def multirun(master: DictConfig, loader, params: Sequence[str], arguments: Seque
         planner = Planner(master, loader)
         points = planner.points(params, arguments)
         launcher = dispatcher(master.hydra.launcher, len(points))
-        root = sweep_dir(master)
+        root = planner.dir
         if old_layout(root):
             raise BadInput(old_layout(root))
     except (BadInput, ValueError) as exc:
@@ -200,6 +200,8 @@ def main(cfg: DictConfig) -> None:
     as a sweep's folder). A sweep (``-m``) does not come here: the sweeper runs its points."""
     hydra_cfg = HydraConfig.get()
     root = Path(hydra_cfg.runtime.output_dir)
+    if root.is_relative_to(Path.cwd()):
+        root = root.relative_to(Path.cwd())
     try:
         point = single_point(
             cfg, list(hydra_cfg.overrides.task), list(hydra_cfg.job.config.override_dirname.exclude_keys)

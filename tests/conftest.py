@@ -22,7 +22,10 @@ def no_process_outlives_the_suite():
         found = []
         for proc in psutil.process_iter():
             try:
-                if proc.pid != me and proc.environ().get(MARK) == token:
+                # the resource trackers of multiprocessing and loky, which sweeps run in this
+                # process start, live as long as this process and end with it
+                tracker = proc.ppid() == me and "resource_tracker" in " ".join(proc.cmdline())
+                if proc.pid != me and proc.environ().get(MARK) == token and not tracker:
                     found.append(proc)
             except (psutil.NoSuchProcess, psutil.AccessDenied, psutil.ZombieProcess):
                 continue

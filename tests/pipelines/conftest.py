@@ -1,3 +1,4 @@
+import logging
 import os
 import subprocess
 import sys
@@ -16,12 +17,13 @@ SMALL = [
     "control.duration=3.0",
     "control.compute_delay=0.02",  # reproducible closed loops
 ]
-TIMING = ["wall_s", "compute_s", "loop_compute_s", "max_compute_s", "finished", "config_hash"]
+TIMING = ["wall_s", "compute_s", "loop_compute_s", "max_compute_s", "finished"]
 
 
 def run_sweep(
     *args: str, timeout: float = 300, cwd: Path = ROOT, env: dict | None = None
 ) -> subprocess.CompletedProcess:
+    """The real command, in a process of its own (for what only a real command shows)."""
     env = {**os.environ, "HYDRA_FULL_ERROR": "0", **(env or {})}
     return subprocess.run(
         [sys.executable, "-m", "pipelines.sweep", *args],
@@ -36,9 +38,34 @@ def run_sweep(
 def comparable(frame: pd.DataFrame) -> pd.DataFrame:
     """A results table without its timing columns, in a fixed order."""
     keep = [c for c in frame.columns if c not in TIMING]
-    return frame[keep].sort_values("job").reset_index(drop=True)
+    return frame[keep].sort_values(["job", "point"]).reset_index(drop=True)
+
+
+class Here:
+    """Sweeps run in this process, into ``data/sweeps/<name>/`` under a folder of the test's."""
+
+    def __init__(self, root: Path, caplog):
+        self.root, self.caplog = root, caplog
+
+    def __call__(self, *args: str) -> int:
+        from pipelines.sweep import sweep
+
+        self.caplog.clear()
+        with self.caplog.at_level(logging.INFO, logger="atpid"):
+            return sweep(list(args))
+
+    def dir(self, name: str) -> Path:
+        return self.root / "data" / "sweeps" / name
+
+    def table(self, name: str) -> pd.DataFrame:
+        return pd.read_parquet(self.dir(name) / "results.parquet")
+
+    @property
+    def log(self) -> str:
+        return self.caplog.text
 
 
 @pytest.fixture
-def sweep():
-    return run_sweep
+def here(tmp_path, monkeypatch, caplog):
+    monkeypatch.chdir(tmp_path)
+    return Here(tmp_path, caplog)

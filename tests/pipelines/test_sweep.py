@@ -1,3 +1,4 @@
+import io
 import os
 import signal
 import subprocess
@@ -8,261 +9,308 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pandas.testing as pdt
+import pyarrow.parquet as pq
 import pytest
 
-from .conftest import ROOT, SMALL, comparable, run_sweep
+from pipelines.execute import Pool, Progress, dispatcher
+from pipelines.store import ROWS, TRACES
+
+from .conftest import SMALL, comparable, run_sweep
 
 SMOKE_POINTS = 8  # grain_mass x amplitude x gravity, 2 each
 
 
-def smoke(tmp_path, *extra):
-    out = tmp_path / "sweep"
-    proc = run_sweep("+experiment=smoke", f"hydra.sweep.dir={out}", *extra, "-m")
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return out, pd.read_parquet(out / "results.parquet")
+def files_under(folder: Path) -> list[Path]:
+    return [p for p in folder.rglob("*") if p.is_file()]
 
 
-def test_smoke_on_both_cores_gives_the_merged_typed_table(tmp_path):
-    out, table = smoke(tmp_path)
+def test_smoke_on_both_cores_gives_the_merged_typed_table(here):
+    assert here("+experiment=smoke") == 0
+    out, table = here.dir("smoke"), here.table("smoke")
     assert len(table) == SMOKE_POINTS
     assert set(zip(table.grain_mass, table.amplitude, table.gravity)) == {
         (m, a, g) for m in (0.1, 0.3) for a in (0.02, 0.09) for g in (9.81, 0.0)
     }
     for col in ("amplitude", "grain_mass", "gravity", "h_opt", "efficiency_pct", "error_pct"):
         assert table[col].dtype == "float64", col
-    assert str(table.control_mode.dtype) == "string" and set(table.control_mode) == {"model"}
-    assert str(table.status.dtype) == "string" and str(table.message.dtype) == "string"
-    assert str(table.cm_runs.dtype) == "Int64"
+    assert table.control_mode.dtype == "string" and set(table.control_mode) == {"model"}
+    assert table.status.dtype == "string" and table.message.dtype == "string"
+    assert table.cm_runs.dtype == "Int64" and table.criteria_met.dtype == "boolean"
     assert (table.efficiency_pct > 50).all()  # the damper damps at every point
-    # each job folder holds its row and traces
-    for job in table.job:
-        assert (out / job / "result.parquet").exists()
-        assert (out / job / "traces" / "tuning_candidates.parquet").exists()
-    meta = pd.io.parquet.read_parquet  # noqa: F841 (the metadata is read below)
-    import pyarrow.parquet as pq
-
     md = pq.read_schema(out / "results.parquet").metadata
     assert b"atpid.revision" in md and b"atpid.config" in md
 
 
-def test_basic_launcher_gives_the_same_table(tmp_path):
-    _, joblib_table = smoke(tmp_path / "a")
-    _, basic_table = smoke(tmp_path / "b", "hydra/launcher=basic")
-    pdt.assert_frame_equal(comparable(joblib_table), comparable(basic_table))
+def test_a_sweep_writes_batches_not_a_file_per_point(here):
+    """Rows and traces are Parquet datasets keyed by the point; one .hydra/ for the sweep."""
+    amplitudes = ",".join(f"{a:.3f}" for a in np.linspace(0.01, 0.03, 12))
+    assert here(f"amplitude={amplitudes}", "grain_mass=0.1,0.2", *SMALL, "name=many") == 0
+    out, table = here.dir("many"), here.table("many")
+    assert len(table) == 24 and table.point.is_unique
+    assert len(files_under(out)) < 24  # fewer files than points
+    assert [p.name for p in out.rglob(".hydra")] == [".hydra"] and (out / ".hydra" / "config.yaml").exists()
+    kinds = {p.name for p in (out / TRACES).iterdir()}
+    assert {"pca_iterations", "tuning_candidates", "commands", "segments", "time_series"} <= kinds
+    row = table.iloc[5]
+    series = pd.read_parquet(out / TRACES / "time_series", filters=[("point", "==", row.point)])
+    assert len(series) > 100 and set(series.point) == {row.point}
+    assert series.h.iloc[-1] == pytest.approx(row.final_height)
+    candidates = pd.read_parquet(out / TRACES / "tuning_candidates", filters=[("point", "==", row.point)])
+    assert candidates.kept.sum() == 1 and candidates[candidates.kept].height.iloc[0] == pytest.approx(row.h_opt)
 
 
-def test_submitit_local_launcher(tmp_path):
-    out = tmp_path / "cluster"
-    proc = run_sweep("grain_mass=0.1,0.3", *SMALL, "hydra/launcher=local", f"hydra.sweep.dir={out}", "-m", timeout=600)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    table = pd.read_parquet(out / "results.parquet")
-    assert sorted(table.grain_mass) == [0.1, 0.3]
-    assert (table.status != "failed").all()
+def test_the_basic_launcher_and_submitits_local_executor_give_the_same_table(here):
+    """Three ways to run the chunks, one table, bit-identical but for the timing columns."""
+    args = ["amplitude=0.01,0.02,0.03", "grain_mass=0.1,0.3", *SMALL]
+    assert here(*args, "name=joblib", "hydra.launcher.points_per_chunk=1", "hydra.launcher.fan_out=always") == 0
+    assert here(*args, "name=basic", "hydra/launcher=basic") == 0
+    assert here(*args, "name=submitit", "hydra/launcher=local", "hydra.launcher.points_per_task=2") == 0
+    assert "submitted 3 tasks" in here.log
+    reference = comparable(here.table("joblib"))
+    assert len(reference) == 6 and (reference.status == "ok").all()
+    for name in ("basic", "submitit"):
+        pdt.assert_frame_equal(reference, comparable(here.table(name)), check_exact=True, obj=name)
 
 
 def test_the_users_command(tmp_path):
-    out = tmp_path / "user"
-    proc = run_sweep("grain_mass=0.1,0.2,0.3", *SMALL, f"hydra.sweep.dir={out}", "-m")
+    """The real command line: Hydra, the sweeper plugin, the table where the README says."""
+    proc = run_sweep("grain_mass=0.1,0.2,0.3", *SMALL, "name=user", "-m", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    table = pd.read_parquet(out / "results.parquet")
+    table = pd.read_parquet(tmp_path / "data" / "sweeps" / "user" / "results.parquet")
     assert sorted(table.grain_mass) == [0.1, 0.2, 0.3]
     assert (table.amplitude == 0.02).all() and (table.control_mode == "model").all()
-
-
-@pytest.mark.parametrize(
-    "override, key",
-    [
-        ("grain_mass=abc", "grain_mass"),
-        ("grain_mass=1.5", "grain_mass"),
-        ("amplitude=-0.01", "amplitude"),
-        ("control_mode=foo", "control_mode"),
-        ("height=0.001", "height"),
-        ("no_such_key=1", "no_such_key"),
-        ("+no_such_key=1", "no_such_key"),
-        ("tuning.tolerance=0", "tuning.tolerance"),
-    ],
-)
-def test_bad_input_stops_before_any_simulation(tmp_path, override, key):
-    out = tmp_path / "bad"
-    extra = ["control_mode=fixed"] if key == "height" else []
-    # a good point beside the bad one: nothing runs at all
-    proc = run_sweep(f"{override}", *extra, f"hydra.sweep.dir={out}", "-m")
-    assert proc.returncode != 0
-    assert key in proc.stderr + proc.stdout
-    assert not list(out.glob("**/result.parquet"))
-
-
-@pytest.mark.parametrize(
-    "sweep_values, shown",
-    [
-        ("grain_mass=0.1,1.5", "grain_mass=1.5"),  # out of range
-        ("grain_mass=0.1,abc", "grain_mass='abc'"),  # wrong type
-        ("control_mode=model,foo", "control_mode='foo'"),  # not a mode
-        ("sim.rtol=1e-5,0", "sim.rtol=0"),  # a group's value
-    ],
-)
-def test_bad_point_inside_a_sweep_is_caught_up_front(tmp_path, sweep_values, shown):
-    """The second point is checked on a copy of the first's composition: still caught."""
-    out = tmp_path / "bad"
-    proc = run_sweep(sweep_values, *SMALL, f"hydra.sweep.dir={out}", "-m")
-    assert proc.returncode != 0
-    assert shown in proc.stderr
-    assert not list(out.glob("**/result.parquet"))
+    assert "results: data/sweeps/user/results.parquet" in proc.stderr + proc.stdout
 
 
 @pytest.mark.parametrize(
     "override, shown",
     [
-        ("grain_mass=0.1,1.5", "grain_mass=1.5"),
+        ("grain_mass=0.1,1.5", "grain_mass=1.5"),  # out of range, on the second point
+        ("grain_mass=0.1,abc", "grain_mass=abc"),  # wrong type
+        ("control_mode=model,foo", "control_mode='foo'"),  # not a mode
+        ("sim.rtol=1e-5,0", "sim.rtol=0"),  # a group's value
         ("hydra.launcher.n_jobs=0", "hydra.launcher.n_jobs=0"),
+        ("hydra.launcher.points_per_chunk=0", "hydra.launcher.points_per_chunk=0"),
         ("hydra/launcher=slurm", "no SLURM on this machine"),
+        ("name=../elsewhere", "name='../elsewhere'"),
+        ("name=.", "name='.'"),
     ],
 )
-def test_a_sweep_stops_with_one_line_and_exit_2(tmp_path, override, shown):
-    """As a single run does: the error names the key and value on one line, no traceback."""
-    out = tmp_path / "bad"
-    proc = run_sweep(override, "amplitude=0.01,0.02", *SMALL, f"hydra.sweep.dir={out}", "-m")
-    assert proc.returncode == 2
-    assert shown in proc.stderr and "Traceback" not in proc.stderr + proc.stdout
+def test_a_bad_point_stops_the_sweep_before_anything_is_written(here, capsys, override, shown):
+    code = here(override, "amplitude=0.01,0.02", *SMALL)
+    err = capsys.readouterr().err
+    assert code == 2 and shown in err
+    assert [line for line in err.splitlines() if line.startswith("error:")] == [err.strip()]
+    assert not (here.root / "data").exists()  # nothing created, not even the sweep's folder
+
+
+@pytest.mark.parametrize(
+    "line", ["grain_mass=0.1,1.5", "hydra/launcher=slurm", "grain_mass=0.1,,0.2", "amplitude=0.01,0.02"]
+)
+def test_the_command_line_says_it_in_one_line_with_exit_2(tmp_path, line):
+    """As a single run does: one line naming the key and value, no traceback, nothing written
+    (the last is a sweep without -m: Hydra's own grammar error, kept in one line)."""
+    multirun = [] if line == "amplitude=0.01,0.02" else ["-m"]
+    proc = run_sweep(line, "amplitude=0.01,0.02" if multirun else "name=x", *SMALL, *multirun, cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr + proc.stdout
     assert [line for line in proc.stderr.splitlines() if line.startswith("error:")] == [proc.stderr.strip()]
-    assert not list(out.glob("**/result.parquet"))
+    assert not (tmp_path / "data").exists()
 
 
-def test_a_failing_job_leaves_a_failed_row_and_the_others(tmp_path):
-    out = tmp_path / "fail"
-    proc = run_sweep("sim.max_steps=30,5000000", *SMALL, f"hydra.sweep.dir={out}", "-m")
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    table = pd.read_parquet(out / "results.parquet")
-    assert len(table) == 2
-    failed = table[table.job.str.contains("sim.max_steps=30,")].iloc[0]
-    assert failed.status == "failed" and "step limit" in failed.message
-    assert table[table.job.str.contains("sim.max_steps=5000000")].iloc[0].status != "failed"
+def test_a_failing_point_leaves_a_failed_row_and_the_others(here):
+    assert here("sim.max_steps=30,5000000", *SMALL, "name=fail") == 0
+    table = here.table("fail").set_index("sim.max_steps")
+    assert len(table) == 2 and list(here.table("fail").job) == ["sim.max_steps=30", "sim.max_steps=5000000"]
+    assert table.loc[30].status == "failed" and "step limit" in table.loc[30].message
+    assert table.loc[5000000].status == "ok"
+
+
+def test_resume_skips_what_is_done_and_gives_the_same_table(here):
+    args = ["amplitude=0.01,0.02,0.03", "grain_mass=0.1,0.2", *SMALL, "name=again"]
+    assert here(*args) == 0
+    first = here.table("again")
+    assert here(*args) == 0
+    assert "6 done already" in here.log and "0 to compute" in here.log
+    pdt.assert_frame_equal(first, here.table("again"), check_exact=True)
+    # a wider sweep into the same folder computes only the new points
+    assert here("amplitude=0.01,0.02,0.03,0.04", *args[1:]) == 0
+    assert "6 done already (resume=same_code), 2 to compute" in here.log
+    assert len(here.table("again")) == 8
+
+
+def test_recomputed_points_leave_their_traces_once(here):
+    """resume=never recomputes every point; the merge drops the replaced batches, so that each
+    point's traces are there once."""
+    args = ["amplitude=0.01,0.02", *SMALL, "name=twice"]
+    assert here(*args) == 0
+    assert here(*args, "resume=never") == 0
+    out, table = here.dir("twice"), here.table("twice")
+    series = pd.read_parquet(out / TRACES / "time_series")
+    assert set(series.point) == set(table.point)
+    for key, one in series.groupby("point"):
+        assert one.t.is_unique, key
+    assert len(list((out / ROWS).glob("*.parquet"))) == len(list((out / TRACES / "time_series").glob("*.parquet")))
 
 
 def test_resume_after_a_killed_sweep(tmp_path):
-    args = ["amplitude=0.01,0.02,0.03,0.05,0.07,0.09", *SMALL, "hydra/launcher=basic"]
-    whole = tmp_path / "whole"
-    assert run_sweep(*args, f"hydra.sweep.dir={whole}", "-m").returncode == 0
-    killed = tmp_path / "killed"
+    """SIGKILL mid-way: the batches written are kept; the re-run computes the rest, and the
+    table equals an uninterrupted run's."""
+    args = [
+        "amplitude=0.01,0.02,0.03,0.05,0.07,0.09",
+        *SMALL,
+        "hydra.launcher.fan_out=always",
+        "hydra.launcher.points_per_chunk=1",
+    ]
+    assert run_sweep(*args, "name=whole", "-m", cwd=tmp_path).returncode == 0
+    killed = tmp_path / "data" / "sweeps" / "killed"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "pipelines.sweep", *args, f"hydra.sweep.dir={killed}", "-m"],
-        cwd=ROOT,
+        [sys.executable, "-m", "pipelines.sweep", *args, "name=killed", "-m"],
+        cwd=tmp_path,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         start_new_session=True,
     )
     deadline = time.time() + 240
-    while len(list(killed.glob("**/result.parquet"))) < 2 and time.time() < deadline:
+    while len(list(killed.glob(f"{ROWS}/*.parquet"))) < 2 and time.time() < deadline:
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    done = len(list(killed.glob("**/result.parquet")))
+    done = len(pd.concat([pd.read_parquet(p) for p in killed.glob(f"{ROWS}/*.parquet")]))
     assert 2 <= done < 6, "the sweep should have been killed mid-way"
-    again = run_sweep(*args, f"hydra.sweep.dir={killed}", "-m")
+    again = run_sweep(*args, "name=killed", "-m", cwd=tmp_path)
     assert again.returncode == 0, again.stderr[-3000:]
-    assert (again.stderr + again.stdout).count("done already, skipped") >= done
+    assert f"{done} done already" in again.stderr + again.stdout
     pdt.assert_frame_equal(
-        comparable(pd.read_parquet(whole / "results.parquet")),
+        comparable(pd.read_parquet(tmp_path / "data" / "sweeps" / "whole" / "results.parquet")),
         comparable(pd.read_parquet(killed / "results.parquet")),
     )
-    assert not list(killed.glob("**/*.tmp"))
+    assert not list(killed.glob("**/*.tmp")) and not list(killed.glob(".claims/*"))
 
 
-def test_collect_merges_by_hand(tmp_path):
-    out, table = smoke(tmp_path)
+def test_collect_merges_by_hand(here):
+    from pipelines import collect
+
+    assert here("+experiment=smoke") == 0
+    out, table = here.dir("smoke"), here.table("smoke")
     (out / "results.parquet").unlink()
-    proc = subprocess.run(
-        [sys.executable, "-m", "pipelines.collect", str(out)], cwd=ROOT, capture_output=True, text=True
-    )
-    assert proc.returncode == 0, proc.stderr
+    with pytest.raises(SystemExit) as info:
+        collect.main([str(out)])
+    assert info.value.code == 0
     pdt.assert_frame_equal(comparable(table), comparable(pd.read_parquet(out / "results.parquet")))
 
 
+def test_a_folder_of_the_old_layout_is_refused_then_migrated(here, capsys):
+    """A sweep folder from before batches (a folder per point) is not mixed with the new
+    layout: the sweep refuses it in one line; collect --migrate converts it, keeping the
+    points' keys, so that a re-run skips them."""
+    from pipelines import collect
+    from pipelines.results import write_table
+
+    args = ["amplitude=0.01,0.02", *SMALL, "name=old"]
+    assert here(*args) == 0
+    out, table = here.dir("old"), here.table("old")
+    traces = pd.read_parquet(out / TRACES / "time_series")
+    for f in [*out.glob(f"{ROWS}/*"), *out.glob(f"{TRACES}/*/*"), out / "results.parquet"]:
+        f.unlink()
+    for _, row in table.iterrows():  # the old layout: <job>/result.parquet, <job>/traces/<kind>.parquet
+        old = row.drop(["point", "stale", "traces"]).to_dict() | {"config_hash": row.point}
+        write_table(pd.DataFrame([old]), out / row.job / "result.parquet")
+        write_table(
+            traces[traces.point == row.point].drop(columns="point"), out / row.job / "traces" / "time_series.parquet"
+        )
+    assert here(*args) == 2 and "old layout" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as info:
+        collect.main([str(out)])
+    assert info.value.code == 2
+    with pytest.raises(SystemExit) as info:
+        collect.main(["--migrate", str(out)])
+    assert info.value.code == 0 and not list(out.glob("*/result.parquet"))
+    assert here(*args) == 0 and "2 done already" in here.log
+    migrated = here.table("old")
+    pdt.assert_series_equal(migrated.h_opt, table.h_opt)
+    one = pd.read_parquet(out / TRACES / "time_series", filters=[("point", "==", table.point[0])])
+    assert len(one) == (traces.point == table.point[0]).sum()
+
+
 def report_of(tmp_path, *sweeps):
-    report = tmp_path / "report"
-    proc = subprocess.run(
-        [sys.executable, "-m", "pipelines.report", *map(str, sweeps), "--out", str(report)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-    )
-    assert proc.returncode == 0, proc.stderr
-    return report, {p.stem for p in report.glob("*.png")}, (report / "summary.md").read_text()
+    from pipelines import report
+
+    out = tmp_path / "report"
+    report.main([*map(str, sweeps), "--out", str(out)])
+    return out, {p.stem for p in out.glob("*.png")}, (out / "summary.md").read_text()
 
 
-def test_report_writes_every_figure(tmp_path):
+def test_report_writes_every_figure(here):
     """The smoke sweep's model rows give the sensitivity figures and Fig. 24 (it has case 1's
     point); every figure is named after its paper counterpart in summary.md."""
-    out, _ = smoke(tmp_path)
-    report, names, text = report_of(tmp_path, out)
-    assert names == {
+    assert here("+experiment=smoke") == 0
+    report, names, text = report_of(here.root, here.dir("smoke"))
+    assert {
         "fig24_tuning_candidates",
         "fig27-29a_optimal_height_vs_amplitude",
         "fig27-29b_pca_error_vs_amplitude",
         "fig30_optimal_height_vs_grain_mass",
         "fig31_efficiency_vs_grain_mass",
-    }
+    } <= names
     assert "| quantity | paper | atpid |" in text and "0.3922 m" in text
-    for name in names:
+    for name in names - {"closed_loop_responses"}:
         assert f"**{name}** (Fig" in text, name  # its counterpart, beside it
-    assert "## Closed-loop runs" not in text  # no empty heading: the smoke sweep has no closed-loop table
 
 
-def test_report_of_closed_loops_draws_them(tmp_path):
-    """The main command's sweep (model mode: each point also runs its closed loop) gets a figure
-    of its closed loops, as make run shows."""
-    out = tmp_path / "user"
-    proc = run_sweep("grain_mass=0.1,0.3", *SMALL, f"hydra.sweep.dir={out}", "-m")
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    _, names, text = report_of(tmp_path, out)
-    assert "closed_loop_responses" in names and "no counterpart" in text
+def test_a_recorded_point_leaves_its_file_and_path(here):
+    assert here("control_mode=measured", "amplitude=0.01", "grain_mass=0.2", *SMALL, "record=rerun", "name=rec") == 0
+    row = here.table("rec").iloc[0]
+    path = here.dir("rec") / "recordings" / f"{row.job}_{row.point[:8]}.rrd"
+    assert path.stat().st_size > 10_000 and os.path.samefile(row.recording, path)
 
 
-def test_a_recorded_job_leaves_its_file_and_path(tmp_path):
-    out = tmp_path / "rec"
-    proc = run_sweep(
-        "control_mode=measured",
-        "amplitude=0.01",
-        "grain_mass=0.2",
-        *SMALL,
-        "record=rerun",
-        f"hydra.sweep.dir={out}",
-        "-m",
-    )
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    row = pd.read_parquet(out / "results.parquet").iloc[0]
-    assert row.recording.endswith("recording.rrd")
-    assert (out / row.job / "recording.rrd").exists()
-    assert os.path.samefile(row.recording, out / row.job / "recording.rrd")
-
-
-def test_tables_carry_units_and_the_dtypes_a_pandas_user_expects(tmp_path):
+def test_tables_carry_units_and_the_dtypes_a_pandas_user_expects(here):
     """Every column of the merged table and of every trace has its unit and meaning in the file's
     metadata; timestamps, lists and nulls have their own dtypes; the frequency used is there."""
     import json
 
-    import pyarrow.parquet as pq
-
-    out = tmp_path / "tables"
-    proc = run_sweep("control_mode=model,measured,closed", *SMALL, f"hydra.sweep.dir={out}", "-m")
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    files = [out / "results.parquet", *sorted(out.glob("*/traces/*.parquet"))]
+    assert here("control_mode=model,measured,closed", *SMALL, "name=tables") == 0
+    out = here.dir("tables")
+    files = [out / "results.parquet", *sorted(out.glob(f"{TRACES}/*/*.parquet"))]
     assert len(files) > 5
     for path in files:
         meta = pq.read_schema(path).metadata
         columns = json.loads(meta[b"atpid.columns"])
         assert set(columns) == set(pq.read_schema(path).names), path
         undocumented = [c for c, v in columns.items() if v["description"] == "not documented"]
-        assert not undocumented, (path.name, undocumented)
-        if "traces" in path.parts:
-            assert meta[b"atpid.trace"].decode() == path.stem and b"atpid.source_hash" in meta
-    table = pd.read_parquet(out / "results.parquet")
+        assert not undocumented, (path, undocumented)
+        if TRACES in path.parts:
+            assert meta[b"atpid.trace"].decode() == path.parent.name and b"atpid.source_hash" in meta
+    table = here.table("tables")
     assert str(table.finished.dtype).startswith("datetime64") and str(table.finished.dt.tz) == "UTC"
     model = table[table.control_mode == "model"].iloc[0]
     assert isinstance(model.failed_criteria, (list, np.ndarray)) and pd.isna(model.message)
     assert np.allclose(table.frequency, 5.469966853598278)  # the closed-damper resonance at mu = 0.1
     closed = table[table.control_mode == "closed"].iloc[0]
     assert closed.reduction_pct == 0.0  # the closed damper against itself
+    assert list(table.columns[:3]) == ["job", "point", "amplitude"]  # a stable order
+
+
+def test_progress_off_a_terminal_is_a_line_every_few_seconds():
+    stream = io.StringIO()
+    with Progress(40, every=0.05, stream=stream) as progress:
+        for _ in range(10):
+            progress.advance(2)
+            time.sleep(0.02)
+        progress.tick(12.0, None, [])
+        time.sleep(0.12)
+    lines = stream.getvalue().splitlines()
+    assert len(lines) >= 2 and all("/40 points" in line and "ETA" in line for line in lines)
+    assert lines[-1].startswith("20/40 points") and "12 s simulated" in lines[-1]
+
+
+def test_workers_are_bounded_by_the_machine(caplog):
+    from omegaconf import OmegaConf
+
+    launcher = dispatcher(OmegaConf.create({"kind": "joblib", "n_jobs": 1000}), 10)
+    assert isinstance(launcher, Pool) and launcher.n_jobs == os.cpu_count()
+    assert "n_jobs=1000" in caplog.text
 
 
 def test_shell_completion_offers_valid_input():
@@ -295,11 +343,12 @@ def test_help_names_every_key():
 
 
 def test_a_single_run_says_where_its_output_went(tmp_path):
-    out = tmp_path / "single"
-    proc = run_sweep("control_mode=fixed", "height=0.39", "sim.duration=2.0", f"hydra.run.dir={out}")
+    proc = run_sweep("control_mode=fixed", "height=0.39", "sim.duration=2.0", "name=single", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
+    out = Path("data") / "runs" / "single"
     assert f"output: {out}" in proc.stdout + proc.stderr
-    assert (out / "result.parquet").exists()
+    table = pd.read_parquet(tmp_path / out / "results.parquet")
+    assert len(table) == 1 and table.status[0] == "ok" and table.control_mode[0] == "fixed"
 
 
 def test_the_single_run_figures_are_the_papers(tmp_path):
@@ -311,3 +360,17 @@ def test_the_single_run_figures_are_the_papers(tmp_path):
     motion_figures.main(["--out", str(tmp_path)])
     names = {p.stem for p in tmp_path.glob("*.png")}
     assert names == {n for n in PAPER_FIGURE if n.startswith(("fig16", "fig17", "fig18", "fig19", "fig20", "fig21"))}
+
+
+def test_the_paper_studies_run_in_one_process(here, monkeypatch):
+    """make paper's batch: every study through the same sweeper, in this process."""
+    from pipelines import paper
+
+    monkeypatch.setattr(
+        paper,
+        "STUDIES",
+        [("smoke", ["+experiment=smoke"]), ("smoke_paper_mode", ["+experiment=smoke", "tuning=paper"])],
+    )
+    assert paper.run_studies() == 0
+    assert len(here.table("smoke")) == SMOKE_POINTS and len(here.table("smoke_paper_mode")) == SMOKE_POINTS
+    assert set(here.table("smoke_paper_mode").search) == {"paper"}

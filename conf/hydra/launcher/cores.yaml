@@ -3,3 +3,5 @@
 kind: joblib
 n_jobs: 2
 points_per_chunk: null       # points a worker takes at a time; null: ~16 chunks per worker, at most 256
+fan_out: auto                # auto: workers only where the work outweighs their start-up (judged on the
+                             # first point); always: whatever the work

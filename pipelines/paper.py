@@ -1,0 +1,71 @@
+"""The paper's studies at full size, their single-run figures and the report, in one process:
+``python -m pipelines.paper`` (``make paper``) -> ``reports/paper/``.
+
+One process runs every study through the same sweeper (``pipelines.sweep.sweep``), so that the
+start-up (imports, the kernels' cache, Hydra) is paid once and the worker processes are kept
+from one study to the next, instead of twelve commands paying it twelve times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+EXPERIMENTS = [
+    "paper_cases",
+    "paper_mode",
+    "amplitude_sensitivity",
+    "mass_sensitivity",
+    "gravity_sensitivity",
+    "measured_cases",
+    "schedule",
+    "robustness_sensor",
+    "robustness_model",
+]
+PAPER_MODE = ["amplitude_sensitivity", "mass_sensitivity", "gravity_sensitivity"]  # and their paper-mode twins
+# (sweep name, overrides): every study, then the sensitivity studies with the paper's tuning and measure
+STUDIES = [(e, [f"+experiment={e}"]) for e in EXPERIMENTS] + [
+    (f"{e}_paper_mode", [f"+experiment={e}", "tuning=paper", "objective=paper"]) for e in PAPER_MODE
+]
+
+log = logging.getLogger("atpid.paper")
+
+
+def run_studies() -> int:
+    """Every study of ``STUDIES`` into ``data/sweeps/<name>/``; the first non-zero exit code."""
+    from . import execute
+    from .sweep import sweep
+
+    execute.KEEP_WORKERS = True
+    try:
+        for name, overrides in STUDIES:
+            log.info(f"study {name}")
+            code = sweep([*overrides, f"name={name}"])
+            if code:
+                log.error(f"study {name} ended with exit code {code}")
+                return code
+    finally:
+        execute.KEEP_WORKERS = False
+        execute.shutdown_workers()
+    return 0
+
+
+def main(argv: list[str] | None = None) -> None:
+    from . import impact_phase, motion_figures, report
+
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path, default=Path("reports/paper"))
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    code = run_studies()
+    if code:
+        sys.exit(code)
+    motion_figures.main(["--out", str(args.out)])
+    impact_phase.main(["--out", str(args.out)])
+    report.main([str(Path("data/sweeps") / name) for name, _ in STUDIES] + ["--out", str(args.out)])
+
+
+if __name__ == "__main__":
+    main()

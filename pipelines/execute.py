@@ -17,6 +17,7 @@ import logging
 import math
 import os
 import shutil
+import signal
 import socket
 import sys
 import threading
@@ -140,6 +141,8 @@ def watch_sweep() -> None:
         os._exit(1)  # at once: the main process, and whoever would merge, is gone
 
     threading.Thread(target=watch, name="watch-sweep", daemon=True).start()
+    # Ctrl-C is the sweep's to handle: it stops the workers and merges what is done
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 _watching = False
@@ -151,6 +154,22 @@ def _tag() -> str:
     global _batches
     _batches += 1
     return f"{os.getpid()}x{_batches:05d}-{time.time_ns() % 10**9:09d}"
+
+
+TALLY = ".progress"  # <sweep>/.progress/<sweep pid>/<worker pid>: a byte per point done
+
+
+class Tally:
+    """A worker's count of its points, as bytes appended to a file of its own that the sweep's
+    process reads (no channel to keep open, and it works across a cluster's shared folder)."""
+
+    def __init__(self, folder: Path):
+        self.path = folder / f"{socket.gethostname()}-{os.getpid()}"
+
+    def __call__(self, n: int) -> None:
+        if n:
+            with open(self.path, "ab") as f:
+                f.write(b"." * n)
 
 
 @dataclass
@@ -165,13 +184,13 @@ class Done:
 
 def run_chunk(root: Path, points: Sequence[Point], progress=None, on_tick: Tick | None = None) -> list[Done]:
     """Compute a chunk of points and write them in batches; the points another live process
-    has claimed are left to it (status ``claimed``). ``progress``: a queue (``put``) or a
+    has claimed are left to it (status ``claimed``). ``progress``: a folder (``Tally``) or a
     callable told of each point done."""
     from .warmup import compile_kernels
 
     watch_sweep()
     compile_kernels()  # a cache load: the sweep compiled before fanning out
-    report = getattr(progress, "put", progress)
+    report = Tally(progress) if isinstance(progress, Path) else progress
     held: list[Claim] = []
     rows, traces, reports = [], {}, []
     since = time.perf_counter()
@@ -231,13 +250,15 @@ def chunked(points: Sequence[Point], size: int) -> list[list[Point]]:
     return [list(points[i : i + size]) for i in range(0, len(points), size)]
 
 
+@dataclass
 class Serial:
     """Every chunk in this process, one after the other."""
 
+    points_per_chunk: int | None = None
     name = "this process"
 
     def run(self, root: Path, points: Sequence[Point], progress: Progress) -> Iterator[list[Done]]:
-        for chunk in chunked(points, FLUSH_POINTS):
+        for chunk in chunked(points, self.points_per_chunk or FLUSH_POINTS):
             yield run_chunk(root, chunk, progress.advance, progress.tick)
 
 
@@ -254,9 +275,11 @@ def guided(points: Sequence[Point], workers: int) -> list[list[Point]]:
 
 
 def _warm() -> int:
-    """A worker made ready: atpid imported and the kernels loaded from the cache."""
+    """A worker made ready: atpid imported, the kernels loaded from the cache, and watching the
+    sweep's process."""
     from .warmup import compile_kernels
 
+    watch_sweep()
     compile_kernels()
     return os.getpid()
 
@@ -291,43 +314,46 @@ class Pool:
         if not self.always and not worth_workers(len(todo), per_point, self.n_jobs):
             if todo:
                 log.info(f"{len(todo)} more points of ~{per_point:.2f} s: faster here than on worker processes")
-            yield from Serial().run(root, todo, progress)
+            yield from Serial(self.points_per_chunk).run(root, todo, progress)
             return
         executor = _pool(self.n_jobs)
         try:
-            yield from self._fan_out(executor, root, todo, progress)
+            yield from self._fan_out(executor, root, todo, progress, per_point < WORKER_START_S / 2)
         finally:
             if not KEEP_WORKERS:
                 shutdown_workers()
 
-    def _fan_out(self, executor, root: Path, todo: list[Point], progress: Progress) -> Iterator[list[Done]]:
-        import multiprocessing
+    def _fan_out(self, executor, root, todo: list[Point], progress: Progress, meanwhile: bool) -> Iterator[list[Done]]:
+        """The chunks to the workers; ``meanwhile``, this process computes points while they start
+        (where a point is shorter than their start-up, else it would keep them waiting)."""
         from concurrent.futures import as_completed
 
         warm = [executor.submit(_warm) for _ in range(self.n_jobs)]
-        while todo and not all(f.done() for f in warm):  # this process works while they start
+        while meanwhile and todo and not all(f.done() for f in warm):
             yield run_chunk(root, todo[:1], progress.advance, progress.tick)
             todo = todo[1:]
         for f in warm:
             f.result()  # a worker that could not start says so here
         if not todo:
             return
-        with multiprocessing.Manager() as manager:
-            queue = manager.Queue()
-            drain = threading.Thread(target=progress.follow, args=(queue,), name="progress", daemon=True)
-            drain.start()
-            futures = [executor.submit(run_chunk, root, chunk, queue) for chunk in self.chunks(todo)]
-            try:
-                for future in as_completed(futures):
-                    yield future.result()
-            except BaseException:
-                for future in futures:
-                    future.cancel()
-                executor.shutdown(wait=False, kill_workers=True)
-                raise
-            finally:
-                queue.put(None)
-                drain.join(timeout=5)
+        tally = root / TALLY / str(os.getpid())
+        shutil.rmtree(tally, ignore_errors=True)
+        tally.mkdir(parents=True)
+        follow = threading.Thread(target=progress.follow, args=(tally,), name="progress", daemon=True)
+        follow.start()
+        futures = [executor.submit(run_chunk, root, chunk, tally) for chunk in self.chunks(todo)]
+        try:
+            for future in as_completed(futures):
+                yield future.result()
+        except BaseException:
+            for future in futures:
+                future.cancel()
+            executor.shutdown(wait=False, kill_workers=True)
+            raise
+        finally:
+            progress.stop_following()
+            follow.join(timeout=5)
+            shutil.rmtree(tally, ignore_errors=True)
 
 
 KEEP_WORKERS = False  # a batch of sweeps in one process (pipelines.paper) keeps its workers between them
@@ -374,22 +400,29 @@ class Cluster:
         executor = submitit.AutoExecutor(folder=self.folder, cluster=self.kind)
         executor.update_parameters(**self.parameters)
         chunks = chunked(points, self.task_size(len(points)))
-        jobs = executor.map_array(run_chunk, [root] * len(chunks), chunks)
+        tally = root / TALLY / str(os.getpid())
+        shutil.rmtree(tally, ignore_errors=True)
+        tally.mkdir(parents=True)
+        jobs = executor.map_array(run_chunk, [root] * len(chunks), chunks, [tally] * len(chunks))
         log.info(f"submitted {len(jobs)} tasks of up to {len(chunks[0])} points (submitit logs: {self.folder})")
+        follow = threading.Thread(target=progress.follow, args=(tally, 1.0), name="progress", daemon=True)
+        follow.start()
         pending = dict(enumerate(jobs))
         try:
             while pending:
                 for i, job in list(pending.items()):
                     if job.done():
                         del pending[i]
-                        reports = job.result()  # raises what the task raised
-                        progress.advance(len(reports))
-                        yield reports
+                        yield job.result()  # raises what the task raised
                 time.sleep(0.5)
         except BaseException:
             for job in pending.values():
                 job.cancel(check=False)
             raise
+        finally:
+            progress.stop_following()
+            follow.join(timeout=5)
+            shutil.rmtree(tally, ignore_errors=True)
 
 
 SUBMITIT_KEYS = {"timeout_min", "mem_gb", "cpus_per_task", "tasks_per_node", "nodes", "gpus_per_node", "name"}
@@ -413,6 +446,8 @@ def dispatcher(launcher, n_points: int) -> Serial | Pool | Cluster:
             n_jobs = cores
         per_chunk = launcher.get("points_per_chunk")
         _check_count("hydra.launcher.points_per_chunk", per_chunk)
+        if n_jobs == 1:
+            return Serial(per_chunk)
         fan_out = launcher.get("fan_out", "auto")
         if fan_out not in ("auto", "always"):
             raise ValueError(f"hydra.launcher.fan_out={fan_out!r}: must be auto or always")
@@ -469,6 +504,7 @@ class Progress:
         self.lock = threading.Lock()
         self.bar = None
         self.stop = threading.Event()
+        self.following = threading.Event()
         self.thread = None
 
     def __enter__(self) -> Progress:
@@ -501,10 +537,21 @@ class Progress:
         """A closed loop in this process says how far it is (simulated time)."""
         self.detail = f"the current point at {t:.0f} s simulated"
 
-    def follow(self, queue) -> None:
-        """Advance with what the workers put on ``queue`` until it yields None."""
-        while (n := queue.get()) is not None:
-            self.advance(n)
+    def follow(self, tally: Path, every: float = 0.25) -> None:
+        """Advance with what the workers tally in ``tally`` (a byte per point), until told to stop."""
+        self.following.clear()
+        seen = 0
+        while True:
+            stopping = self.following.wait(every)
+            count = sum(p.stat().st_size for p in tally.glob("*") if p.is_file())
+            if count > seen:
+                self.advance(count - seen)
+                seen = count
+            if stopping:
+                return
+
+    def stop_following(self) -> None:
+        self.following.set()
 
     def line(self) -> str:
         elapsed = time.perf_counter() - self.start

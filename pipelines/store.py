@@ -143,15 +143,17 @@ def _writer_alive(tag: str) -> bool:
     return pid.isdigit() and int(pid) != os.getpid() and pid_alive(int(pid))
 
 
-def compact(root: Path, stored: Stored) -> None:
+def compact(root: Path, stored: Stored) -> bool:
     """Rewrite the batches some of whose rows a newer row replaced (keep the rest), remove those
     left with none, and remove trace files whose batch has no rows file (a worker died between
     the two writes) once their writer is gone."""
     newest = stored.rows.tag.to_dict() if len(stored.rows) else {}
+    changed = False
     for tag, rows in stored.all.groupby("tag", sort=True) if len(stored.all) else []:
         keep = rows.point.map(newest).eq(tag).to_numpy()
         if keep.all():
             continue
+        changed = True
         files = [root / ROWS / part_name(tag), *sorted((root / TRACES).glob(f"*/{part_name(tag)}"))]
         if not keep.any():
             for path in files:
@@ -169,6 +171,7 @@ def compact(root: Path, stored: Stored) -> None:
         tag = path.stem[len("part-") :]
         if tag not in batches and not _writer_alive(tag):
             path.unlink(missing_ok=True)
+    return changed
 
 
 def done(row: Mapping, policy: str) -> bool:
@@ -239,7 +242,8 @@ def merge(
     without one."""
     root = Path(root)
     stored = loaded or load(root)
-    compact(root, stored)
+    if compact(root, stored):
+        stored = load(root)  # the columns of the rows kept, not of those replaced
     rows = stored.rows.drop(columns="tag").reset_index(drop=True)
     if expected:
         extra = missing_rows(expected, rows.point, cause)
@@ -401,6 +405,13 @@ def claimed(root: Path, keys: Iterable[str]) -> dict[str, int]:
         if holder is not None:
             out[key] = holder
     return out
+
+
+def release_stale_claims(root: Path) -> None:
+    """Remove the claims whose process is gone (a worker killed mid-chunk)."""
+    for path in (Path(root) / CLAIMS).glob("*"):
+        if _holder_alive(path) is None:
+            path.unlink(missing_ok=True)
 
 
 def remove_stale_temporaries(root: Path) -> list[Path]:

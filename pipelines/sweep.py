@@ -31,7 +31,16 @@ from .config import register
 from .execute import SWEEP_PID, Progress, dispatcher, run_chunk
 from .plan import BadInput, Planner, single_point
 from .point import Point
-from .store import MISSING_JOB, claimed, done, load, merge, old_layout, remove_stale_temporaries
+from .store import (
+    MISSING_JOB,
+    claimed,
+    done,
+    load,
+    merge,
+    old_layout,
+    release_stale_claims,
+    remove_stale_temporaries,
+)
 
 log = logging.getLogger("atpid.sweep")
 
@@ -115,6 +124,12 @@ def _run(root: Path, master: DictConfig, points: list[Point], arguments, launche
             except KeyboardInterrupt:
                 interrupted = True
                 break
+            except OSError as exc:
+                if exc.errno != errno.ENOSPC:
+                    raise
+                failure = f"no space left on the device ({exc.filename or root})"
+                print(f"error: {failure}; free some, then re-run to resume", file=sys.stderr)
+                break
             except Exception as exc:  # a chunk raised, or the launcher lost a worker (and its chunks with it)
                 failure = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
                 again = "; running the points without a row once more" if attempt < RETRIES else ""
@@ -123,6 +138,7 @@ def _run(root: Path, master: DictConfig, points: list[Point], arguments, launche
                 todo = [p for p in todo if p.key not in have.index or have.loc[p.key].status != "ok"]
     expected = {p.key: {"job": p.job, **p.parameters} for p in points}
     merged = merge(root, {} if interrupted else expected, cause=failure)
+    release_stale_claims(root)
     return _verdict(root, merged, points, interrupted, failure)
 
 
@@ -159,9 +175,15 @@ def _verdict(root: Path, merged, points: list[Point], interrupted: bool, failure
             f"(pid {', '.join(map(str, sorted(set(held.values()))))}); run pipelines.collect {root} when it ends"
         )
         return HELD
-    unwritten = have[have.get("trace_error", None).notna()] if "trace_error" in have else have.iloc[:0]
-    if len(unwritten):
-        log.error(f"{len(unwritten)} points' traces could not be written (trace_error): re-run to write them")
+    lacking = []
+    if "trace_error" in have:
+        lacking.append((have.trace_error.notna(), "traces could not be written (trace_error)"))
+    if "recording_error" in have:
+        lacking.append((have.recording_error.notna() & have.recording.isna(), "recordings could not be written"))
+    for bad, what in lacking:
+        if bad.any():
+            log.error(f"{int(bad.sum())} points' {what}: they are not done; re-run to write them")
+    if any(bad.any() for bad, _ in lacking):
         return INCOMPLETE
     if len(missing):
         log.error(

@@ -17,6 +17,14 @@ SMALL = [
     "control.duration=3.0",
     "control.compute_delay=0.02",  # reproducible closed loops
 ]
+
+
+def small(*overrides: str) -> list[str]:
+    """SMALL with some of its values replaced (a key is given once on a command line)."""
+    keys = {o.split("=", 1)[0] for o in overrides}
+    return [o for o in SMALL if o.split("=", 1)[0] not in keys] + list(overrides)
+
+
 TIMING = ["wall_s", "compute_s", "loop_compute_s", "max_compute_s", "finished"]
 
 

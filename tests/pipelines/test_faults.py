@@ -1,6 +1,8 @@
-"""Nothing lost, whatever fails: corrupt files, failing recordings and writers, killed workers,
-a terminated sweep, two sweeps into one name. Each case checks the table afterwards."""
+"""Nothing lost, whatever fails: corrupt files, failing recordings and writers, a full disk,
+killed workers, a terminated or interrupted sweep, two sweeps into one name. Each case checks
+the table afterwards."""
 
+import errno
 import os
 import signal
 import subprocess
@@ -12,74 +14,82 @@ import pandas.testing as pdt
 import psutil
 import pytest
 
+from pipelines import collect, store
 from pipelines.collect import INCOMPLETE
+from pipelines.store import CLAIMS, CORRUPT, ROWS, TRACES, Claim
 
-from .conftest import ROOT, SMALL, comparable, run_sweep
+from .conftest import SMALL, comparable, run_sweep, small
 
 POINTS = ["amplitude=0.01,0.02,0.03"]
-
-
-def sweep_into(out, *extra, launcher=("hydra/launcher=basic",)):
-    proc = run_sweep(*POINTS, *SMALL, *launcher, *extra, f"hydra.sweep.dir={out}", "-m")
-    return proc, (pd.read_parquet(out / "results.parquet") if (out / "results.parquet").exists() else None)
+EACH_ITS_OWN_BATCH = ["hydra.launcher.points_per_chunk=1", "hydra.launcher.fan_out=always"]
+IN_THIS_PROCESS = ["hydra.launcher.points_per_chunk=1", "hydra.launcher.n_jobs=1"]  # a batch per point
 
 
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     """The table of an undisturbed sweep, to compare the others with."""
-    out = tmp_path_factory.mktemp("ref") / "sweep"
-    proc, table = sweep_into(out)
+    out = tmp_path_factory.mktemp("ref")
+    proc = run_sweep(*POINTS, *SMALL, "name=ref", "-m", cwd=out)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    return table
+    return pd.read_parquet(out / "data" / "sweeps" / "ref" / "results.parquet")
 
 
-def job_dirs(out):
-    return sorted(p.parent for p in out.glob("*/result.parquet"))
+def sweep_into(here, *extra):
+    return here(*POINTS, *SMALL, *IN_THIS_PROCESS, "name=sweep", *extra)
 
 
-@pytest.mark.parametrize("victim", ["result.parquet", "traces/tuning_candidates.parquet"])
-def test_a_corrupt_job_file_is_named_moved_aside_and_recomputed(tmp_path, reference, victim):
-    out = tmp_path / "sweep"
-    assert sweep_into(out)[0].returncode == 0
-    bad = job_dirs(out)[1] / victim
+def batches(here):
+    return sorted((here.dir("sweep") / ROWS).glob("*.parquet"))
+
+
+def collect_exit(folder) -> int:
+    with pytest.raises(SystemExit) as info:
+        collect.main([str(folder)])
+    return info.value.code
+
+
+@pytest.mark.parametrize("victim", ["rows", "traces/tuning_candidates", "traces/time_series"])
+def test_a_corrupt_batch_is_named_moved_aside_and_recomputed(here, caplog, reference, victim):
+    assert sweep_into(here) == 0
+    out = here.dir("sweep")
+    tag = batches(here)[1].name
+    bad = out / victim / tag
     bad.write_bytes(b"garbage, not Parquet")
-    # collect names the file, sets the row aside, and says the table is incomplete
-    proc = subprocess.run(
-        [sys.executable, "-m", "pipelines.collect", str(out)], cwd=ROOT, capture_output=True, text=True
-    )
-    assert proc.returncode == INCOMPLETE and str(bad) in proc.stderr and "Traceback" not in proc.stderr
+    # collect names the file, moves its batch aside, and says the table is incomplete
+    assert collect_exit(out) == INCOMPLETE
+    assert str(bad) in caplog.text and (out / CORRUPT / victim / tag).exists()
     assert len(pd.read_parquet(out / "results.parquet")) == 2
     # the next run of the sweep recomputes that point: the table is whole again
-    proc, table = sweep_into(out)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    pdt.assert_frame_equal(comparable(table), comparable(reference))
+    assert sweep_into(here) == 0 and "2 done already" in here.log
+    pdt.assert_frame_equal(comparable(here.table("sweep")), comparable(reference))
 
 
-def test_a_truncated_trace_is_detected_on_resume(tmp_path, reference):
-    out = tmp_path / "sweep"
-    assert sweep_into(out)[0].returncode == 0
-    trace = job_dirs(out)[0] / "traces" / "time_series.parquet"
+def test_a_truncated_trace_is_detected_on_resume(here, reference):
+    assert sweep_into(here) == 0
+    trace = next((here.dir("sweep") / TRACES / "time_series").glob("*.parquet"))
     trace.write_bytes(trace.read_bytes()[: trace.stat().st_size // 2])
-    proc, table = sweep_into(out)
-    assert proc.returncode == 0 and "corrupt job file moved aside" in proc.stderr + proc.stdout
-    assert (proc.stderr + proc.stdout).count("done already, skipped") == 2
-    pdt.assert_frame_equal(comparable(table), comparable(reference))
+    assert sweep_into(here) == 0
+    assert "corrupt batch moved to corrupt/" in here.log and "2 done already" in here.log
+    pdt.assert_frame_equal(comparable(here.table("sweep")), comparable(reference))
 
 
-def test_a_recording_that_cannot_be_written_keeps_the_result(tmp_path):
-    out = tmp_path / "sweep"
-    args = ["control_mode=measured", "grain_mass=0.2", "record=rerun", *SMALL, f"hydra.sweep.dir={out}"]
-    assert run_sweep("amplitude=0.01,0.02", *args, "-m").returncode == 0
-    job = next(d for d in job_dirs(out) if d.name.startswith("amplitude=0.01,"))
-    (job / "result.parquet").unlink()  # to be computed again, and this time its file is a folder
-    (job / "recording.rrd").unlink()
-    (job / "recording.rrd").mkdir()
-    proc = run_sweep("amplitude=0.01,0.02", *args, "-m")
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    table = pd.read_parquet(out / "results.parquet").set_index("amplitude")
+def test_a_recording_that_cannot_be_written_keeps_the_result_and_is_not_done(here):
+    """The result is kept beside recording_error; the point is not done, so the sweep exits 3
+    and the next run, once the file can be written, writes it."""
+    args = ["amplitude=0.01,0.02", "control_mode=measured", "grain_mass=0.2", "record=rerun", *SMALL, "name=rec"]
+    assert here(*args) == 0
+    table = here.table("rec").set_index("amplitude")
+    path = here.dir("rec") / "recordings" / f"amplitude=0.01_{table.point[0.01][:8]}.rrd"
+    path.unlink()
+    path.mkdir()  # a folder where the file goes
+    assert here(*args, "resume=never") == INCOMPLETE and "recording" in here.log
+    table = here.table("rec").set_index("amplitude")
     assert (table.status == "ok").all() and (table.reduction_pct > 50).all()  # both results kept
     assert "recording file" in table.recording_error[0.01] and pd.isna(table.recording_error[0.02])
-    assert pd.isna(table.recording[0.01]) and table.recording[0.02].endswith("recording.rrd")
+    assert pd.isna(table.recording[0.01]) and table.recording[0.02].endswith(".rrd")
+    path.rmdir()
+    assert here(*args) == 0 and "1 done already" in here.log
+    assert path.stat().st_size > 10_000 and here.table("rec").recording.notna().all()
 
 
 def test_a_live_viewer_that_drops_out_costs_only_the_stream(tmp_path, monkeypatch):
@@ -87,7 +97,7 @@ def test_a_live_viewer_that_drops_out_costs_only_the_stream(tmp_path, monkeypatc
     import atpid
     from atpid.controllers import ControlSettings
     from atpid.operating_point import OperatingPoint, RecordSettings, run_point
-    from pipelines.sweep import Recording
+    from pipelines.execute import Recording
 
     record = RecordSettings(rerun=True, mode="live", connect_url="rerun+http://127.0.0.1:9/proxy")
     point = OperatingPoint(
@@ -98,7 +108,7 @@ def test_a_live_viewer_that_drops_out_costs_only_the_stream(tmp_path, monkeypatc
         sensor=atpid.SensorSettings(),
         record=record,
     )
-    recording = Recording(point, tmp_path)
+    recording = Recording(point, tmp_path / "recording.rrd")
     ticks = []
 
     def dropped(t, segment, commands):
@@ -107,35 +117,43 @@ def test_a_live_viewer_that_drops_out_costs_only_the_stream(tmp_path, monkeypatc
             raise ConnectionError("viewer went away")
 
     monkeypatch.setattr(recording.live, "on_tick", dropped)
-    result = run_point(point)
+    result = run_point(point, on_tick=recording.on_tick)
     recording.finish(result)
     assert result.status == "ok" and result.row["reduction_pct"] > 50
     assert "viewer went away" in result.row["recording_error"]
     assert (tmp_path / "recording.rrd").stat().st_size > 10_000  # written whole at the end
 
 
-def test_a_full_disk_for_a_trace_still_leaves_the_row(tmp_path, monkeypatch):
-    import atpid
-    from atpid.operating_point import OperatingPoint, run_point
-    from pipelines import sweep as sweep_module
-    from pipelines.results import check_job
+def full_disk_for(kind, monkeypatch):
+    written = store.write_table
 
-    written = sweep_module.write_table
-
-    def full_disk(frame, path, *args, **kw):
-        if "traces" in path.parts and path.stem == "time_series":
-            raise OSError(28, "No space left on device", str(path))
+    def write(frame, path, *args, **kw):
+        if kind in path.parts:
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
         return written(frame, path, *args, **kw)
 
-    monkeypatch.setattr(sweep_module, "write_table", full_disk)
-    result = run_point(OperatingPoint(control_mode="fixed", height=0.39, run=atpid.operating_point.RunSettings(2.0)))
-    result.traces["time_series"] = result.traces["trajectory"]
-    from omegaconf import OmegaConf
+    monkeypatch.setattr(store, "write_table", write)
 
-    sweep_module.write_job(tmp_path, result, "k", OmegaConf.create({}))
-    row = check_job(tmp_path).iloc[0]  # the row and the traces it lists read back
-    assert "No space left" in row.trace_error and row.status == "ok"
-    assert (tmp_path / "traces" / "trajectory.parquet").exists()
+
+def test_a_full_disk_for_a_trace_keeps_the_rows_and_the_next_run_writes_it(here, monkeypatch, reference):
+    with monkeypatch.context() as full:
+        full_disk_for("time_series", full)
+        assert sweep_into(here) == INCOMPLETE and "traces could not be written" in here.log
+    table = here.table("sweep")
+    assert (table.status == "ok").all() and table.trace_error.str.contains("time_series").all()
+    assert sweep_into(here) == 0 and "0 done already" in here.log  # rows without their traces are not done
+    pdt.assert_frame_equal(comparable(here.table("sweep")), comparable(reference))
+
+
+def test_a_full_disk_for_the_rows_is_one_line_and_exit_3(here, monkeypatch, capsys):
+    full_disk_for(ROWS, monkeypatch)
+    assert sweep_into(here) == INCOMPLETE
+    err = capsys.readouterr().err
+    assert "no space left on the device" in err and "Traceback" not in err
+
+
+def test_a_merge_with_nothing_to_merge_says_so(tmp_path, caplog):
+    assert collect_exit(tmp_path) == INCOMPLETE and "nothing to merge" in caplog.text
 
 
 def children_of(pid):
@@ -145,10 +163,10 @@ def children_of(pid):
         return []
 
 
-def start_sweep(out, *extra):
+def start_sweep(folder, *extra, points=POINTS):
     return subprocess.Popen(
-        [sys.executable, "-m", "pipelines.sweep", *POINTS, *SMALL, *extra, f"hydra.sweep.dir={out}", "-m"],
-        cwd=ROOT,
+        [sys.executable, "-m", "pipelines.sweep", *points, *small(*extra), *EACH_ITS_OWN_BATCH, "name=sweep", "-m"],
+        cwd=folder,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
@@ -156,29 +174,11 @@ def start_sweep(out, *extra):
     )
 
 
-def jobs_running(out) -> bool:
-    """Jobs have started (Hydra made their folders) and none has finished."""
-    return bool(list(out.glob("*/.hydra"))) and not list(out.glob("*/result.parquet"))
-
-
 def wait_for(condition, timeout=120):
     deadline = time.time() + timeout
     while not condition() and time.time() < deadline:
         time.sleep(0.05)
     return condition()
-
-
-def killed_sweep(out, kills: int):
-    """A sweep whose loky workers get SIGKILLed (the OOM killer) ``kills`` times, once per attempt."""
-    proc = start_sweep(out, "control.duration=1200")  # jobs of several seconds, to kill them mid-way
-    for k in range(kills):
-        assert wait_for(lambda: jobs_running(out) if k == 0 else busy_workers(proc.pid))
-        victims = busy_workers(proc.pid)
-        assert victims
-        victims[0].kill()
-        time.sleep(0.5)
-    output, _ = proc.communicate(timeout=300)
-    return proc, output
 
 
 def busy_workers(pid):
@@ -189,41 +189,56 @@ def busy_workers(pid):
     ]
 
 
+SIX = ["amplitude=0.01,0.015,0.02,0.025,0.03,0.035"]
+
+
+def killed_sweep(folder, kills: int):
+    """A sweep whose loky workers all get SIGKILLed (the OOM killer) ``kills`` times, once per
+    attempt, while at work on their chunks (this process computes points while they start)."""
+    proc = start_sweep(folder, "control.duration=1200", points=SIX)  # points of seconds, to kill them mid-way
+    for _ in range(kills):
+        assert wait_for(lambda: len(busy_workers(proc.pid)) == 2)
+        time.sleep(2.0)  # started, and at work
+        for worker in busy_workers(proc.pid):
+            worker.kill()
+        time.sleep(0.5)
+    output, _ = proc.communicate(timeout=300)
+    return proc, output
+
+
 def test_a_worker_killed_once_costs_a_rerun_not_the_sweep(tmp_path):
-    """joblib stops every job in flight when a worker dies; the sweep runs the points without a
+    """loky stops every chunk in flight when a worker dies; the sweep runs the points without a
     row once more and the table is whole."""
-    out = tmp_path / "sweep"
-    proc, output = killed_sweep(out, kills=1)
+    proc, output = killed_sweep(tmp_path, kills=1)
     assert proc.returncode == 0, output[-3000:]
     assert "the sweep did not finish" in output and "once more" in output and "Traceback" not in output
-    table = pd.read_parquet(out / "results.parquet")
-    assert len(table) == 3 and (table.status == "ok").all()
+    table = pd.read_parquet(tmp_path / "data" / "sweeps" / "sweep" / "results.parquet")
+    assert len(table) == 6 and (table.status == "ok").all()
 
 
 def test_a_worker_killed_every_time_leaves_failed_rows_naming_the_cause(tmp_path):
     """Killed again on the second attempt: every row already computed is kept, the lost points
     are failed rows naming the cause, the exit code says the table is incomplete, and the next
     run of the sweep computes them."""
-    out = tmp_path / "sweep"
-    proc, output = killed_sweep(out, kills=2)
+    proc, output = killed_sweep(tmp_path, kills=2)
     assert proc.returncode == INCOMPLETE, output[-3000:]
+    out = tmp_path / "data" / "sweeps" / "sweep"
     table = pd.read_parquet(out / "results.parquet")
-    assert len(table) == 3
+    assert len(table) == 6
     lost = table[table.status == "failed"]
     assert len(lost) >= 1 and lost.message.str.contains("TerminatedWorkerError").all()
-    assert set(lost.amplitude) <= {0.01, 0.02, 0.03} and not lost.stale.any()
-    again = run_sweep(*POINTS, *SMALL, "control.duration=1200", f"hydra.sweep.dir={out}", "-m", timeout=600)
+    assert (table.status == "ok").sum() >= 2 and not lost.stale.any()  # the rows computed are kept
+    again = run_sweep(*SIX, *small("control.duration=1200"), "name=sweep", "-m", timeout=600, cwd=tmp_path)
     assert again.returncode == 0, again.stderr[-3000:]
     assert (pd.read_parquet(out / "results.parquet").status == "ok").all()
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
 def test_workers_die_with_a_terminated_sweep(tmp_path, sig):
-    """SIGTERM (or SIGKILL) of the sweep's main process: its workers notice and exit; no job goes
-    on writing into the folder."""
-    out = tmp_path / "sweep"
-    proc = start_sweep(out, "control.duration=1800")
-    assert wait_for(lambda: jobs_running(out))
+    """SIGTERM (or SIGKILL) of the sweep's main process: its workers notice and exit; no chunk
+    goes on writing into the folder."""
+    proc = start_sweep(tmp_path, "control.duration=1800")
+    assert wait_for(lambda: len(busy_workers(proc.pid)) == 2)
     workers = children_of(proc.pid)
     os.kill(proc.pid, sig)
     proc.wait(timeout=30)
@@ -234,34 +249,70 @@ def test_workers_die_with_a_terminated_sweep(tmp_path, sig):
     assert gone, "workers outlived the sweep"
 
 
+def test_ctrl_c_merges_what_is_done_and_says_how_to_resume(tmp_path):
+    proc = start_sweep(tmp_path, "control.duration=600")
+    out = tmp_path / "data" / "sweeps" / "sweep"
+    assert wait_for(lambda: len(list(out.glob(f"{ROWS}/*.parquet"))) >= 1, 240)
+    os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C reaches the whole foreground group
+    output, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "Traceback" not in output, output[-3000:]
+    assert "interrupted" in output and "re-run the same command" in output
+    table = pd.read_parquet(out / "results.parquet")
+    assert 1 <= len(table) < 3 and (table.status == "ok").all()
+    assert not list(out.glob(f"{CLAIMS}/*"))
+
+
 def test_two_sweeps_into_one_name_compute_each_point_once(tmp_path, reference):
-    out = tmp_path / "sweep"
-    first, second = start_sweep(out, "hydra/launcher=basic"), start_sweep(out, "hydra/launcher=basic")
+    first, second = start_sweep(tmp_path), start_sweep(tmp_path)
     logs = [p.communicate(timeout=300)[0] for p in (first, second)]
-    computed = sum(line.count(": ok ") + line.count(": failed ") for log in logs for line in log.splitlines())
-    assert computed == 3, logs  # each point once, by one of the two
-    assert {first.returncode, second.returncode} <= {0, INCOMPLETE}  # the one that finished first may lack rows
-    final = subprocess.run([sys.executable, "-m", "pipelines.collect", str(out)], cwd=ROOT, capture_output=True)
-    assert final.returncode == 0
+    out = tmp_path / "data" / "sweeps" / "sweep"
+    rows = pd.concat([pd.read_parquet(p) for p in out.glob(f"{ROWS}/*.parquet")])
+    assert len(rows) == 3 and rows.point.is_unique, logs  # each point once, by one of the two
+    assert {first.returncode, second.returncode} <= {0, store_held()}, logs
+    assert subprocess.run([sys.executable, "-m", "pipelines.collect", str(out)], capture_output=True).returncode == 0
     pdt.assert_frame_equal(comparable(pd.read_parquet(out / "results.parquet")), comparable(reference))
 
 
-def test_stale_temporary_files_are_removed(tmp_path):
-    out = tmp_path / "sweep"
-    assert sweep_into(out)[0].returncode == 0
-    stale = job_dirs(out)[0] / ".result.parquet.999999999.tmp"  # its writer is long gone
+def store_held():
+    from pipelines.sweep import HELD
+
+    return HELD
+
+
+def test_a_claim_names_its_process_by_pid_and_start_time(tmp_path):
+    """A claim whose pid now belongs to another process (reused after a reboot or a long run)
+    is stale and taken over; one whose process is this same live one is held."""
+    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        claim = Claim(tmp_path, "k")
+        claim.path.parent.mkdir(parents=True)
+        claim.path.write_text(f"{holder.pid} {store._start_time(holder.pid)} {os.uname().nodename}")
+        assert Claim(tmp_path, "k").take() == holder.pid  # held by a live process
+        claim.path.write_text(f"{holder.pid} 1 {os.uname().nodename}")  # the same pid, another start
+        assert Claim(tmp_path, "k").take() is None  # stale: taken over
+        claim.path.write_text(f"{holder.pid} 1 another-machine")
+        assert Claim(tmp_path, "k").take() == holder.pid  # another machine's, freshly refreshed: held
+        old = time.time() - store.CLAIM_STALE_S - 1
+        os.utime(claim.path, (old, old))
+        assert Claim(tmp_path, "k").take() is None  # not refreshed for long: its node is gone
+    finally:
+        holder.kill()
+        holder.wait()
+
+
+def test_stale_temporary_files_are_removed(here):
+    assert sweep_into(here) == 0
+    stale = here.dir("sweep") / ROWS / ".part-1.parquet.999999999.tmp"  # its writer is long gone
     stale.write_bytes(b"x" * 1000)
-    assert sweep_into(out)[0].returncode == 0
+    assert sweep_into(here) == 0
     assert not stale.exists()
 
 
-def test_report_names_an_unreadable_table(tmp_path):
+def test_report_names_an_unreadable_table(tmp_path, capsys):
+    from pipelines import report
+
     (tmp_path / "results.parquet").write_bytes(b"not parquet")
-    proc = subprocess.run(
-        [sys.executable, "-m", "pipelines.report", str(tmp_path), "--out", str(tmp_path / "r")],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-    )
-    assert proc.returncode != 0 and "Traceback" not in proc.stderr
-    assert len(proc.stderr.strip().splitlines()) == 1 and str(tmp_path / "results.parquet") in proc.stderr
+    with pytest.raises(SystemExit) as info:
+        report.main([str(tmp_path), "--out", str(tmp_path / "r")])
+    message = str(info.value.code)
+    assert "\n" not in message and str(tmp_path / "results.parquet") in message

@@ -242,6 +242,10 @@ def typed(frame: pd.DataFrame) -> pd.DataFrame:
             out[col] = out[col].astype("string")
         elif all(isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) for v in values):
             out[col] = out[col].astype("Int64")
+        elif all(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) for v in values):
+            out[col] = pd.to_numeric(out[col], errors="coerce").astype("float64")
+        elif all(isinstance(v, pd.Timestamp) for v in values):
+            out[col] = pd.to_datetime(out[col], utc=True)
     return out
 
 

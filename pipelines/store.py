@@ -84,7 +84,8 @@ def write_batch(
             lost = [k for k in errors if k in row["traces"]]
             row["trace_error"] = f"not written: {', '.join(lost)}" if lost else row.get("trace_error")
     finished = pd.Timestamp.now(tz="UTC")  # a row's own code and time, if it has them (a migrated row), win
-    frame = typed(pd.DataFrame([{**meta, "finished": finished, **row} for row in rows]))
+    # built as objects, then typed column by column: a missing integer does not make a float column
+    frame = typed(pd.DataFrame([{**meta, "finished": finished, **row} for row in rows], dtype=object))
     write_table(frame, root / ROWS / part_name(tag), {"traces": json.dumps(written), **meta})
     return errors
 

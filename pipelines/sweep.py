@@ -287,11 +287,18 @@ def composition_error(argv: list[str]) -> str | None:
             return str(exc)
     try:
         with initialize_config_module("pipelines.conf", version_base="1.3"):
-            compose("config", overrides=first)
+            cfg = compose("config", overrides=first)
     except (HydraException, OmegaConfBaseException) as exc:
         lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
         keep = [line for line in lines if not line.startswith(("full_key:", "object_type=", "reference_type="))]
         return " ".join(keep).split(" Config search path:")[0] or type(exc).__name__
+    if not multirun:  # a single run's values, before Hydra makes its folder (a sweep checks its own)
+        from .config import to_point
+
+        try:
+            to_point(cfg)
+        except ValueError as exc:
+            return " ".join(str(exc).split())
     return None
 
 

@@ -99,6 +99,9 @@ COMMAND_LINE = {
     "resume=sometimes": "resume",
     "name=": "name",
     "name=../elsewhere": "name",
+    "name=nested/study": "name",
+    "name=..": "name",
+    "name=.": "name",
     "no_such_key=1": "no_such_key",
     "+no_such_key=1": "no_such_key",
     "plant.no_such=1": "no_such",
@@ -125,7 +128,7 @@ VALID = [
     "record.connect_url=rerun+http://127.0.0.1:9876/proxy",
     "amplitude=0.9 plant.max_height=40",
     "control.schedule=[[0,0.02],[5,0.01]]",
-    "name=nested/study",
+    "name=my_study-2",
 ]
 
 
@@ -156,12 +159,10 @@ def test_valid_command_line_input_is_accepted(composer, line):
 )
 @pytest.mark.parametrize("multirun", [False, True])
 def test_one_line_and_exit_2_in_both_modes(tmp_path, line, multirun):
-    proc = run_sweep(
-        *line.split(), *SMALL, f"hydra.sweep.dir={tmp_path}", f"hydra.run.dir={tmp_path}", *(["-m"] if multirun else [])
-    )
+    proc = run_sweep(*line.split(), *SMALL, *(["-m"] if multirun else []), cwd=tmp_path)
     assert proc.returncode == 2
     out = proc.stderr + proc.stdout
-    assert "Traceback" not in out and not list(tmp_path.glob("**/result.parquet"))
+    assert "Traceback" not in out and not (tmp_path / "data").exists()
     errors = [line for line in out.splitlines() if "error" in line.lower()]
     assert len(errors) == 1, out
 

@@ -22,7 +22,7 @@ run: $(STAMP)
 	@echo "Results: data/sweeps/quickstart/results.parquet"
 	@echo "Open them with:  $(PY) -c \"import pandas as pd; print(pd.read_parquet('data/sweeps/quickstart/results.parquet'))\""
 	$(PY) -m pipelines.report data/sweeps/quickstart
-	@echo "Figures and summary: reports/quickstart/ (closed_loop_responses.png, summary.md)"
+	@echo "Figures and summary: reports/quickstart/ (its figures, summary.md)"
 
 demo: $(STAMP)
 	$(PY) -m pipelines.demo
@@ -42,18 +42,9 @@ lint: $(STAMP)
 clean:
 	rm -rf $(VENV) .pytest_cache
 
-# The paper's studies at full size -> reports/paper/ (a few minutes on two cores).
+# The paper's studies at full size -> reports/paper/ (one process: every study, the single-run figures, the report).
 paper: $(STAMP)
-	for e in paper_cases paper_mode amplitude_sensitivity mass_sensitivity gravity_sensitivity measured_cases schedule robustness_sensor robustness_model; do \
-		$(PY) -m pipelines.sweep +experiment=$$e -m || exit 1; done
-	for e in amplitude_sensitivity mass_sensitivity gravity_sensitivity; do \
-		$(PY) -m pipelines.sweep +experiment=$$e tuning=paper objective=paper name=$${e}_paper_mode -m || exit 1; done
-	$(PY) -m pipelines.motion_figures --out reports/paper
-	$(PY) -m pipelines.impact_phase --out reports/paper
-	$(PY) -m pipelines.report data/sweeps/paper_cases data/sweeps/paper_mode data/sweeps/amplitude_sensitivity data/sweeps/mass_sensitivity \
-		data/sweeps/gravity_sensitivity data/sweeps/measured_cases data/sweeps/schedule data/sweeps/robustness_sensor data/sweeps/robustness_model \
-		data/sweeps/amplitude_sensitivity_paper_mode data/sweeps/mass_sensitivity_paper_mode \
-		data/sweeps/gravity_sensitivity_paper_mode --out reports/paper
+	$(PY) -m pipelines.paper --out reports/paper
 
 # The installed package outside the checkout: build the wheel, install it into a fresh venv, run
 # the main sweep and its report from an empty folder (CI runs this after the tests).

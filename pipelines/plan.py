@@ -14,6 +14,7 @@ with Hydra instead: the fast path is taken only where it gives Hydra's own confi
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import itertools
 import logging
@@ -294,3 +295,29 @@ def swept_columns(config: Mapping, overrides: Sequence[str]) -> dict[str, object
         value = select(config, key, default=text)
         columns[key] = text if isinstance(value, (Mapping, list)) else value
     return columns
+
+
+@contextlib.contextmanager
+def multirun_config(overrides: Sequence[str]) -> Iterator[tuple[DictConfig, ConfigLoader, list[str], list[str]]]:
+    """Hydra's sweep config for ``overrides`` (as with ``-m``), its config loader, the sweeper's
+    ``params`` and the task's overrides, for Python callers; Hydra's global state is set up
+    while the context lasts (so it is not entered inside another ``hydra.initialize``)."""
+    from hydra import initialize_config_module
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.types import RunMode
+
+    from .config import register
+
+    register()
+    with initialize_config_module("pipelines.conf", version_base="1.3"):
+        loader = GlobalHydra.instance().config_loader()
+        master = loader.load_configuration("config", list(overrides), run_mode=RunMode.MULTIRUN)
+        params = [f"{k}={v}" for k, v in (master.hydra.sweeper.params or {}).items()]
+        yield master, loader, params, list(master.hydra.overrides.task)
+
+
+def compose_points(overrides: Sequence[str]) -> list[Point]:
+    """Every point of the sweep that ``overrides`` (with ``-m``) would run, composed through
+    Hydra as the sweeper does (for Python callers: benchmarks, studies)."""
+    with multirun_config(overrides) as (master, loader, params, task):
+        return Planner(master, loader).points(params, task)

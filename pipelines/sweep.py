@@ -198,19 +198,14 @@ def sweep(overrides: Sequence[str]) -> int:
     """A sweep from Python, in this process, as ``python -m pipelines.sweep OVERRIDES -m``
     would run it; returns its exit code. (It initialises Hydra's global state itself, so it is
     not called from inside another ``hydra.initialize``.)"""
-    from hydra import initialize_config_module
-    from hydra.core.global_hydra import GlobalHydra
-    from hydra.types import RunMode
+    from .plan import multirun_config
 
     problem = composition_error([*overrides, "-m"])
     if problem is not None:
         print(f"error: {problem}", file=sys.stderr)
         return BAD_INPUT
-    with initialize_config_module("pipelines.conf", version_base="1.3"):
-        loader = GlobalHydra.instance().config_loader()
-        master = loader.load_configuration("config", list(overrides), run_mode=RunMode.MULTIRUN)
-        params = [f"{k}={v}" for k, v in (master.hydra.sweeper.params or {}).items()]
-        return multirun(master, loader, params, list(master.hydra.overrides.task))
+    with multirun_config(overrides) as (master, loader, params, task):
+        return multirun(master, loader, params, task)
 
 
 # --- a single run (no -m) ---------------------------------------------------------------------

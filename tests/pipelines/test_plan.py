@@ -18,6 +18,7 @@ def hydra_loader():
 
 
 def planner(loader, overrides):
+    """The planner of a sweep, with the module's Hydra context (the composed config's cache kept)."""
     master = loader.load_configuration("config", overrides, run_mode=RunMode.MULTIRUN)
     params = [f"{k}={v}" for k, v in (master.hydra.sweeper.params or {}).items()]
     return Planner(master, loader), params, list(master.hydra.overrides.task)

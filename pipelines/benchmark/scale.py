@@ -105,6 +105,8 @@ def replaced_sweeper(tmp: Path, points: list[str]) -> Run | None:
         env = {"PYTHONPATH": str(old), "NUMBA_CACHE_DIR": str(tmp / "numba-replaced")}
         Run(["control_mode=closed", "sim.duration=0.5"], old, env)  # its one-off compile, not timed
         return Run([*points, "hydra.sweep.dir=" + str(tmp / "replaced-out"), "-m"], old, env)
+    except RuntimeError:  # its launcher plugins are not installed (they are no longer dependencies)
+        return None
     finally:
         subprocess.run(["git", "worktree", "remove", "--force", str(old)], cwd=root, capture_output=True)
 
@@ -125,8 +127,8 @@ def bench_scale(args) -> str:
             f"**The 1000-point map** (`{MAP[0][:30]}...` 40 amplitudes x 25 masses, `plant.max_height=40`, "
             f"defaults: model mode, each point's decision and its 15 s closed loop): **{run.wall:.1f} s** wall on "
             f"two workers; {files} files, {mb:.0f} MB; the points' own computation (their `wall_s`, "
-            f"{table_.wall_s.sum():.1f} s in all, shared over two workers) leaves **{100 * outside(run, table_):.1f} %** "
-            f"of the wall time to the rest (start-up, checking, writing, merging); peak RSS of the main process "
+            f"{table_.wall_s.sum():.1f} s in all, shared over two workers) leaves "
+            f"**{100 * outside(run, table_):.1f} %** of the wall time to the rest (start-up, checking, writing, merging); peak RSS of the main process "
             f"{run.rss_mb:.0f} MB. Resumed when finished: **{again.wall:.1f} s**, the same table: {same}."
         )
 

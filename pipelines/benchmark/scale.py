@@ -129,7 +129,8 @@ def bench_scale(args) -> str:
             f"two workers; {files} files, {mb:.0f} MB; the points' own computation (their `wall_s`, "
             f"{table_.wall_s.sum():.1f} s in all, shared over two workers) leaves "
             f"**{100 * outside(run, table_):.1f} %** of the wall time to the rest (start-up, checking, writing, "
-            f"merging); peak RSS of the main process {run.rss_mb:.0f} MB. Resumed when finished: **{again.wall:.1f} s**, the same table: {same}."
+            f"merging); peak RSS of the main process {run.rss_mb:.0f} MB. Resumed when finished: "
+            f"**{again.wall:.1f} s**, the same table: {same}."
         )
 
         # linear cost over A x mu x g

@@ -40,6 +40,7 @@ class ControlMode(enum.Enum):
 
 log = logging.getLogger(__name__)
 
+RESONANCE_BAND = 0.02  # within 2 % of the closed-damper resonance counts as at resonance
 FREQUENCY_BAND = (0.1, 10.0)  # allowed excitation frequencies, in closed-damper resonances
 MAX_SAMPLES = 2e7  # samples of a trace, the laser or a recording in one run
 NOISE_WARNING = 0.2  # noise above this fraction of the closed-damper amplitude drowns the damped response
@@ -148,18 +149,28 @@ class OperatingPoint:
                     f"the closed-damper resonance {plant.resonance_hz:.3f} Hz (far above it a period shrinks to a "
                     "few contact times and a run takes hours)"
                 )
-        if self.amplitude > plant.max_height:
-            raise ValueError(
-                f"amplitude={self.amplitude!r}: a base motion larger than the ceiling's travel "
-                f"plant.max_height={plant.max_height:g} m is outside the model"
-            )
-        if mode is ControlMode.MODEL:
-            h_raw = predict_height(plant, simplified_amplitude(plant, self.amplitude, self.frequency), clamp=False)
-            if h_raw > plant.max_height:
+        # the top-level amplitude and every schedule entry's get the same checks
+        amplitudes = [("amplitude", self.amplitude)] if not self.control.schedule else []
+        for t, a in self.control.schedule:
+            if t >= self.control.duration:
                 raise ValueError(
-                    f"amplitude={self.amplitude!r}: Eq. (15) asks for a {h_raw:.3g} m container, above "
-                    f"plant.max_height={plant.max_height:g} m; raise plant.max_height (the sensitivity studies use 40)"
+                    f"control.schedule time {t!r}: at or after the run's end control.duration="
+                    f"{self.control.duration!r} s, the change would never take effect"
                 )
+            amplitudes.append((f"control.schedule amplitude at t={t!r}", a))
+        for key, a in amplitudes:
+            if a > plant.max_height:
+                raise ValueError(
+                    f"{key}={a!r}: a base motion larger than the ceiling's travel "
+                    f"plant.max_height={plant.max_height:g} m is outside the model"
+                )
+            if mode is ControlMode.MODEL:
+                h_raw = predict_height(plant, simplified_amplitude(plant, a, self.frequency), clamp=False)
+                if h_raw > plant.max_height:
+                    raise ValueError(
+                        f"{key}={a!r}: Eq. (15) asks for a {h_raw:.3g} m container, above plant.max_height="
+                        f"{plant.max_height:g} m; raise plant.max_height (the sensitivity studies use 40)"
+                    )
         self._check_size(plant)
         if mode is ControlMode.FIXED:
             h = self.height
@@ -221,6 +232,8 @@ class OperatingPoint:
             # height applies to control_mode=fixed only: left out of the other modes' rows
             "height": float(self.height) if mode is ControlMode.FIXED and self.height is not None else np.nan,
             "frequency": excitation_frequency(plant, self.frequency),
+            # the damping efficiency compares with the closed damper at its resonance (Sec. 4)
+            "at_resonance": abs(excitation_frequency(plant, self.frequency) / plant.resonance_hz - 1) <= RESONANCE_BAND,
         }
 
 
@@ -352,5 +365,29 @@ def run_point(point: OperatingPoint, *, plant: Plant | None = None, on_tick: Tic
     except Exception as exc:  # a failed job must leave a row, and the sweep goes on
         detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
         result = PointResult({"status": "failed", "message": detail})
+    problem = _meaningless(result.row, plant, point) if result.row.get("status") == "ok" else None
+    if problem is not None:
+        result.row.update(status="failed", message=problem)
     result.row = {**params, **result.row, "wall_s": time.perf_counter() - start}
     return result
+
+
+# the measurements a row's status vouches for, where the mode gives them
+VOUCHED = ("h_opt", "x_ud", "x_od", "efficiency_pct", "steady_amplitude", "closed_amplitude", "reduction_pct")
+ABSURD = 100.0  # a response this many times the closed damper's linear one is no damper's
+
+
+def _meaningless(row: dict, plant: Plant, point: OperatingPoint) -> str | None:
+    """Why an 'ok' row's numbers mean nothing (not finite, or absurd), else None: such a row is
+    failed, naming the column."""
+    amplitudes = [a for _, a in point.control.schedule] or [point.amplitude]
+    scale = max(closed_amplitude(plant, a, point.frequency) for a in amplitudes)
+    for key in VOUCHED:
+        value = row.get(key)
+        if value is None:
+            continue
+        if not math.isfinite(value):
+            return f"{key}={value!r}: not a finite number"
+        if key in ("x_ud", "x_od", "steady_amplitude", "closed_amplitude") and abs(value) > ABSURD * scale:
+            return f"{key}={value:.3g} m: over {ABSURD:g} times the closed damper's response ({scale:.3g} m)"
+    return None

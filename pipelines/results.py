@@ -49,8 +49,13 @@ SCHEMA: dict[str, tuple[str, str]] = {
     "control_mode": ("", "closed | fixed | measured | model | search"),
     "height": ("m", "container height of a fixed run (null in other modes)"),
     "frequency": ("Hz", "excitation frequency used (the closed-damper resonance unless set)"),
+    "at_resonance": (
+        "",
+        "frequency within 2 % of the closed-damper resonance; away from it the efficiency and reduction "
+        "compare with an off-resonance closed damper and say little",
+    ),
     "case": ("", "the paper's case the point comes from (+case=...)"),
-    "status": ("", "ok: a result was found and verified; failed: not (see message)"),
+    "status": ("", "ok: the run finished and its numbers are finite and physical; failed: not (see message)"),
     "message": ("", "why a row failed or how the loop ended; null when there is nothing to say"),
     "job": ("", "the point's name, from its overrides (its recording is recordings/<job>.rrd)"),
     "point": ("", "the point's key: a hash of its resolved config (the resume key; the traces' key column)"),

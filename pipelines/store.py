@@ -187,7 +187,8 @@ def done(row: Mapping, policy: str) -> bool:
 
 
 # Column order of the merged table: identity, parameters, outcome, measurements, provenance.
-LEADING = ["job", "point", "amplitude", "grain_mass", "gravity", "control_mode", "height", "frequency", "case"]
+LEADING = ["job", "point", "amplitude", "grain_mass", "gravity", "control_mode", "height", "frequency", "at_resonance"]
+LEADING += ["case"]
 TRAILING = ["overrides", "traces", "recording", "recording_error", "trace_error", "wall_s", "compute_s"]
 PROVENANCE = ["stale", "source_hash", "revision", "atpid_version", "finished"]
 

@@ -45,6 +45,8 @@ from .store import (
 log = logging.getLogger("atpid.sweep")
 
 COMPLETE, BAD_INPUT, INCOMPLETE, HELD, INTERRUPTED = 0, 2, 3, 4, 130
+# Hydra's keys that would move what a sweep writes out of data/sweeps/<name>/ (or data/runs/<name>/)
+OUTPUT_KEYS = ("hydra.sweep.", "hydra.run.", "hydra.output_subdir", "hydra.runtime.", "hydra.job.chdir")
 RETRIES = 1  # a worker killed once (the OOM killer, a signal) costs its points one more run, not the sweep
 
 register()
@@ -258,8 +260,17 @@ def composition_error(argv: list[str]) -> str | None:
         parsed = OverridesParser.create().parse_overrides([a for a in argv if not a.startswith("-")])
     except HydraException as exc:
         return " ".join(str(exc).split())
-    first, name = [], None
+    first, name, seen = [], None, {}
     for o in parsed:
+        key = o.key_or_group
+        if key in seen:
+            return f"{key}: given twice ({seen[key]} and {o.input_line}); give each key once"
+        seen[key] = o.input_line
+        if key.startswith(OUTPUT_KEYS):
+            return (
+                f"{o.input_line}: Hydra's output folders are atpid's to choose (data/sweeps/<name>/, "
+                "data/runs/<name>/ under the current folder); set name= instead"
+            )
         if o.key_or_group == "name" and not o.is_sweep_override():
             name = o.value()
         if not o.is_sweep_override():

@@ -10,10 +10,15 @@ timing column.
 from __future__ import annotations
 
 import logging
+import pickle
 import threading
 import time
+from pathlib import Path
 
 import atpid
+
+# what numba raises on a cache file that is cut short or garbage (it does not check them itself)
+CACHE_ERRORS = (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, ImportError, OSError)
 
 log = logging.getLogger("atpid.compile")
 
@@ -36,7 +41,14 @@ def compile_kernels() -> float:
     thread = threading.Thread(target=heartbeat, name="compile-heartbeat", daemon=True)
     thread.start()
     try:
-        atpid.compile_kernels()
+        try:
+            atpid.compile_kernels()
+        except CACHE_ERRORS as exc:  # a cache file cut short or overwritten: rebuild it
+            removed = clear_cache()
+            log.warning(
+                f"numba: the kernels' cache is unreadable ({type(exc).__name__}); removed {removed} files, recompiling"
+            )
+            atpid.compile_kernels()
     finally:
         done.set()
         thread.join()
@@ -44,3 +56,18 @@ def compile_kernels() -> float:
     if elapsed > QUIET_S:
         log.info(f"numba: kernels ready in {elapsed:.1f} s (cached)")
     return elapsed
+
+
+def clear_cache() -> int:
+    """Remove numba's cache files of atpid's kernels (``NUMBA_CACHE_DIR`` or ``__pycache__``)."""
+    import numba
+
+    folders = [Path(atpid.__file__).parent / "__pycache__"]
+    if numba.config.CACHE_DIR:
+        folders.append(Path(numba.config.CACHE_DIR))
+    removed = 0
+    for folder in folders:
+        for path in folder.rglob("*_kernel*.nb[ic]") if folder.exists() else []:
+            path.unlink(missing_ok=True)
+            removed += 1
+    return removed

@@ -87,6 +87,12 @@ def sweep_of(cwd: Path, name: str, args: list[str], env: dict | None = None) -> 
     return run, pd.read_parquet(out / "results.parquet"), files, mb
 
 
+def say(line: str) -> str:
+    """A result as soon as it is measured (a long section that fails later keeps it in the log)."""
+    print(line, flush=True)
+    return line
+
+
 def outside(run: Run, rows: pd.DataFrame, workers: int = 2) -> float:
     """The share of the wall time outside the points' own computation (their wall_s shared
     over the workers)."""
@@ -101,6 +107,8 @@ def replaced_sweeper(tmp: Path, points: list[str]) -> Run | None:
     made = subprocess.run(["git", "worktree", "add", "--detach", str(old), REPLACED], cwd=root, capture_output=True)
     if made.returncode != 0:
         return None
+    # its configs as its own package (the installed one maps pipelines.conf to this checkout's conf/)
+    (old / "pipelines" / "conf").symlink_to(Path("..") / "conf")
     try:
         env = {"PYTHONPATH": str(old), "NUMBA_CACHE_DIR": str(tmp / "numba-replaced")}
         Run(["control_mode=closed", "sim.duration=0.5"], old, env)  # its one-off compile, not timed
@@ -132,6 +140,7 @@ def bench_scale(args) -> str:
             f"merging); peak RSS of the main process {run.rss_mb:.0f} MB. Resumed when finished: "
             f"**{again.wall:.1f} s**, the same table: {same}."
         )
+        say(map_line)
 
         # linear cost over A x mu x g
         sizes = [(10, "1k"), (30, "3k")] + ([] if args.quick else [(100, "10k")])
@@ -150,6 +159,7 @@ def bench_scale(args) -> str:
                     f"{mb_n:.0f}",
                 ]
             )
+            say(" | ".join(map(str, scale_rows[-1])))
 
         # the user's command on one and two workers, interleaved
         user = ["grain_mass=0.1,0.2,0.3"]
@@ -158,6 +168,7 @@ def bench_scale(args) -> str:
             for n in (1, 2):
                 walls[n].append(Run([*user, f"hydra.launcher.n_jobs={n}", f"name=user_{n}_{r}", "-m"], tmp).wall)
         w1, w2 = statistics.median(walls[1]), statistics.median(walls[2])
+        say(f"user's command: {w1:.2f} s on one worker, {w2:.2f} s on two")
 
         # submitit's local executor against joblib, on the 1000-point map
         local, t_local, _, _ = sweep_of(tmp, "map_local", [*MAP, "hydra/launcher=local"])
@@ -166,9 +177,11 @@ def bench_scale(args) -> str:
             table_.drop(columns=["finished", "wall_s", "compute_s", "loop_compute_s", "max_compute_s"])
         )
 
+        say(f"submitit local: {local.wall:.1f} s, same table: {same_local}")
         # make paper's studies, from scratch (the single-run figures and the report included)
         paper = Run(["--out", str(tmp / "reports" / "paper")], tmp, module="pipelines.paper")
 
+        say(f"make paper: {paper.wall:.1f} s")
         # the sweeper this one replaced, on 200 of the map's points
         subset = [MAP[0].split(",", 1)[0] + "," + ",".join(MAP[0].split("=")[1].split(",")[1:8]), MAP[1], MAP[2]]
         now, t_now, _, _ = sweep_of(tmp, "subset", subset)

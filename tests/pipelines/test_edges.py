@@ -1,0 +1,83 @@
+"""Input at the edges: paths, repeated keys, schedules, results that mean nothing, the compile
+cache. In this process, where the behaviour is the command line's."""
+
+import math
+import pickle
+
+import pytest
+
+import atpid
+from atpid.controllers import ControlSettings
+from atpid.operating_point import OperatingPoint, RunSettings, run_point
+from pipelines.sweep import composition_error
+
+
+@pytest.mark.parametrize(
+    "argv, shown",
+    [
+        (["hydra.sweep.dir=/tmp/elsewhere", "-m"], "hydra.sweep.dir=/tmp/elsewhere: Hydra's output folders"),
+        (["hydra.run.dir=../x"], "hydra.run.dir=../x: Hydra's output folders"),
+        (["hydra.sweep.subdir=../../x", "-m"], "hydra.sweep.subdir"),
+        (["hydra.output_subdir=/tmp"], "hydra.output_subdir"),
+        (["hydra.job.chdir=true"], "hydra.job.chdir"),
+        (["grain_mass=0.1", "grain_mass=0.2"], "grain_mass: given twice"),
+        (["grain_mass=0.1,0.2", "grain_mass=0.3", "-m"], "grain_mass: given twice"),
+        (["name=../../x"], "name='../../x'"),
+        (["name=.", "-m"], "name='.'"),
+        (["name=..", "-m"], "name='..'"),
+        (["name=a/b"], "name='a/b'"),
+        (["name=" + "x" * 101], "at most 100 characters"),
+        (["grain_mass=0.1,0.2"], "needs -m"),
+        (["grain_mass=0.1,,0.2", "-m"], "grain_mass=0.1,,0.2"),
+        (["amplitude=range(a,b)", "-m"], "range(a,b)"),
+        (["control.schedule=[[0,0.02],[99,0.01]]", "control.duration=15"], "control.schedule time 99"),
+        (["control.schedule=[[0,0.02],[5,168]]"], "control.schedule amplitude at t=5=168"),
+        (["control.schedule=[[0,0.02],[5,0.5]]"], "Eq. (15)"),  # model mode: the container would exceed 5 m
+    ],
+)
+def test_refused_before_anything_is_written(tmp_path, monkeypatch, argv, shown):
+    monkeypatch.chdir(tmp_path)
+    problem = composition_error(argv)
+    assert problem is not None and shown in problem and "\n" not in problem, problem
+    assert not (tmp_path / "data").exists()
+
+
+def test_a_grammar_error_keeps_hydras_reason():
+    problem = composition_error(["grain_mass=0.1,,0.2", "-m"])
+    assert "mismatched input" in problem or "extraneous input" in problem or "no viable" in problem, problem
+
+
+def test_a_run_too_short_to_measure_is_failed_not_ok():
+    result = run_point(OperatingPoint(control_mode="closed", run=RunSettings(duration=1e-3)))
+    assert result.status == "failed" and "steady_amplitude=nan: not a finite number" in result.row["message"]
+
+
+def test_a_schedule_past_the_run_end_is_refused_in_the_api_too():
+    point = OperatingPoint(
+        control_mode="measured", control=ControlSettings(duration=3.0, schedule=[[0, 0.02], [9, 0.01]])
+    )
+    with pytest.raises(ValueError, match="control.schedule time 9"):
+        point.validate()
+
+
+def test_off_resonance_rows_say_so():
+    plant = atpid.Plant()
+    on = OperatingPoint().parameters(plant)
+    off = OperatingPoint(frequency=1.2 * plant.resonance_hz).parameters(plant)
+    assert on["at_resonance"] and not off["at_resonance"]
+
+
+def test_a_corrupted_compile_cache_is_removed_and_rebuilt(monkeypatch, caplog):
+    from pipelines import warmup
+
+    calls, cleared = [], []
+
+    def compile_once_corrupt():
+        calls.append(1)
+        if len(calls) == 1:
+            raise pickle.UnpicklingError("invalid load key, 'g'.")
+
+    monkeypatch.setattr(atpid, "compile_kernels", compile_once_corrupt)
+    monkeypatch.setattr(warmup, "clear_cache", lambda: cleared.append(1) or 27)
+    assert math.isfinite(warmup.compile_kernels())
+    assert len(calls) == 2 and cleared and "cache is unreadable (UnpicklingError); removed 27 files" in caplog.text

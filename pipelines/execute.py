@@ -328,7 +328,15 @@ class Pool:
         (where a point is shorter than their start-up, else it would keep them waiting)."""
         from concurrent.futures import as_completed
 
-        warm = [executor.submit(_warm) for _ in range(self.n_jobs)]
+        # the workers are started here: with Ctrl-C ignored meanwhile, they inherit that from birth,
+        # so that a Ctrl-C at any moment is this process's alone (it stops them and merges)
+        main = threading.current_thread() is threading.main_thread()  # only it may set handlers
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        try:
+            warm = [executor.submit(_warm) for _ in range(self.n_jobs)]
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, previous)
         while meanwhile and todo and not all(f.done() for f in warm):
             yield run_chunk(root, todo[:1], progress.advance, progress.tick)
             todo = todo[1:]

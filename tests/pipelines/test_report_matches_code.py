@@ -19,9 +19,9 @@ def reference_rows(text: str) -> dict[str, str]:
 def recomputed(tmp_path, sweeps: dict[str, list[str]]) -> dict[str, str]:
     """The report's table of the paper's numbers for fresh sweeps (folders named as the report expects)."""
     for name, args in sweeps.items():
-        proc = run_sweep(*args, f"hydra.sweep.dir={tmp_path / name}", "-m", timeout=1200)
+        proc = run_sweep(*args, f"name={name}", "-m", timeout=1200, cwd=tmp_path)
         assert proc.returncode == 0, proc.stderr[-3000:]
-    data = load([tmp_path / name for name in sweeps])
+    data = load([tmp_path / "data" / "sweeps" / name for name in sweeps])
     return reference_rows("## The paper's numbers beside ours\n" + reference_table(data) + "\n## end")
 
 

@@ -9,12 +9,10 @@ from .conftest import run_sweep
 
 @pytest.fixture(scope="module")
 def mass_study(tmp_path_factory):
-    out = tmp_path_factory.mktemp("mass") / "sweep"
-    proc = run_sweep(
-        "+experiment=mass_sensitivity", f"hydra.sweep.dir={out}", "control.compute_delay=0.02", "-m", timeout=1200
-    )
+    folder = tmp_path_factory.mktemp("mass")
+    proc = run_sweep("+experiment=mass_sensitivity", "control.compute_delay=0.02", "-m", timeout=1200, cwd=folder)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    return pd.read_parquet(out / "results.parquet")
+    return pd.read_parquet(folder / "data" / "sweeps" / "mass_sensitivity" / "results.parquet")
 
 
 @pytest.mark.slow

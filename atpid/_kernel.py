@@ -108,7 +108,7 @@ def _force(xi, rate, kc, cc):
     root = math.sqrt(xi)
     elastic = kc * xi * root
     force = elastic + cc * rate * math.sqrt(root)
-    return max(force, 0.0), elastic  # Decision (SPEC §4): a contact never pulls.
+    return max(force, 0.0), elastic  # Decision: a contact never pulls.
 
 
 @nb.njit(cache=True, inline="always")

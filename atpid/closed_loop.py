@@ -95,7 +95,7 @@ COMMAND_COLUMNS = ["t", "t_apply", "height", "reason", "compute_s", "delay_s", "
 
 @dataclass
 class ClosedLoopRun:
-    """A closed-loop run: the true trajectory, what was commanded, and the metrics (SPEC §8)."""
+    """A closed-loop run: the true trajectory, what was commanded, and the metrics."""
 
     mode: str
     trajectory: Trajectory

@@ -3,7 +3,7 @@
 ``simulate`` is the one entry point: it validates, packs the parameters for the jitted
 integrator (``atpid._kernel``) and wraps what comes back in a ``Trajectory``.
 
-Coordinates (SPEC §4, Decision): absolute, with ``x_s`` the beam tip (the container floor) and
+Coordinates (Decision): absolute, with ``x_s`` the beam tip (the container floor) and
 ``x_g`` the grain's lowest point; the ceiling sits at ``x_s + h``. Gravity's static deflection
 is part of ``x_s``.
 """
@@ -76,7 +76,7 @@ class HeightSchedule:
     """Container height over time: an initial height and ceiling moves, Eqs. (36)-(38).
 
     Each move ``(t1, h_new, duration)`` ramps the height linearly (psi from 0 at t1 to 1 at
-    t1 + duration) from wherever it is at t1 to ``h_new``. Decision (SPEC §4): a move takes a
+    t1 + duration) from wherever it is at t1 to ``h_new``. Decision: a move takes a
     fixed time, as the paper's motor does, not a fixed speed.
     """
 
@@ -210,22 +210,22 @@ class Trajectory:
         the base amplitude from each time on; ``amplitude`` is then the last one.
     """
 
-    plant: Plant
+    plant: Plant = field(repr=False)
     amplitude: float
     frequency: float
-    schedule: HeightSchedule
+    schedule: HeightSchedule = field(repr=False)
     status: Status
-    knots_t: np.ndarray
-    knots_y: np.ndarray
-    knots_f: np.ndarray
-    knots_mode: np.ndarray
-    impact_records: np.ndarray
+    knots_t: np.ndarray = field(repr=False)
+    knots_y: np.ndarray = field(repr=False)
+    knots_f: np.ndarray = field(repr=False)
+    knots_mode: np.ndarray = field(repr=False)
+    impact_records: np.ndarray = field(repr=False)
     final_state: np.ndarray
-    final_mode: int
-    energy: dict[str, float]
+    final_mode: int = field(repr=False)
+    energy: dict[str, float] = field(repr=False)
     n_steps: int  # attempted steps, rejected ones included
-    amplitude_steps: tuple[np.ndarray, np.ndarray] | None = None
-    sample_times: np.ndarray | None = None
+    amplitude_steps: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+    sample_times: np.ndarray | None = field(default=None, repr=False)
     _sampled: np.ndarray | None = field(default=None, repr=False)
     _impacts: pd.DataFrame | None = field(default=None, repr=False)
 
@@ -348,7 +348,7 @@ class Trajectory:
         return K.beam_extrema(self.knots_t, self.knots_y, self.knots_f, float(t_from), float(t_to))
 
     def steady_amplitude(self, periods: float = 2.0) -> float:
-        """Half the peak-to-peak of x_s over the last ``periods`` vibration periods (m), SPEC §5."""
+        """Half the peak-to-peak of x_s over the last ``periods`` vibration periods (m), Sec. 3.6's measure."""
         t_from = self.t_end - periods * self.period
         if t_from < self.t0:
             raise ValueError(f"periods={periods!r}: the run is shorter than {periods} periods")
@@ -422,7 +422,7 @@ def _as_state(plant: Plant, state) -> np.ndarray:
 
 
 def contact_mode(plant: Plant, state: np.ndarray, height: float, height_rate: float = 0.0) -> int:
-    """Which walls a state touches: overlap, or zero overlap while approaching (SPEC §4)."""
+    """Which walls a state touches: overlap, or zero overlap while approaching."""
     x_s, v_s, x_g, v_g = state
     mode = 0
     xi1 = x_s - x_g
@@ -502,7 +502,7 @@ def simulate(
     solver: SolverSettings | None = None,
     sample_rate: float | None = None,
 ) -> Trajectory:
-    """Run the Complex Model from ``t0`` to ``t_end`` (SPEC §4).
+    """Run the Complex Model from ``t0`` to ``t_end``.
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""The controllers of the closed loop (SPEC §8) and their settings.
+"""The controllers of the closed loop and their settings.
 
 A controller sees only what the stand's laser gives (``Observations``: sampled beam tip and
 excitation) and, after each tick of ``atpid.run_closed_loop``, may command a ceiling height

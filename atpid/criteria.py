@@ -1,4 +1,4 @@
-"""Optimality criteria of the grain's motion, Eqs. (1)-(5) (SPEC §6).
+"""Optimality criteria of the grain's motion, Eqs. (1)-(5).
 
 A Complex Model run meets them when, in every vibration period after a transient:
 (1)/(2) at each impact the grain and the wall it hits move in opposite directions;
@@ -116,7 +116,7 @@ def check_impacts(
 
 
 def beam_zero_crossings(run: Trajectory) -> np.ndarray:
-    """Times at which x_s crosses the beam's static equilibrium (SPEC §3 Decision)."""
+    """Times at which x_s crosses the beam's static equilibrium (Decision: the Simplified Model's origin)."""
     x = run.knots_y[:, 0] - run.plant.beam_equilibrium
     t = run.knots_t
     i = np.nonzero((np.sign(x[:-1]) != np.sign(x[1:])) & (t[1:] > t[:-1]))[0]

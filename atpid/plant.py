@@ -1,6 +1,6 @@
 """The plant: a cantilever beam reduced to one degree of freedom, with the ATPID at its tip.
 
-All quantities are SI (kg, m, s, N, Pa). Defaults are the paper's test stand (SPEC §1).
+All quantities are SI (kg, m, s, N, Pa). Defaults are the paper's test stand.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import numpy as np
 
 from .settings import require_positive
 
-# The paper's "plant: paper" configuration (SPEC §1).
+# The paper's "plant: paper" configuration.
 PAPER_DEFAULTS: dict[str, float] = {
     "beam_mass": 0.3258,
     "stiffness": 427.6,
@@ -21,7 +21,7 @@ PAPER_DEFAULTS: dict[str, float] = {
     "max_height": 5.0,
     "grain_youngs": 3.5e9,
     "grain_poisson": 0.36,
-    "wall_youngs": 3.5e9,  # Decision (SPEC §1): printed PLA walls.
+    "wall_youngs": 3.5e9,  # Decision: printed PLA walls.
     "wall_poisson": 0.36,
     "contact_damping_factor": 2.0,
 }
@@ -115,7 +115,7 @@ class Plant:
     # --- derived quantities -------------------------------------------------------------
     @property
     def grain_kg(self) -> float:
-        """Grain mass m_g in kg: mu is the fraction of M = m_s + m_g (SPEC §1)."""
+        """Grain mass m_g in kg: mu is the fraction of M = m_s + m_g."""
         return self.grain_mass / (1.0 - self.grain_mass) * self.beam_mass
 
     @property
@@ -166,7 +166,7 @@ class Plant:
     def rest_state(self) -> np.ndarray:
         """Both bodies at rest at static equilibrium, grain on the floor.
 
-        Returns ``(x_s, v_s, x_g, v_g)`` in the coordinates of SPEC §4: the beam carries the
+        Returns ``(x_s, v_s, x_g, v_g)`` in atpid's absolute coordinates: the beam carries the
         weight of both bodies, the grain's lowest point sits its static overlap below the floor.
         """
         x_s = -self.total_mass * self.gravity / self.stiffness

@@ -1,4 +1,4 @@
-"""The model-based Predictive Control Algorithm (Sec. 3, SPEC §7) and ``optimise_height``.
+"""The model-based Predictive Control Algorithm (Sec. 3) and ``optimise_height``.
 
 1. Simplified Model -> A_pred -> Eq. (15) -> h_1.
 2. The analytic first cycle (Sec. 3.4): the grain leaves the floor with the beam's peak
@@ -198,7 +198,7 @@ def general_height(
 ) -> float:
     """Eqs. (39)-(40): the height that sends a grain leaving the floor to the ceiling on time.
 
-    ``x_beam`` is measured from the beam's static equilibrium (SPEC §3 Decision). t_c1 solves
+    ``x_beam`` is measured from the beam's static equilibrium (Decision: the Simplified Model's origin). t_c1 solves
     ``A_pred sin(2 pi f t_c1) = x_beam`` on the branch where the beam moves as ``v_beam`` says;
     t_c2 is the next instant of phase pi (the beam passing its equilibrium downwards).
     Unclamped; see ``clamp_height``.
@@ -222,9 +222,44 @@ def general_height(
 
 @dataclass
 class OptimisationResult:
-    """Everything ``optimise_height`` found for one operating point (SPEC §10).
+    """Everything ``optimise_height`` found for one operating point.
 
-    Heights in m, amplitudes in m, percentages in %, times in s.
+    Heights and amplitudes in m, percentages in %, times in s.
+
+    Attributes
+    ----------
+    amplitude, grain_mass, gravity, frequency : float
+        The operating point: base amplitude A (m), grain fraction mu, g (m/s^2), drive (Hz).
+    a_pred : float
+        Simplified Model response amplitude, Eq. (23).
+    h_pred, h_pred_clamped : float, bool
+        Eq. (15) height, clamped to [2r, max_height], and whether the clamp bit.
+    h_pca : float
+        The height the PCA loop hands to the search (its last Eq. (39) height).
+    h_opt : float
+        The height the search chose.
+    x_ud, x_od, x_od_error : float
+        Closed-damper amplitude; the response at h_opt by ``measure``, and its standard error
+        (robust measure; NaN for the paper's).
+    x_pca : float
+        Two-period amplitude of the loop's last run.
+    measure, search : str
+        The response measure that judged every height, and the search (``tuning.method``).
+    loop_outcome : str
+        How the loop ended (``LoopOutcome``: criteria_met, fixed_point, iteration_limit,
+        no_cycle_end, clamped_closed, run_failed).
+    criteria_met, failed_criteria : bool, list of str
+        Whether Eqs. (1)-(5) held in the loop's last run, and which failed.
+    criteria_at_h_opt, failed_at_h_opt : bool, list of str
+        The same in h_opt's own run from the common start.
+    pca_iterations, tuning_iterations, cm_runs : int
+        Loop runs, search steps, all Complex Model runs of the decision.
+    simulated_s, compute_s : float
+        Simulated time of those runs, and the decision's wall-clock time (measured).
+    status, message : str, str or None
+        ``ok`` when a height with a finite response was found, else ``failed``; why.
+    iterations, candidates : DataFrame
+        The loop's runs, and the search's candidates (the paper's Fig. 24 red points).
     """
 
     amplitude: float
@@ -383,7 +418,7 @@ def cycle_end_state(run: Trajectory, period: float) -> tuple[float, np.ndarray] 
 
 
 class LoopOutcome(enum.Enum):
-    """How the model-based loop ended (SPEC §7 step 3); the value is what the table says."""
+    """How the model-based loop ended (Sec. 3.5); the value is what the table says."""
 
     CRITERIA_MET = "criteria_met"  # Eqs. (1)-(5) hold in CM_i
     FIXED_POINT = "fixed_point"  # Eq. (39) returned h_i within pca.fixed_point_tolerance
@@ -403,7 +438,7 @@ def optimise_height(
     objective: ObjectiveSettings = ObjectiveSettings(),
     solver: SolverSettings | None = None,
 ) -> OptimisationResult:
-    """The model-based PCA and the height search for one operating point (SPEC §7).
+    """The model-based PCA and the height search for one operating point (Secs. 3.4-3.6).
 
     Parameters
     ----------

@@ -63,7 +63,7 @@ def closed_amplitude(plant: Plant, amplitude: float, frequency: float | None = N
 def clamp_height(plant: Plant, height: float) -> tuple[float, bool]:
     """Clamp a commanded height to [2r, max_height]; returns (height, clamped?).
 
-    Decision (SPEC §3): Eq. (15) goes below 2r at small amplitudes; the ceiling cannot.
+    Decision: Eq. (15) goes below 2r at small amplitudes; the ceiling cannot.
     """
     clamped = min(max(height, plant.closed_height), plant.max_height)
     return clamped, clamped != height
@@ -90,7 +90,7 @@ def predict_height(
     frequency : float, optional
         Vibration frequency in Hz; default the closed-damper resonance, Eq. (19).
     clamp : bool
-        Clamp to [2r, max_height] (SPEC §3); ``clamp_height`` tells whether it bit.
+        Clamp to [2r, max_height] ; ``clamp_height`` tells whether it bit.
     """
     a_pred = float(require_positive("response_amplitude", response_amplitude, unit="m"))
     f = excitation_frequency(plant, frequency)

@@ -1,6 +1,6 @@
 """Precise tuning of the ceiling height (Sec. 3.6) and the classical baselines it replaces.
 
-All three search the same objective: the steady amplitude (SPEC §5) of a Complex Model run
+All three search the same objective: the steady amplitude of a Complex Model run
 of fixed length from a fixed start, as a function of the height.
 """
 
@@ -87,7 +87,7 @@ def precise_tuning(
     bounds: tuple[float, float] = (0.0, math.inf),
     start_amplitude: float | None = None,
 ) -> SearchResult:
-    """The paper's search around h_PCA (Sec. 3.6, SPEC §7 step 4).
+    """The paper's search around h_PCA (Sec. 3.6).
 
     Step down by ``step_fraction h_start`` while the amplitude falls; on a rise turn round
     with the step ``step_fraction h_start / (turn_divisor n_s)``, n_s counting the turns, always

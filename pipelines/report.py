@@ -4,7 +4,7 @@
     python -m pipelines.report data/sweeps/A data/sweeps/B --out reports/paper
 
 Each figure is drawn when its axes vary in the data; ``summary.md`` holds the tables and
-the paper's reference numbers (SPEC §9) beside ours.
+the paper's reference numbers beside ours.
 """
 
 from __future__ import annotations
@@ -358,7 +358,7 @@ def paper_mode(data: pd.DataFrame) -> pd.Series:
 
 
 def reference_table(data: pd.DataFrame) -> str:
-    """The paper's numbers (SPEC §9) beside ours, where the data has the point: the default
+    """The paper's numbers beside ours, where the data has the point: the default
     search and robust measure, and the paper's tuning and measure where a sweep ran them."""
     model = data[(data.control_mode == "model") & ~paper_mode(data)]
     reproduced = data[(data.control_mode == "model") & paper_mode(data)]
@@ -384,7 +384,7 @@ def reference_table(data: pd.DataFrame) -> str:
             if row is not None:
                 add(f"optimal height, {name}{suffix} (A = {amplitude:g}, μ = {mu:g})", paper, value(row))
 
-    # case 2 as SPEC §9 reads Sec. 3.5, then Sec. 3.5's cases 2 and 3 with the grain masses that
+    # case 2 as the paper's Sec. 3.5 gives it, then Sec. 3.5's cases 2 and 3 with the grain masses that
     # Sec. 2.2 gives them (conf/case/case_2_sec2.yaml); then case 1 and those two in paper mode
     sec2 = [
         ("case 2 with Sec. 2.2's mass", 0.01, 0.1, "0.205 m"),

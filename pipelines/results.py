@@ -143,10 +143,15 @@ TRACE_SCHEMA: dict[str, dict[str, tuple[str, str]]] = {
 }
 
 
+def column_units(columns, trace: str | None = None) -> dict[str, tuple[str, str]]:
+    """{column: (unit, meaning)} for the columns (a swept override, or not documented)."""
+    schema = {**SCHEMA, **TRACE_SCHEMA.get(trace, {})}
+    return {c: schema.get(c, ("", "a swept config override" if "." in c else "not documented")) for c in columns}
+
+
 def column_metadata(frame: pd.DataFrame, trace: str | None = None) -> str:
     """JSON {column: {unit, description}} for the frame's columns (unknown ones say so)."""
-    schema = {**SCHEMA, **TRACE_SCHEMA.get(trace, {})}
-    known = {c: schema.get(c, ("", "a swept config override" if "." in c else "not documented")) for c in frame.columns}
+    known = column_units(frame.columns, trace)
     return json.dumps({c: {"unit": u, "description": d} for c, (u, d) in known.items()}, ensure_ascii=False)
 
 
@@ -206,12 +211,19 @@ def write_table(
     frame: pd.DataFrame, path: Path, metadata: dict[str, str] | None = None, trace: str | None = None
 ) -> None:
     """Write Parquet atomically (a temporary name, then rename), with string metadata and each
-    column's unit and meaning (``atpid.columns``; ``trace`` names the trace table, if it is one)."""
+    column's unit and meaning: on its own Arrow field (``unit``, ``description``:
+    ``schema.field("h_opt").metadata``) and, all together, in the file's ``atpid.columns``
+    (``trace`` names the trace table, if it is one)."""
     table = pa.Table.from_pandas(frame, preserve_index=False)
     meta = dict(table.schema.metadata or {})
     items = {**(metadata or {}), "columns": column_metadata(frame, trace)}
     meta.update({f"atpid.{k}".encode(): str(v).encode() for k, v in items.items()})
-    table = table.replace_schema_metadata(meta)
+    units = column_units(table.schema.names, trace)
+    fields = [
+        f.with_metadata({b"unit": units[f.name][0].encode(), b"description": units[f.name][1].encode()})
+        for f in table.schema
+    ]
+    table = pa.Table.from_arrays(table.columns, schema=pa.schema(fields, metadata=meta))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     pq.write_table(table, tmp)

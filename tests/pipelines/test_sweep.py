@@ -280,6 +280,11 @@ def test_tables_carry_units_and_the_dtypes_a_pandas_user_expects(here):
         assert set(columns) == set(pq.read_schema(path).names), path
         undocumented = [c for c, v in columns.items() if v["description"] == "not documented"]
         assert not undocumented, (path, undocumented)
+        schema = pq.read_schema(path)
+        for name in schema.names:  # on each Arrow field too
+            field = schema.field(name).metadata
+            assert field[b"description"].decode() == columns[name]["description"], (path, name)
+            assert field[b"unit"].decode() == columns[name]["unit"], (path, name)
         if TRACES in path.parts:
             assert meta[b"atpid.trace"].decode() == path.parent.name and b"atpid.source_hash" in meta
     table = here.table("tables")
@@ -290,6 +295,7 @@ def test_tables_carry_units_and_the_dtypes_a_pandas_user_expects(here):
     closed = table[table.control_mode == "closed"].iloc[0]
     assert closed.reduction_pct == 0.0  # the closed damper against itself
     assert list(table.columns[:3]) == ["job", "point", "amplitude"]  # a stable order
+    assert pq.read_schema(out / "results.parquet").field("h_opt").metadata[b"unit"] == b"m"
 
 
 def test_progress_off_a_terminal_is_a_line_every_few_seconds():

@@ -189,6 +189,18 @@ def run_closed_loop(
     f = excitation_frequency(plant, frequency)
     T = 1 / f
     excitation = Excitation.build(amplitude, control.schedule, f)
+    # the command line's checks, for a caller of the API too
+    for a in excitation.amplitudes:
+        if a > plant.max_height:
+            raise ValueError(
+                f"amplitude={a!r}: a base motion larger than the ceiling's travel plant.max_height="
+                f"{plant.max_height:g} m is outside the model"
+            )
+    if isinstance(sensor, SensorSettings) and sensor.rate < 2 * f:
+        raise ValueError(
+            f"sensor.rate={sensor.rate!r}: below twice the vibration frequency ({2 * f:.3g} Hz), the laser cannot "
+            "see the vibration at all"
+        )
     probe = sensor if isinstance(sensor, Sensor) else Sensor(sensor)
     controller.reset(plant, f)
     h0 = clamp_height(plant, controller.initial_height())[0]

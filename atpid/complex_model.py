@@ -83,6 +83,14 @@ class HeightSchedule:
     initial: float
     moves: tuple[tuple[float, float, float], ...] = ()
 
+    def __post_init__(self) -> None:
+        # a height is a number of metres: not a bool (True is not 1 m), not a string
+        require_positive("height", self.initial, unit="m")
+        for t1, h_new, duration in self.moves:
+            require_positive("height move time", t1, allow_zero=True, unit="s")
+            require_positive("height move target", h_new, unit="m")
+            require_positive("height move duration", duration, allow_zero=True, unit="s")
+
     @classmethod
     def constant(cls, height: float) -> HeightSchedule:
         return cls(float(height))

@@ -186,17 +186,23 @@ class OperatingPoint:
         f = excitation_frequency(plant, self.frequency)
         control, sensor, record = self.control, self.sensor, self.record
         closed_loop = self.mode in (ControlMode.MEASURED, ControlMode.SEARCH, ControlMode.MODEL)
-        runs = [("sim.duration", self.run.duration)]
+        runs = [("sim.duration", self.run.duration, self.run.duration)]  # key, its value, the run (s)
         if self.runs_closed_loop:
-            runs.append(("control.duration", control.duration))
-        for key, duration in runs:
+            runs.append(("control.duration", control.duration, control.duration))
+        if self.mode is ControlMode.MODEL:  # the decision's runs: the loop's, and each judged height's
+            runs.append(("pca.cm_duration", self.pca.cm_duration, self.pca.cm_duration))
+            judged = (self.objective.transient_periods + self.objective.window_periods) / f
+            runs.append(("objective.window_periods", self.objective.window_periods, judged))
+        for key, value, duration in runs:
             needed = BYTES_PER_PERIOD * duration * f * (2 if key == "control.duration" else 1)
             if needed > JOB_MEMORY:
                 raise ValueError(
-                    f"{key}={duration!r}: a run that long needs about {needed / 2**30:.0f} GiB of solver output "
+                    f"{key}={value!r}: a run that long needs about {needed / 2**30:.0f} GiB of solver output "
                     f"(~{BYTES_PER_PERIOD / 1e3:.0f} kB per period), more than a job may take "
                     f"({JOB_MEMORY / 2**30:.0f} GiB)"
                 )
+            if key not in ("sim.duration", "control.duration"):  # the decision's runs are not traced
+                continue
             rates = [("sim.trace_rate", self.run.trace_rate)]
             if key == "control.duration":
                 rates.append(("sensor.rate", sensor.rate))

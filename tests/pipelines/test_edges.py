@@ -81,3 +81,40 @@ def test_a_corrupted_compile_cache_is_removed_and_rebuilt(monkeypatch, caplog):
     monkeypatch.setattr(warmup, "clear_cache", lambda: cleared.append(1) or 27)
     assert math.isfinite(warmup.compile_kernels())
     assert len(calls) == 2 and cleared and "cache is unreadable (UnpicklingError); removed 27 files" in caplog.text
+
+
+@pytest.mark.parametrize(
+    "point, key",
+    [
+        (OperatingPoint(pca=atpid.PCASettings(cm_duration=1e8)), "pca.cm_duration=100000000.0"),
+        (
+            OperatingPoint(objective=atpid.ObjectiveSettings(window_periods=10**9)),
+            "objective.window_periods=1000000000",
+        ),
+        (OperatingPoint(objective=atpid.ObjectiveSettings(transient_periods=10**9)), "objective.window_periods"),
+    ],
+)
+def test_the_decisions_runs_are_sized_up_front(point, key):
+    with pytest.raises(ValueError, match=f"{key}.*GiB"):
+        point.validate()
+
+
+@pytest.mark.parametrize("height", [True, "0.3", None, math.nan, -1.0])
+def test_a_height_schedule_takes_metres_only(height):
+    with pytest.raises(ValueError, match="height="):
+        atpid.HeightSchedule(height)
+
+
+@pytest.mark.parametrize(
+    "kw, key",
+    [
+        (dict(sensor=atpid.SensorSettings(rate=1.0)), "sensor.rate=1.0"),
+        (dict(amplitude=10.0), "amplitude=10.0"),
+    ],
+)
+def test_the_closed_loop_api_checks_as_the_command_line_does(kw, key):
+    from atpid.controllers import MeasuredResponseController
+
+    args = dict(amplitude=0.01, control=ControlSettings(duration=1.0)) | kw
+    with pytest.raises(ValueError, match=key):
+        atpid.run_closed_loop(atpid.Plant(grain_mass=0.2), MeasuredResponseController(ControlSettings()), **args)

@@ -70,7 +70,10 @@ def write_section(name: str, body: str) -> None:
     REPORT.parent.mkdir(parents=True, exist_ok=True)
     text = REPORT.read_text() if REPORT.exists() else "# Benchmarks\n\nWritten by `python -m pipelines.benchmark`.\n"
     begin, end = f"<!-- section: {name} -->", f"<!-- end: {name} -->"
-    block = f"{begin}\n_Measured {machine()}._\n\n{body.strip()}\n{end}"
+    from pipelines.results import code_revision, source_hash
+
+    code = f"code {source_hash()} (git {code_revision()})"
+    block = f"{begin}\n_Measured {machine()}; {code}._\n\n{body.strip()}\n{end}"
     pattern = re.compile(re.escape(begin) + ".*?" + re.escape(end), re.S)
     text = pattern.sub(lambda _: block, text) if pattern.search(text) else text.rstrip() + "\n\n" + block + "\n"
     REPORT.write_text(text)

@@ -238,7 +238,8 @@ def read_metadata(path: Path) -> dict[str, str]:
 def typed(frame: pd.DataFrame) -> pd.DataFrame:
     """One dtype per kind of column, whatever the sweep: nullable booleans, integers and
     strings (failed rows, with missing values, keep every column typed); a column of nothing
-    but nulls is a string column (Arrow would call it type null)."""
+    but nulls is a float column where it has a unit (a physical quantity), else a string
+    column (Arrow would call it type null)."""
     out = frame.copy()
     for col in out.columns:
         dtype = out[col].dtype
@@ -252,7 +253,8 @@ def typed(frame: pd.DataFrame) -> pd.DataFrame:
             continue
         values = out[col].dropna()
         if not len(values):
-            out[col] = out[col].astype("string")
+            unit = SCHEMA.get(col, ("", ""))[0]
+            out[col] = pd.to_numeric(out[col], errors="coerce") if unit else out[col].astype("string")
         elif all(isinstance(v, (bool, np.bool_)) for v in values):
             out[col] = out[col].astype("boolean")
         elif all(isinstance(v, str) for v in values):

@@ -89,7 +89,7 @@ def bench_sweep(args) -> str:
             runs = {1: [], 2: []}
             for r in range(repeats):
                 for n in (1, 2):  # interleaved, so that load on the shared machine hits both alike
-                    runs[n].append(_sweep(n, Path(tmp) / f"{len(rows)}_{n}_{r}", extra))
+                    runs[n].append(_sweep(n, Path(tmp) / f"w{len(rows)}n{n}r{r}", extra))
             wall, phase, busy = ({n: statistics.median(m[i] for m in v) for n, v in runs.items()} for i in range(3))
             for n in (1, 2):
                 rows.append([label, n, f"{wall[n]:.2f}", f"{phase[n]:.2f}", f"{busy[n]:.2f}", repeats])

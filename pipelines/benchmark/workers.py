@@ -22,8 +22,8 @@ SWEEP_SIZES = {  # label -> (extra overrides, repeats): the long jobs are repeat
 
 
 def _sweep(n_jobs: int, out: Path, extra: list[str]) -> tuple[float, float, float]:
-    """Whole-command wall time, the job phase (first job's start to last job's end) and the
-    sum of the jobs' own wall times (which grows when two jobs slow each other down)."""
+    """Whole-command wall time, the span of the batches' writes, and the sum of the points'
+    own wall times (which grows when two workers slow each other down)."""
     start = time.perf_counter()
     subprocess.run(
         [
@@ -90,25 +90,24 @@ def bench_sweep(args) -> str:
             for r in range(repeats):
                 for n in (1, 2):  # interleaved, so that load on the shared machine hits both alike
                     runs[n].append(_sweep(n, Path(tmp) / f"w{len(rows)}n{n}r{r}", extra))
-            wall, phase, busy = ({n: statistics.median(m[i] for m in v) for n, v in runs.items()} for i in range(3))
+            wall, busy = ({n: statistics.median(m[i] for m in v) for n, v in runs.items()} for i in (0, 2))
             for n in (1, 2):
-                rows.append([label, n, f"{wall[n]:.2f}", f"{phase[n]:.2f}", f"{busy[n]:.2f}", repeats])
-            serial = wall[1] - phase[1]  # Python and Hydra start-up, composing and checking, merging
+                rows.append([label, n, f"{wall[n]:.2f}", f"{busy[n]:.2f}", repeats])
+            outside = wall[1] - busy[1]  # Python and Hydra start-up, checking, writing, merging
             speedups.append(
-                f"{label}: whole command **{wall[1] / wall[2]:.2f}×**, job phase **{phase[1] / phase[2]:.2f}×**; "
-                f"the jobs together took {100 * (busy[2] / busy[1] - 1):+.1f} % with two at once; "
-                f"at most {wall[1] / (serial + phase[1] / 2):.2f}× were possible for the whole command "
-                f"(its {serial:.1f} s outside the jobs stay serial)"
+                f"{label}: whole command **{wall[1] / wall[2]:.2f}×**; the points' own computation took "
+                f"{100 * (busy[2] / busy[1] - 1):+.1f} % in all with two workers; at most "
+                f"{wall[1] / (outside + busy[1] / 2):.2f}× were possible (its {outside:.1f} s outside the points stay serial)"
             )
     return (
         "## Sweeps on both cores (issue: Hydra sweeps)\n\n"
-        f"The 12-point sweep `{' '.join(SWEEP_POINTS)}` (control_mode=model: PCA with tuning, then the closed "
-        "loop and its closed-damper reference per point), joblib launcher with 1 and 2 workers. With 1 worker "
-        "joblib runs the jobs in the sweep's own process; with 2 it starts two worker processes that each "
-        "import numpy, scipy, pandas, numba and Hydra and load the cached kernels (about 1.3 s). The whole "
-        "command also includes starting Python and Hydra, composing and checking every point and merging the "
-        "table; the job phase runs from the first job's start to the last job's end.\n\n"
-        + table(["sweep", "workers", "median wall s", "job phase s", "sum of job times s", "repeats"], rows)
+        f"The 12-point sweep `{' '.join(SWEEP_POINTS)}` (control_mode=model: the decision, then the closed loop "
+        "that applies it and its closed-damper reference, per point) with `hydra.launcher.n_jobs` 1 and 2. With 1 "
+        "the points run in the sweep's own process; with 2 the sweep computes the first point itself and starts "
+        "the two worker processes only where the rest of the work outweighs their start-up (~3 s): the 15 s "
+        "points stay in the sweep's process, the 10 min ones go to the workers. The whole command includes "
+        "starting Python and Hydra, checking every point, writing and merging.\n\n"
+        + table(["sweep", "workers", "median wall s", "sum of the points' wall_s", "repeats"], rows)
         + "\n\nSpeed-up with 2 workers:\n\n"
         + "\n".join(f"- {s}" for s in speedups)
         + "\n- the machine's own ceiling, two identical CPU-bound processes against one after the other: "

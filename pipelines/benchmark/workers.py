@@ -97,7 +97,8 @@ def bench_sweep(args) -> str:
             speedups.append(
                 f"{label}: whole command **{wall[1] / wall[2]:.2f}×**; the points' own computation took "
                 f"{100 * (busy[2] / busy[1] - 1):+.1f} % in all with two workers; at most "
-                f"{wall[1] / (outside + busy[1] / 2):.2f}× were possible (its {outside:.1f} s outside the points stay serial)"
+                f"{wall[1] / (outside + busy[1] / 2):.2f}× were possible "
+                f"(its {outside:.1f} s outside the points stay serial)"
             )
     return (
         "## Sweeps on both cores (issue: Hydra sweeps)\n\n"

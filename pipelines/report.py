@@ -10,6 +10,7 @@ the paper's reference numbers beside ours.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from pathlib import Path
 
@@ -56,13 +57,21 @@ def _series_label(grain_mass: float, gravity: float, vary_g: bool) -> str:
     return label + (f", g = {gravity:g} m/s²" if vary_g else "")
 
 
+# How figures are written: ``--format`` (png, pdf, svg) and ``--dpi`` (raster output).
+OUTPUT = {"format": "png", "dpi": 130}
+FORMATS = ("png", "pdf", "svg")
+matplotlib.rcParams["svg.fonttype"] = "none"  # vector output keeps text as text
+matplotlib.rcParams["pdf.fonttype"] = 42  # TrueType in PDF: text stays selectable and searchable
+
+
 def _save(fig, out: Path, name: str, written: list[Path], layout: bool = True) -> None:
     if layout:
         fig.tight_layout()
-    path = out / f"{name}.png"
+    path = out / f"{name}.{OUTPUT['format']}"
     legends = [a for ax in fig.axes for a in ax.get_children() if isinstance(a, matplotlib.legend.Legend)]
     legends += fig.get_default_bbox_extra_artists()  # an explicit list replaces the default one
-    fig.savefig(path, dpi=130, bbox_inches="tight", bbox_extra_artists=legends)  # legends outside the axes kept
+    # legends outside the axes kept
+    fig.savefig(path, dpi=OUTPUT["dpi"], bbox_inches="tight", bbox_extra_artists=legends)
     plt.close(fig)
     written.append(path)
 
@@ -84,12 +93,15 @@ PAPER_FIGURE = {
     "fig30_optimal_height_vs_grain_mass": "Fig. 30: optimal height against grain mass",
     "fig31_efficiency_vs_grain_mass": "Fig. 31: damping efficiency against grain mass",
     "closed_loop_responses": "no counterpart: this sweep's closed loops, beam and height against time",
+    "controller_comparison": "no counterpart: the controllers side by side, reduction, settling time and moves",
     "impact_phase_vs_height": "no counterpart: why h_PCA lies below the optimum (python -m pipelines.impact_phase)",
 }
 
 
 def counterpart(stem: str) -> str:
     """A figure's paper counterpart, and whether it shows the paper's tuning and measure."""
+    stem = re.sub(r"_p\d+$", "", stem)  # a further page of a paginated figure
+    stem = re.sub(r"^(controller_comparison)_.+$", r"\1", stem)  # one per sweep
     base = stem.removesuffix(PAPER_MODE_SUFFIX)
     text = PAPER_FIGURE.get(base, "no counterpart")
     return text + (", with the paper's tuning and measure" if base != stem else "")
@@ -283,9 +295,14 @@ def schedule_figures(data: pd.DataFrame, out: Path, written: list[Path]) -> None
     _save(fig, out, "fig26_schedule_response", written)
 
 
+PANELS_PER_PAGE = 6
+
+
 def response_figure(rows: pd.DataFrame, out: Path, written: list[Path], name: str, title: str) -> None:
     """Per point: the controlled beam against the closed damper's and the height, from the
-    traces (closed-loop time series; the closed damper's own run where the sweep has it)."""
+    traces (closed-loop time series; the closed damper's own run where the sweep has it). Each
+    panel names its own controller, amplitude and mu; more than ``PANELS_PER_PAGE`` points
+    are drawn on further pages (``<name>_p2``, ...), each saying which of them it shows."""
     panels = []
     for _, row in rows.iterrows():
         ts = trace(row, "time_series")
@@ -301,22 +318,31 @@ def response_figure(rows: pd.DataFrame, out: Path, written: list[Path], name: st
             ref = trace(closed_row, "time_series")
             ref = ref if ref is not None else trace(closed_row, "trajectory")
         panels.append((row, ts, ref))
-    if not panels:
-        return
+    pages = [panels[i : i + PANELS_PER_PAGE] for i in range(0, len(panels), PANELS_PER_PAGE)]
+    for number, page in enumerate(pages, start=1):
+        first = PANELS_PER_PAGE * (number - 1) + 1
+        shown = f" (runs {first}-{first + len(page) - 1} of {len(panels)})"
+        page_title = title + (shown if len(pages) > 1 else "")
+        _response_page(page, out, written, name if number == 1 else f"{name}_p{number}", page_title)
+
+
+def _response_page(panels: list, out: Path, written: list[Path], name: str, title: str) -> None:
     fig, axes = plt.subplots(
         len(panels), 1, figsize=(8.4, 2.3 * len(panels) + 0.9), squeeze=False, sharex=True, layout="constrained"
     )
     for ax, (row, ts, ref) in zip(axes[:, 0], panels, strict=True):
         if ref is not None:
             ax.plot(ref.t, ref.x_s - ref.x_s.mean(), color="k", lw=0.6, label="closed damper")
-        ax.plot(ts.t, ts.x_s - ts.x_s.mean(), color="C3", lw=0.6, label=f"{row.control_mode} controller")
+        ax.plot(ts.t, ts.x_s - ts.x_s.mean(), color="C3", lw=0.6, label="controlled beam")
         ax.set_ylabel("beam (m)")
         height = ax.twinx()
         height.plot(ts.t, ts.h, color="C4", lw=1.2, label="height h")
         height.set_ylabel("h (m)", color="C4")
-        case = f"{row['case']}: " if "case" in row and isinstance(row["case"], str) else ""
+        case = f"{row['case']}, " if "case" in row and isinstance(row["case"], str) else ""
         ax.set_title(
-            f"{case}A = {row.amplitude:g} m, μ = {row.grain_mass:g}: reduction {row.reduction_pct:.0f} %", fontsize=9
+            f"{case}{row.control_mode} controller, A = {row.amplitude:g} m, μ = {row.grain_mass:g}: "
+            f"reduction {row.reduction_pct:.0f} %",
+            fontsize=9,
         )
         ax.grid(True, alpha=0.3)
     axes[-1, 0].set_xlabel("time (s)")
@@ -325,6 +351,43 @@ def response_figure(rows: pd.DataFrame, out: Path, written: list[Path], name: st
     fig.suptitle(title)
     fig.legend(handles, labels, loc="outside lower center", ncol=3, fontsize=8)  # below the panels: no data hidden
     _save(fig, out, name, written, layout=False)
+
+
+def controller_figure(data: pd.DataFrame, out: Path, written: list[Path]) -> None:
+    """For each sweep over two or more controllers: reduction, settling time and moves against
+    the sweep's axis (the parameter that varies most, else its cases), one series per controller."""
+    runs = data[data.control_mode.isin(["measured", "model", "search"]) & data.get("reduction_pct").notna()]
+    sweeps = [name for name, d in runs.groupby("sweep") if d.control_mode.nunique() >= 2]
+    for sweep in sweeps:
+        d = runs[runs.sweep == sweep]
+        varying = [k for k in ("amplitude", "grain_mass", "gravity") if d[k].nunique() > 1]
+        axis = max(varying, key=lambda k: d[k].nunique()) if varying else None
+        if axis is None:
+            labels = d["case"] if "case" in d and d["case"].notna().all() else d.job
+            order = sorted(labels.unique())
+            x, ticks = labels.map({lab: i for i, lab in enumerate(order)}), order
+        else:
+            x, ticks = d[axis], None
+        fig, axes = plt.subplots(1, 3, figsize=(11, 3.4))
+        for (mode, rows), marker in zip(d.groupby("control_mode"), "osd^", strict=False):
+            xs = x.loc[rows.index]
+            order = np.argsort(xs.to_numpy())
+            for ax, column in zip(axes, ("reduction_pct", "settle_s", "moves"), strict=True):
+                ax.plot(xs.to_numpy()[order], rows[column].to_numpy(dtype=float)[order], marker + "-", label=mode)
+        for ax, label in zip(
+            axes, ("reduction against the closed damper (%)", "settling time (s)", "moves"), strict=True
+        ):
+            ax.set_ylabel(label)
+            ax.grid(True, alpha=0.3)
+            if ticks is not None:
+                ax.set_xticks(range(len(ticks)), ticks, rotation=30, fontsize=8)
+            else:
+                ax.set_xlabel({"amplitude": "A (m)", "grain_mass": "μ", "gravity": "g (m/s²)"}[axis])
+                _log_if_wide(ax, d[axis], axis="x")
+        axes[0].legend(title="controller", fontsize=8)
+        fig.suptitle(f"The controllers side by side: {sweep}")
+        name = "controller_comparison" + (f"_{sweep}" if len(sweeps) > 1 else "")
+        _save(fig, out, name, written)
 
 
 def closed_loop_figures(data: pd.DataFrame, out: Path, written: list[Path]) -> None:
@@ -342,14 +405,17 @@ def closed_loop_figures(data: pd.DataFrame, out: Path, written: list[Path]) -> N
         & data.reduction_pct.notna()
     ]
     others = others[others.control_mode != "closed"] if "reduction_pct" in others else others.iloc[:0]
-    if 0 < len(others) <= 6:  # a small sweep of closed loops (make run's): each one's response
+    if len(others) and len(others) <= 60:  # a sweep of closed loops: each one's response, in pages of six
         response_figure(
-            others.sort_values(["grain_mass", "amplitude"]),
+            others.sort_values(["control_mode", "grain_mass", "amplitude"]),
             out,
             written,
             "closed_loop_responses",
             "Closed-loop runs: the beam and the ceiling height against time",
         )
+    elif len(others):
+        print(f"closed_loop_responses: {len(others)} closed loops, more than 60: not drawn one by one", file=sys.stderr)
+    controller_figure(data, out, written)
 
 
 def paper_mode(data: pd.DataFrame) -> pd.Series:
@@ -574,7 +640,14 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("sweep_dirs", nargs="+", type=Path, help="sweep folders (or results.parquet files)")
     parser.add_argument("--out", type=Path, help="output folder (default reports/<first sweep's name>)")
+    parser.add_argument(
+        "--format", choices=FORMATS, default="png", help="figure format (pdf, svg: vector, text as text)"
+    )
+    parser.add_argument("--dpi", type=int, default=130, help="resolution of png figures")
     args = parser.parse_args(argv)
+    if args.dpi <= 0:
+        parser.error(f"--dpi={args.dpi}: must be a positive integer")
+    OUTPUT.update(format=args.format, dpi=args.dpi)
     data = load(args.sweep_dirs)
     out = args.out or ROOT / "reports" / data.sweep.iloc[0]
     out.mkdir(parents=True, exist_ok=True)
@@ -586,7 +659,8 @@ def main(argv: list[str] | None = None) -> None:
     schedule_figures(data, out, written)
     closed_loop_figures(data, out, written)
     # figures of single runs, made beforehand by pipelines.motion_figures and pipelines.impact_phase
-    written += sorted(p for p in out.glob("*.png") if p.stem in PAPER_FIGURE and p not in written)
+    singles = [*out.glob("*.png"), *out.glob(f"*.{args.format}")]
+    written += sorted({p for p in singles if p.stem in PAPER_FIGURE and p not in written})
     path = summary(data, written, out)
     print(f"{len(written)} figures and {path} written to {out}")
 

@@ -254,8 +254,9 @@ def test_report_writes_every_figure(here):
         "fig31_efficiency_vs_grain_mass",
     } <= names
     assert "| quantity | paper | atpid |" in text and "0.3922 m" in text
-    for name in names - {"closed_loop_responses"}:
+    for name in (n for n in names if not n.startswith("closed_loop_responses")):
         assert f"**{name}** (Fig" in text, name  # its counterpart, beside it
+    assert "**closed_loop_responses_p2** (no counterpart" in text  # 8 closed loops: a second page
 
 
 def test_a_recorded_point_leaves_its_file_and_path(here):
@@ -380,3 +381,29 @@ def test_the_paper_studies_run_in_one_process(here, monkeypatch):
     assert paper.run_studies() == 0
     assert len(here.table("smoke")) == SMOKE_POINTS and len(here.table("smoke_paper_mode")) == SMOKE_POINTS
     assert set(here.table("smoke_paper_mode").search) == {"paper"}
+
+
+def test_each_closed_loop_panel_names_its_own_controller_and_vector_output_keeps_text(here):
+    """A sweep over three controllers: every panel of the closed-loop figure names its own
+    row's controller, amplitude and mu, the controllers get a figure side by side, and pdf/svg
+    output is vector with text kept as text."""
+    import re
+
+    from pipelines import report
+
+    assert here("control_mode=measured,model,search", "amplitude=0.01,0.02", "grain_mass=0.2", *SMALL, "name=ctl") == 0
+    out = here.root / "figures"
+    report.main([str(here.dir("ctl")), "--out", str(out), "--format", "svg"])
+    svg = (out / "closed_loop_responses.svg").read_text()
+    titles = re.findall(r"(measured|model|search) controller, A = (0\.0[12]) m, μ = 0\.2", svg)
+    assert sorted(titles) == sorted((m, a) for m in ("measured", "model", "search") for a in ("0.01", "0.02"))
+    assert "controller_comparison.svg" in {p.name for p in out.iterdir()}
+    assert "**controller_comparison** (no counterpart: the controllers side by side" in (out / "summary.md").read_text()
+    report.main([str(here.dir("ctl")), "--out", str(out), "--format", "pdf"])
+    pdf = (out / "closed_loop_responses.pdf").read_bytes()
+    assert pdf.startswith(b"%PDF") and b"/Font" in pdf and b"/Subtype /Image" not in pdf  # text, no raster
+    report.main([str(here.dir("ctl")), "--out", str(out), "--dpi", "300"])
+    from PIL import Image
+
+    with Image.open(out / "controller_comparison.png") as image:
+        assert image.info["dpi"][0] == pytest.approx(300, abs=1)

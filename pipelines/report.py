@@ -361,9 +361,10 @@ def controller_figure(data: pd.DataFrame, out: Path, written: list[Path]) -> Non
     for sweep in sweeps:
         d = runs[runs.sweep == sweep]
         varying = [k for k in ("amplitude", "grain_mass", "gravity") if d[k].nunique() > 1]
-        axis = max(varying, key=lambda k: d[k].nunique()) if varying else None
-        if axis is None:
-            labels = d["case"] if "case" in d and d["case"].notna().all() else d.job
+        cases = "case" in d and d["case"].notna().all() and d["case"].nunique() > 1
+        axis = max(varying, key=lambda k: d[k].nunique()) if varying and not cases else None
+        if axis is None:  # the paper's cases (each its own A and mu), or nothing but the controller
+            labels = d["case"] if cases else d.control_mode
             order = sorted(labels.unique())
             x, ticks = labels.map({lab: i for i, lab in enumerate(order)}), order
         else:
@@ -373,7 +374,8 @@ def controller_figure(data: pd.DataFrame, out: Path, written: list[Path]) -> Non
             xs = x.loc[rows.index]
             order = np.argsort(xs.to_numpy())
             for ax, column in zip(axes, ("reduction_pct", "settle_s", "moves"), strict=True):
-                ax.plot(xs.to_numpy()[order], rows[column].to_numpy(dtype=float)[order], marker + "-", label=mode)
+                style = marker + ("-" if ticks is None else "")  # categories (cases) are not joined by lines
+                ax.plot(xs.to_numpy()[order], rows[column].to_numpy(dtype=float)[order], style, label=mode, ms=7)
         for ax, label in zip(
             axes, ("reduction against the closed damper (%)", "settling time (s)", "moves"), strict=True
         ):

@@ -206,7 +206,9 @@ def figures(model: pd.DataFrame, out: Path, suffix: str = "") -> list[Path]:
     if ok.grain_mass.nunique() > 1:
         lines = [(key, d.sort_values("grain_mass")) for key, d in ok.groupby(["amplitude", "gravity"]) if len(d) > 1]
         chosen = [x for x in lines if any(np.isclose(x[0][0], a) for a in PAPER_AMPLITUDES)]
+        swept = len(lines)
         lines = chosen or lines  # the paper's four amplitudes where the study has them
+        subset = f" ({len(lines)} of the {swept} amplitudes swept: the paper's)" if len(lines) < swept else ""
         several_g = len({g for (_, g), _ in lines}) > 1
         line_colours = plt.cm.viridis(np.linspace(0, 0.9, len(lines)))  # ordered by amplitude
         for col, ylabel, name, title in (
@@ -219,7 +221,7 @@ def figures(model: pd.DataFrame, out: Path, suffix: str = "") -> list[Path]:
                 ax.plot(d.grain_mass, d[col], "-", color=colour, label=label)
                 _outcome_points(ax, d.grain_mass, d[col], d.outcome, colour)
             ax.set(xlabel="grain mass μ (fraction of the whole mass)", ylabel=ylabel)
-            ax.set_title(("Optimal height " if col == "h_opt" else "Damping efficiency ") + title + tag)
+            ax.set_title(("Optimal height " if col == "h_opt" else "Damping efficiency ") + title + tag + subset)
             if col == "h_opt":
                 _log_if_wide(ax, pd.concat([d[col] for _, d in lines]))
             ax.grid(True, alpha=0.3)
@@ -287,6 +289,9 @@ def schedule_figures(data: pd.DataFrame, out: Path, written: list[Path]) -> None
     fig, ax = plt.subplots(figsize=(8.4, 4.2))
     ax.plot(ref.t, ref.x_s - ref.x_s.mean(), color="k", lw=0.7, label="closed damper")
     ax.plot(ts.t, ts.x_s - ts.x_s.mean(), color="C3", lw=0.7, label="model-based PCA")
+    a = ts.excitation_amplitude.to_numpy()
+    for i, t in enumerate(ts.t.to_numpy()[1:][np.diff(a) != 0]):  # the schedule's changes
+        ax.axvline(t, color="0.5", ls="--", lw=0.9, label="excitation changes" if i == 0 else None)
     ax.set(xlabel="time (s)", ylabel="beam tip about its mean (m)")
     ax.set_title("Controlled beam against the closed damper, A = 0.02 → 0.01 → 0.015 m (Fig. 26)")
     ax.grid(True, alpha=0.3)

@@ -67,15 +67,17 @@ def main(argv: list[str] | None = None) -> None:
         label = f"A = {amplitude:g} m, μ = {mu:g} (h_PCA = {d['h_pca']:.3f} m)"
         top.plot(d["ratio"], d["response"] / d["response"][best], "o-", ms=3, color=colour, label=label)
         bottom.plot(d["ratio"], d["phase"], "o-", ms=3, color=colour)
-        bottom.plot(d["ratio"][best], d["phase"][best], "*", ms=14, color=colour)
+        star = "the lowest response" if colour == "C0" else None  # one legend entry for both stars
+        bottom.plot(d["ratio"][best], d["phase"][best], "*", ms=14, color=colour, ls="none", label=star)
         print(
             f"{label}: best at h/h_PCA = {d['ratio'][best]:.3f}, ceiling impacts at {d['phase'][best]:+.3f} T; "
             f"at h_PCA: {d['phase'][np.argmin(abs(d['ratio'] - 1))]:+.3f} T"
         )
     for ax in (top, bottom):
-        ax.axvline(1.0, color="0.5", lw=0.8, ls="--")
+        ax.axvline(1.0, color="0.5", lw=0.8, ls="--", label="h_PCA" if ax is bottom else None)
         ax.grid(True, alpha=0.3)
     bottom.axhline(0.0, color="0.5", lw=0.8)
+    bottom.legend(fontsize=8, loc="lower right")
     top.set(ylabel="robust response / its minimum", title="Impact phase against height, g = 0")
     top.legend(fontsize=8, loc="upper center")
     bottom.set(xlabel="h / h_PCA", ylabel="ceiling impact after the beam's\ndownward zero crossing (T)")

@@ -142,16 +142,23 @@ def figures_19_20(out: Path, result: atpid.OptimisationResult, plant: atpid.Plan
 def figures_21_23(out: Path) -> Path:
     """From the common start at h_opt, the first 1.5 s, for cases 1-3 (Sec. 2.2's masses)."""
     fig, axes = plt.subplots(len(SEC2_CASES), 1, figsize=(8.4, 3.0 * len(SEC2_CASES)))
+    starts = []
     for ax, (label, (amplitude, mu)) in zip(axes, SEC2_CASES.items(), strict=True):
         plant = atpid.Plant(grain_mass=mu)
         result = atpid.optimise_height(plant, amplitude)
         objective = tuning_objective(plant, amplitude)
         run = objective.run(result.h_opt, duration=1.5)
+        starts.append(run.t0)
         walls_and_grain(ax, run, run.t0, run.t_end)
         ax.set_title(f"{label}: A = {amplitude} m, h_opt = {result.h_opt:.4f} m", fontsize=10)
         ax.set_ylim(top=ax.get_ylim()[1] + 0.3 * (ax.get_ylim()[1] - ax.get_ylim()[0]))
     axes[0].legend(fontsize=8, loc="upper right", ncol=4)
-    fig.suptitle("Grain and walls from the beginning of the calculation at the chosen height (Figs. 21-23)")
+    begin = ", ".join(f"{t:.2f}" for t in starts)
+    fig.suptitle(
+        "Grain and walls at the chosen height from the calculation's common start, the end of the analytic\n"
+        f"first cycle (t = {begin} s), as every height is judged (Figs. 21-23)",
+        fontsize=10,
+    )
     return _save(fig, out, "fig21-23_motion_at_h_opt")
 
 

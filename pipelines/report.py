@@ -83,7 +83,7 @@ PAPER_FIGURE = {
     "fig18_first_cycle": "Fig. 18: the grain's analytic first cycle at h_pred",
     "fig19_cm1_at_h_pred": "Fig. 19: grain and walls in CM_1 at h_pred",
     "fig20_cm2_at_h_pca": "Fig. 20: grain and walls at the loop's new height",
-    "fig21-23_motion_at_h_opt": "Figs. 21-23: grain and walls from the start, cases 1-3",
+    "fig21-23_motion_at_h_opt": "Figs. 21-23: grain and walls from the common start (the first cycle's end), cases 1-3",
     "fig09-12_stand_responses": "Figs. 9-12: the stand's beam response, PCA (unknown system) against the closed damper",
     "fig24_tuning_candidates": "Fig. 24: the precise-tuning candidates around h_PCA (red points)",
     "fig25_schedule_height": "Fig. 25: excitation amplitude and damper height against time under the schedule",

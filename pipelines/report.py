@@ -85,7 +85,8 @@ PAPER_FIGURE = {
     "fig20_cm2_at_h_pca": "Fig. 20: grain and walls at the loop's new height",
     "fig21-23_motion_at_h_opt": "Figs. 21-23: grain and walls from the common start (the first cycle's end), cases 1-3",
     "fig09-12_stand_responses": "Figs. 9-12: the stand's beam response, PCA (unknown system) against the closed damper",
-    "fig24_tuning_candidates": "Fig. 24: the precise-tuning candidates around h_PCA (red points)",
+    "fig24_tuning_candidates": "Fig. 24: the search's candidates around h_PCA (the paper's red points), the default "
+    "cliff search beside the paper's precise tuning",
     "fig25_schedule_height": "Fig. 25: excitation amplitude and damper height against time under the schedule",
     "fig26_schedule_response": "Fig. 26: the controlled beam against the closed damper under the schedule",
     "fig27-29a_optimal_height_vs_amplitude": "Figs. 27a-29a: optimal height against amplitude (mu, g)",
@@ -253,17 +254,28 @@ def tuning_figure(data: pd.DataFrame, out: Path, written: list[Path]) -> None:
             found.append((label, row, candidates))
     if not found:
         return
-    fig, axes = plt.subplots(1, len(found), figsize=(6.2 * len(found), 4.4), squeeze=False)
+    fig, axes = plt.subplots(1, len(found), figsize=(6.8 * len(found), 4.6), squeeze=False)
     for ax, (label, row, c) in zip(axes[0], found, strict=True):
-        ax.plot(c.height, c.amplitude, "o", color="C3", ms=5, label="candidates")
-        for i, h, a in zip(c.iteration, c.height, c.amplitude, strict=True):
-            ax.annotate(str(i), (h, a), textcoords="offset points", xytext=(3, 3), fontsize=6, color="0.35")
+        # the order by colour (the searches close in on the edge: numbers there would pile up)
+        order = dict(cmap="viridis", vmin=c.iteration.min(), vmax=c.iteration.max())
+        dots = ax.scatter(c.height, c.amplitude, c=c.iteration, s=26, zorder=3, label="candidates", **order)
+        fig.colorbar(dots, ax=ax, label="candidate, in the search's order", pad=0.01)
         best = c[c.kept]
-        ax.plot(best.height, best.amplitude, "*", ms=14, color="k", label=f"h_opt = {row.h_opt:.4f} m")
+        ax.plot(best.height, best.amplitude, "*", ms=14, color="C3", mec="k", label=f"h_opt = {row.h_opt:.4f} m")
         ax.axvline(row.h_pca, color="0.5", ls="--", lw=0.8, label=f"h_PCA = {row.h_pca:.4f} m")
         ax.set(xlabel="container height h (m)", ylabel="steady response (m)", title=label)
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8, loc="upper center")
+        near = c[(c.height / row.h_opt - 1).abs() < 0.03]
+        ax.legend(fontsize=8, loc="upper left" if len(near) > 3 else "best")  # clear of the inset
+        if len(near) > 3:  # the edge, enlarged, with each candidate's number
+            inset = ax.inset_axes([0.52, 0.1, 0.45, 0.42])  # lower right: the heights above the edge respond high
+            inset.scatter(near.height, near.amplitude, c=near.iteration, s=20, zorder=3, **order)
+            inset.plot(best.height, best.amplitude, "*", ms=11, color="C3", mec="k")
+            for i, h, a in zip(near.iteration, near.height, near.amplitude, strict=True):
+                inset.annotate(str(i), (h, a), textcoords="offset points", xytext=(3, 2), fontsize=6, color="0.3")
+            inset.tick_params(labelsize=6)
+            inset.set_title(f"within 3 % of h_opt: {len(near)} candidates", fontsize=7)
+            inset.grid(True, alpha=0.3)
     fig.suptitle("Case 1 (A = 0.02 m, μ = 0.1): the search's candidates in order (Fig. 24)")
     _save(fig, out, "fig24_tuning_candidates", written)
 

@@ -176,7 +176,9 @@ def figures(model: pd.DataFrame, out: Path, suffix: str = "") -> list[Path]:
         fig, ax = plt.subplots(figsize=(7.4, 4.8))
         for (mu, g), d in groups:
             d = d.sort_values("amplitude")
-            ax.plot(d.amplitude, d.h_opt, "-", color=colours[mu, g], label=_series_label(mu, g, vary_g))
+            # without gravity the optimum lies on the g = 9.81 curve's line: dashed and on top, not hidden
+            style = dict(ls="--", lw=1.8, zorder=4) if vary_g and g == 0 else dict(ls="-", zorder=2)
+            ax.plot(d.amplitude, d.h_opt, color=colours[mu, g], label=_series_label(mu, g, vary_g), **style)
             _outcome_points(ax, d.amplitude, d.h_opt, d.outcome, colours[mu, g])
         _log_if_wide(ax, ok.amplitude, "x")
         _log_if_wide(ax, ok.h_opt)
@@ -187,21 +189,28 @@ def figures(model: pd.DataFrame, out: Path, suffix: str = "") -> list[Path]:
         _outcome_legend(ax, ok.outcome)
         _save(fig, out, "fig27-29a_optimal_height_vs_amplitude" + suffix, written)
 
-        fig, axes = plt.subplots(1, 2, figsize=(12.5, 4.6), sharey=True)
-        for ax, col, title in (
-            (axes[0], "error_pct", "h_PCA (loop)"),
-            (axes[1], "error_pred_pct", "h_pred (Eq. 15)"),
-        ):
-            for (mu, g), d in groups:
-                d = d.sort_values("amplitude")
-                ax.plot(d.amplitude, d[col], "-", color=colours[mu, g], label=_series_label(mu, g, vary_g))
-                _outcome_points(ax, d.amplitude, d[col], d.outcome, colours[mu, g])
+        # small multiples: one panel per (mu, g), both errors in it (six series in one panel zig-zag)
+        columns = min(3, len(groups))
+        rows_n = -(-len(groups) // columns)
+        fig, axes = plt.subplots(
+            rows_n, columns, figsize=(4.3 * columns, 3.0 * rows_n + 0.8), sharex=True, sharey=True, squeeze=False
+        )
+        for ax, ((mu, g), d) in zip(axes.flat, groups, strict=False):
+            d = d.sort_values("amplitude")
+            ax.plot(d.amplitude, d.error_pct, "-", color=colours[mu, g], label="h_PCA (the loop)")
+            _outcome_points(ax, d.amplitude, d.error_pct, d.outcome, colours[mu, g])
+            ax.plot(d.amplitude, d.error_pred_pct, ":", color="0.45", marker=".", label="h_pred (Eq. 15)")
+            ax.set_title(_series_label(mu, g, vary_g), fontsize=9)
             _log_if_wide(ax, ok.amplitude, "x")
-            ax.set(xlabel="excitation amplitude A (m)", title=f"error of {title}")
             ax.grid(True, which="both", alpha=0.3)
-        axes[0].set_ylabel("|h - h_opt| / h_opt (%)")
-        axes[1].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # outside: no data hidden
-        _outcome_legend(axes[1], ok.outcome, loc="lower left", bbox_to_anchor=(1.01, 0.0))
+        for ax in axes.flat[len(groups) :]:
+            ax.set_visible(False)
+        for ax in axes[-1]:
+            ax.set_xlabel("excitation amplitude A (m)")
+        for ax in axes[:, 0]:
+            ax.set_ylabel("|h - h_opt| / h_opt (%)")
+        axes.flat[0].legend(fontsize=7, loc="upper right")
+        _outcome_legend(axes.flat[columns - 1], ok.outcome, loc="upper left", bbox_to_anchor=(1.01, 1.0))
         fig.suptitle("PCA error against amplitude (Figs. 27b-29b)" + tag)
         _save(fig, out, "fig27-29b_pca_error_vs_amplitude" + suffix, written)
     if ok.grain_mass.nunique() > 1:

@@ -373,7 +373,9 @@ def _pool(n_jobs: int):
     from joblib.externals.loky import get_reusable_executor
 
     global _executor
-    _executor = get_reusable_executor(max_workers=n_jobs)
+    # each worker watches the sweep from its start, before any task reaches it: killed while
+    # its workers start, the sweep would otherwise leave them waiting for tasks that never come
+    _executor = get_reusable_executor(max_workers=n_jobs, initializer=watch_sweep)
     return _executor
 
 

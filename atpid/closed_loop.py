@@ -131,12 +131,12 @@ class ClosedLoopRun:
         final value (s). The per-period amplitude is averaged over ``smooth_periods`` periods
         first: with an irregular grain it fluctuates by a few percent around its mean."""
         env = self.trajectory.amplitude_envelope()
-        env["amplitude"] = env.amplitude.rolling(smooth_periods, min_periods=1).mean()
+        env["response_amplitude"] = env.response_amplitude.rolling(smooth_periods, min_periods=1).mean()
         out = []
         for a, b in self.segment_bounds():
             seg = env[(env.t > a) & (env.t <= b)]
-            final = float(seg.amplitude.iloc[-1]) if len(seg) else math.nan
-            outside = np.abs(seg.amplitude.to_numpy() - final) > band * final
+            final = float(seg.response_amplitude.iloc[-1]) if len(seg) else math.nan
+            outside = np.abs(seg.response_amplitude.to_numpy() - final) > band * final
             if not len(seg):
                 out.append(math.nan)
             elif not outside.any():

@@ -397,7 +397,7 @@ class Trajectory:
             sel = (tr >= s) & (tr < s + self.period)
             if sel.sum() >= 2:
                 rows.append((s + self.period, 0.5 * (xr[sel].max() - xr[sel].min())))
-        return pd.DataFrame(rows, columns=["t", "amplitude"])
+        return pd.DataFrame(rows, columns=["t", "response_amplitude"])
 
     def to_frame(self) -> pd.DataFrame:
         """The arrays as a pandas DataFrame (one row per sample), with h, floor and ceiling."""

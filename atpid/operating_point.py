@@ -275,15 +275,21 @@ def _run_open_loop(point: OperatingPoint, plant: Plant) -> PointResult:
     # simulated steady state differs from the linear closed-damper amplitude
     closed = ControlMode(point.control_mode) is ControlMode.CLOSED and math.isfinite(amp)
     x_ud = amp if closed else closed_amplitude(plant, point.amplitude, point.frequency)
+    crit = check_run(run, transient_periods=point.pca.transient_periods) if run.ok else None
+    if crit is None:
+        message = run.status.value
+    else:
+        message = None if crit.met else f"the optimality criteria fail in the run: {', '.join(crit.failed)}"
     row = {
         "status": "ok" if run.ok else "failed",
-        "message": None if run.ok else run.status.value,
+        "message": message,
         "x_ud": x_ud,
         "steady_amplitude": amp,
         "reduction_pct": 100 * (1 - amp / x_ud),
         "impacts": len(run.impacts),
         "energy_residual": run.energy_residual,
-        "criteria_met": check_run(run, transient_periods=point.pca.transient_periods).met if run.ok else False,
+        "criteria_met": crit is not None and crit.met,
+        "failed_criteria": [] if crit is None else crit.failed,
         "compute_s": compute,
     }
     return PointResult(row, {"trajectory": trajectory_trace(run, point.run.trace_rate)}, run)

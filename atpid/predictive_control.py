@@ -495,7 +495,7 @@ def optimise_height(
                 v_g=state[3],
                 criteria_met=crit.met,
                 failed=",".join(failed),
-                amplitude=amp,
+                response_amplitude=amp,
             )
         )
         if crit.met:
@@ -515,11 +515,18 @@ def optimise_height(
             break
         if abs(h_next - h) <= pca.fixed_point_tolerance * h:
             outcome, h = LoopOutcome.FIXED_POINT, h_next
+            message = (
+                f"CM_{i}: Eq. (39) returns h={h:.4g} m again (within pca.fixed_point_tolerance) with the "
+                f"criteria not met ({', '.join(failed)}); the search starts there"
+            )
             break
         h = h_next
     h_pca = h
     if outcome is LoopOutcome.ITERATION_LIMIT:
-        message = f"criteria not met within {pca.max_iterations} iterations; the search starts from the last prediction"
+        message = (
+            f"criteria not met within {pca.max_iterations} iterations (the last run fails "
+            f"{', '.join(failed)}); the search starts from the last prediction"
+        )
     bounds = (plant.closed_height, plant.max_height)
     # Every candidate is judged alike: a run from the objective's common start.
     if tuning.method == "paper":
@@ -530,7 +537,7 @@ def optimise_height(
     x_ud = closed_amplitude(plant, amplitude, f)
     status, x_od_error, opt_crit = "ok", math.nan, None
     # every search returns the lowest value it evaluated: the objective's best run is h_opt's
-    if measure.best is not None and measure.best[0] == search.height and math.isfinite(search.amplitude):
+    if measure.best is not None and measure.best[0] == search.height and math.isfinite(search.response_amplitude):
         _, _, x_od_error, at_opt = measure.best
         opt_crit = check_run(at_opt, **criteria)
     else:
@@ -546,7 +553,7 @@ def optimise_height(
         h_pca=h_pca,
         h_opt=search.height,
         x_ud=x_ud,
-        x_od=search.amplitude,
+        x_od=search.response_amplitude,
         x_od_error=x_od_error,
         x_pca=pca_amplitude,
         measure=measure.label,

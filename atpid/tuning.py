@@ -68,11 +68,11 @@ class TuningSettings:
 
 @dataclass(frozen=True)
 class SearchResult:
-    """Best height found, its amplitude, and every evaluated candidate in order."""
+    """Best height found, its response amplitude, and every evaluated candidate in order."""
 
     height: float
-    amplitude: float
-    candidates: pd.DataFrame  # iteration, height, amplitude, kept; step (paper) or stage (cliff)
+    response_amplitude: float
+    candidates: pd.DataFrame  # iteration, height, response_amplitude, kept; step (paper) or stage (cliff)
 
     @property
     def evaluations(self) -> int:
@@ -134,7 +134,7 @@ def precise_tuning(
         if abs(amp - previous) < settings.tolerance * previous:
             break
         previous = amp
-    frame = pd.DataFrame(rows, columns=["iteration", "height", "amplitude", "kept", "step"])
+    frame = pd.DataFrame(rows, columns=["iteration", "height", "response_amplitude", "kept", "step"])
     return SearchResult(best_h, best_amp, frame)
 
 
@@ -254,7 +254,7 @@ def cliff_search(
             hi = probes[k + 1] if k + 1 < len(probes) else min(probes[k] * step, bounds[1])
             _golden(f, probes[k - 1], probes[k], hi, 4 * settings.height_tolerance, "plateau")
     best_h, best_amp = f.best()
-    frame = pd.DataFrame(f.rows, columns=["iteration", "height", "amplitude", "kept", "stage"])
+    frame = pd.DataFrame(f.rows, columns=["iteration", "height", "response_amplitude", "kept", "stage"])
     frame["kept"] = frame.height == best_h
     return SearchResult(best_h, best_amp, frame)
 
@@ -283,7 +283,7 @@ def brute_force_scan(
         {
             "iteration": np.arange(len(heights)),
             "height": heights,
-            "amplitude": amps,
+            "response_amplitude": amps,
             "kept": False,
             "step": np.nan,
         }
@@ -308,7 +308,7 @@ def bounded_minimum(
         return amp
 
     minimize_scalar(recorded, bounds=bounds, method="bounded", options={"xatol": xatol, "maxiter": max_evaluations})
-    frame = pd.DataFrame(rows, columns=["iteration", "height", "amplitude", "kept", "step"])
-    best = int(frame.amplitude.idxmin())
+    frame = pd.DataFrame(rows, columns=["iteration", "height", "response_amplitude", "kept", "step"])
+    best = int(frame.response_amplitude.idxmin())
     frame.loc[best, "kept"] = True
-    return SearchResult(float(frame.height[best]), float(frame.amplitude[best]), frame)
+    return SearchResult(float(frame.height[best]), float(frame.response_amplitude[best]), frame)

@@ -267,10 +267,10 @@ def tuning_figure(data: pd.DataFrame, out: Path, written: list[Path]) -> None:
     for ax, (label, row, c) in zip(axes[0], found, strict=True):
         # the order by colour (the searches close in on the edge: numbers there would pile up)
         order = dict(cmap="viridis", vmin=c.iteration.min(), vmax=c.iteration.max())
-        dots = ax.scatter(c.height, c.amplitude, c=c.iteration, s=26, zorder=3, label="candidates", **order)
+        dots = ax.scatter(c.height, c.response_amplitude, c=c.iteration, s=26, zorder=3, label="candidates", **order)
         fig.colorbar(dots, ax=ax, label="candidate, in the search's order", pad=0.01)
         best = c[c.kept]
-        ax.plot(best.height, best.amplitude, "*", ms=14, color="C3", mec="k", label=f"h_opt = {row.h_opt:.4f} m")
+        ax.plot(best.height, best.response_amplitude, "*", ms=14, color="C3", mec="k", label=f"h_opt = {row.h_opt:.4f} m")
         ax.axvline(row.h_pca, color="0.5", ls="--", lw=0.8, label=f"h_PCA = {row.h_pca:.4f} m")
         ax.set(xlabel="container height h (m)", ylabel="steady response (m)", title=label)
         ax.grid(True, alpha=0.3)
@@ -278,9 +278,9 @@ def tuning_figure(data: pd.DataFrame, out: Path, written: list[Path]) -> None:
         ax.legend(fontsize=8, loc="upper left" if len(near) > 3 else "best")  # clear of the inset
         if len(near) > 3:  # the edge, enlarged, with each candidate's number
             inset = ax.inset_axes([0.52, 0.1, 0.45, 0.42])  # lower right: the heights above the edge respond high
-            inset.scatter(near.height, near.amplitude, c=near.iteration, s=20, zorder=3, **order)
-            inset.plot(best.height, best.amplitude, "*", ms=11, color="C3", mec="k")
-            for i, h, a in zip(near.iteration, near.height, near.amplitude, strict=True):
+            inset.scatter(near.height, near.response_amplitude, c=near.iteration, s=20, zorder=3, **order)
+            inset.plot(best.height, best.response_amplitude, "*", ms=11, color="C3", mec="k")
+            for i, h, a in zip(near.iteration, near.height, near.response_amplitude, strict=True):
                 inset.annotate(str(i), (h, a), textcoords="offset points", xytext=(3, 2), fontsize=6, color="0.3")
             inset.tick_params(labelsize=6)
             inset.set_title(f"within 3 % of h_opt: {len(near)} candidates", fontsize=7)

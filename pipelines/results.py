@@ -16,6 +16,8 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from atpid.predictive_control import LoopOutcome
+
 RESULT = "result.parquet"
 MERGED = "results.parquet"
 
@@ -55,8 +57,12 @@ SCHEMA: dict[str, tuple[str, str]] = {
         "compare with an off-resonance closed damper and say little",
     ),
     "case": ("", "the paper's case the point comes from (+case=...)"),
-    "status": ("", "ok: the run finished and its numbers are finite and physical; failed: not (see message)"),
-    "message": ("", "why a row failed or how the loop ended; null when there is nothing to say"),
+    "status": (
+        "",
+        "ok: the run finished and its measurements are finite and physical (whether the optimality "
+        "criteria held is criteria_met's and criteria_at_h_opt's to say); failed: not, and message says why",
+    ),
+    "message": ("", "why a row failed, or why its criteria were not met; null on a row whose criteria were met"),
     "job": ("", "the point's name, from its overrides (its recording is recordings/<job>.rrd)"),
     "point": ("", "the point's key: a hash of its resolved config (the resume key; the traces' key column)"),
     "overrides": ("", "the overrides that made the point"),
@@ -82,9 +88,9 @@ SCHEMA: dict[str, tuple[str, str]] = {
     "x_pca": ("m", "two-period amplitude of the loop run that met the criteria"),
     "measure": ("", "the measure that judged every height of the row"),
     "search": ("", "tuning.method: cliff | paper"),
-    "loop_outcome": ("", "criteria_met | fixed_point | iteration_limit | no_cycle_end | clamped_closed | run_failed"),
+    "loop_outcome": ("", "how the model-based loop ended: " + " | ".join(o.value for o in LoopOutcome)),
     "criteria_met": ("", "the optimality criteria Eqs. (1)-(5) held (loop run, or an open-loop run)"),
-    "failed_criteria": ("", "criteria failed in the loop's last run"),
+    "failed_criteria": ("", "criteria failed in the loop's last run (an open loop's: in its run)"),
     "criteria_at_h_opt": ("", "Eqs. (1)-(5) hold in h_opt's own run from the common start"),
     "failed_at_h_opt": ("", "criteria failed there"),
     "pca_iterations": ("", "CM runs of the loop"),
@@ -137,8 +143,8 @@ SCHEMA: dict[str, tuple[str, str]] = {
 }
 # Where a trace uses a name for something else than the row does.
 TRACE_SCHEMA: dict[str, dict[str, tuple[str, str]]] = {
-    "tuning_candidates": {"amplitude": ("m", "steady response at the candidate height, by the row's measure")},
-    "pca_iterations": {"amplitude": ("m", "two-period amplitude at the end of the loop run")},
+    "tuning_candidates": {"response_amplitude": ("m", "steady response at the candidate height, by the row's measure")},
+    "pca_iterations": {"response_amplitude": ("m", "two-period amplitude at the end of the loop run")},
     "segments": {"settle_s": ("s", "time from the segment's start to settle")},
 }
 

@@ -1,4 +1,6 @@
 import math
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -118,7 +120,7 @@ def test_case_2_paper_height_lies_where_the_grain_no_longer_reaches_the_ceiling(
     assert max(amplitudes) == pytest.approx(min(amplitudes), rel=1e-6)
     h_pred = atpid.predict_height(plant, atpid.simplified_amplitude(plant, 0.01))
     scan = brute_force_scan(objective, np.linspace(0.3, 1.5, 60) * h_pred, n_jobs=2)
-    assert min(amplitudes) > 1.05 * scan.amplitude
+    assert min(amplitudes) > 1.05 * scan.response_amplitude
 
 
 def test_paper_cases_2_and_3_with_the_grain_masses_of_section_2(case_2_sec2, case_1_paper):
@@ -144,7 +146,7 @@ def test_search_matches_a_dense_scan_at_a_fifth_of_its_cost(amplitude, grain_mas
     plant = atpid.Plant(grain_mass=grain_mass, gravity=gravity)
     result = atpid.optimise_height(plant, amplitude)
     scan = brute_force_scan(tuning_objective(plant, amplitude), np.geomspace(0.4, 2.5, 120) * result.h_pca, n_jobs=2)
-    assert result.x_od <= 1.01 * scan.amplitude
+    assert result.x_od <= 1.01 * scan.response_amplitude
     assert result.cm_runs <= scan.evaluations / 4
 
 
@@ -190,7 +192,7 @@ def test_result_row_has_the_contract_fields(case_1):
     )
     frame = case_1.to_frame()
     assert len(frame) == 1 and frame.h_opt.iloc[0] == case_1.h_opt
-    assert set(case_1.candidates.columns) >= {"iteration", "height", "amplitude", "kept"}
+    assert set(case_1.candidates.columns) >= {"iteration", "height", "response_amplitude", "kept"}
 
 
 def test_tuning_follows_the_papers_step_sequence():
@@ -311,7 +313,7 @@ def test_cliff_search_takes_a_lower_plateau():
     """Where the plateau above the cliff is lower than the edge (the grain riding the floor at
     small amplitudes), the probes find it."""
     result = atpid.cliff_search(synthetic_cliff(0.7, 0.5, rise=0.0), 0.5, bounds=(0.017, 5.0))
-    assert result.height > 0.7 and result.amplitude <= 0.5 * 1.02
+    assert result.height > 0.7 and result.response_amplitude <= 0.5 * 1.02
 
 
 class _Impacts:
@@ -354,11 +356,27 @@ def test_the_first_cycle_ends_after_repeated_ceiling_impacts():
 def test_every_loop_outcome_is_reached(amplitude, grain_mass, settings, outcome):
     result = atpid.optimise_height(atpid.Plant(grain_mass=grain_mass), amplitude, **settings)
     assert result.loop_outcome == outcome.value
-    # only what can happen: status says whether a height was found and verified
-    assert result.status in ("ok", "failed")
     assert result.criteria_met == (outcome is LoopOutcome.CRITERIA_MET)
+    # a loop that met the criteria has nothing to explain; every other says why, in its own words
+    if outcome is LoopOutcome.CRITERIA_MET:
+        assert result.message is None
+    else:
+        assert result.message and result.message.strip()
+    if outcome in (LoopOutcome.FIXED_POINT, LoopOutcome.ITERATION_LIMIT):
+        assert result.failed_criteria and all(c in result.message for c in result.failed_criteria)
     if outcome is LoopOutcome.RUN_FAILED:
         assert result.status == "failed" and "step limit" in result.message
     else:
-        assert result.status == "ok" and result.message != ""
+        assert result.status == "ok"
         assert math.isfinite(result.x_od) and result.efficiency_pct > 30
+
+
+def test_the_loop_outcomes_are_one_vocabulary():
+    """The README's list and the table's column description are LoopOutcome's values."""
+    from pipelines.results import SCHEMA
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    listed = readme.split("**Loop outcome** (`loop_outcome`):", 1)[1].split("`criteria_at_h_opt`", 1)[0]
+    values = {o.value for o in LoopOutcome}
+    assert set(re.findall(r"`([a-z_]+)`", listed)) - {"pca.fixed_point_tolerance"} == values
+    assert set(re.findall(r"[a-z_]+", SCHEMA["loop_outcome"][1].split(":", 1)[1])) == values

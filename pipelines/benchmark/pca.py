@@ -49,9 +49,9 @@ def bench_pca(args) -> str:
                 scan.evaluations,
                 f"{1e3 * scan_s:.1f} ({1e3 * serial_s:.1f} on 1)",
                 scan.height,
-                scan.amplitude,
+                scan.response_amplitude,
             ),
-            ("scipy bounded Brent (1 core)", brent.evaluations, f"{1e3 * brent_s:.1f}", brent.height, brent.amplitude),
+            ("scipy bounded Brent (1 core)", brent.evaluations, f"{1e3 * brent_s:.1f}", brent.height, brent.response_amplitude),
         ]
         rows += [
             [
@@ -61,7 +61,7 @@ def bench_pca(args) -> str:
                 ms,
                 f"{height:.4f}",
                 f"{amp:.4f}",
-                f"{amp / scan.amplitude:.3f}",
+                f"{amp / scan.response_amplitude:.3f}",
                 f"{100 * (1 - amp / result.x_ud):.1f}",
                 f"{long_run_amplitude(objective, height):.4f}",
             ]

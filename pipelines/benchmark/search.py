@@ -46,12 +46,12 @@ def judge_point(point: tuple[float, float, float, float]) -> dict:
     dense = atpid.brute_force_scan(objective, np.geomspace(lo, hi, DENSE))
     coarse = atpid.brute_force_scan(objective, np.geomspace(lo, hi, COARSE))
     brent = atpid.bounded_minimum(objective, (lo, hi), xatol=0.005 * ours.h_pca)
-    best = dense.amplitude
+    best = dense.response_amplitude
     ratio = {
         "default": ours.x_od / best,
         "paper tuning": objective(paper.h_opt) / best,  # its height, judged by the robust measure
-        "bounded Brent": brent.amplitude / best,
-        "60-point scan": coarse.amplitude / best,
+        "bounded Brent": brent.response_amplitude / best,
+        "60-point scan": coarse.response_amplitude / best,
     }
     runs = {
         "default": ours.cm_runs,

@@ -23,6 +23,7 @@ height: null             # container height for control_mode=fixed (m)
 frequency: null          # excitation frequency (Hz); null: the closed-damper resonance, Eq. (19)
 name: ${now:%Y-%m-%d_%H-%M-%S}   # the sweep's folder: data/sweeps/<name>/
 resume: same_code        # re-run into a name: same_code skips points this code did | reuse_stale | never
+figures: [sensitivity, tuning, closed_loops, controllers]   # what the report draws from it (pipelines.config.FIGURES)
 
 hydra:
   run:
@@ -33,4 +34,4 @@ hydra:
     chdir: false
     config:
       override_dirname:
-        exclude_keys: [name, experiment, record.mode, resume]
+        exclude_keys: [name, experiment, record.mode, resume, figures]

@@ -50,6 +50,13 @@ RecordSchema = schema_of("RecordSchema", RecordSettings)
 # stale in the table); never: recompute every point.
 RESUME_POLICIES = ("same_code", "reuse_stale", "never")
 
+# The figures a sweep feeds (``figures: [...]`` in an experiment's YAML; pipelines.report):
+# sensitivity: Figs. 27-31 from its model-based rows; tuning: Fig. 24 (case 1's candidates);
+# schedule: Figs. 25-26; stand_responses: Figs. 9-12; closed_loops: each closed loop's response;
+# controllers: the controllers side by side. A sweep feeds the tables whatever its figures.
+FIGURES = ("sensitivity", "tuning", "schedule", "stand_responses", "closed_loops", "controllers")
+DEFAULT_FIGURES = ("sensitivity", "tuning", "closed_loops", "controllers")
+
 
 @dataclass
 class Config:
@@ -61,6 +68,7 @@ class Config:
     frequency: typing.Optional[float] = None  # noqa: UP045
     name: str = "adhoc"
     resume: str = "same_code"
+    figures: list[str] = field(default_factory=lambda: list(DEFAULT_FIGURES))
     plant: PlantSchema = field(default_factory=PlantSchema)
     sim: SimSchema = field(default_factory=SimSchema)
     pca: PCASchema = field(default_factory=PCASchema)
@@ -131,6 +139,9 @@ def to_point(cfg: Mapping | DictConfig) -> OperatingPoint:
     check_name(cfg["name"])
     if cfg["resume"] not in RESUME_POLICIES:
         raise ValueError(f"resume={cfg['resume']!r}: must be one of {', '.join(RESUME_POLICIES)}")
+    unknown = [tag for tag in cfg["figures"] if tag not in FIGURES]
+    if unknown:
+        raise ValueError(f"figures={cfg['figures']!r}: {unknown[0]!r} is none of {', '.join(FIGURES)}")
     mode = cfg["control_mode"]
     if mode not in {m.value for m in ControlMode}:
         raise ValueError(f"control_mode={mode!r}: must be one of {', '.join(m.value for m in ControlMode)}")

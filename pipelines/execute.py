@@ -96,7 +96,7 @@ class Recording:
 
 
 Tick = Callable[[float, object, list], None]
-UNKEYED = ("name", "resume", "record.mode")  # overrides that change no result (nor the point's key)
+UNKEYED = ("name", "resume", "record.mode", "figures")  # overrides that change no result (nor the point's key)
 
 
 def compute(point: Point, root: Path, on_tick: Tick | None = None) -> PointResult:
@@ -522,8 +522,11 @@ class Progress:
             return self
         if self.stream.isatty():
             from tqdm import tqdm
+            from tqdm.contrib.logging import logging_redirect_tqdm
 
             self.bar = tqdm(total=self.total, unit="pt", desc="sweep", file=self.stream, dynamic_ncols=True)
+            self.redirect = logging_redirect_tqdm()  # a log line goes above the bar, not through it
+            self.redirect.__enter__()
         else:
             self.thread = threading.Thread(target=self._heartbeat, name="heartbeat", daemon=True)
             self.thread.start()
@@ -534,6 +537,7 @@ class Progress:
         if self.thread is not None:
             self.thread.join(timeout=1)
         if self.bar is not None:
+            self.redirect.__exit__(None, None, None)
             self.bar.close()
 
     def advance(self, n: int = 1) -> None:

@@ -290,7 +290,7 @@ def swept_columns(config: Mapping, overrides: Sequence[str]) -> dict[str, object
     for item in overrides:
         key, _, text = item.partition("=")
         key = key.lstrip("+~")
-        if key in ("name", "experiment", "resume") or key.startswith("hydra"):
+        if key in ("name", "experiment", "resume", "figures") or key.startswith("hydra"):
             continue
         value = select(config, key, default=text)
         columns[key] = text if isinstance(value, (Mapping, list)) else value

@@ -207,7 +207,7 @@ def config_hash(config) -> str:
         from omegaconf import OmegaConf
 
         config = OmegaConf.to_container(config, resolve=True)
-    data = {k: v for k, v in config.items() if k not in ("name", "resume", "hydra")}
+    data = {k: v for k, v in config.items() if k not in ("name", "resume", "hydra", "figures")}
     if "record" in data:
         data["record"] = {k: v for k, v in data["record"].items() if k != "mode"}
     return hashlib.sha256(dumps(data).encode()).hexdigest()[:16]

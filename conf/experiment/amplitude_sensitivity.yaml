@@ -2,6 +2,7 @@
 # Fig. 27: optimal height and PCA error against the excitation amplitude, mu = 0.1.
 # The optimum grows linearly with A (about 20 A), so the ceiling's travel is widened here.
 name: amplitude_sensitivity
+figures: [sensitivity]   # Figs. 27-29; its closed loops are in the tables
 grain_mass: 0.1
 plant:
   max_height: 40.0

@@ -1,6 +1,7 @@
 # @package _global_
 # Fig. 29: with and without gravity, mu = 0.1.
 name: gravity_sensitivity
+figures: [sensitivity]
 grain_mass: 0.1
 plant:
   max_height: 40.0

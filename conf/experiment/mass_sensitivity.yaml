@@ -1,6 +1,7 @@
 # @package _global_
 # Figs. 28, 30, 31: optimal height, PCA error and efficiency against mu and the amplitude.
 name: mass_sensitivity
+figures: [sensitivity]   # Figs. 27-31
 plant:
   max_height: 40.0
 hydra:

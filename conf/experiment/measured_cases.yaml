@@ -1,6 +1,7 @@
 # @package _global_
 # Sec. 2.2: the three stand experiments, closed damper at the start, 15 s, every controller.
 name: measured_cases
+figures: [stand_responses, controllers]   # Figs. 9-12, and the controllers side by side
 control:
   duration: 15.0
 sim:

@@ -4,6 +4,7 @@
 # Its partner robustness_model varies the model instead: this controller has none, and the
 # model-based one never reads the laser, so a product of both knobs would repeat every point.
 name: robustness_sensor
+figures: []   # its table only
 grain_mass: 0.2
 amplitude: 0.01
 control_mode: measured

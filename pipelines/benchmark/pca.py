@@ -51,7 +51,13 @@ def bench_pca(args) -> str:
                 scan.height,
                 scan.response_amplitude,
             ),
-            ("scipy bounded Brent (1 core)", brent.evaluations, f"{1e3 * brent_s:.1f}", brent.height, brent.response_amplitude),
+            (
+                "scipy bounded Brent (1 core)",
+                brent.evaluations,
+                f"{1e3 * brent_s:.1f}",
+                brent.height,
+                brent.response_amplitude,
+            ),
         ]
         rows += [
             [

@@ -97,6 +97,7 @@ COMMAND_LINE = {
     "record.connect_url=notaurl": "record.connect_url",
     "record.connect_url=http://host:abc": "record.connect_url",
     "resume=sometimes": "resume",
+    "figures=[sensitivity,fig99]": "figures",
     "name=": "name",
     "name=../elsewhere": "name",
     "name=nested/study": "name",

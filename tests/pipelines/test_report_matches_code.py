@@ -1,35 +1,36 @@
-"""The committed paper report is what the code gives: its headline numbers, recomputed."""
+"""The committed paper report is what the code gives: its headline numbers, recomputed, and
+where atpid claims to reproduce the paper's number, within the claimed tolerance."""
+
+import json
 
 import pytest
 
-from pipelines.report import load, reference_table
+from pipelines.report import load
+from pipelines.report.reference import PAPER_NUMBERS
+from pipelines.report.tables import REFERENCE, Ours, reference_values
 
 from .conftest import ROOT, run_sweep
 
-COMMITTED = ROOT / "reports" / "paper" / "summary.md"
+COMMITTED = ROOT / "reports" / "paper" / REFERENCE
 
 
-def reference_rows(text: str) -> dict[str, str]:
-    """quantity -> atpid's value, from a report's table of the paper's numbers."""
-    section = text.split("## The paper's numbers beside ours", 1)[1].split("\n## ", 1)[0]
-    rows = [line.strip("|").split("|") for line in section.splitlines() if line.startswith("| ")]
-    return {cells[0].strip(): cells[2].strip() for cells in rows[1:] if len(cells) == 3}
-
-
-def recomputed(tmp_path, sweeps: dict[str, list[str]]) -> dict[str, str]:
-    """The report's table of the paper's numbers for fresh sweeps (folders named as the report expects)."""
+def recomputed(tmp_path, sweeps: dict[str, list[str]]) -> dict[str, Ours]:
+    """atpid's side of the reference table for fresh sweeps."""
     for name, args in sweeps.items():
         proc = run_sweep(*args, f"name={name}", "-m", timeout=1200, cwd=tmp_path)
         assert proc.returncode == 0, proc.stderr[-3000:]
-    data = load([tmp_path / "data" / "sweeps" / name for name in sweeps])
-    return reference_rows("## The paper's numbers beside ours\n" + reference_table(data) + "\n## end")
+    return reference_values(load([tmp_path / "data" / "sweeps" / name for name in sweeps]))
 
 
-def assert_committed(fresh: dict[str, str], expected_rows: int) -> None:
-    committed = reference_rows(COMMITTED.read_text())
+def assert_committed(fresh: dict[str, Ours], expected_rows: int) -> None:
+    committed = json.loads(COMMITTED.read_text())
     assert len(fresh) >= expected_rows
-    for quantity, value in fresh.items():
-        assert committed.get(quantity) == value, f"reports/paper/summary.md is stale at {quantity!r}: make paper"
+    for key, ours in fresh.items():
+        assert committed[key]["paper"] == PAPER_NUMBERS[key].paper
+        assert committed[key]["atpid"] == ours.text, f"reports/paper is stale at {key!r}: make paper"
+        claim = PAPER_NUMBERS[key]
+        if claim.tolerance is not None:  # the README's claims of agreement with the paper
+            assert ours.value == pytest.approx(claim.value, rel=claim.tolerance), key
 
 
 def test_case_1_headline_of_the_committed_report(tmp_path):
@@ -44,3 +45,11 @@ def test_every_headline_of_the_committed_report(tmp_path):
     studies = ("paper_cases", "paper_mode", "measured_cases", "schedule")
     fresh = recomputed(tmp_path, {name: [f"+experiment={name}"] for name in studies})
     assert_committed(fresh, expected_rows=16)
+
+
+def test_every_reference_row_is_the_papers():
+    """The committed table holds only the paper's numbers, as the reference data states them."""
+    committed = json.loads(COMMITTED.read_text())
+    assert committed and set(committed) <= set(PAPER_NUMBERS)
+    for key, row in committed.items():
+        assert (row["quantity"], row["paper"]) == (PAPER_NUMBERS[key].quantity, PAPER_NUMBERS[key].paper)

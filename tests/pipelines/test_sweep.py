@@ -1,4 +1,5 @@
 import io
+import logging
 import os
 import signal
 import subprocess
@@ -259,6 +260,15 @@ def test_report_writes_every_figure(here):
     assert "**closed_loop_responses_p2** (no counterpart" in text  # 8 closed loops: a second page
 
 
+def test_a_sweep_declares_the_figures_it_feeds(here):
+    """Its config's ``figures`` (an experiment's YAML tag), not its name, chooses its figures:
+    the smoke sweep tagged for Fig. 24 alone gets Fig. 24 alone, and all its tables."""
+    assert here("+experiment=smoke", "figures=[tuning]", "name=only_tuning") == 0
+    _, names, text = report_of(here.root, here.dir("only_tuning"))
+    assert names == {"fig24_tuning_candidates"}
+    assert "## All points" in text and "0.3922 m" in text
+
+
 def test_a_recorded_point_leaves_its_file_and_path(here):
     assert here("control_mode=measured", "amplitude=0.01", "grain_mass=0.2", *SMALL, "record=rerun", "name=rec") == 0
     row = here.table("rec").iloc[0]
@@ -310,6 +320,29 @@ def test_progress_off_a_terminal_is_a_line_every_few_seconds():
     lines = stream.getvalue().splitlines()
     assert len(lines) >= 2 and all("/40 points" in line and "ETA" in line for line in lines)
     assert lines[-1].startswith("20/40 points") and "12 s simulated" in lines[-1]
+
+
+def test_a_log_line_on_a_terminal_goes_above_the_bar(monkeypatch):
+    """A warning while the bar runs is a line of its own, not written through the bar."""
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    terminal = Terminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    console = logging.StreamHandler(sys.stderr)
+    logging.getLogger().addHandler(console)
+    try:
+        with Progress(4, stream=terminal) as progress:
+            progress.advance(1)
+            logging.getLogger("pipelines.execute").warning("a point failed")
+            progress.advance(1)
+    finally:
+        logging.getLogger().removeHandler(console)
+    lines = [line.strip() for line in terminal.getvalue().replace("\r", "\n").splitlines()]
+    assert "a point failed" in lines
+    assert any(line.startswith("sweep:") and "2/4" in line for line in lines)
 
 
 def test_workers_are_bounded_by_the_machine(caplog):

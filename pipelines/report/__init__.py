@@ -1,0 +1,68 @@
+"""Figures and a summary from sweep tables.
+
+    python -m pipelines.report data/sweeps/NAME                 # -> reports/NAME/
+    python -m pipelines.report data/sweeps/A data/sweeps/B --out reports/paper
+
+Each figure is drawn when its axes vary in the data, from the sweeps that feed it: a sweep's
+config says which in ``figures`` (an experiment's YAML sets it; see ``pipelines.config``).
+``summary.md`` holds the tables and the paper's numbers beside ours (``reference.json`` the
+same as data). The modules: ``load`` (tables, traces, tags), ``style`` (output and markers),
+``studies`` and ``closed_loops`` (the figures), ``tables``, and ``reference`` (the paper's
+numbers and figures, as data).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from .closed_loops import closed_loop_figures, controller_figure, response_figure
+from .load import load, paper_mode, tagged, trace
+from .reference import PAPER_FIGURE, PAPER_NUMBERS
+from .studies import PAPER_MODE_SUFFIX, schedule_figures, sensitivity_figures, tuning_figure
+from .style import FORMATS, OUTPUT
+from .tables import ROOT, reference_table, reference_values, summary
+
+__all__ = [
+    "PAPER_FIGURE",
+    "PAPER_NUMBERS",
+    "closed_loop_figures",
+    "controller_figure",
+    "load",
+    "main",
+    "reference_table",
+    "reference_values",
+    "response_figure",
+    "trace",
+]
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("sweep_dirs", nargs="+", type=Path, help="sweep folders (or results.parquet files)")
+    parser.add_argument("--out", type=Path, help="output folder (default reports/<first sweep's name>)")
+    parser.add_argument(
+        "--format", choices=FORMATS, default="png", help="figure format (pdf, svg: vector, text as text)"
+    )
+    parser.add_argument("--dpi", type=int, default=130, help="resolution of png figures")
+    args = parser.parse_args(argv)
+    if args.dpi <= 0:
+        parser.error(f"--dpi={args.dpi}: must be a positive integer")
+    OUTPUT.update(format=args.format, dpi=args.dpi)
+    data = load(args.sweep_dirs)
+    out = args.out or ROOT / "reports" / data.sweep.iloc[0]
+    out.mkdir(parents=True, exist_ok=True)
+    studies = tagged(data, "sensitivity")
+    model = studies.control_mode == "model"
+    written = sensitivity_figures(studies[model & ~paper_mode(studies)], out)
+    reproduced = studies[model & paper_mode(studies)]
+    if reproduced.amplitude.nunique() > 3:  # a sensitivity study run in paper mode too: its figures beside
+        written += sensitivity_figures(reproduced, out, PAPER_MODE_SUFFIX)
+    tuning_figure(data, out, written)
+    schedule_figures(data, out, written)
+    closed_loop_figures(data, out, written)
+    # figures of single runs, made beforehand by pipelines.motion_figures and pipelines.impact_phase
+    singles = [*out.glob("*.png"), *out.glob(f"*.{args.format}")]
+    written += sorted({p for p in singles if p.stem in PAPER_FIGURE and p not in written})
+    path = summary(data, written, out)
+    print(f"{len(written)} figures and {path} written to {out}")

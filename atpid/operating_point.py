@@ -72,6 +72,9 @@ class RecordSettings:
     connect_url : viewer to connect to in live mode; empty spawns a local viewer.
     live_batch : live mode sends the samples in batches of this much simulated time, s (one
         chunk per series and batch; a chunk per half-period tick made files 40x larger).
+    sweep_view : a sweep's own view, ``sweep.rrd`` beside its table: each point as it lands,
+        its swept axes against h_opt, efficiency and reduction (``mode=live`` on a sweep
+        streams it to the viewer too). It changes no result.
     """
 
     rerun: bool = False
@@ -79,6 +82,7 @@ class RecordSettings:
     rate: float = 200.0
     connect_url: str = ""
     live_batch: float = 1.0
+    sweep_view: bool = False
 
     def __post_init__(self) -> None:
         if self.mode not in ("file", "live"):

@@ -66,8 +66,11 @@ def _port_open(url: str, timeout: float = 0.5) -> bool:
         return False
 
 
-def open_stream(path: Path | None, settings: RecordSettings, name: str = "atpid") -> tuple[rr.RecordingStream, str]:
-    """A recording stream for one run; returns it and where it goes ('file', 'live+file').
+def open_stream(
+    path: Path | None, settings: RecordSettings, name: str = "atpid", layout: rrb.Blueprint | None = None
+) -> tuple[rr.RecordingStream, str]:
+    """A recording stream for one run (``layout``: its default blueprint, the run's views
+    unless given); returns it and where it goes ('file', 'live+file').
 
     Live mode connects to ``connect_url`` or spawns a viewer; when none can be reached (no
     viewer, no display) it says so and records to the file alone, so nothing is lost.
@@ -99,7 +102,7 @@ def open_stream(path: Path | None, settings: RecordSettings, name: str = "atpid"
             )
     if not sinks:
         raise ValueError("record: live mode without a viewer needs a file to fall back to")
-    rec.set_sinks(*sinks, default_blueprint=blueprint())
+    rec.set_sinks(*sinks, default_blueprint=layout or blueprint())
     return rec, where
 
 

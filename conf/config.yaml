@@ -34,4 +34,4 @@ hydra:
     chdir: false
     config:
       override_dirname:
-        exclude_keys: [name, experiment, record.mode, resume, figures]
+        exclude_keys: [name, experiment, record.mode, record.sweep_view, record.connect_url, resume, figures]

@@ -13,6 +13,7 @@ batch (``pipelines.store``), more often in a long chunk (every ``FLUSH_POINTS`` 
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import os
@@ -26,10 +27,12 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import numpy as np
+
 from atpid.operating_point import PointResult, run_point
 
 from .point import Point
-from .results import pid_alive, summary_line
+from .results import RECORD_UNKEYED, pid_alive, summary_line
 from .store import CLAIM_REFRESH_S, RECORDINGS, Claim, write_batch
 
 log = logging.getLogger("atpid.sweep")
@@ -96,7 +99,8 @@ class Recording:
 
 
 Tick = Callable[[float, object, list], None]
-UNKEYED = ("name", "resume", "record.mode", "figures")  # overrides that change no result (nor the point's key)
+# overrides that change no result (nor the point's key)
+UNKEYED = ("name", "resume", "figures", *(f"record.{k}" for k in RECORD_UNKEYED))
 
 
 def compute(point: Point, root: Path, on_tick: Tick | None = None) -> PointResult:
@@ -156,20 +160,37 @@ def _tag() -> str:
     return f"{os.getpid()}x{_batches:05d}-{time.time_ns() % 10**9:09d}"
 
 
-TALLY = ".progress"  # <sweep>/.progress/<sweep pid>/<worker pid>: a byte per point done
+TALLY = ".progress"  # <sweep>/.progress/<sweep pid>/<host>-<worker pid>: a JSON line per point done
+
+# What the sweep's process hears of a point done (its progress and its live view): the
+# parameters, the status and these measures.
+LANDED = ("h_opt", "efficiency_pct", "error_pct", "reduction_pct", "steady_amplitude")
+
+
+def landing(point: Point, row: dict) -> dict:
+    """A point done, as plain JSON data: key, name, status, its parameters and ``LANDED``."""
+    out: dict[str, object] = {"point": point.key, "job": point.job, "status": str(row["status"])}
+    for key, value in {**point.parameters, **{m: row.get(m) for m in LANDED}}.items():
+        if isinstance(value, (bool, np.bool_)):
+            out[key] = bool(value)
+        elif isinstance(value, (int, float, np.integer, np.floating)):
+            out[key] = float(value) if math.isfinite(value) else None
+        elif isinstance(value, str):
+            out[key] = value
+    return out
 
 
 class Tally:
-    """A worker's count of its points, as bytes appended to a file of its own that the sweep's
+    """A worker's points done, as JSON lines appended to a file of its own that the sweep's
     process reads (no channel to keep open, and it works across a cluster's shared folder)."""
 
     def __init__(self, folder: Path):
         self.path = folder / f"{socket.gethostname()}-{os.getpid()}"
 
-    def __call__(self, n: int) -> None:
-        if n:
-            with open(self.path, "ab") as f:
-                f.write(b"." * n)
+    def __call__(self, landed: list[dict]) -> None:
+        if landed:
+            with open(self.path, "a") as f:
+                f.write("".join(json.dumps(x) + "\n" for x in landed))
 
 
 @dataclass
@@ -182,10 +203,17 @@ class Done:
     line: str
 
 
-def run_chunk(root: Path, points: Sequence[Point], progress=None, on_tick: Tick | None = None) -> list[Done]:
+def run_chunk(
+    root: Path,
+    points: Sequence[Point],
+    progress=None,
+    on_tick: Tick | None = None,
+    until: Callable[[], bool] | None = None,
+) -> list[Done]:
     """Compute a chunk of points and write them in batches; the points another live process
     has claimed are left to it (status ``claimed``). ``progress``: a folder (``Tally``) or a
-    callable told of each point done."""
+    callable told of each point done (a list of ``landing``s). ``until``: stop before the next
+    point once it says so (the points not begun have no report)."""
     from .warmup import compile_kernels
 
     watch_sweep()
@@ -214,12 +242,12 @@ def run_chunk(root: Path, points: Sequence[Point], progress=None, on_tick: Tick 
 
     try:
         for point in points:
+            if until is not None and reports and until():
+                break
             claim = Claim(root, point.key)
             holder = claim.take()
             if holder is not None:
                 reports.append(Done(point.key, point.job, "claimed", f"being computed by pid {holder}, left to it"))
-                if report:
-                    report(0)
                 continue
             held.append(claim)
             result = compute(point, root, on_tick)
@@ -232,7 +260,7 @@ def run_chunk(root: Path, points: Sequence[Point], progress=None, on_tick: Tick 
             if row["status"] != "ok":
                 log.warning(f"{point.job}: {line}")
             if report:
-                report(1)
+                report([landing(point, row)])
             if len(rows) >= FLUSH_POINTS or time.perf_counter() - since > FLUSH_S:
                 flush()
         flush()
@@ -259,7 +287,7 @@ class Serial:
 
     def run(self, root: Path, points: Sequence[Point], progress: Progress) -> Iterator[list[Done]]:
         for chunk in chunked(points, self.points_per_chunk or FLUSH_POINTS):
-            yield run_chunk(root, chunk, progress.advance, progress.tick)
+            yield run_chunk(root, chunk, progress.landed, progress.tick)
 
 
 def guided(points: Sequence[Point], workers: int) -> list[list[Point]]:
@@ -309,7 +337,7 @@ class Pool:
         if not todo:
             return
         start = time.perf_counter()
-        yield run_chunk(root, todo[:1], progress.advance, progress.tick)
+        yield run_chunk(root, todo[:1], progress.landed, progress.tick)
         per_point, todo = time.perf_counter() - start, todo[1:]
         if not self.always and not worth_workers(len(todo), per_point, self.n_jobs):
             if todo:
@@ -337,9 +365,11 @@ class Pool:
         finally:
             if main:
                 signal.signal(signal.SIGINT, previous)
-        while meanwhile and todo and not all(f.done() for f in warm):
-            yield run_chunk(root, todo[:1], progress.advance, progress.tick)
-            todo = todo[1:]
+        if meanwhile:  # one batch of however many points this process computes meanwhile
+            started = lambda: all(f.done() for f in warm)  # noqa: E731
+            reports = run_chunk(root, todo, progress.landed, progress.tick, until=started)
+            todo = todo[len(reports) :]
+            yield reports
         for f in warm:
             f.result()  # a worker that could not start says so here
         if not todo:
@@ -516,6 +546,7 @@ class Progress:
         self.stop = threading.Event()
         self.following = threading.Event()
         self.thread = None
+        self.listeners: list[Callable[[list[dict]], None]] = []  # told of every point done (the live view)
 
     def __enter__(self) -> Progress:
         if self.total == 0:
@@ -547,20 +578,30 @@ class Progress:
             if self.bar is not None:
                 self.bar.update(n)
 
+    def landed(self, points: list[dict]) -> None:
+        """Points done (``landing``s): counted, and passed on to the listeners."""
+        self.advance(len(points))
+        for listener in self.listeners:
+            listener(points)
+
     def tick(self, t: float, segment, commands) -> None:
         """A closed loop in this process says how far it is (simulated time)."""
         self.detail = f"the current point at {t:.0f} s simulated"
 
     def follow(self, tally: Path, every: float = 0.25) -> None:
-        """Advance with what the workers tally in ``tally`` (a byte per point), until told to stop."""
+        """Take in what the workers tally in ``tally`` (a JSON line per point), until told to stop."""
         self.following.clear()
-        seen = 0
+        read: dict[Path, int] = {}  # bytes of whole lines taken in, per worker's file
         while True:
             stopping = self.following.wait(every)
-            count = sum(p.stat().st_size for p in tally.glob("*") if p.is_file())
-            if count > seen:
-                self.advance(count - seen)
-                seen = count
+            for path in sorted(p for p in tally.glob("*") if p.is_file()):
+                with open(path, "rb") as f:
+                    f.seek(read.get(path, 0))
+                    text = f.read()
+                whole = text[: text.rfind(b"\n") + 1]  # a line being written is taken next time
+                if whole:
+                    read[path] = read.get(path, 0) + len(whole)
+                    self.landed([json.loads(line) for line in whole.splitlines()])
             if stopping:
                 return
 

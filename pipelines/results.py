@@ -200,6 +200,10 @@ def source_hash() -> str:
     return digest.hexdigest()[:16]
 
 
+# How a point is watched, not what it computes nor what its recording holds: no part of its key.
+RECORD_UNKEYED = ("mode", "sweep_view", "connect_url")
+
+
 def config_hash(config) -> str:
     """Hash of the resolved job config (plain data or a DictConfig), less what does not change
     the result: the point's key."""
@@ -209,7 +213,7 @@ def config_hash(config) -> str:
         config = OmegaConf.to_container(config, resolve=True)
     data = {k: v for k, v in config.items() if k not in ("name", "resume", "hydra", "figures")}
     if "record" in data:
-        data["record"] = {k: v for k, v in data["record"].items() if k != "mode"}
+        data["record"] = {k: v for k, v in data["record"].items() if k not in RECORD_UNKEYED}
     return hashlib.sha256(dumps(data).encode()).hexdigest()[:16]
 
 

@@ -22,13 +22,14 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
 from .config import register
-from .execute import SWEEP_PID, Progress, dispatcher, run_chunk
+from .execute import SWEEP_PID, Progress, dispatcher, landing, run_chunk
 from .plan import BadInput, Planner, single_point
 from .point import Point
 from .store import (
@@ -41,6 +42,9 @@ from .store import (
     release_stale_claims,
     remove_stale_temporaries,
 )
+
+if TYPE_CHECKING:
+    from .sweep_view import SweepView
 
 log = logging.getLogger("atpid.sweep")
 
@@ -87,7 +91,7 @@ def multirun(master: DictConfig, loader, params: Sequence[str], arguments: Seque
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return BAD_INPUT
     try:
-        return _run(root, master, points, list(arguments), launcher, started)
+        return _run(root, master, points, list(arguments), launcher, started, planner.varying)
     except OSError as exc:
         if exc.errno != errno.ENOSPC:
             raise
@@ -98,7 +102,9 @@ def multirun(master: DictConfig, loader, params: Sequence[str], arguments: Seque
         return INCOMPLETE
 
 
-def _run(root: Path, master: DictConfig, points: list[Point], arguments, launcher, started: float) -> int:
+def _run(
+    root: Path, master: DictConfig, points: list[Point], arguments, launcher, started: float, varying: set[str]
+) -> int:
     _save_configs(root, master, arguments)
     # the workers on this machine watch this process (pipelines.execute.watch_sweep); a cluster's do not
     os.environ[SWEEP_PID] = f"{os.getpid()}@{socket.gethostname()}"
@@ -117,7 +123,13 @@ def _run(root: Path, master: DictConfig, points: list[Point], arguments, launche
         f"on {launcher.name} ({setup:.1f} s to check and load)"
     )
     failure, interrupted = None, False
+    view = open_view(root, points, varying, master.record)
+    if view is not None:  # the points done before: the map starts where it stood
+        computing = {p.key for p in todo}
+        view([landing(p, rows.loc[p.key].to_dict()) for p in points if p.key not in computing])
     with Progress(len(todo)) as progress:
+        if view is not None:
+            progress.listeners.append(view)
         for attempt in range(1 + RETRIES):
             try:
                 _compute(root, todo, launcher, progress)
@@ -138,10 +150,29 @@ def _run(root: Path, master: DictConfig, points: list[Point], arguments, launche
                 log.error(f"the sweep did not finish: {failure}{again}")
                 have = load(root).rows
                 todo = [p for p in todo if p.key not in have.index or have.loc[p.key].status != "ok"]
+    if view is not None:
+        view.close()
     expected = {p.key: {"job": p.job, **p.parameters} for p in points}
     merged = merge(root, {} if interrupted else expected, cause=failure)
     release_stale_claims(root)
     return _verdict(root, merged, points, interrupted, failure)
+
+
+def open_view(root: Path, points: list[Point], varying: set[str], record) -> SweepView | None:
+    """The sweep's live view (``pipelines.sweep_view``) where ``record.sweep_view`` or
+    ``record.mode=live`` asks for it; None otherwise, or when it cannot be opened (said once:
+    the sweep goes on without it)."""
+    if not (record.sweep_view or record.mode == "live"):
+        return None
+    from atpid.operating_point import RecordSettings
+
+    from .sweep_view import SweepView
+
+    try:
+        return SweepView(root, points, varying, RecordSettings(**OmegaConf.to_container(record, resolve=True)))
+    except Exception as exc:  # noqa: BLE001 (a view never costs the sweep its points)
+        log.warning(f"sweep view: could not be opened ({type(exc).__name__}: {exc}); the sweep goes on without it")
+        return None
 
 
 def _compute(root: Path, todo: list[Point], launcher, progress: Progress) -> None:
@@ -234,7 +265,7 @@ def main(cfg: DictConfig) -> None:
         log.info(f"{point.job}: done already, skipped")
     else:
         with Progress(1) as progress:
-            run_chunk(root, [point], progress.advance, progress.tick)
+            run_chunk(root, [point], progress.landed, progress.tick)
     merged = merge(root, {point.key: {"job": point.job, **point.parameters}})
     row = merged.rows.iloc[0]
     log.info(f"{point.job}: {row.status} {row.message if isinstance(row.message, str) else ''}".strip())

@@ -201,3 +201,52 @@ def test_live_mode_streams_to_a_running_viewer(tmp_path):
     finally:
         os.killpg(server.pid, signal.SIGTERM)
         server.wait(timeout=10)
+
+
+def test_atpid_view_serves_the_web_viewer_and_stops_all_of_it_on_ctrl_c(tmp_path, run):
+    """atpid-view --web prints the address, the page answers, and one Ctrl-C stops the viewer
+    it started (its own child, in a process group of its own): both ports are free again."""
+    import psutil
+
+    path = record(run, tmp_path / "run.rrd")
+    web, grpc = _free_port(), _free_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pipelines.view", str(path), "--web", "--port", str(grpc), "--web-port", str(web)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        line = proc.stdout.readline()
+        assert line.startswith(f"web viewer: http://127.0.0.1:{web}/?url=rerun%2Bhttp"), line
+        with urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=5) as response:
+            assert response.status == 200
+        children = psutil.Process(proc.pid).children(recursive=True)
+        assert children  # the viewer
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0
+        assert "stopped" in proc.stderr.read()
+        gone, alive = psutil.wait_procs(children, timeout=10)
+        assert not alive
+        for port in (web, grpc):
+            with socket.socket() as s:
+                s.bind(("127.0.0.1", port))  # free again
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["missing.rrd"], "no such file"),
+        (["run.txt"], "not a rerun recording"),
+        (["run.rrd", "--web", "--port", "0"], "--port=0"),
+    ],
+)
+def test_atpid_view_refuses_bad_input_in_one_line(tmp_path, args, message):
+    (tmp_path / "run.txt").write_text("x")
+    (tmp_path / "run.rrd").write_bytes(b"")
+    proc = subprocess.run([sys.executable, "-m", "pipelines.view", *args], cwd=tmp_path, capture_output=True, text=True)
+    assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr
+

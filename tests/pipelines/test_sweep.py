@@ -440,3 +440,51 @@ def test_each_closed_loop_panel_names_its_own_controller_and_vector_output_keeps
 
     with Image.open(out / "controller_comparison.png") as image:
         assert image.info["dpi"][0] == pytest.approx(300, abs=1)
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def view_entries(path: Path) -> dict[str, list]:
+    """{entity: [(points sequence, position)]} of a sweep view's temporal rows."""
+    import rerun.chunk as rrc
+
+    out: dict[str, list] = {}
+    for chunk in rrc.RrdReader(path).stream():
+        if chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        positions = batch.column("Points2D:positions").to_pylist() if "Points2D:positions" in names else None
+        for i, seq in enumerate(batch.column("points").to_pylist()):
+            out.setdefault(chunk.entity_path, []).append((seq, positions[i][0] if positions else None))
+    return out
+
+
+def test_a_live_sweep_view_without_a_viewer_still_writes_sweep_rrd(here):
+    """record.mode=live on a sweep with no viewer to reach: it says so, and sweep.rrd holds one
+    entry per point and measure, at the point's swept values; the view changes no point's key,
+    and a re-run with the view starts it from the points done."""
+    grid = ["grain_mass=0.1,0.2", "amplitude=0.01,0.02", *SMALL]
+    url = f"rerun+http://127.0.0.1:{_free_port()}/proxy"  # nobody listens there
+    assert here(*grid, "record.mode=live", f"record.connect_url={url}", "name=view") == 0
+    assert "no rerun viewer" in here.log
+    table = here.table("view").set_index("job")
+    entries = view_entries(here.dir("view") / "sweep.rrd")
+    assert len(entries["/sweep/log"]) == 4
+    for measure in ("h_opt", "efficiency_pct", "reduction_pct"):
+        (entity,) = [e for e in entries if e.startswith(f"/sweep/{measure}/")]
+        rows = entries[entity]
+        assert sorted(seq for seq, _ in rows) == [1, 2, 3, 4]  # one entry per point, in landing order
+        assert sorted(map(tuple, (np.round(pos, 6) for _, pos in rows))) == sorted(
+            zip(table.amplitude, table.grain_mass, strict=True)
+        )
+    assert here(*grid, "record.sweep_view=true", "name=view") == 0
+    assert "4 done already" in here.log  # the same points: the view is no part of their key
+    assert len(view_entries(here.dir("view") / "sweep.rrd")["/sweep/log"]) == 4  # the map as it stood
+

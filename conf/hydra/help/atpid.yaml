@@ -19,6 +19,8 @@ template: |
     frequency=null         excitation frequency, Hz, > 0 (null: the closed-damper resonance, Eq. 19)
     name=<timestamp>       the sweep's folder data/sweeps/<name>/
     resume=same_code       same_code | reuse_stale | never (re-running into a name)
+    figures=[...]          the figures the report draws from the sweep (sensitivity, tuning, schedule,
+                           stand_responses, closed_loops, controllers)
 
   Groups (choose with group=option; set a key with group.key=value):
     plant=paper            beam_mass kg, stiffness N/m, damping N s/m, grain_radius m,
@@ -41,7 +43,7 @@ template: |
                            measured_delay (true: wall-clock delay, not reproducible)
     sensor=laser           rate Hz (> 0), noise_std m (>= 0), seed (integer)
     record=default|rerun   rerun (true|false), mode (file | live), rate Hz, connect_url,
-                           live_batch s (simulated time per live send)
+                           live_batch s (simulated time per live send), sweep_view (true: sweep.rrd)
 
   Every group and its options (+experiment=NAME and +case=NAME add one):
   $APP_CONFIG_GROUPS

@@ -17,7 +17,7 @@ import pandas as pd
 from .complex_model import HeightSchedule, SolverSettings, Trajectory, simulate, step_values
 from .controllers import Command, Controller, ControlSettings, Observations
 from .plant import Plant
-from .settings import require_positive
+from .ranges import check, check_fields
 from .simplified_model import clamp_height, excitation_frequency
 
 
@@ -33,9 +33,7 @@ class SensorSettings:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        require_positive("sensor.rate", self.rate)
-        require_positive("sensor.noise_std", self.noise_std, allow_zero=True)
-        require_positive("sensor.seed", self.seed, integer=True, allow_zero=True)  # numpy's seeds are >= 0
+        check_fields(self, "sensor")
 
 
 # --- excitation, sensor, commands ------------------------------------------------------------
@@ -52,7 +50,7 @@ class Excitation:
     @classmethod
     def build(cls, amplitude: float, schedule: list, frequency: float) -> Excitation:
         if not schedule:
-            return cls((0.0,), (float(require_positive("amplitude", amplitude, unit="m")),))
+            return cls((0.0,), (float(check("amplitude", amplitude)),))
         ControlSettings(schedule=[list(e) for e in schedule])  # validates the entries
         half = 1 / (2 * frequency)
         times = [math.ceil(t / half - 1e-9) * half for t, _ in schedule]

@@ -22,6 +22,7 @@ import pandas as pd
 
 from . import _kernel as K
 from .plant import Plant
+from .ranges import check_fields
 from .settings import require_positive
 from .simplified_model import closed_amplitude, excitation_frequency
 
@@ -59,16 +60,7 @@ class SolverSettings:
     max_steps: int = 5_000_000
 
     def __post_init__(self) -> None:
-        for name in ("rtol", "atol", "max_step", "contact_step_fraction"):
-            require_positive(f"sim.{name}", getattr(self, name))
-        require_positive("sim.max_steps", self.max_steps, integer=True)
-        # Looser tolerances break the physics: at rtol 1e-2 the energy balance misses by 44 %.
-        for name, limit, unit in (("rtol", 1e-3, ""), ("atol", 1e-5, " (m, m/s)")):
-            if getattr(self, name) > limit:
-                raise ValueError(
-                    f"sim.{name}={getattr(self, name)!r}: must be <= {limit:g}{unit}; looser tolerances "
-                    "break the energy balance (residual 0.8 % at rtol 1e-3, 44 % at 1e-2)"
-                )
+        check_fields(self, "sim")  # looser tolerances break the physics: see atpid.ranges
 
 
 @dataclass(frozen=True)

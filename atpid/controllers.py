@@ -17,7 +17,7 @@ import numpy as np
 from .complex_model import SolverSettings
 from .plant import Plant
 from .predictive_control import ObjectiveSettings, OptimisationResult, PCASettings, optimise_height
-from .settings import require_positive
+from .ranges import RANGES, check_fields
 from .simplified_model import clamp_height, predict_height
 from .tuning import TuningSettings
 
@@ -61,20 +61,14 @@ class ControlSettings:
     measured_delay: bool = False
 
     def __post_init__(self) -> None:
-        require_positive("control.compute_delay", self.compute_delay, allow_zero=True)
         if not isinstance(self.measured_delay, bool):
             raise ValueError(f"control.measured_delay={self.measured_delay!r}: must be true or false")
-        if not (isinstance(self.model_stiffness_error, numbers.Real) and -1 < self.model_stiffness_error < 1):
-            raise ValueError(f"control.model_stiffness_error={self.model_stiffness_error!r}: must lie in (-1, 1)")
-        for name in ("duration", "actuator_time", "detection_threshold", "search_step", "settle_band"):
-            require_positive(f"control.{name}", getattr(self, name))
-        for name in ("measure_periods", "search_wait_periods"):
-            require_positive(f"control.{name}", getattr(self, name), integer=True)
-        if self.max_speed is not None:
-            require_positive("control.max_speed", self.max_speed)
-        require_positive("control.deadband", self.deadband, allow_zero=True)
-        if self.deadband >= 1:
-            raise ValueError(f"control.deadband={self.deadband!r}: a fraction of the height, must be < 1")
+        check_fields(self, "control")
+        if self.compute_delay >= self.duration:
+            raise ValueError(
+                f"control.compute_delay={self.compute_delay!r}: must be shorter than the run, control.duration="
+                f"{self.duration!r} s (no decision would ever take effect)"
+            )
         last = -math.inf
         for entry in self.schedule:
             if isinstance(entry, str) or not hasattr(entry, "__len__") or len(entry) != 2:
@@ -84,8 +78,10 @@ class ControlSettings:
                 raise ValueError(f"control.schedule entry {list(entry)!r}: time (s) and amplitude (m) must be numbers")
             if not (math.isfinite(t) and t >= 0 and t > last):
                 raise ValueError(f"control.schedule time {t!r}: times must be >= 0 and increasing")
-            if not (math.isfinite(a) and a > 0):
-                raise ValueError(f"control.schedule amplitude {a!r} at t={t!r}: must be a finite number > 0 (m)")
+            if not (math.isfinite(a) and RANGES["amplitude"].inside(a)):  # as the top-level amplitude
+                raise ValueError(
+                    f"control.schedule amplitude {a!r} at t={t!r}: must be {RANGES['amplitude'].describe()}"
+                )
             last = t
 
 

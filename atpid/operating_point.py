@@ -25,7 +25,7 @@ from .controllers import ClosedController, ControlSettings, ModelBasedController
 from .criteria import check_run
 from .plant import Plant
 from .predictive_control import ObjectiveSettings, PCASettings, optimise_height
-from .settings import require_positive
+from .ranges import check, check_fields
 from .simplified_model import closed_amplitude, excitation_frequency, predict_height, simplified_amplitude
 from .tuning import TuningSettings
 
@@ -58,8 +58,7 @@ class RunSettings:
     trace_rate: float = 200.0
 
     def __post_init__(self) -> None:
-        for name in ("duration", "trace_rate"):
-            require_positive(f"sim.{name}", getattr(self, name))
+        check_fields(self, "sim")
 
 
 @dataclass(frozen=True)
@@ -97,8 +96,14 @@ class RecordSettings:
                 raise ValueError(
                     f"record.connect_url={self.connect_url!r}: must look like rerun+http://HOST:PORT/proxy"
                 )
-        require_positive("record.rate", self.rate)
-        require_positive("record.live_batch", self.live_batch)
+        if not isinstance(self.rerun, bool) or not isinstance(self.sweep_view, bool):
+            key, value = (
+                ("record.rerun", self.rerun)
+                if not isinstance(self.rerun, bool)
+                else ("record.sweep_view", self.sweep_view)
+            )
+            raise ValueError(f"{key}={value!r}: must be true or false")
+        check_fields(self, "record")
 
 
 @dataclass(frozen=True)
@@ -137,7 +142,10 @@ class OperatingPoint:
 
     def validate(self) -> Plant:
         """Check every value before any simulation; the error names the key and the value."""
-        require_positive("amplitude", self.amplitude, unit="m")
+        check("amplitude", self.amplitude)
+        for key in ("grain_mass", "gravity", "frequency"):  # height: control_mode=fixed's, below
+            if getattr(self, key) is not None:
+                check(key, getattr(self, key))
         try:
             mode = ControlMode(self.control_mode)
         except ValueError:

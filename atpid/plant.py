@@ -10,7 +10,7 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
-from .settings import require_positive
+from .ranges import check
 
 # The paper's "plant: paper" configuration.
 PAPER_DEFAULTS: dict[str, float] = {
@@ -80,31 +80,9 @@ class Plant:
             object.__setattr__(self, f.name, float(getattr(self, f.name)))
 
     def _check(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            _require(
-                f.name,
-                value,
-                isinstance(value, (int, float, np.floating, np.integer))
-                and not isinstance(value, bool)
-                and math.isfinite(value),
-                "must be a finite number",
-            )
-        for name in ("beam_mass", "stiffness", "grain_radius", "grain_youngs", "wall_youngs"):
-            require_positive(name, float(getattr(self, name)))  # numeric and finite: checked above
-        for name in ("damping", "gravity", "contact_damping_factor"):  # 0: undamped, no gravity
-            require_positive(name, float(getattr(self, name)), allow_zero=True)
-        _require(
-            "grain_mass",
-            self.grain_mass,
-            0 < self.grain_mass <= MAX_GRAIN_FRACTION,
-            f"is the grain's fraction of the whole mass and must lie in (0, {MAX_GRAIN_FRACTION}] (above, the "
-            "beam is a small appendix of the grain and the Complex Model's first cycle degenerates)",
-        )
-        _require("gravity", self.gravity, self.gravity <= MAX_GRAVITY, f"must be <= {MAX_GRAVITY:g} m/s^2")
-        for name in ("grain_poisson", "wall_poisson"):
-            value = getattr(self, name)
-            _require(name, value, -1 < value < 0.5, "a Poisson ratio must lie in (-1, 0.5)")
+        for f in fields(self):  # grain_mass and gravity are the operating point's, the rest plant.*
+            key = f.name if f.name in ("grain_mass", "gravity") else f"plant.{f.name}"
+            check(key, getattr(self, f.name))
         _require(
             "max_height",
             self.max_height,

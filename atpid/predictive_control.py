@@ -24,7 +24,7 @@ from scipy.optimize import brentq
 from .complex_model import SolverSettings, Trajectory, compile_kernels, simulate
 from .criteria import check_run
 from .plant import Plant
-from .settings import require_positive
+from .ranges import check_fields, warn_ignored
 from .simplified_model import (
     clamp_height,
     closed_amplitude,
@@ -60,17 +60,7 @@ class PCASettings:
     fixed_point_tolerance: float = 0.01
 
     def __post_init__(self) -> None:
-        for name in (
-            "cm_duration",
-            "phase_before",
-            "phase_after",
-            "gamma",
-            "amplitude_periods",
-            "fixed_point_tolerance",
-        ):
-            require_positive(f"pca.{name}", getattr(self, name))
-        require_positive("pca.max_iterations", self.max_iterations, integer=True)
-        require_positive("pca.transient_periods", self.transient_periods, allow_zero=True)
+        check_fields(self, "pca")
 
 
 MEASURES = ("robust", "paper")
@@ -99,10 +89,9 @@ class ObjectiveSettings:
     def __post_init__(self) -> None:
         if self.measure not in MEASURES:
             raise ValueError(f"objective.measure={self.measure!r}: must be one of {', '.join(MEASURES)}")
-        require_positive("objective.transient_periods", self.transient_periods, integer=True, allow_zero=True)
-        require_positive("objective.window_periods", self.window_periods, integer=True)
-        if self.window_periods < 2:
-            raise ValueError(f"objective.window_periods={self.window_periods!r}: must be >= 2 (a standard error)")
+        check_fields(self, "objective")
+        if self.measure == "paper":  # the paper's measure: pca.amplitude_periods of a pca.cm_duration run
+            warn_ignored(self, "objective", "objective.measure=paper", ("transient_periods", "window_periods"))
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,6 @@ of fixed length from a fixed start, as a function of the height.
 from __future__ import annotations
 
 import math
-import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -16,9 +15,11 @@ import pandas as pd
 from joblib import Parallel, delayed
 from scipy.optimize import minimize_scalar
 
-from .settings import require_positive
+from .ranges import check_fields, warn_ignored
 
 METHODS = ("cliff", "paper")
+# The keys each method does not read (set away from their defaults, they are warned about).
+IGNORED = {"cliff": ("turn_divisor",), "paper": ("height_tolerance", "probes", "probe_ratio")}
 
 
 @dataclass(frozen=True)
@@ -51,14 +52,8 @@ class TuningSettings:
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"tuning.method={self.method!r}: must be one of {', '.join(METHODS)}")
-        for name in ("step_fraction", "turn_divisor", "tolerance", "height_tolerance"):
-            require_positive(f"tuning.{name}", getattr(self, name))
-        require_positive("tuning.max_iterations", self.max_iterations, integer=True)
-        require_positive("tuning.probes", self.probes, integer=True, allow_zero=True)
-        if not (
-            isinstance(self.probe_ratio, numbers.Real) and math.isfinite(self.probe_ratio) and self.probe_ratio > 1
-        ):
-            raise ValueError(f"tuning.probe_ratio={self.probe_ratio!r}: must be a number > 1")
+        check_fields(self, "tuning")
+        warn_ignored(self, "tuning", f"tuning.method={self.method}", IGNORED[self.method])
 
     @classmethod
     def paper(cls, **kw) -> TuningSettings:

@@ -82,6 +82,51 @@ class Config:
 def register() -> None:
     store = ConfigStore.instance()
     store.store(name="config_schema", node=Config)
+    # --help's list of keys, made from the declarations (conf/hydra/help/atpid.yaml: ${atpid_keys:})
+    if not OmegaConf.has_resolver("atpid_keys"):
+        OmegaConf.register_new_resolver("atpid_keys", help_keys)
+
+
+# The keys that are not numbers (the numbers' ranges are atpid.ranges.RANGES): what they take.
+CHOICES = {
+    "control_mode": " | ".join(m.value for m in ControlMode),
+    "name": "the sweep's folder data/sweeps/<name>/ (one plain folder name)",
+    "resume": " | ".join(RESUME_POLICIES) + " (re-running into a name)",
+    "figures": "what the report draws from the sweep: " + ", ".join(FIGURES),
+    "objective.measure": " | ".join(atpid.predictive_control.MEASURES) + " (the measure that judges a height)",
+    "tuning.method": " | ".join(atpid.tuning.METHODS) + " (the search after the loop)",
+    "control.schedule": "[[t s, A m], ...]: the excitation by time (empty: amplitude throughout)",
+    "control.measured_delay": "true: delay each decision by its wall-clock time (not reproducible)",
+    "record.rerun": "true: a rerun recording of each point",
+    "record.mode": "file | live (stream to a viewer as well)",
+    "record.connect_url": "the viewer to stream to in live mode (empty: spawn one)",
+    "record.sweep_view": "true: the sweep's live view, sweep.rrd beside its table",
+}
+
+
+def help_keys() -> str:
+    """Every key of the config with its default and its range or choices, one line each, from
+    the declarations: ``RANGES`` for numbers, ``CHOICES`` for the rest."""
+    from atpid.ranges import RANGES
+
+    lines = []
+
+    def line(key: str, default) -> None:
+        text = RANGES[key].meaning + "; " + RANGES[key].describe() if key in RANGES else CHOICES[key]
+        shown = "<timestamp>" if key == "name" else ("null" if default is None else default)
+        shown = "[" + ",".join(map(str, shown)) + "]" if isinstance(shown, list) else shown
+        lines.append(f"  {key}={shown}".ljust(36) + " " + text)
+
+    config = Config()
+    for f in fields(Config):
+        value = getattr(config, f.name)
+        if hasattr(value, "__dataclass_fields__"):
+            lines.append(f"  {f.name} (choose its options with {f.name}=OPTION, set a key with {f.name}.KEY=VALUE):")
+            for g in fields(value):
+                line(f"{f.name}.{g.name}", getattr(value, g.name))
+        else:
+            line(f.name, value)
+    return "\n".join(lines)
 
 
 @functools.lru_cache(maxsize=4096)

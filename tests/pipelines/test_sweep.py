@@ -380,6 +380,12 @@ def test_help_names_every_key():
     keys += [k for v in job.values() if isinstance(v, dict) for k in v]
     missing = [k for k in keys if k not in proc.stdout]
     assert not missing, missing
+    from atpid.ranges import RANGES
+
+    # one declaration: each number's line states the range its check enforces
+    lines = {line.split("=", 1)[0].strip(): line for line in proc.stdout.splitlines() if "=" in line}
+    for key, declared in RANGES.items():
+        assert declared.describe() in lines[key], (key, lines.get(key))
 
 
 def test_a_single_run_says_where_its_output_went(tmp_path):

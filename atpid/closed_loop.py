@@ -14,10 +14,19 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from .complex_model import HeightSchedule, SolverSettings, Trajectory, simulate, step_values
+from .complex_model import (
+    HeightSchedule,
+    SolverSettings,
+    Trajectory,
+    check_run_memory,
+    check_samples,
+    simulate,
+    step_values,
+)
 from .controllers import Command, Controller, ControlSettings, Observations
 from .plant import Plant
 from .ranges import check, check_fields
+from .settings import require_instance
 from .simplified_model import clamp_height, excitation_frequency
 
 
@@ -184,8 +193,15 @@ def run_closed_loop(
     on_tick : callable, optional
         ``on_tick(t, segment_trajectory, commands)`` after each tick (progress, live recording).
     """
+    require_instance("plant", plant, Plant)
+    require_instance("controller", controller, Controller)
+    require_instance("control", control, ControlSettings)
     f = excitation_frequency(plant, frequency)
     T = 1 / f
+    # memory up front: the run and its closed-damper twin, and the laser's samples
+    check_run_memory("control.duration", control.duration, control.duration, f, copies=2)
+    if isinstance(sensor, SensorSettings):
+        check_samples("sensor.rate", sensor.rate, control.duration, "control.duration")
     excitation = Excitation.build(amplitude, control.schedule, f)
     # the command line's checks, for a caller of the API too
     for a in excitation.amplitudes:

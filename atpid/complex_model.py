@@ -13,7 +13,6 @@ from __future__ import annotations
 import enum
 import functools
 import math
-import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -23,7 +22,7 @@ import pandas as pd
 from . import _kernel as K
 from .plant import Plant
 from .ranges import check_fields
-from .settings import require_positive
+from .settings import is_number, require_instance, require_positive
 from .simplified_model import closed_amplitude, excitation_frequency
 
 
@@ -468,6 +467,28 @@ def pack_parameters(
 # of the 24 GiB machine (two workers and the main process).
 BYTES_PER_PERIOD = 50e3
 JOB_MEMORY = 8 * 2**30
+MAX_SAMPLES = 2e7  # samples of a trace, the laser or a recording in one run
+
+
+def check_run_memory(key: str, value, duration: float, frequency: float, copies: int = 1) -> None:
+    """Refuse, before any work, a run whose solver output would not fit a job's memory (the
+    error names the key that made it long, and its value)."""
+    needed = BYTES_PER_PERIOD * duration * frequency * copies
+    if needed > JOB_MEMORY:
+        raise ValueError(
+            f"{key}={value!r}: a run that long needs about {needed / 2**30:.0f} GiB of solver output "
+            f"(~{BYTES_PER_PERIOD / 1e3:.0f} kB per period), more than a job may take ({JOB_MEMORY / 2**30:.0f} GiB)"
+        )
+
+
+def check_samples(key: str, rate: float, duration: float, over: str) -> None:
+    """Refuse a sampling rate that would give more than ``MAX_SAMPLES`` over a run."""
+    if rate * duration > MAX_SAMPLES:
+        raise ValueError(
+            f"{key}={rate!r}: {rate * duration:.3g} samples over {over}={duration!r} s, more than "
+            f"{MAX_SAMPLES:.0e} (a few GiB); lower the rate"
+        )
+
 
 _compiled = False
 
@@ -525,11 +546,18 @@ def simulate(
     sample_rate : float, optional
         Sample the returned arrays uniformly at this rate (Hz) instead of at the step ends.
     """
-    if not (isinstance(amplitude, numbers.Real) and math.isfinite(amplitude) and amplitude >= 0):
+    require_instance("plant", plant, Plant)
+    require_instance("solver", solver, SolverSettings, optional=True)
+    if not (is_number(amplitude) and amplitude >= 0):
         raise ValueError(f"amplitude={amplitude!r}: must be a finite number >= 0 (m)")
-    if not (isinstance(t0, numbers.Real) and math.isfinite(t0)):
+    if amplitude > plant.max_height:  # as the command line
+        raise ValueError(
+            f"amplitude={amplitude!r}: a base motion larger than the ceiling's travel "
+            f"plant.max_height={plant.max_height:g} m is outside the model"
+        )
+    if not is_number(t0):
         raise ValueError(f"t0={t0!r}: must be a finite number (s)")
-    if not (isinstance(t_end, numbers.Real) and math.isfinite(t_end) and t_end > t0):
+    if not (is_number(t_end) and t_end > t0):
         raise ValueError(f"t_end={t_end!r}: must be a finite number > t0 = {t0!r} (s)")
     f = excitation_frequency(plant, frequency)
     needed = BYTES_PER_PERIOD * (t_end - t0) * f
@@ -539,7 +567,7 @@ def simulate(
             f"(~{BYTES_PER_PERIOD / 1e3:.0f} kB per period), more than {JOB_MEMORY / 2**30:.0f} GiB; chain shorter "
             "runs with state=run.final_state, t0=run.t_end"
         )
-    if not isinstance(height, (HeightSchedule, numbers.Real)):
+    if not (isinstance(height, HeightSchedule) or is_number(height)):
         raise ValueError(f"height={height!r}: must be a number (m) or an atpid.HeightSchedule")
     schedule = height if isinstance(height, HeightSchedule) else HeightSchedule.constant(height)
     schedule.validate(plant)

@@ -18,6 +18,7 @@ from .complex_model import SolverSettings
 from .plant import Plant
 from .predictive_control import ObjectiveSettings, OptimisationResult, PCASettings, optimise_height
 from .ranges import RANGES, check_fields
+from .settings import is_number
 from .simplified_model import clamp_height, predict_height
 from .tuning import TuningSettings
 
@@ -151,6 +152,8 @@ class FixedController(Controller):
     mode = "fixed"
 
     def __init__(self, height: float):
+        if not (is_number(height) and height > 0):
+            raise ValueError(f"height={height!r}: the fixed controller needs a height in m")
         self.height = height
 
     def initial_height(self) -> float:

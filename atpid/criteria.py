@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from .complex_model import Trajectory
-from .settings import require_positive
+from .settings import require_instance, require_positive
 
 CRITERIA = {
     "opposite_directions": "Eqs. (1)-(2): grain and wall move in opposite directions at impact",
@@ -133,6 +133,9 @@ def check_run(
     gamma: float = 0.1,
 ) -> CriteriaResult:
     """Eqs. (1)-(5) on a Complex Model run, over the periods after ``transient_periods``."""
+    from .complex_model import Trajectory  # the run's own module imports this one
+
+    require_instance("run", run, Trajectory)
     return check_impacts(
         run.impacts,
         beam_zero_crossings(run),

@@ -13,19 +13,27 @@ import math
 import time
 import traceback
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from urllib.parse import urlparse
 
 import numpy as np
 import pandas as pd
 
 from .closed_loop import SensorSettings, closed_loop_metrics, run_closed_loop
-from .complex_model import BYTES_PER_PERIOD, JOB_MEMORY, SolverSettings, Trajectory, compile_kernels, simulate
+from .complex_model import (
+    SolverSettings,
+    Trajectory,
+    check_run_memory,
+    check_samples,
+    compile_kernels,
+    simulate,
+)
 from .controllers import ClosedController, ControlSettings, ModelBasedController, make_controller
 from .criteria import check_run
 from .plant import Plant
 from .predictive_control import ObjectiveSettings, PCASettings, optimise_height
 from .ranges import check, check_fields
+from .settings import require_instance
 from .simplified_model import closed_amplitude, excitation_frequency, predict_height, simplified_amplitude
 from .tuning import TuningSettings
 
@@ -42,7 +50,6 @@ log = logging.getLogger(__name__)
 
 RESONANCE_BAND = 0.02  # within 2 % of the closed-damper resonance counts as at resonance
 FREQUENCY_BAND = (0.1, 10.0)  # allowed excitation frequencies, in closed-damper resonances
-MAX_SAMPLES = 2e7  # samples of a trace, the laser or a recording in one run
 NOISE_WARNING = 0.2  # noise above this fraction of the closed-damper amplitude drowns the damped response
 
 
@@ -129,6 +136,10 @@ class OperatingPoint:
     record: RecordSettings = RecordSettings()
 
     def build_plant(self) -> Plant:
+        known = {f.name for f in fields(Plant)} - {"grain_mass", "gravity"}
+        unknown = sorted(set(self.plant) - known)
+        if unknown:
+            raise ValueError(f"plant.{unknown[0]}: unknown key (known: {', '.join(sorted(known))})")
         return Plant(grain_mass=self.grain_mass, gravity=self.gravity, **self.plant)
 
     @property
@@ -142,6 +153,9 @@ class OperatingPoint:
 
     def validate(self) -> Plant:
         """Check every value before any simulation; the error names the key and the value."""
+        for f in fields(self):  # the settings are atpid's own objects, as the command line builds them
+            if f.name in SETTINGS:
+                require_instance(f.name, getattr(self, f.name), SETTINGS[f.name])
         check("amplitude", self.amplitude)
         for key in ("grain_mass", "gravity", "frequency"):  # height: control_mode=fixed's, below
             if getattr(self, key) is not None:
@@ -206,13 +220,7 @@ class OperatingPoint:
             judged = (self.objective.transient_periods + self.objective.window_periods) / f
             runs.append(("objective.window_periods", self.objective.window_periods, judged))
         for key, value, duration in runs:
-            needed = BYTES_PER_PERIOD * duration * f * (2 if key == "control.duration" else 1)
-            if needed > JOB_MEMORY:
-                raise ValueError(
-                    f"{key}={value!r}: a run that long needs about {needed / 2**30:.0f} GiB of solver output "
-                    f"(~{BYTES_PER_PERIOD / 1e3:.0f} kB per period), more than a job may take "
-                    f"({JOB_MEMORY / 2**30:.0f} GiB)"
-                )
+            check_run_memory(key, value, duration, f, copies=2 if key == "control.duration" else 1)
             if key not in ("sim.duration", "control.duration"):  # the decision's runs are not traced
                 continue
             rates = [("sim.trace_rate", self.run.trace_rate)]
@@ -221,11 +229,7 @@ class OperatingPoint:
             if record.rerun:
                 rates.append(("record.rate", record.rate))
             for rate_key, rate in rates:
-                if rate * duration > MAX_SAMPLES:
-                    raise ValueError(
-                        f"{rate_key}={rate!r}: {rate * duration:.3g} samples over {key}={duration!r} s, more than "
-                        f"{MAX_SAMPLES:.0e} (a few GiB); lower the rate"
-                    )
+                check_samples(rate_key, rate, duration, key)
         if closed_loop and sensor.rate < 2 * f:
             raise ValueError(
                 f"sensor.rate={sensor.rate!r}: below twice the vibration frequency ({2 * f:.3g} Hz), the laser cannot "
@@ -374,12 +378,26 @@ def _dispatch(point: OperatingPoint, plant: Plant, on_tick: Tick | None) -> Poin
             return _run_closed_loop(point, plant, on_tick)
 
 
+# the settings fields of an OperatingPoint and their classes (checked by ``validate``)
+SETTINGS = {
+    "sim": SolverSettings,
+    "pca": PCASettings,
+    "objective": ObjectiveSettings,
+    "tuning": TuningSettings,
+    "run": RunSettings,
+    "control": ControlSettings,
+    "sensor": SensorSettings,
+    "record": RecordSettings,
+}
+
+
 def run_point(point: OperatingPoint, *, plant: Plant | None = None, on_tick: Tick | None = None) -> PointResult:
     """Run one operating point; any failure becomes a row with status 'failed' and the message.
 
     Invalid settings raise ``ValueError`` (call ``validate`` first to fail before any work).
     ``on_tick`` is called after each tick of a closed loop (progress, live recording).
     """
+    require_instance("point", point, OperatingPoint)
     plant = plant or point.validate()
     params = point.parameters(plant)
     compile_kernels()  # no timing column includes a one-off compile

@@ -21,10 +21,11 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import brentq
 
-from .complex_model import SolverSettings, Trajectory, compile_kernels, simulate
+from .complex_model import SolverSettings, Trajectory, check_run_memory, compile_kernels, simulate
 from .criteria import check_run
 from .plant import Plant
 from .ranges import check_fields, warn_ignored
+from .settings import require_instance
 from .simplified_model import (
     clamp_height,
     closed_amplitude,
@@ -443,9 +444,21 @@ def optimise_height(
         response was found, ``failed`` otherwise; ``loop_outcome`` says how the loop ended and
         ``criteria_at_h_opt`` whether Eqs. (1)-(5) hold in h_opt's own run.
     """
+    require_instance("plant", plant, Plant)
+    for key, value, cls in (
+        ("pca", pca, PCASettings),
+        ("tuning", tuning, TuningSettings),
+        ("objective", objective, ObjectiveSettings),
+    ):
+        require_instance(key, value, cls)
+    require_instance("solver", solver, SolverSettings, optional=True)
+    f = excitation_frequency(plant, frequency)
+    # memory up front: the loop's runs, and each judged height's (the robust measure's window)
+    check_run_memory("pca.cm_duration", pca.cm_duration, pca.cm_duration, f)
+    judged = (objective.transient_periods + objective.window_periods) / f
+    check_run_memory("objective.window_periods", objective.window_periods, judged, f)
     compile_kernels()  # compute_s times the decision, never a one-off compile
     start = time.perf_counter()
-    f = excitation_frequency(plant, frequency)
     period = 1 / f
     a_pred = simplified_amplitude(plant, amplitude, f)
     h_raw = predict_height(plant, a_pred, f, clamp=False)

@@ -128,10 +128,15 @@ RANGES: dict[str, Range] = {
     "pca.fixed_point_tolerance": Range("Eq. (39) fixed point, as a fraction of the height", high=1.0, high_open=True),
     # the measure that judges a height (conf/objective/)
     "objective.transient_periods": Range(
-        "periods left out before the robust measure", low_open=False, integer=True, high=1e5
+        "periods left out before the robust measure (the run's length is checked against memory)",
+        low_open=False,
+        integer=True,
     ),
     "objective.window_periods": Range(
-        "periods of the robust measure", low=2, low_open=False, integer=True, high=1e5, why="a standard error needs two"
+        "periods of the robust measure, >= 2 for a standard error (the run's length is checked against memory)",
+        low=2,
+        low_open=False,
+        integer=True,
     ),
     # the search after the loop (conf/tuning/)
     "tuning.step_fraction": Range("first step, of h_PCA (paper's tuning; the cliff's bracket ratio - 1)", high=1.0),

@@ -12,9 +12,28 @@ def require_positive(key: str, value, *, integer: bool = False, allow_zero: bool
     Raises ``ValueError("key=value: must be ...")`` otherwise; bools are not numbers here.
     """
     kinds = numbers.Integral if integer else numbers.Real  # numpy scalars are numbers too
-    ok = isinstance(value, kinds) and not isinstance(value, bool) and math.isfinite(value)
+    ok = isinstance(value, kinds) and is_number(value)
     if not (ok and (value >= 0 if allow_zero else value > 0)):
         kind = "an integer" if integer else "a finite number"
         bound = ">= 0" if allow_zero else (">= 1" if integer else "> 0")
         raise ValueError(f"{key}={value!r}: must be {kind} {bound}" + (f" ({unit})" if unit else ""))
     return value
+
+
+def is_number(value) -> bool:
+    """A finite real number, and not a bool (``True`` is not 1 m); an int too large for a
+    float is not finite."""
+    if not isinstance(value, numbers.Real) or isinstance(value, bool):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
+def require_instance(key: str, value, cls: type, *, optional: bool = False):
+    """``value`` if it is a ``cls`` (or None with ``optional``); ``TypeError`` naming the
+    argument and the value otherwise."""
+    if (value is None and optional) or isinstance(value, cls):
+        return value
+    raise TypeError(f"{key}={value!r}: must be an atpid.{cls.__name__}" + (" or None" if optional else ""))

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 
 from .plant import Plant
-from .settings import require_positive
+from .settings import is_number, require_positive
 
 
 def excitation_frequency(plant: Plant, frequency: float | None) -> float:
@@ -65,6 +65,8 @@ def clamp_height(plant: Plant, height: float) -> tuple[float, bool]:
 
     Decision: Eq. (15) goes below 2r at small amplitudes; the ceiling cannot.
     """
+    if not is_number(height):
+        raise ValueError(f"height={height!r}: must be a finite number (m)")
     clamped = min(max(height, plant.closed_height), plant.max_height)
     return clamped, clamped != height
 

@@ -16,6 +16,7 @@ from joblib import Parallel, delayed
 from scipy.optimize import minimize_scalar
 
 from .ranges import check_fields, warn_ignored
+from .settings import is_number
 
 METHODS = ("cliff", "paper")
 # The keys each method does not read (set away from their defaults, they are warned about).
@@ -100,7 +101,7 @@ def precise_tuning(
     start_amplitude : float, optional
         The objective at ``h_start`` if already known (saves one evaluation).
     """
-    if not (math.isfinite(h_start) and h_start > 0):
+    if not (is_number(h_start) and h_start > 0):
         raise ValueError(f"h_start={h_start!r}: must be a finite height > 0")
     rows = []
     best_h = h_start
@@ -232,7 +233,7 @@ def cliff_search(
     bounds : (float, float)
         Heights are clamped to this interval (m).
     """
-    if not (math.isfinite(h_start) and h_start > 0):
+    if not (is_number(h_start) and h_start > 0):
         raise ValueError(f"h_start={h_start!r}: must be a finite height > 0")
     f = _Evaluations(objective, bounds, settings.max_iterations)
     ratio = 1 + settings.step_fraction

@@ -32,7 +32,7 @@ import numpy as np
 from atpid.operating_point import PointResult, run_point
 
 from .point import Point
-from .results import RECORD_UNKEYED, pid_alive, summary_line
+from .results import UNKEYED, pid_alive, summary_line
 from .store import CLAIM_REFRESH_S, RECORDINGS, Claim, write_batch
 
 log = logging.getLogger("atpid.sweep")
@@ -99,8 +99,6 @@ class Recording:
 
 
 Tick = Callable[[float, object, list], None]
-# overrides that change no result (nor the point's key)
-UNKEYED = ("name", "resume", "figures", *(f"record.{k}" for k in RECORD_UNKEYED))
 
 
 def compute(point: Point, root: Path, on_tick: Tick | None = None) -> PointResult:
@@ -264,6 +262,9 @@ def run_chunk(
             if len(rows) >= FLUSH_POINTS or time.perf_counter() - since > FLUSH_S:
                 flush()
         flush()
+    except KeyboardInterrupt:  # Ctrl-C: the points computed are kept, then the sweep stops
+        flush()
+        raise
     finally:
         stop.set()
         for claim in held:  # a chunk that raised: its points are not done, and not held either
@@ -336,35 +337,44 @@ class Pool:
         todo = list(points)
         if not todo:
             return
-        start = time.perf_counter()
-        yield run_chunk(root, todo[:1], progress.landed, progress.tick)
-        per_point, todo = time.perf_counter() - start, todo[1:]
-        if not self.always and not worth_workers(len(todo), per_point, self.n_jobs):
-            if todo:
-                log.info(f"{len(todo)} more points of ~{per_point:.2f} s: faster here than on worker processes")
-            yield from Serial(self.points_per_chunk).run(root, todo, progress)
-            return
-        executor = _pool(self.n_jobs)
+        # fanning out whatever the first point's time: the workers start while it runs
+        executor = _pool(self.n_jobs) if self.always else None
+        warm = self._start(executor) if executor is not None else None
         try:
-            yield from self._fan_out(executor, root, todo, progress, per_point < WORKER_START_S / 2)
+            start = time.perf_counter()
+            yield run_chunk(root, todo[:1], progress.landed, progress.tick)
+            per_point, todo = time.perf_counter() - start, todo[1:]
+            if not self.always and not worth_workers(len(todo), per_point, self.n_jobs):
+                if todo:
+                    log.info(f"{len(todo)} more points of ~{per_point:.2f} s: faster here than on worker processes")
+                yield from Serial(self.points_per_chunk).run(root, todo, progress)
+                return
+            executor = executor or _pool(self.n_jobs)
+            warm = warm or self._start(executor)
+            yield from self._fan_out(executor, warm, root, todo, progress, per_point < WORKER_START_S / 2)
         finally:
-            if not KEEP_WORKERS:
+            if executor is not None and not KEEP_WORKERS:
                 shutdown_workers()
 
-    def _fan_out(self, executor, root, todo: list[Point], progress: Progress, meanwhile: bool) -> Iterator[list[Done]]:
+    def _start(self, executor) -> list:
+        """Start the workers (each made ready by ``_warm``), with Ctrl-C ignored meanwhile: they
+        inherit that from birth, so that a Ctrl-C at any moment is this process's alone (it stops
+        them and merges)."""
+        main = threading.current_thread() is threading.main_thread()  # only it may set handlers
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        try:
+            return [executor.submit(_warm) for _ in range(self.n_jobs)]
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, previous)
+
+    def _fan_out(
+        self, executor, warm: list, root, todo: list[Point], progress: Progress, meanwhile: bool
+    ) -> Iterator[list[Done]]:
         """The chunks to the workers; ``meanwhile``, this process computes points while they start
         (where a point is shorter than their start-up, else it would keep them waiting)."""
         from concurrent.futures import as_completed
 
-        # the workers are started here: with Ctrl-C ignored meanwhile, they inherit that from birth,
-        # so that a Ctrl-C at any moment is this process's alone (it stops them and merges)
-        main = threading.current_thread() is threading.main_thread()  # only it may set handlers
-        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
-        try:
-            warm = [executor.submit(_warm) for _ in range(self.n_jobs)]
-        finally:
-            if main:
-                signal.signal(signal.SIGINT, previous)
         if meanwhile:  # one batch of however many points this process computes meanwhile
             started = lambda: all(f.done() for f in warm)  # noqa: E731
             reports = run_chunk(root, todo, progress.landed, progress.tick, until=started)

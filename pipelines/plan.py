@@ -34,7 +34,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from .config import to_point
 from .point import Point
-from .results import config_hash
+from .results import UNKEYED, config_hash
 
 log = logging.getLogger("atpid.sweep")
 
@@ -290,7 +290,7 @@ def swept_columns(config: Mapping, overrides: Sequence[str]) -> dict[str, object
     for item in overrides:
         key, _, text = item.partition("=")
         key = key.lstrip("+~")
-        if key in ("name", "experiment", "resume", "figures") or key.startswith("hydra"):
+        if key in UNKEYED or key == "experiment" or key.startswith("hydra"):
             continue
         value = select(config, key, default=text)
         columns[key] = text if isinstance(value, (Mapping, list)) else value

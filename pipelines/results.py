@@ -202,6 +202,8 @@ def source_hash() -> str:
 
 # How a point is watched, not what it computes nor what its recording holds: no part of its key.
 RECORD_UNKEYED = ("mode", "sweep_view", "connect_url")
+# overrides that change no result (nor the point's key, nor its columns)
+UNKEYED = ("name", "resume", "figures", *(f"record.{k}" for k in RECORD_UNKEYED))
 
 
 def config_hash(config) -> str:
@@ -297,7 +299,7 @@ def read_table(path: Path) -> pd.DataFrame:
 def pid_alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
-    except ProcessLookupError:
+    except (ProcessLookupError, OverflowError):  # gone, or no pid at all (a garbage claim)
         return False
     except PermissionError:
         return True

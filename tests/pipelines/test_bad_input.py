@@ -2,6 +2,7 @@
 Python API, gets a clear error naming the key before any work, and valid input is accepted.
 The counts are in the README's reliability section."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -11,9 +12,10 @@ from hydra.errors import HydraException
 from omegaconf.errors import OmegaConfBaseException
 
 import atpid
-from atpid.closed_loop import SensorSettings
-from atpid.controllers import ControlSettings
-from atpid.operating_point import RecordSettings
+from atpid.closed_loop import SensorSettings, run_closed_loop
+from atpid.controllers import ControlSettings, MeasuredResponseController, make_controller
+from atpid.operating_point import OperatingPoint, RecordSettings, RunSettings, run_point
+from atpid.ranges import RANGES
 from pipelines.config import register, to_point
 
 from .conftest import SMALL, run_sweep
@@ -205,6 +207,104 @@ API = {
     "SensorSettings(seed=1.5)": (lambda: SensorSettings(seed=1.5), "sensor.seed"),
     "RecordSettings(connect_url='x')": (lambda: RecordSettings(connect_url="x"), "record.connect_url"),
 }
+P = atpid.Plant()
+MEASURED = ControlSettings(duration=2.0)
+API.update(
+    {
+        "simulate(t_end=10**400)": (lambda: atpid.simulate(P, 0.02, 0.3, 10**400), "t_end"),
+        "simulate(amplitude=10**400)": (lambda: atpid.simulate(P, 10**400, 0.3, 1.0), "amplitude"),
+        "simulate(height=True)": (lambda: atpid.simulate(P, 0.02, True, 1.0), "height"),
+        "simulate(amplitude beyond the ceiling)": (lambda: atpid.simulate(P, 20.0, 0.3, 1.0), "amplitude"),
+        "optimise_height(frequency=True)": (lambda: atpid.optimise_height(P, 0.02, frequency=True), "frequency"),
+        "optimise_height(pca.cm_duration=1e7)": (
+            lambda: atpid.optimise_height(P, 0.02, pca=atpid.PCASettings(cm_duration=1e7)),
+            "pca.cm_duration",
+        ),
+        "Plant(beam_mass=10**400)": (plant(beam_mass=10**400), "plant.beam_mass"),
+        "Plant(wall_poisson=0.5)": (plant(wall_poisson=0.5), "plant.wall_poisson"),
+        "PCASettings(max_iterations=2.0)": (lambda: atpid.PCASettings(max_iterations=2.0), "pca.max_iterations"),
+        "SensorSettings(noise_std=10)": (lambda: SensorSettings(noise_std=10.0), "sensor.noise_std"),
+        "SensorSettings(rate=True)": (lambda: SensorSettings(rate=True), "sensor.rate"),
+        "run_closed_loop(amplitude=10)": (
+            lambda: run_closed_loop(P, MeasuredResponseController(MEASURED), amplitude=10.0, control=MEASURED),
+            "amplitude",
+        ),
+        "run_closed_loop(sensor rate 1 Hz)": (
+            lambda: run_closed_loop(
+                P,
+                MeasuredResponseController(MEASURED),
+                amplitude=0.01,
+                control=MEASURED,
+                sensor=SensorSettings(rate=1.0),
+            ),
+            "sensor.rate",
+        ),
+        "run_closed_loop(control.duration=1e7)": (
+            lambda: run_closed_loop(
+                P,
+                MeasuredResponseController(MEASURED),
+                amplitude=0.01,
+                control=ControlSettings(duration=1e7),
+            ),
+            "control.duration",
+        ),
+        "make_controller('foo')": (lambda: make_controller("foo", P, MEASURED), "control_mode"),
+        "make_controller('fixed') without a height": (lambda: make_controller("fixed", P, MEASURED), "height"),
+        "ControlSettings(schedule='abc')": (lambda: ControlSettings(schedule="abc"), "control.schedule"),
+        "ControlSettings(schedule=[[0,168]])": (lambda: ControlSettings(schedule=[[0, 168.0]]), "control.schedule"),
+        "ControlSettings(max_speed='1')": (lambda: ControlSettings(max_speed="1"), "control.max_speed"),
+        "ControlSettings(measured_delay=1)": (lambda: ControlSettings(measured_delay=1), "control.measured_delay"),
+        "ControlSettings(compute_delay=20) in a 15 s run": (
+            lambda: ControlSettings(compute_delay=20.0),
+            "control.compute_delay",
+        ),
+        "ControlSettings(actuator_time=1e-12)": (lambda: ControlSettings(actuator_time=1e-12), "control.actuator_time"),
+        "RecordSettings(rerun='yes')": (lambda: RecordSettings(rerun="yes"), "record.rerun"),
+        "RecordSettings(rate=1e-9)": (lambda: RecordSettings(rate=1e-9), "record.rate"),
+        "OperatingPoint(control_mode='x')": (lambda: OperatingPoint(control_mode="x").validate(), "control_mode"),
+        "OperatingPoint(amplitude=True)": (lambda: OperatingPoint(amplitude=True).validate(), "amplitude"),
+        "OperatingPoint(plant={'x': 1})": (lambda: OperatingPoint(plant={"x": 1}).validate(), "plant.x"),
+        "TuningSettings(probes=True)": (lambda: atpid.TuningSettings(probes=True), "tuning.probes"),
+        "TuningSettings(probe_ratio=1e300)": (lambda: atpid.TuningSettings(probe_ratio=1e300), "tuning.probe_ratio"),
+        "cliff_search(h_start='a')": (
+            lambda: atpid.cliff_search(lambda h: h, "a", bounds=(0.017, 5.0)),
+            "h_start",
+        ),
+        "clamp_height(height='a')": (lambda: atpid.clamp_height(P, "a"), "height"),
+        "SolverSettings(rtol=1e-300)": (lambda: atpid.SolverSettings(rtol=1e-300), "sim.rtol"),
+    }
+)
+# a wrong kind of object where an atpid object belongs: TypeError naming the argument and value
+API_TYPES = {
+    "simulate(solver='x')": (lambda: atpid.simulate(P, 0.02, 0.3, 1.0, solver="x"), "solver='x'"),
+    "simulate(plant=None)": (lambda: atpid.simulate(None, 0.02, 0.3, 1.0), "plant=None"),
+    "optimise_height(plant='x')": (lambda: atpid.optimise_height("x", 0.02), "plant='x'"),
+    "optimise_height(pca=1)": (lambda: atpid.optimise_height(P, 0.02, pca=1), "pca=1"),
+    "optimise_height(tuning=None)": (lambda: atpid.optimise_height(P, 0.02, tuning=None), "tuning=None"),
+    "run_closed_loop(controller=None)": (
+        lambda: run_closed_loop(P, None, amplitude=0.01, control=MEASURED),
+        "controller=None",
+    ),
+    "run_closed_loop(control=1)": (
+        lambda: run_closed_loop(P, MeasuredResponseController(MEASURED), amplitude=0.01, control=1),
+        "control=1",
+    ),
+    "OperatingPoint(sim=None)": (lambda: OperatingPoint(sim=None).validate(), "sim=None"),
+    "run_point('x')": (lambda: run_point("x"), "point='x'"),
+    "check_run(None)": (lambda: atpid.check_run(None), "run=None"),
+    "Plant(extra=1)": (plant(extra=1), "'extra'"),  # Python's own message: it names the argument
+}
+
+
+@pytest.mark.parametrize("name", API_TYPES)
+def test_a_wrong_object_in_the_api_is_a_one_line_type_error_naming_it(name):
+    call, shown = API_TYPES[name]
+    with pytest.raises(TypeError) as info:
+        call()
+    message = str(info.value)
+    assert shown in message and "\n" not in message, message
+
+
 API_VALID = {
     "Plant(grain_mass=np.float32(0.1))": lambda: atpid.Plant(grain_mass=np.float32(0.1)),
     "Plant(stiffness=np.int64(427))": lambda: atpid.Plant(stiffness=np.int64(427)),
@@ -228,3 +328,88 @@ def test_bad_api_input_is_a_one_line_value_error_naming_the_key(name):
 @pytest.mark.parametrize("name", API_VALID)
 def test_the_api_takes_numbers_of_any_kind(name):
     assert API_VALID[name]() is not None
+
+
+# --- every declared bound, on the command line and in the API -------------------------------
+
+COMBINED_FIRST = {"height"}  # checked with the mode and the plant (test_edges, COMMAND_LINE above)
+# the settings classes the API builds, by the prefix of their keys
+API_CLASSES = {
+    "sim": (atpid.SolverSettings, "atpid.SolverSettings"),
+    "pca": (atpid.PCASettings, "atpid.PCASettings"),
+    "objective": (atpid.ObjectiveSettings, "atpid.ObjectiveSettings"),
+    "tuning": (atpid.TuningSettings, "atpid.TuningSettings"),
+    "control": (ControlSettings, "ControlSettings"),
+    "sensor": (SensorSettings, "SensorSettings"),
+    "record": (RecordSettings, "RecordSettings"),
+}
+
+
+def beyond(declared) -> list:
+    """Values just outside a declared range: at an open bound, past a closed one."""
+    out = []
+    if declared.low is not None:
+        if declared.low_open:
+            out.append(int(declared.low) if declared.integer else declared.low)
+        else:
+            out.append(int(declared.low) - 1 if declared.integer else declared.low - max(abs(declared.low), 1.0))
+    if declared.high is not None:
+        if declared.high_open:
+            out.append(int(declared.high) if declared.integer else declared.high)
+        else:
+            out.append(int(declared.high) * 2 if declared.integer else declared.high * 2)
+    return out
+
+
+BOUNDS = [(key, value) for key, declared in RANGES.items() if key not in COMBINED_FIRST for value in beyond(declared)]
+
+
+@pytest.mark.parametrize("key, value", BOUNDS, ids=[f"{k}={v!r}" for k, v in BOUNDS])
+def test_every_declared_bound_is_refused_on_the_command_line(composer, key, value):
+    """The command line refuses a value just past each bound of ``RANGES``, with the message
+    the declaration states: ``key=value: must be <range>``."""
+    with pytest.raises(ValueError) as info:
+        composer(f"{key}={value!r}")
+    assert str(info.value).startswith(f"{key}={value!r}: must be {RANGES[key].describe()}"), str(info.value)
+
+
+API_BOUNDS = [(k, v) for k, v in BOUNDS if k.split(".")[0] in API_CLASSES]
+
+
+@pytest.mark.parametrize("key, value", API_BOUNDS, ids=[f"{k}={v!r}" for k, v in API_BOUNDS])
+def test_every_declared_bound_is_refused_by_the_api(key, value):
+    """The same bound through the settings class the API builds (the same declaration)."""
+    prefix, name = key.split(".")
+    cls = API_CLASSES[prefix][0]
+    if name not in {f.name for f in dataclasses.fields(cls)}:  # sim.duration, sim.trace_rate: the open loop's
+        cls = RunSettings
+    kw = {name: value}
+    if key == "control.compute_delay":
+        kw["duration"] = 1e9  # the run longer than the delay: the bound, not the combined check
+    with pytest.raises(ValueError) as info:
+        cls(**kw)
+    assert str(info.value).startswith(f"{key}={value!r}: must be {RANGES[key].describe()}"), str(info.value)
+
+
+def test_unusual_values_are_warned_once_and_accepted(caplog):
+    """Inside the range, outside the usual span: accepted, one warning naming key and value."""
+    for _ in range(3):
+        assert atpid.SolverSettings(rtol=1e-12).rtol == 1e-12
+    warnings = [r.getMessage() for r in caplog.records if "sim.rtol=1e-12" in r.getMessage()]
+    assert warnings == ["sim.rtol=1e-12: accepted, but unusual (usually in [1e-10, 0.0001])"]
+
+
+@pytest.mark.parametrize(
+    "make, key",
+    [
+        (lambda: atpid.TuningSettings(turn_divisor=3.0), "tuning.turn_divisor=3.0: ignored by tuning.method=cliff"),
+        (lambda: atpid.TuningSettings.paper(probes=5), "tuning.probes=5: ignored by tuning.method=paper"),
+        (
+            lambda: atpid.ObjectiveSettings(measure="paper", window_periods=80),
+            "objective.window_periods=80: ignored by objective.measure=paper",
+        ),
+    ],
+)
+def test_keys_the_chosen_method_ignores_are_warned_about(caplog, make, key):
+    make()
+    assert key in caplog.text

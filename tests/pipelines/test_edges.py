@@ -31,7 +31,7 @@ from pipelines.sweep import composition_error
         (["grain_mass=0.1,,0.2", "-m"], "grain_mass=0.1,,0.2"),
         (["amplitude=range(a,b)", "-m"], "range(a,b)"),
         (["control.schedule=[[0,0.02],[99,0.01]]", "control.duration=15"], "control.schedule time 99"),
-        (["control.schedule=[[0,0.02],[5,168]]"], "control.schedule amplitude at t=5=168"),
+        (["control.schedule=[[0,0.02],[5,168]]"], "control.schedule amplitude 168 at t=5: must be in (0, 10] m"),
         (["control.schedule=[[0,0.02],[5,0.5]]"], "Eq. (15)"),  # model mode: the container would exceed 5 m
     ],
 )

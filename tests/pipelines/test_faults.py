@@ -316,3 +316,130 @@ def test_report_names_an_unreadable_table(tmp_path, capsys):
         report.main([str(tmp_path), "--out", str(tmp_path / "r")])
     message = str(info.value.code)
     assert "\n" not in message and str(tmp_path / "results.parquet") in message
+
+
+# --- more faults: lost and garbage files, the live view, the progress channel, the report ----
+
+
+def dead_pid() -> int:
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    return proc.pid
+
+
+def test_a_garbage_merged_table_is_rebuilt_from_the_batches(here, reference):
+    assert sweep_into(here) == 0
+    (here.dir("sweep") / "results.parquet").write_bytes(b"garbage")
+    assert sweep_into(here) == 0 and "3 done already" in here.log  # resume reads the batches, not the table
+    pdt.assert_frame_equal(comparable(here.table("sweep")), comparable(reference))
+
+
+def test_a_lost_batch_is_recomputed(here, reference):
+    assert sweep_into(here) == 0
+    lost = batches(here)[0]
+    for path in [lost, *(here.dir("sweep") / TRACES).glob(f"*/{lost.name}")]:
+        path.unlink()
+    assert sweep_into(here) == 0 and "2 done already" in here.log
+    pdt.assert_frame_equal(comparable(here.table("sweep")), comparable(reference))
+
+
+@pytest.mark.parametrize("content", ["", "garbage", f"{2**40} 1 {os.uname().nodename}"])
+def test_a_garbage_or_dead_claim_is_taken_over(tmp_path, content):
+    """An empty claim (a kill between create and write), garbage, or a pid that is no process."""
+    claim = Claim(tmp_path, "k")
+    claim.path.parent.mkdir(parents=True)
+    claim.path.write_text(content)
+    old = time.time() - store.CLAIM_STALE_S - 1  # an empty one is taken once it is old
+    os.utime(claim.path, (old, old))
+    assert Claim(tmp_path, "k").take() is None
+
+
+def test_a_claim_of_an_exited_process_is_taken_over(tmp_path):
+    claim = Claim(tmp_path, "k")
+    claim.path.parent.mkdir(parents=True)
+    claim.path.write_text(f"{dead_pid()} 1 {os.uname().nodename}")
+    assert Claim(tmp_path, "k").take() is None
+
+
+def test_a_half_written_progress_line_is_taken_when_whole(tmp_path):
+    """A worker's tally line read while it is being written counts once, when it is whole."""
+    import threading
+
+    from pipelines.execute import Progress
+
+    seen = []
+    progress = Progress(2, stream=open(os.devnull, "w"))
+    progress.listeners.append(seen.extend)
+    follow = threading.Thread(target=progress.follow, args=(tmp_path, 0.02))
+    follow.start()
+    tally = tmp_path / "host-1"
+    tally.write_text('{"point": "a", "status": "ok"}\n{"point": "b", "sta')
+    time.sleep(0.2)
+    assert [p["point"] for p in seen] == ["a"] and progress.done == 1
+    with open(tally, "a") as f:
+        f.write('tus": "ok"}\n')
+    time.sleep(0.2)
+    progress.stop_following()
+    follow.join(timeout=5)
+    assert [p["point"] for p in seen] == ["a", "b"] and progress.done == 2
+
+
+def test_a_sweep_view_that_cannot_be_written_costs_no_point(here, reference):
+    (here.dir("sweep") / "sweep.rrd").mkdir(parents=True)  # a folder in the file's place
+    assert sweep_into(here, "record.sweep_view=true") == 0
+    pdt.assert_frame_equal(comparable(here.table("sweep")), comparable(reference))
+
+
+def test_a_sweep_view_that_fails_mid_sweep_says_so_once(here, monkeypatch, reference):
+    from pipelines import sweep_view
+
+    def broken(self, point):
+        raise RuntimeError("viewer gone")
+
+    monkeypatch.setattr(sweep_view.SweepView, "_add", broken)
+    assert sweep_into(here, "record.sweep_view=true") == 0
+    assert here.log.count("sweep view: stopped (RuntimeError: viewer gone)") == 1
+    pdt.assert_frame_equal(comparable(here.table("sweep")), comparable(reference))
+
+
+def test_leftovers_of_a_killed_sweep_are_ignored(here, reference):
+    """A killed sweep's progress folder, a merge's temporary and a batch's temporary."""
+    out = here.dir("sweep")
+    killed = out / ".progress" / str(dead_pid())
+    killed.mkdir(parents=True)
+    (killed / "host-1").write_text('{"half a li')
+    (out / f".results.parquet.{dead_pid()}.tmp").write_bytes(b"x")
+    assert sweep_into(here) == 0
+    assert not list(out.glob(".*.tmp"))
+    pdt.assert_frame_equal(comparable(here.table("sweep")), comparable(reference))
+
+
+def test_a_full_disk_at_the_merge_is_one_line_and_exit_3(here, monkeypatch, capsys):
+    written = store.write_table
+
+    def write(frame, path, *args, **kw):
+        if path.name == "results.parquet":
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        return written(frame, path, *args, **kw)
+
+    monkeypatch.setattr(store, "write_table", write)
+    assert sweep_into(here) == INCOMPLETE
+    err = capsys.readouterr().err
+    assert "no space left on the device" in err and "Traceback" not in err
+    monkeypatch.undo()
+    assert sweep_into(here) == 0 and "3 done already" in here.log  # the batches were kept
+
+
+def test_a_report_without_its_sweeps_config_or_a_trace_still_draws(here, capsys):
+    """An unreadable .hydra/config.yaml gives the default figures; a lost trace costs only its
+    figure, with a warning."""
+    from pipelines import report
+
+    assert here("+case=case_1", *SMALL, "name=one") == 0
+    (here.dir("one") / ".hydra" / "config.yaml").write_text("{{ not yaml")
+    for path in (here.dir("one") / TRACES / "tuning_candidates").glob("*"):
+        path.write_bytes(b"garbage")
+    report.main([str(here.dir("one")), "--out", str(here.root / "r")])
+    err = capsys.readouterr().err
+    assert "figure drawn without a trace that cannot be read" in err
+    assert (here.root / "r" / "summary.md").exists() and not (here.root / "r" / "fig24_tuning_candidates.png").exists()

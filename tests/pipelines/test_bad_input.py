@@ -296,15 +296,6 @@ API_TYPES = {
 }
 
 
-@pytest.mark.parametrize("name", API_TYPES)
-def test_a_wrong_object_in_the_api_is_a_one_line_type_error_naming_it(name):
-    call, shown = API_TYPES[name]
-    with pytest.raises(TypeError) as info:
-        call()
-    message = str(info.value)
-    assert shown in message and "\n" not in message, message
-
-
 API_VALID = {
     "Plant(grain_mass=np.float32(0.1))": lambda: atpid.Plant(grain_mass=np.float32(0.1)),
     "Plant(stiffness=np.int64(427))": lambda: atpid.Plant(stiffness=np.int64(427)),
@@ -316,13 +307,19 @@ API_VALID = {
 }
 
 
-@pytest.mark.parametrize("name", API)
-def test_bad_api_input_is_a_one_line_value_error_naming_the_key(name):
-    call, key = API[name]
-    with pytest.raises(ValueError) as info:
+API_CASES = [(name, *API[name], ValueError) for name in API] + [
+    (name, *API_TYPES[name], TypeError) for name in API_TYPES
+]
+
+
+@pytest.mark.parametrize("name, call, key, error", API_CASES, ids=[c[0] for c in API_CASES])
+def test_bad_api_input_is_a_one_line_error_naming_the_argument(name, call, key, error):
+    """A bad value is a ValueError, a wrong object where an atpid one belongs a TypeError: one
+    line naming the argument (and its value)."""
+    with pytest.raises(error) as info:
         call()
     message = str(info.value)
-    assert key in message and "\n" not in message, message
+    assert type(info.value) is error and key in message and "\n" not in message, message
 
 
 @pytest.mark.parametrize("name", API_VALID)

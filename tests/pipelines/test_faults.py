@@ -195,7 +195,7 @@ SIX = ["amplitude=0.01,0.015,0.02,0.025,0.03,0.035"]
 def killed_sweep(folder, kills: int):
     """A sweep whose loky workers all get SIGKILLed (the OOM killer) ``kills`` times, once per
     attempt, while at work on their chunks (this process computes points while they start)."""
-    proc = start_sweep(folder, "control.duration=1200", points=SIX)  # points of seconds, to kill them mid-way
+    proc = start_sweep(folder, "control.duration=300", points=SIX)  # points of seconds, to kill them mid-way
     for _ in range(kills):
         assert wait_for(lambda: len(busy_workers(proc.pid)) == 2)
         time.sleep(2.0)  # started, and at work
@@ -228,7 +228,7 @@ def test_a_worker_killed_every_time_leaves_failed_rows_naming_the_cause(tmp_path
     lost = table[table.status == "failed"]
     assert len(lost) >= 1 and lost.message.str.contains("TerminatedWorkerError").all()
     assert (table.status == "ok").sum() >= 2 and not lost.stale.any()  # the rows computed are kept
-    again = run_sweep(*SIX, *small("control.duration=1200"), "name=sweep", "-m", timeout=600, cwd=tmp_path)
+    again = run_sweep(*SIX, *small("control.duration=300"), "name=sweep", "-m", timeout=600, cwd=tmp_path)
     assert again.returncode == 0, again.stderr[-3000:]
     assert (pd.read_parquet(out / "results.parquet").status == "ok").all()
 

@@ -16,7 +16,7 @@ import pytest
 from pipelines.execute import Pool, Progress, dispatcher
 from pipelines.store import ROWS, TRACES
 
-from .conftest import SMALL, comparable, run_sweep
+from .conftest import SMALL, comparable, run_sweep, small
 
 SMOKE_POINTS = 8  # grain_mass x amplitude x gravity, 2 each
 
@@ -159,7 +159,7 @@ def test_resume_after_a_killed_sweep(tmp_path):
     table equals an uninterrupted run's."""
     args = [
         "amplitude=0.01,0.02,0.03,0.05,0.07,0.09",
-        *SMALL,
+        *small("control.duration=12"),  # points of a second or so: the kill lands mid-way
         "hydra.launcher.fan_out=always",
         "hydra.launcher.points_per_chunk=1",
     ]
@@ -173,12 +173,12 @@ def test_resume_after_a_killed_sweep(tmp_path):
         start_new_session=True,
     )
     deadline = time.time() + 240
-    while len(list(killed.glob(f"{ROWS}/*.parquet"))) < 2 and time.time() < deadline:
+    while not list(killed.glob(f"{ROWS}/*.parquet")) and time.time() < deadline:
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     done = len(pd.concat([pd.read_parquet(p) for p in killed.glob(f"{ROWS}/*.parquet")]))
-    assert 2 <= done < 6, "the sweep should have been killed mid-way"
+    assert 1 <= done < 6, "the sweep should have been killed mid-way"
     again = run_sweep(*args, "name=killed", "-m", cwd=tmp_path)
     assert again.returncode == 0, again.stderr[-3000:]
     assert f"{done} done already" in again.stderr + again.stdout

@@ -3,7 +3,7 @@
 # case_2_sec2 and case_3_sec2 are the paper's Sec. 3.5 cases 2 and 3 with the grain masses of Sec. 2.2
 # (conf/case/case_2_sec2.yaml says why).
 name: paper_cases
-figures: [sensitivity, tuning, closed_loops]   # Fig. 24 from case 1
+figures: [sensitivity, tuning]   # Fig. 24 from case 1; its closed loops are in the tables
 hydra:
   sweeper:
     params:

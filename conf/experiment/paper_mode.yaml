@@ -5,7 +5,7 @@ defaults:
   - override /tuning: paper
   - override /objective: paper
 name: paper_mode
-figures: [sensitivity, tuning, closed_loops]   # Fig. 24's paper-tuning panel
+figures: [sensitivity, tuning]   # Fig. 24's paper-tuning panel
 hydra:
   sweeper:
     params:

@@ -158,9 +158,9 @@ def test_valid_command_line_input_is_accepted(composer, line):
     assert point.amplitude > 0
 
 
-@pytest.mark.parametrize(
-    "line", ["control.schedule=[[0,abc]]", "sim.rtol=1", "frequency=1000", "name=", "no_such_key=1", "tuning=foo"]
-)
+# one of each kind through the real command (a type at composition, an atpid check, a group's
+# option); every other refusal takes the same path in this process (COMMAND_LINE, test_edges)
+@pytest.mark.parametrize("line", ["control.schedule=[[0,abc]]", "frequency=1000", "tuning=foo"])
 @pytest.mark.parametrize("multirun", [False, True])
 def test_one_line_and_exit_2_in_both_modes(tmp_path, line, multirun):
     proc = run_sweep(*line.split(), *SMALL, *(["-m"] if multirun else []), cwd=tmp_path)

@@ -206,6 +206,7 @@ def killed_sweep(folder, kills: int):
     return proc, output
 
 
+@pytest.mark.slow  # its retry is also the first half of the next test's
 def test_a_worker_killed_once_costs_a_rerun_not_the_sweep(tmp_path):
     """loky stops every chunk in flight when a worker dies; the sweep runs the points without a
     row once more and the table is whole."""
@@ -422,11 +423,11 @@ def test_a_full_disk_at_the_merge_is_one_line_and_exit_3(here, monkeypatch, caps
             raise OSError(errno.ENOSPC, "No space left on device", str(path))
         return written(frame, path, *args, **kw)
 
-    monkeypatch.setattr(store, "write_table", write)
-    assert sweep_into(here) == INCOMPLETE
+    with monkeypatch.context() as full:  # (not monkeypatch.undo(): that would undo the fixture's chdir)
+        full.setattr(store, "write_table", write)
+        assert sweep_into(here) == INCOMPLETE
     err = capsys.readouterr().err
     assert "no space left on the device" in err and "Traceback" not in err
-    monkeypatch.undo()
     assert sweep_into(here) == 0 and "3 done already" in here.log  # the batches were kept
 
 

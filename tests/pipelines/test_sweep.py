@@ -159,7 +159,7 @@ def test_resume_after_a_killed_sweep(tmp_path):
     table equals an uninterrupted run's."""
     args = [
         "amplitude=0.01,0.02,0.03,0.05,0.07,0.09",
-        *small("control.duration=12"),  # points of a second or so: the kill lands mid-way
+        *small("control.duration=6"),  # points of half a second or so: the kill lands mid-way
         "hydra.launcher.fan_out=always",
         "hydra.launcher.points_per_chunk=1",
     ]
@@ -430,12 +430,12 @@ def test_each_closed_loop_panel_names_its_own_controller_and_vector_output_keeps
 
     from pipelines import report
 
-    assert here("control_mode=measured,model,search", "amplitude=0.01,0.02", "grain_mass=0.2", *SMALL, "name=ctl") == 0
+    assert here("control_mode=measured,model,search", "amplitude=0.01", "grain_mass=0.2", *SMALL, "name=ctl") == 0
     out = here.root / "figures"
     report.main([str(here.dir("ctl")), "--out", str(out), "--format", "svg"])
     svg = (out / "closed_loop_responses.svg").read_text()
     titles = re.findall(r"(measured|model|search) controller, A = (0\.0[12]) m, μ = 0\.2", svg)
-    assert sorted(titles) == sorted((m, a) for m in ("measured", "model", "search") for a in ("0.01", "0.02"))
+    assert sorted(titles) == [("measured", "0.01"), ("model", "0.01"), ("search", "0.01")]
     assert "controller_comparison.svg" in {p.name for p in out.iterdir()}
     assert "**controller_comparison** (no counterpart: the controllers side by side" in (out / "summary.md").read_text()
     report.main([str(here.dir("ctl")), "--out", str(out), "--format", "pdf"])

@@ -8,6 +8,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from matplotlib.ticker import MaxNLocator
 
 from .load import nearest, paper_mode, tagged, trace
 from .reference import PAPER_AMPLITUDES
@@ -115,7 +116,9 @@ def tuning_figure(data: pd.DataFrame, out: Path, written: list[Path]) -> None:
         # the order by colour (the searches close in on the edge: numbers there would pile up)
         order = dict(cmap="viridis", vmin=c.iteration.min(), vmax=c.iteration.max())
         dots = ax.scatter(c.height, c.response_amplitude, c=c.iteration, s=26, zorder=3, label="candidates", **order)
-        fig.colorbar(dots, ax=ax, label="candidate, in the search's order", pad=0.01)
+        bar = fig.colorbar(dots, ax=ax, label="candidate, in the search's order", pad=0.01)
+        bar.locator = MaxNLocator(integer=True)  # candidates are counted: whole numbers
+        bar.update_ticks()
         best = c[c.kept]
         ax.plot(
             best.height, best.response_amplitude, "*", ms=14, color="C3", mec="k", label=f"h_opt = {row.h_opt:.4f} m"
@@ -129,8 +132,12 @@ def tuning_figure(data: pd.DataFrame, out: Path, written: list[Path]) -> None:
             inset = ax.inset_axes([0.52, 0.1, 0.45, 0.42])  # lower right: the heights above the edge respond high
             inset.scatter(near.height, near.response_amplitude, c=near.iteration, s=20, zorder=3, **order)
             inset.plot(best.height, best.response_amplitude, "*", ms=11, color="C3", mec="k")
-            for i, h, a in zip(near.iteration, near.height, near.response_amplitude, strict=True):
-                inset.annotate(str(i), (h, a), textcoords="offset points", xytext=(3, 2), fontsize=6, color="0.3")
+            # numbers above and below in turn, in the order of height: neighbours at the edge stay apart
+            for k, (h, i, a) in enumerate(sorted(zip(near.height, near.iteration, near.response_amplitude))):
+                inset.annotate(
+                    str(i), (h, a), textcoords="offset points", xytext=(3, 4 if k % 2 else -8), fontsize=6, color="0.3"
+                )
+            inset.margins(y=0.3)  # room for the numbers below the lowest candidates
             inset.tick_params(labelsize=6)
             inset.set_title(f"within 3 % of h_opt: {len(near)} candidates", fontsize=7)
             inset.grid(True, alpha=0.3)

@@ -18,6 +18,7 @@ from .complex_model import (
     HeightSchedule,
     SolverSettings,
     Trajectory,
+    check_base_motion,
     check_run_memory,
     check_samples,
     simulate,
@@ -205,11 +206,7 @@ def run_closed_loop(
     excitation = Excitation.build(amplitude, control.schedule, f)
     # the command line's checks, for a caller of the API too
     for a in excitation.amplitudes:
-        if a > plant.max_height:
-            raise ValueError(
-                f"amplitude={a!r}: a base motion larger than the ceiling's travel plant.max_height="
-                f"{plant.max_height:g} m is outside the model"
-            )
+        check_base_motion("amplitude", a, plant)
     if isinstance(sensor, SensorSettings) and sensor.rate < 2 * f:
         raise ValueError(
             f"sensor.rate={sensor.rate!r}: below twice the vibration frequency ({2 * f:.3g} Hz), the laser cannot "

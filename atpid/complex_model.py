@@ -481,6 +481,16 @@ def check_run_memory(key: str, value, duration: float, frequency: float, copies:
         )
 
 
+def check_base_motion(key: str, amplitude: float, plant: Plant) -> None:
+    """Refuse a base motion larger than the ceiling's travel: outside the model (the command
+    line, the closed loop and ``simulate`` say it alike)."""
+    if amplitude > plant.max_height:
+        raise ValueError(
+            f"{key}={amplitude!r}: a base motion larger than the ceiling's travel "
+            f"plant.max_height={plant.max_height:g} m is outside the model"
+        )
+
+
 def check_samples(key: str, rate: float, duration: float, over: str) -> None:
     """Refuse a sampling rate that would give more than ``MAX_SAMPLES`` over a run."""
     if rate * duration > MAX_SAMPLES:
@@ -550,11 +560,7 @@ def simulate(
     require_instance("solver", solver, SolverSettings, optional=True)
     if not (is_number(amplitude) and amplitude >= 0):
         raise ValueError(f"amplitude={amplitude!r}: must be a finite number >= 0 (m)")
-    if amplitude > plant.max_height:  # as the command line
-        raise ValueError(
-            f"amplitude={amplitude!r}: a base motion larger than the ceiling's travel "
-            f"plant.max_height={plant.max_height:g} m is outside the model"
-        )
+    check_base_motion("amplitude", amplitude, plant)
     if not is_number(t0):
         raise ValueError(f"t0={t0!r}: must be a finite number (s)")
     if not (is_number(t_end) and t_end > t0):

@@ -18,7 +18,7 @@ from .complex_model import SolverSettings
 from .plant import Plant
 from .predictive_control import ObjectiveSettings, OptimisationResult, PCASettings, optimise_height
 from .ranges import RANGES, check_fields
-from .settings import is_number
+from .settings import is_number, require_bool
 from .simplified_model import clamp_height, predict_height
 from .tuning import TuningSettings
 
@@ -62,8 +62,7 @@ class ControlSettings:
     measured_delay: bool = False
 
     def __post_init__(self) -> None:
-        if not isinstance(self.measured_delay, bool):
-            raise ValueError(f"control.measured_delay={self.measured_delay!r}: must be true or false")
+        require_bool("control.measured_delay", self.measured_delay)
         check_fields(self, "control")
         if self.compute_delay >= self.duration:
             raise ValueError(

@@ -23,6 +23,7 @@ from .closed_loop import SensorSettings, closed_loop_metrics, run_closed_loop
 from .complex_model import (
     SolverSettings,
     Trajectory,
+    check_base_motion,
     check_run_memory,
     check_samples,
     compile_kernels,
@@ -33,7 +34,7 @@ from .criteria import check_run
 from .plant import Plant
 from .predictive_control import ObjectiveSettings, PCASettings, optimise_height
 from .ranges import check, check_fields
-from .settings import require_instance
+from .settings import require_bool, require_instance
 from .simplified_model import closed_amplitude, excitation_frequency, predict_height, simplified_amplitude
 from .tuning import TuningSettings
 
@@ -103,13 +104,8 @@ class RecordSettings:
                 raise ValueError(
                     f"record.connect_url={self.connect_url!r}: must look like rerun+http://HOST:PORT/proxy"
                 )
-        if not isinstance(self.rerun, bool) or not isinstance(self.sweep_view, bool):
-            key, value = (
-                ("record.rerun", self.rerun)
-                if not isinstance(self.rerun, bool)
-                else ("record.sweep_view", self.sweep_view)
-            )
-            raise ValueError(f"{key}={value!r}: must be true or false")
+        require_bool("record.rerun", self.rerun)
+        require_bool("record.sweep_view", self.sweep_view)
         check_fields(self, "record")
 
 
@@ -185,11 +181,7 @@ class OperatingPoint:
                 )
             amplitudes.append((f"control.schedule amplitude at t={t!r}", a))
         for key, a in amplitudes:
-            if a > plant.max_height:
-                raise ValueError(
-                    f"{key}={a!r}: a base motion larger than the ceiling's travel "
-                    f"plant.max_height={plant.max_height:g} m is outside the model"
-                )
+            check_base_motion(key, a, plant)
             if mode is ControlMode.MODEL:
                 h_raw = predict_height(plant, simplified_amplitude(plant, a, self.frequency), clamp=False)
                 if h_raw > plant.max_height:

@@ -27,15 +27,6 @@ PAPER_DEFAULTS: dict[str, float] = {
 }
 
 
-def _require(name: str, value: float, ok: bool, what: str) -> None:
-    if not ok:
-        raise ValueError(f"{name}={value!r}: {what}")
-
-
-MAX_GRAIN_FRACTION = 0.99  # mu = 0.999 leaves the first cycle without a floor return
-MAX_GRAVITY = 100.0  # m/s^2; Jupiter's is 24.8
-
-
 @dataclass(frozen=True)
 class Plant:
     """Beam, grain and container of the ATPID test stand.
@@ -83,12 +74,10 @@ class Plant:
         for f in fields(self):  # grain_mass and gravity are the operating point's, the rest plant.*
             key = f.name if f.name in ("grain_mass", "gravity") else f"plant.{f.name}"
             check(key, getattr(self, f.name))
-        _require(
-            "max_height",
-            self.max_height,
-            self.max_height > self.closed_height,
-            f"must exceed the closed height 2r = {self.closed_height:g} m",
-        )
+        if not self.max_height > self.closed_height:
+            raise ValueError(
+                f"max_height={self.max_height!r}: must exceed the closed height 2r = {self.closed_height:g} m"
+            )
 
     # --- derived quantities -------------------------------------------------------------
     @property

@@ -93,7 +93,8 @@ RANGES: dict[str, Range] = {
     "grain_mass": Range(
         "grain mass as a fraction mu of the whole mass",
         high=0.99,
-        why="above, the beam is a small appendix of the grain and the first cycle degenerates",
+        why="above, the beam is a small appendix of the grain and the first cycle degenerates (mu = 0.999 "
+        "leaves it without a floor return)",
     ),
     "gravity": Range("gravitational acceleration g (0: none; Jupiter's is 24.8)", "m/s^2", low_open=False, high=100.0),
     "height": Range("container height for control_mode=fixed, in [2r, plant.max_height]", "m"),

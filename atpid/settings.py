@@ -31,6 +31,13 @@ def is_number(value) -> bool:
         return False
 
 
+def require_bool(key: str, value) -> bool:
+    """``value`` if it is a bool (not 1, not "yes"); ``ValueError`` naming the key otherwise."""
+    if not isinstance(value, bool):
+        raise ValueError(f"{key}={value!r}: must be true or false")
+    return value
+
+
 def require_instance(key: str, value, cls: type, *, optional: bool = False):
     """``value`` if it is a ``cls`` (or None with ``optional``); ``TypeError`` naming the
     argument and the value otherwise."""

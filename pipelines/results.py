@@ -213,7 +213,8 @@ def config_hash(config) -> str:
         from omegaconf import OmegaConf
 
         config = OmegaConf.to_container(config, resolve=True)
-    data = {k: v for k, v in config.items() if k not in ("name", "resume", "hydra", "figures")}
+    unkeyed = {"hydra", *(k for k in UNKEYED if "." not in k)}
+    data = {k: v for k, v in config.items() if k not in unkeyed}
     if "record" in data:
         data["record"] = {k: v for k, v in data["record"].items() if k not in RECORD_UNKEYED}
     return hashlib.sha256(dumps(data).encode()).hexdigest()[:16]

@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run demo test test-all benchmark lint clean paper wheel-check
+.PHONY: run demo test test-all benchmark lint clean paper design-map predictor wheel-check
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -46,6 +46,20 @@ clean:
 paper: $(STAMP)
 	$(PY) -m pipelines.paper --out reports/paper
 
+# Beyond the paper: the design map (2,560 decisions over A, mu, g; ~4 min on two cores), a
+# predictor trained on it (data/sweeps/design_map/predictor.npz: the fit, and 200 held-out points
+# labelled by dense scans, ~5 min), and the paper's report with the map's figures.
+design-map: $(STAMP)
+	$(PY) -m pipelines.sweep +experiment=design_map -m
+	$(PY) -m pipelines.train_predictor data/sweeps/design_map
+	$(PY) -m pipelines.paper --out reports/paper --design-map
+
+# Ship the map's predictor as atpid's own (atpid/predictors/paper.npz), then the report again:
+# the learned-start studies are keyed on the shipped file and rerun.
+predictor: design-map
+	cp data/sweeps/design_map/predictor.npz atpid/predictors/paper.npz
+	$(PY) -m pipelines.paper --out reports/paper --design-map
+
 # The installed package outside the checkout: build the wheel, install it into a fresh venv, run
 # the main sweep and its report from an empty folder (CI runs this after the tests).
 WHEEL_TMP := $(shell mktemp -d -u /tmp/atpid-wheel.XXXXXX)
@@ -58,5 +72,7 @@ wheel-check: $(STAMP)
 	test -f $(WHEEL_TMP)/data/sweeps/wheel/results.parquet && test -f $(WHEEL_TMP)/reports/wheel/summary.md
 	$(WHEEL_TMP)/venv/bin/python -c "import pandas as pd; t = pd.read_parquet('$(WHEEL_TMP)/data/sweeps/wheel/results.parquet'); \
 		assert len(t) == 3 and (t.status == 'ok').all() and t.source_hash.nunique() == 1, t; print(t[['grain_mass', 'h_opt', 'source_hash']])"
+	cd $(WHEEL_TMP) && ./venv/bin/python -c "import atpid; h = atpid.predict_optimal_height(atpid.Plant(grain_mass=0.1), 0.02); \
+		assert 0.3 < h < 0.5, h; print('shipped predictor:', h, 'm')"
 	rm -rf $(WHEEL_TMP) dist
 	@echo "wheel-check: the installed package ran a sweep and its report from an empty folder"

@@ -4,17 +4,19 @@ from .closed_loop import ClosedLoopRun, SensorSettings, run_closed_loop
 from .complex_model import HeightSchedule, SolverSettings, Status, Trajectory, compile_kernels, simulate
 from .controllers import ControlSettings, make_controller
 from .criteria import CriteriaResult, check_impacts, check_run
+from .objective import Objective, ObjectiveSettings, mean_amplitude, steady_amplitude
 from .operating_point import ControlMode, OperatingPoint, PointResult, RecordSettings, RunSettings, run_point
 from .plant import PAPER_DEFAULTS, Plant
 from .predictive_control import (
+    DecisionSettings,
     LoopOutcome,
-    ObjectiveSettings,
     OptimisationResult,
     PCASettings,
     first_cycle,
     general_height,
     optimise_height,
 )
+from .predictor import HeightPredictor, predict_optimal_height
 from .simplified_model import (
     clamp_height,
     closed_amplitude,
@@ -38,8 +40,14 @@ __all__ = [
     "SensorSettings",
     "make_controller",
     "run_closed_loop",
+    "DecisionSettings",
+    "HeightPredictor",
     "LoopOutcome",
+    "Objective",
     "ObjectiveSettings",
+    "mean_amplitude",
+    "predict_optimal_height",
+    "steady_amplitude",
     "OptimisationResult",
     "PCASettings",
     "SearchResult",

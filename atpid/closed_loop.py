@@ -25,6 +25,7 @@ from .complex_model import (
     step_values,
 )
 from .controllers import Command, Controller, ControlSettings, Observations
+from .objective import amplitude_between, amplitude_envelope
 from .plant import Plant
 from .ranges import check, check_fields
 from .settings import require_instance
@@ -119,7 +120,7 @@ class ClosedLoopRun:
     def segment_amplitudes(self, periods: float = 2.0) -> list[float]:
         """Steady amplitude at the end of each excitation segment (m)."""
         run = self.trajectory
-        return [run.amplitude_between(max(a, b - periods * run.period), b) for a, b in self.segment_bounds()]
+        return [amplitude_between(run, max(a, b - periods * run.period), b) for a, b in self.segment_bounds()]
 
     def delays(self) -> list[tuple[float, float]]:
         """Per excitation change: (detection delay, adaptation delay) in s; the adaptation
@@ -138,7 +139,7 @@ class ClosedLoopRun:
         """Per segment: time from its start until the amplitude stays within ``band`` of its
         final value (s). The per-period amplitude is averaged over ``smooth_periods`` periods
         first: with an irregular grain it fluctuates by a few percent around its mean."""
-        env = self.trajectory.amplitude_envelope()
+        env = amplitude_envelope(self.trajectory)
         env["response_amplitude"] = env.response_amplitude.rolling(smooth_periods, min_periods=1).mean()
         out = []
         for a, b in self.segment_bounds():

@@ -346,50 +346,6 @@ class Trajectory:
         """Times and values of the beam's turning points (v_s = 0) on the continuous solution."""
         return K.beam_extrema(self.knots_t, self.knots_y, self.knots_f, float(t_from), float(t_to))
 
-    def steady_amplitude(self, periods: float = 2.0) -> float:
-        """Half the peak-to-peak of x_s over the last ``periods`` vibration periods (m), Sec. 3.6's measure."""
-        t_from = self.t_end - periods * self.period
-        if t_from < self.t0:
-            raise ValueError(f"periods={periods!r}: the run is shorter than {periods} periods")
-        return self.amplitude_between(t_from, self.t_end)
-
-    def amplitude_between(self, t_from: float, t_to: float) -> float:
-        """Half the peak-to-peak of x_s over [t_from, t_to] (m): its turning points and the ends."""
-        _, xr = self.beam_extrema(t_from, t_to)
-        ends = self.at(np.array([t_from, t_to]))[:, 0]
-        values = np.concatenate([xr, ends])
-        return 0.5 * float(values.max() - values.min())
-
-    def mean_amplitude(self, periods: int) -> tuple[float, float]:
-        """Mean of the per-period half peak-to-peak amplitudes of x_s over the run's last
-        ``periods`` whole periods, and its standard error (m): the robust steady response
-        (``atpid.ObjectiveSettings``). The standard error is the spread of the per-period
-        values over sqrt(periods), 0 for a periodic motion."""
-        edges = self.t_end - self.period * np.arange(periods, -1, -1)
-        if edges[0] < self.t0 - 1e-9 * self.period:
-            raise ValueError(f"periods={periods!r}: the run is shorter than {periods} periods")
-        tr, xr = self.beam_extrema(edges[0], self.t_end)
-        ends = self.at(edges)[:, 0]
-        k = np.clip(np.searchsorted(edges, tr, side="right") - 1, 0, periods - 1)  # period of each extremum
-        hi = np.maximum(ends[:-1], ends[1:])
-        lo = np.minimum(ends[:-1], ends[1:])
-        np.maximum.at(hi, k, xr)
-        np.minimum.at(lo, k, xr)
-        window = 0.5 * (hi - lo)
-        error = float(np.std(window, ddof=1) / math.sqrt(periods)) if periods > 1 else math.nan
-        return float(np.mean(window)), error
-
-    def amplitude_envelope(self) -> pd.DataFrame:
-        """Per vibration period: time and half peak-to-peak of x_s (m)."""
-        starts = np.arange(self.t0, self.t_end - self.period + 1e-12, self.period)
-        tr, xr = self.beam_extrema()
-        rows = []
-        for s in starts:
-            sel = (tr >= s) & (tr < s + self.period)
-            if sel.sum() >= 2:
-                rows.append((s + self.period, 0.5 * (xr[sel].max() - xr[sel].min())))
-        return pd.DataFrame(rows, columns=["t", "response_amplitude"])
-
     def to_frame(self) -> pd.DataFrame:
         """The arrays as a pandas DataFrame (one row per sample), with h, floor and ceiling."""
         r = self.plant.grain_radius
@@ -516,7 +472,8 @@ def compile_kernels() -> bool:
     from .plant import Plant
 
     plant = Plant()
-    simulate(plant, 0.02, 0.3, 2.0 / plant.resonance_hz).steady_amplitude(periods=1)
+    run = simulate(plant, 0.02, 0.3, 2.0 / plant.resonance_hz)
+    run.beam_extrema(run.t_end - run.period, run.t_end)  # the response measures' kernel
     _compiled = True
     return True
 

@@ -14,13 +14,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .complex_model import SolverSettings
 from .plant import Plant
-from .predictive_control import ObjectiveSettings, OptimisationResult, PCASettings, optimise_height
+from .predictive_control import DecisionSettings, OptimisationResult, optimise_height
 from .ranges import RANGES, check_fields
 from .settings import is_number, require_bool
 from .simplified_model import clamp_height, predict_height
-from .tuning import TuningSettings
 
 
 @dataclass(frozen=True)
@@ -201,6 +199,8 @@ class ModelBasedController(Controller):
     ``known`` is a decision already made on this same model (a sweep row's): it is taken again,
     not recomputed, when the measured excitation amplitude lies within the detection threshold
     of its amplitude, the band within which this controller counts an excitation as unchanged.
+    With ``decision.pca.start="learned"`` each decision starts from the height predictor
+    instead of the loop (a few CM runs).
     """
 
     mode = "model"
@@ -209,10 +209,7 @@ class ModelBasedController(Controller):
         self,
         model: Plant,
         settings: ControlSettings,
-        pca: PCASettings,
-        tuning: TuningSettings,
-        solver: SolverSettings | None = None,
-        objective: ObjectiveSettings = ObjectiveSettings(),
+        decision: DecisionSettings = DecisionSettings(),
         known: OptimisationResult | None = None,
     ):
         self.model = model
@@ -220,7 +217,7 @@ class ModelBasedController(Controller):
         self.threshold = settings.detection_threshold
         self.compute_delay = settings.compute_delay
         self.measured_delay = settings.measured_delay
-        self.pca, self.tuning, self.solver, self.objective = pca, tuning, solver, objective
+        self.decision = decision
         self.current: float | None = None
         self.results: list = []
 
@@ -236,15 +233,7 @@ class ModelBasedController(Controller):
             result, compute, reason = known, 0.0, f"{reason} (the decision at A = {known.amplitude:.4f} m, reused)"
             delay = known.compute_s if self.measured_delay else self.compute_delay
         else:
-            result = optimise_height(
-                self.model,
-                a,
-                frequency=obs.frequency,
-                pca=self.pca,
-                tuning=self.tuning,
-                objective=self.objective,
-                solver=self.solver,
-            )
+            result = optimise_height(self.model, a, self.decision, frequency=obs.frequency)
             compute = time.perf_counter() - start
             delay = compute if self.measured_delay else self.compute_delay
         self.current = a
@@ -294,10 +283,7 @@ def make_controller(
     control: ControlSettings,
     *,
     height: float | None = None,
-    pca: PCASettings = PCASettings(),
-    tuning: TuningSettings = TuningSettings(),
-    objective: ObjectiveSettings = ObjectiveSettings(),
-    solver: SolverSettings | None = None,
+    decision: DecisionSettings = DecisionSettings(),
     known: OptimisationResult | None = None,
 ) -> Controller:
     """The controller of a control mode; ``model`` gets a model with the configured k_s error
@@ -314,5 +300,5 @@ def make_controller(
         case "model":
             model = plant.replace(stiffness=plant.stiffness * (1 + control.model_stiffness_error))
             known = known if control.model_stiffness_error == 0 else None
-            return ModelBasedController(model, control, pca, tuning, solver, objective, known)
+            return ModelBasedController(model, control, decision, known)
     raise ValueError(f"control_mode={mode!r}: no controller for this mode")

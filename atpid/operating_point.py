@@ -31,8 +31,9 @@ from .complex_model import (
 )
 from .controllers import ClosedController, ControlSettings, ModelBasedController, make_controller
 from .criteria import check_run
+from .objective import ObjectiveSettings, steady_amplitude
 from .plant import Plant
-from .predictive_control import ObjectiveSettings, PCASettings, optimise_height
+from .predictive_control import DecisionSettings, PCASettings, optimise_height
 from .ranges import check, check_fields
 from .settings import require_bool, require_instance
 from .simplified_model import closed_amplitude, excitation_frequency, predict_height, simplified_amplitude
@@ -43,7 +44,8 @@ class ControlMode(enum.Enum):
     CLOSED = "closed"  # h = 2r throughout
     FIXED = "fixed"  # a given height throughout
     MEASURED = "measured"  # closed loop, unknown system (Sec. 2.2)
-    MODEL = "model"  # model-based PCA (Sec. 3)
+    MODEL = "model"  # model-based PCA (Sec. 3), then the closed loop under its controller
+    DECISION = "decision"  # the model-based decision alone: SM, loop, search, efficiency; no closed loop
     SEARCH = "search"  # closed loop, model-free hill climbing (baseline)
 
 
@@ -143,6 +145,16 @@ class OperatingPoint:
         return ControlMode(self.control_mode)
 
     @property
+    def decision(self) -> DecisionSettings:
+        """The settings a height decision reads (loop, search, measure, integrator)."""
+        return DecisionSettings(self.pca, self.tuning, self.objective, self.sim)
+
+    @property
+    def decides(self) -> bool:
+        """The point makes the model-based decision itself (its row has h_opt)."""
+        return self.mode in (ControlMode.MODEL, ControlMode.DECISION)
+
+    @property
     def runs_closed_loop(self) -> bool:
         """The point runs the closed-loop simulator: a controller's mode, or any under a schedule."""
         return self.mode in (ControlMode.MEASURED, ControlMode.SEARCH, ControlMode.MODEL) or bool(self.control.schedule)
@@ -161,6 +173,11 @@ class OperatingPoint:
         except ValueError:
             choices = ", ".join(m.value for m in ControlMode)
             raise ValueError(f"control_mode={self.control_mode!r}: must be one of {choices}") from None
+        if mode is ControlMode.DECISION and self.control.schedule:
+            raise ValueError(
+                "control_mode=decision: one decision at one amplitude, with no closed loop; a control.schedule "
+                "needs one (control_mode=model)"
+            )
         plant = self.build_plant()
         if self.frequency is not None:
             excitation_frequency(plant, self.frequency)
@@ -182,7 +199,7 @@ class OperatingPoint:
             amplitudes.append((f"control.schedule amplitude at t={t!r}", a))
         for key, a in amplitudes:
             check_base_motion(key, a, plant)
-            if mode is ControlMode.MODEL:
+            if mode in (ControlMode.MODEL, ControlMode.DECISION):
                 h_raw = predict_height(plant, simplified_amplitude(plant, a, self.frequency), clamp=False)
                 if h_raw > plant.max_height:
                     raise ValueError(
@@ -190,6 +207,13 @@ class OperatingPoint:
                         f"{plant.max_height:g} m; raise plant.max_height (the sensitivity studies use 40)"
                     )
         self._check_size(plant)
+        if self.pca.start == "learned" and (mode in (ControlMode.MODEL, ControlMode.DECISION)):
+            from .predictor import shipped_predictor
+
+            model = plant.replace(stiffness=plant.stiffness * (1 + self.control.model_stiffness_error))
+            f = excitation_frequency(model, self.frequency)
+            for key, a in amplitudes:  # the learned start refuses outside its domain, before any work
+                shipped_predictor().predict_for(model, a, key=key, frequency=f)
         if mode is ControlMode.FIXED:
             h = self.height
             if h is None or not (math.isfinite(h) and plant.closed_height <= h <= plant.max_height):
@@ -207,7 +231,7 @@ class OperatingPoint:
         runs = [("sim.duration", self.run.duration, self.run.duration)]  # key, its value, the run (s)
         if self.runs_closed_loop:
             runs.append(("control.duration", control.duration, control.duration))
-        if self.mode is ControlMode.MODEL:  # the decision's runs: the loop's, and each judged height's
+        if self.decides:  # the decision's runs: the loop's, and each judged height's
             runs.append(("pca.cm_duration", self.pca.cm_duration, self.pca.cm_duration))
             judged = (self.objective.transient_periods + self.objective.window_periods) / f
             runs.append(("objective.window_periods", self.objective.window_periods, judged))
@@ -278,7 +302,7 @@ def _run_open_loop(point: OperatingPoint, plant: Plant) -> PointResult:
     start = time.perf_counter()
     run = simulate(plant, point.amplitude, height, point.run.duration, frequency=point.frequency, solver=point.sim)
     compute = time.perf_counter() - start
-    amp = run.steady_amplitude() if run.t_end - run.t0 > 2 * run.period else math.nan
+    amp = steady_amplitude(run) if run.t_end - run.t0 > 2 * run.period else math.nan
     # the closed damper is its own reference: exactly 0 % reduction, not the 0.05 % by which its
     # simulated steady state differs from the linear closed-damper amplitude
     closed = ControlMode(point.control_mode) is ControlMode.CLOSED and math.isfinite(amp)
@@ -305,15 +329,7 @@ def _run_open_loop(point: OperatingPoint, plant: Plant) -> PointResult:
 
 def _run_model(point: OperatingPoint, plant: Plant) -> tuple[PointResult, object]:
     """The model-based decision of a point (the sensitivity studies' row) and its result."""
-    result = optimise_height(
-        plant,
-        point.amplitude,
-        frequency=point.frequency,
-        pca=point.pca,
-        objective=point.objective,
-        tuning=point.tuning,
-        solver=point.sim,
-    )
+    result = optimise_height(plant, point.amplitude, point.decision, frequency=point.frequency)
     row = result.to_row()
     for key in ("amplitude", "grain_mass", "gravity", "frequency"):
         row.pop(key)
@@ -331,10 +347,7 @@ def _run_closed_loop(point: OperatingPoint, plant: Plant, on_tick: Tick | None, 
         plant,
         control,
         height=point.height,
-        pca=point.pca,
-        tuning=point.tuning,
-        objective=point.objective,
-        solver=point.sim,
+        decision=point.decision,
         known=decided,
     )
     kw = dict(amplitude=point.amplitude, control=control, solver=point.sim, frequency=point.frequency)
@@ -366,6 +379,8 @@ def _dispatch(point: OperatingPoint, plant: Plant, on_tick: Tick | None) -> Poin
             loop.row = {**offline.row, **{k: v for k, v in loop.row.items() if k not in ("status", "message")}}
             loop.traces = {**offline.traces, **loop.traces}
             return loop
+        case ControlMode.DECISION if not point.control.schedule:
+            return _run_model(point, plant)[0]
         case _:  # the controllers' modes, and every mode under an excitation schedule
             return _run_closed_loop(point, plant, on_tick)
 

@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 import time
@@ -22,7 +23,8 @@ import pandas as pd
 from scipy.optimize import brentq
 
 from .complex_model import SolverSettings, Trajectory, check_run_memory, compile_kernels, simulate
-from .criteria import check_run
+from .criteria import CriteriaResult, check_run
+from .objective import Objective, ObjectiveSettings, steady_amplitude
 from .plant import Plant
 from .ranges import check_fields, warn_ignored
 from .settings import require_instance
@@ -49,6 +51,11 @@ class PCASettings:
     amplitude_periods : periods at the run's end over which the steady amplitude is taken.
     fixed_point_tolerance : the loop stops when Eq. (39) returns a height within this fraction
         of the one it was given (a fixed point: another run would change nothing).
+    start : where the search starts: ``pca`` (the loop above, the paper's) or ``learned``
+        (the height predictor trained on design maps, ``atpid.predictor``; no loop runs).
+    learned_step, learned_runs : the learned start's search: it brackets the prediction at
+        ``1 +- learned_step`` and closes in by golden sections, ``learned_runs`` CM runs at most
+        (the prediction itself is one of them, so the decision is never worse than it).
     """
 
     cm_duration: float = 5.0
@@ -59,40 +66,49 @@ class PCASettings:
     gamma: float = 0.1
     amplitude_periods: float = 2.0
     fixed_point_tolerance: float = 0.01
+    start: str = "pca"
+    learned_step: float = 0.03
+    learned_runs: int = 5
 
     def __post_init__(self) -> None:
+        if self.start not in STARTS:
+            raise ValueError(f"pca.start={self.start!r}: must be one of {', '.join(STARTS)}")
         check_fields(self, "pca")
+        if self.start == "pca":
+            warn_ignored(self, "pca", "pca.start=pca", ("learned_step", "learned_runs"))
+        else:
+            warn_ignored(self, "pca", "pca.start=learned", LOOP_KEYS)
 
 
-MEASURES = ("robust", "paper")
+STARTS = ("pca", "learned")
+# the keys only the loop reads (a learned start runs no loop)
+LOOP_KEYS = ("cm_duration", "max_iterations", "fixed_point_tolerance")
 
 
 @dataclass(frozen=True)
-class ObjectiveSettings:
-    """How a height is judged: the steady response of a CM run from the common start (the
-    ``objective`` config group).
+class DecisionSettings:
+    """Everything a height decision reads besides the plant and the excitation: the loop
+    (``pca``), the search after it (``tuning``), the measure that judges a height
+    (``objective``) and the integrator (``solver``). ``DecisionSettings.paper()`` is the
+    paper's precise tuning judged by its two-period measure."""
 
-    measure : ``robust`` (default): the mean of the per-period half peak-to-peak amplitudes
-        over ``window_periods`` periods after ``transient_periods``; ``paper``: the half
-        peak-to-peak over the last ``pca.amplitude_periods`` (2) periods of a
-        ``pca.cm_duration`` (5 s) run, Sec. 3.6, kept to reproduce the paper's numbers.
-    transient_periods, window_periods : the robust measure's run, in vibration periods.
-        The window is long enough that the measure's spread under 1e-6 perturbations of the
-        start state is 0 on the regular branch and at most ~3 % (relative standard deviation)
-        where the motion is intermittent; the paper's two periods spread by 5-11 % there
-        (reports/benchmark.md).
-    """
-
-    measure: str = "robust"
-    transient_periods: int = 10
-    window_periods: int = 40
+    pca: PCASettings = PCASettings()
+    tuning: TuningSettings = TuningSettings()
+    objective: ObjectiveSettings = ObjectiveSettings()
+    solver: SolverSettings | None = None
 
     def __post_init__(self) -> None:
-        if self.measure not in MEASURES:
-            raise ValueError(f"objective.measure={self.measure!r}: must be one of {', '.join(MEASURES)}")
-        check_fields(self, "objective")
-        if self.measure == "paper":  # the paper's measure: pca.amplitude_periods of a pca.cm_duration run
-            warn_ignored(self, "objective", "objective.measure=paper", ("transient_periods", "window_periods"))
+        for key, cls in (("pca", PCASettings), ("tuning", TuningSettings), ("objective", ObjectiveSettings)):
+            require_instance(key, getattr(self, key), cls)
+        require_instance("solver", self.solver, SolverSettings, optional=True)
+
+    @classmethod
+    def paper(cls, **kw) -> DecisionSettings:
+        """The paper's Sec. 3.6: precise tuning, judged by the half peak-to-peak of two periods."""
+        return cls(**{"tuning": TuningSettings.paper(), "objective": ObjectiveSettings(measure="paper"), **kw})
+
+    def replace(self, **kw) -> DecisionSettings:
+        return dataclasses.replace(self, **kw)
 
 
 @dataclass(frozen=True)
@@ -224,8 +240,12 @@ class OptimisationResult:
         Simplified Model response amplitude, Eq. (23).
     h_pred, h_pred_clamped : float, bool
         Eq. (15) height, clamped to [2r, max_height], and whether the clamp bit.
+    start : str
+        Where the search started (``pca.start``): ``pca`` or ``learned``.
     h_pca : float
-        The height the PCA loop hands to the search (its last Eq. (39) height).
+        The height the search starts from: the PCA loop's last Eq. (39) height, or with
+        ``start="learned"`` the height predictor's (no loop runs; ``error_pct`` is then the
+        predictor's error against h_opt).
     h_opt : float
         The height the search chose.
     x_ud, x_od, x_od_error : float
@@ -237,7 +257,7 @@ class OptimisationResult:
         The response measure that judged every height, and the search (``tuning.method``).
     loop_outcome : str
         How the loop ended (``LoopOutcome``: criteria_met, fixed_point, iteration_limit,
-        no_cycle_end, clamped_closed, run_failed).
+        no_cycle_end, clamped_closed, run_failed; ``learned`` when none ran).
     criteria_met, failed_criteria : bool, list of str
         Whether Eqs. (1)-(5) held in the loop's last run, and which failed.
     criteria_at_h_opt, failed_at_h_opt : bool, list of str
@@ -259,6 +279,7 @@ class OptimisationResult:
     a_pred: float
     h_pred: float
     h_pred_clamped: bool
+    start: str
     h_pca: float
     h_opt: float
     x_ud: float
@@ -306,75 +327,30 @@ class OptimisationResult:
         return pd.DataFrame([self.to_row()])
 
 
-class _Objective:
-    """Steady response of a CM run from one fixed start, by height (m -> m); counts its runs
-    and keeps the best one (``best``), so that the chosen height's run can be checked."""
-
-    def __init__(self, plant, amplitude, frequency, state, t0, pca: PCASettings, measure: ObjectiveSettings, solver):
-        self.state, self.t0 = state, t0  # the common start of every run
-        self.args = (plant, amplitude)
-        self.kw = dict(frequency=frequency, state=state, t0=t0, solver=solver)
-        self.settings = measure
-        if measure.measure == "paper":
-            self.duration, self.periods = pca.cm_duration, pca.amplitude_periods
-        else:
-            self.periods = measure.window_periods
-            self.duration = (measure.transient_periods + measure.window_periods + 1e-9) / frequency
-        self.t_end = t0 + self.duration
-        self.runs, self.simulated_s = 0, 0.0  # every CM run of the decision, the loop's included
-        self.best: tuple[float, float, float, Trajectory] | None = None  # height, value, its error, run
-
-    @property
-    def label(self) -> str:
-        """Which measure a number uses, as the tables say it."""
-        s = self.settings
-        if s.measure == "paper":
-            return f"paper: half peak-to-peak, last {self.periods:g} periods of {self.duration:g} s"
-        return f"robust: mean per-period amplitude, periods {s.transient_periods}-{s.transient_periods + self.periods}"
-
-    def run(self, height: float, duration: float | None = None) -> Trajectory:
-        """The CM run at ``height`` from the common start; ``duration`` overrides the run length."""
-        t_end = self.t_end if duration is None else self.t0 + duration
-        return self.count(simulate(*self.args, height, t_end, **self.kw))
-
-    def count(self, run: Trajectory) -> Trajectory:
-        """Book a CM run of this decision (one of the loop's, or of the search's)."""
-        self.runs += 1
-        self.simulated_s += run.t_end - run.t0
-        return run
-
-    def judge(self, height: float) -> tuple[float, float, Trajectory]:
-        """The measure at ``height``, its standard error (NaN for the paper's) and the run."""
-        run = self.run(height)
-        if not run.ok:
-            value, error = math.inf, math.nan
-        elif self.settings.measure == "paper":
-            value, error = run.steady_amplitude(self.periods), math.nan
-        else:
-            value, error = run.mean_amplitude(self.periods)
-        if self.best is None or value < self.best[1]:
-            self.best = (height, value, error, run)
-        return value, error, run
-
-    def __call__(self, height: float) -> float:
-        return self.judge(height)[0]
-
-
 def tuning_objective(
     plant: Plant,
     amplitude: float,
+    settings: DecisionSettings = DecisionSettings(),
     *,
     frequency: float | None = None,
-    pca: PCASettings = PCASettings(),
-    objective: ObjectiveSettings = ObjectiveSettings(),
-    solver: SolverSettings | None = None,
-) -> _Objective:
-    """The objective every search uses: the steady response (``objective.measure``) of a CM
+) -> Objective:
+    """The objective every search uses: the steady response (``settings.objective``) of a CM
     run from the analytic first-cycle state (the start of CM_1), as a function of the height."""
     f = excitation_frequency(plant, frequency)
     a_pred = simplified_amplitude(plant, amplitude, f)
     cycle = first_cycle(plant, a_pred, starting_height(plant, a_pred, f), f)
-    return _Objective(plant, amplitude, f, cycle.state, cycle.t0, pca, objective, solver)
+    pca = settings.pca
+    return Objective(
+        plant,
+        amplitude,
+        f,
+        cycle.state,
+        cycle.t0,
+        settings.objective,
+        settings.solver,
+        paper_duration=pca.cm_duration,
+        paper_periods=pca.amplitude_periods,
+    )
 
 
 def cycle_end_state(run: Trajectory, period: float) -> tuple[float, np.ndarray] | None:
@@ -416,66 +392,45 @@ class LoopOutcome(enum.Enum):
     NO_CYCLE_END = "no_cycle_end"  # CM_i has no floor impact ending its first cycle
     CLAMPED_CLOSED = "clamped_closed"  # Eq. (39) asked for h <= 2r: a closed damper
     RUN_FAILED = "run_failed"  # the integrator stopped (a status of atpid.Status)
+    LEARNED = "learned"  # no loop: the search started from the height predictor (pca.start=learned)
 
 
-def optimise_height(
-    plant: Plant,
-    amplitude: float,
-    *,
-    frequency: float | None = None,
-    pca: PCASettings = PCASettings(),
-    tuning: TuningSettings = TuningSettings(),
-    objective: ObjectiveSettings = ObjectiveSettings(),
-    solver: SolverSettings | None = None,
-) -> OptimisationResult:
-    """The model-based PCA and the height search for one operating point (Secs. 3.4-3.6).
+@dataclass
+class LoopResult:
+    """The model-based loop's end: the height it hands on, how it ended and why, the last
+    run's failed criteria and two-period amplitude (NaN unless the criteria were met), and
+    one row per run (``OptimisationResult.iterations``)."""
 
-    Parameters
-    ----------
-    plant : Plant
-    amplitude : float
-        Base excitation amplitude A in m.
-    frequency : float, optional
-        Excitation frequency in Hz; default the closed-damper resonance, Eq. (19).
-    pca, tuning, objective, solver : settings
-        The loop, the search after it (``TuningSettings.paper()`` for the paper's precise
-        tuning), the measure that judges a height (``ObjectiveSettings(measure="paper")`` for
-        the paper's), and the integrator. ``status`` is ``ok`` when a height with a finite
-        response was found, ``failed`` otherwise; ``loop_outcome`` says how the loop ended and
-        ``criteria_at_h_opt`` whether Eqs. (1)-(5) hold in h_opt's own run.
-    """
-    require_instance("plant", plant, Plant)
-    for key, value, cls in (
-        ("pca", pca, PCASettings),
-        ("tuning", tuning, TuningSettings),
-        ("objective", objective, ObjectiveSettings),
-    ):
-        require_instance(key, value, cls)
-    require_instance("solver", solver, SolverSettings, optional=True)
-    f = excitation_frequency(plant, frequency)
-    # memory up front: the loop's runs, and each judged height's (the robust measure's window)
-    check_run_memory("pca.cm_duration", pca.cm_duration, pca.cm_duration, f)
-    judged = (objective.transient_periods + objective.window_periods) / f
-    check_run_memory("objective.window_periods", objective.window_periods, judged, f)
-    compile_kernels()  # compute_s times the decision, never a one-off compile
-    start = time.perf_counter()
-    period = 1 / f
-    a_pred = simplified_amplitude(plant, amplitude, f)
-    h_raw = predict_height(plant, a_pred, f, clamp=False)
-    h_pred, clamped = clamp_height(plant, h_raw)
-    measure = tuning_objective(plant, amplitude, frequency=f, pca=pca, objective=objective, solver=solver)
-    state, t0 = measure.state, measure.t0  # CM_1 starts where every tuning run starts
-    criteria = dict(
+    height: float
+    outcome: LoopOutcome
+    failed: list[str]
+    message: str
+    amplitude: float
+    rows: list[dict]
+
+
+def criteria_settings(pca: PCASettings) -> dict[str, float]:
+    """The keywords of ``check_run`` that the loop's settings give."""
+    return dict(
         transient_periods=pca.transient_periods,
         phase_before=pca.phase_before,
         phase_after=pca.phase_after,
         gamma=pca.gamma,
     )
 
-    rows = []
+
+def pca_loop(
+    plant: Plant, amplitude: float, a_pred: float, measure: Objective, settings: DecisionSettings, frequency: float
+) -> LoopResult:
+    """CM_i at h_i from the common start, Eq. (39) from each run's first-cycle end, until the
+    optimality criteria hold, the height is a fixed point, or the loop cannot go on (Sec. 3.5).
+    Every run is booked on ``measure``."""
+    pca, solver, f = settings.pca, settings.solver, frequency
+    state, t0 = measure.state, measure.t0  # CM_1 starts where every tuning run starts
+    criteria = criteria_settings(pca)
+    rows: list[dict] = []
     h = starting_height(plant, a_pred, f)
-    outcome, failed, message = LoopOutcome.ITERATION_LIMIT, [], ""
-    pca_amplitude = math.nan
+    outcome, failed, message, amplitude_met = LoopOutcome.ITERATION_LIMIT, [], "", math.nan
     for i in range(1, pca.max_iterations + 1):
         run = measure.count(
             simulate(plant, amplitude, h, t0 + pca.cm_duration, frequency=f, state=state, t0=t0, solver=solver)
@@ -485,7 +440,7 @@ def optimise_height(
             break
         crit = check_run(run, **criteria)
         failed = crit.failed
-        amp = run.steady_amplitude(pca.amplitude_periods)
+        amp = steady_amplitude(run, pca.amplitude_periods)
         rows.append(
             dict(
                 iteration=i,
@@ -501,9 +456,9 @@ def optimise_height(
             )
         )
         if crit.met:
-            outcome, pca_amplitude = LoopOutcome.CRITERIA_MET, amp
+            outcome, amplitude_met = LoopOutcome.CRITERIA_MET, amp
             break
-        nxt = cycle_end_state(run, period)
+        nxt = cycle_end_state(run, 1 / f)
         if nxt is None:
             outcome = LoopOutcome.NO_CYCLE_END
             message = f"CM_{i}: no floor impact ends its first cycle; the loop stops at h={h:.4g} m"
@@ -523,55 +478,142 @@ def optimise_height(
             )
             break
         h = h_next
-    h_pca = h
     if outcome is LoopOutcome.ITERATION_LIMIT:
         message = (
             f"criteria not met within {pca.max_iterations} iterations (the last run fails "
             f"{', '.join(failed)}); the search starts from the last prediction"
         )
+    return LoopResult(h, outcome, failed, message, amplitude_met, rows)
+
+
+def learned_start(plant: Plant, amplitude: float, frequency: float, predictor=None) -> LoopResult:
+    """The search's start from the height predictor (``pca.start=learned``): no loop runs.
+    ``predictor`` defaults to the one shipped for the paper's plant; a plant or an amplitude
+    outside its domain raises ``ValueError`` naming the parameter."""
+    from .predictor import shipped_predictor
+
+    predictor = predictor if predictor is not None else shipped_predictor()
+    h = predictor.predict_for(plant, amplitude, frequency=frequency)
+    message = f"the search starts from the height predictor's {h:.4g} m ({predictor.name}); no PCA loop ran"
+    return LoopResult(h, LoopOutcome.LEARNED, [], message, math.nan, [])
+
+
+def search_height(measure: Objective, h_start: float, plant: Plant, settings: DecisionSettings) -> SearchResult:
+    """The search from ``h_start`` within [2r, max_height]; every candidate is judged alike, by
+    a run from the objective's common start. A learned start brackets the prediction narrowly
+    (``pca.learned_step``) within ``pca.learned_runs`` runs and probes no plateau: the
+    predictor was trained on the searches' own choices, plateau or edge."""
     bounds = (plant.closed_height, plant.max_height)
-    # Every candidate is judged alike: a run from the objective's common start.
+    tuning, pca = settings.tuning, settings.pca
+    if pca.start == "learned":
+        local = dataclasses.replace(
+            tuning, method="cliff", step_fraction=pca.learned_step, probes=0, max_iterations=pca.learned_runs
+        )
+        return cliff_search(measure, h_start, settings=local, bounds=bounds)
     if tuning.method == "paper":
-        search: SearchResult = precise_tuning(measure, h_pca, settings=tuning, bounds=bounds)
+        return precise_tuning(measure, h_start, settings=tuning, bounds=bounds)
+    return cliff_search(measure, h_start, settings=tuning, bounds=bounds)
+
+
+def optimise_height(
+    plant: Plant,
+    amplitude: float,
+    settings: DecisionSettings = DecisionSettings(),
+    *,
+    frequency: float | None = None,
+    predictor=None,
+) -> OptimisationResult:
+    """The model-based PCA and the height search for one operating point (Secs. 3.4-3.6).
+
+    Parameters
+    ----------
+    plant : Plant
+    amplitude : float
+        Base excitation amplitude A in m.
+    settings : DecisionSettings
+        The loop, the search after it (``DecisionSettings.paper()`` for the paper's precise
+        tuning and measure), the measure that judges a height, and the integrator.
+    frequency : float, optional
+        Excitation frequency in Hz; default the closed-damper resonance, Eq. (19).
+    predictor : HeightPredictor, optional
+        With ``settings.pca.start="learned"``, the predictor to start from (default: the one
+        shipped for the paper's plant).
+
+    ``status`` is ``ok`` when a height with a finite response was found, ``failed`` otherwise;
+    ``loop_outcome`` says how the loop ended and ``criteria_at_h_opt`` whether Eqs. (1)-(5)
+    hold in h_opt's own run.
+    """
+    require_instance("plant", plant, Plant)
+    require_instance("settings", settings, DecisionSettings)
+    pca, objective = settings.pca, settings.objective
+    f = excitation_frequency(plant, frequency)
+    # memory up front: the loop's runs, and each judged height's (the robust measure's window)
+    check_run_memory("pca.cm_duration", pca.cm_duration, pca.cm_duration, f)
+    judged = (objective.transient_periods + objective.window_periods) / f
+    check_run_memory("objective.window_periods", objective.window_periods, judged, f)
+    compile_kernels()  # compute_s times the decision, never a one-off compile
+    start = time.perf_counter()
+    a_pred = simplified_amplitude(plant, amplitude, f)
+    measure = tuning_objective(plant, amplitude, settings, frequency=f)
+    if pca.start == "learned":
+        loop = learned_start(plant, amplitude, f, predictor)
     else:
-        search = cliff_search(measure, h_pca, settings=tuning, bounds=bounds)
+        loop = pca_loop(plant, amplitude, a_pred, measure, settings, f)
+    search = search_height(measure, loop.height, plant, settings)
     compute_s = time.perf_counter() - start
-    x_ud = closed_amplitude(plant, amplitude, f)
-    status, x_od_error, opt_crit = "ok", math.nan, None
+    return decision_result(plant, amplitude, f, a_pred, settings, loop, search, measure, compute_s)
+
+
+def decision_result(
+    plant: Plant,
+    amplitude: float,
+    frequency: float,
+    a_pred: float,
+    settings: DecisionSettings,
+    loop: LoopResult,
+    search: SearchResult,
+    measure: Objective,
+    compute_s: float,
+) -> OptimisationResult:
+    """The decision's record: the SM, the loop's end, the search's choice, and h_opt's own run
+    checked against the optimality criteria."""
+    h_pred, clamped = clamp_height(plant, predict_height(plant, a_pred, frequency, clamp=False))
+    status, message, x_od_error, opt_crit = "ok", loop.message, math.nan, None
     # every search returns the lowest value it evaluated: the objective's best run is h_opt's
     if measure.best is not None and measure.best[0] == search.height and math.isfinite(search.response_amplitude):
         _, _, x_od_error, at_opt = measure.best
-        opt_crit = check_run(at_opt, **criteria)
+        opt_crit: CriteriaResult | None = check_run(at_opt, **criteria_settings(settings.pca))
     else:
         status, message = "failed", message or "no candidate height gave a finite response"
     return OptimisationResult(
         amplitude=float(amplitude),
         grain_mass=plant.grain_mass,
         gravity=plant.gravity,
-        frequency=f,
+        frequency=frequency,
         a_pred=a_pred,
         h_pred=h_pred,
         h_pred_clamped=clamped,
-        h_pca=h_pca,
+        start=settings.pca.start,
+        h_pca=loop.height,
         h_opt=search.height,
-        x_ud=x_ud,
+        x_ud=closed_amplitude(plant, amplitude, frequency),
         x_od=search.response_amplitude,
         x_od_error=x_od_error,
-        x_pca=pca_amplitude,
+        x_pca=loop.amplitude,
         measure=measure.label,
-        search=tuning.method,
-        loop_outcome=outcome.value,
-        criteria_met=outcome is LoopOutcome.CRITERIA_MET,
-        failed_criteria=failed,
+        search=settings.tuning.method if settings.pca.start == "pca" else "cliff (learned start)",
+        loop_outcome=loop.outcome.value,
+        criteria_met=loop.outcome is LoopOutcome.CRITERIA_MET,
+        failed_criteria=loop.failed,
         criteria_at_h_opt=bool(opt_crit is not None and opt_crit.met),
         failed_at_h_opt=[] if opt_crit is None else opt_crit.failed,
-        pca_iterations=len(rows),
+        pca_iterations=len(loop.rows),
         tuning_iterations=search.evaluations - 1,
         cm_runs=measure.runs,
         simulated_s=measure.simulated_s,
         compute_s=compute_s,
         status=status,
         message=message or None,
-        iterations=pd.DataFrame(rows),
+        iterations=pd.DataFrame(loop.rows),
         candidates=search.candidates,
     )

@@ -127,6 +127,10 @@ RANGES: dict[str, Range] = {
     "pca.gamma": Range("Eq. (5), the longest allowed contact", "periods", high=1.0),
     "pca.amplitude_periods": Range("periods of the loop run's steady amplitude", "periods", high=1e4),
     "pca.fixed_point_tolerance": Range("Eq. (39) fixed point, as a fraction of the height", high=1.0, high_open=True),
+    "pca.learned_step": Range("learned start: the search brackets the prediction at 1 +- this", high=0.5),
+    "pca.learned_runs": Range(
+        "learned start: CM runs of the search at most", low=1, low_open=False, high=1000, integer=True
+    ),
     # the measure that judges a height (conf/objective/)
     "objective.transient_periods": Range(
         "periods left out before the robust measure (the run's length is checked against memory)",

@@ -53,8 +53,19 @@ RESUME_POLICIES = ("same_code", "reuse_stale", "never")
 # The figures a sweep feeds (``figures: [...]`` in an experiment's YAML; pipelines.report):
 # sensitivity: Figs. 27-31 from its model-based rows; tuning: Fig. 24 (case 1's candidates);
 # schedule: Figs. 25-26; stand_responses: Figs. 9-12; closed_loops: each closed loop's response;
-# controllers: the controllers side by side. A sweep feeds the tables whatever its figures.
-FIGURES = ("sensitivity", "tuning", "schedule", "stand_responses", "closed_loops", "controllers")
+# controllers: the controllers side by side; design_map: the designer's maps over (log A, mu) per
+# g (beyond the paper); schedule_learned: the schedule in learned mode beside the PCA's (a table).
+# A sweep feeds the tables whatever its figures.
+FIGURES = (
+    "sensitivity",
+    "tuning",
+    "schedule",
+    "schedule_learned",
+    "stand_responses",
+    "closed_loops",
+    "controllers",
+    "design_map",
+)
 DEFAULT_FIGURES = ("sensitivity", "tuning", "closed_loops", "controllers")
 
 
@@ -93,7 +104,9 @@ CHOICES = {
     "name": "the sweep's folder data/sweeps/<name>/ (one plain folder name)",
     "resume": " | ".join(RESUME_POLICIES) + " (re-running into a name)",
     "figures": "what the report draws from the sweep: " + ", ".join(FIGURES),
-    "objective.measure": " | ".join(atpid.predictive_control.MEASURES) + " (the measure that judges a height)",
+    "objective.measure": " | ".join(atpid.objective.MEASURES) + " (the measure that judges a height)",
+    "pca.start": " | ".join(atpid.predictive_control.STARTS)
+    + " (the search starts from the loop, or the learned predictor)",
     "tuning.method": " | ".join(atpid.tuning.METHODS) + " (the search after the loop)",
     "control.schedule": "[[t s, A m], ...]: the excitation by time (empty: amplitude throughout)",
     "control.measured_delay": "true: delay each decision by its wall-clock time (not reproducible)",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 
 import atpid
+from atpid.objective import steady_amplitude
 
 
 def main() -> None:
@@ -15,14 +16,14 @@ def main() -> None:
     print(f"Paper case 1: A = {amplitude} m, grain 10 % of the whole mass, f = {plant.resonance_hz:.3f} Hz")
     print(f"  Simplified Model amplitude A_pred = {a_pred:.4f} m, Eq. (15) height h_pred = {h_pred:.4f} m")
     closed = atpid.simulate(plant, amplitude, plant.closed_height, 12.0)
-    print(f"  closed damper (h = 2r), steady amplitude: {closed.steady_amplitude():.4f} m")
+    print(f"  closed damper (h = 2r), steady amplitude: {steady_amplitude(closed):.4f} m")
     start = time.perf_counter()
     damped = atpid.simulate(plant, amplitude, 0.3922, 5.0)
     elapsed = time.perf_counter() - start
-    x_od = damped.steady_amplitude()
+    x_od = steady_amplitude(damped)
     print(
         f"  ceiling at h = 0.3922 m, steady amplitude: {x_od:.4f} m "
-        f"({100 * (1 - x_od / closed.steady_amplitude()):.0f} % less), "
+        f"({100 * (1 - x_od / steady_amplitude(closed)):.0f} % less), "
         f"{len(damped.impacts)} impacts in 5 s, simulated in {1e3 * elapsed:.1f} ms"
     )
 

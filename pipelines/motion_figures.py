@@ -22,6 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import atpid  # noqa: E402
+from atpid.objective import steady_amplitude  # noqa: E402
 from atpid.predictive_control import first_cycle, tuning_objective  # noqa: E402
 
 CASE_1 = (0.02, 0.1)  # (A, mu): the worked example of Secs. 3.3-3.6
@@ -71,7 +72,7 @@ def figure_16(out: Path) -> Path:
     ax.plot(t, sm, color="C3", lw=0.8, ls="--", label=f"Simplified Model, A_pred = {a_pred:.4f} m")
     ax.set(xlabel="time (s)", ylabel="beam tip x_s (m)")
     ax.set_title(
-        f"Beam response, A = {amplitude} m, μ = {mu} (Fig. 16); CM steady amplitude {run.steady_amplitude():.4f} m"
+        f"Beam response, A = {amplitude} m, μ = {mu} (Fig. 16); CM steady amplitude {steady_amplitude(run):.4f} m"
     )
     ax.grid(True, alpha=0.3)
     ax.set_ylim(top=ax.get_ylim()[1] + 0.35 * (ax.get_ylim()[1] - ax.get_ylim()[0]))  # room for the legend

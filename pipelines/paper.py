@@ -21,6 +21,7 @@ EXPERIMENTS = [
     "gravity_sensitivity",
     "measured_cases",
     "schedule",
+    "schedule_learned",
     "robustness_sensor",
     "robustness_model",
 ]
@@ -29,18 +30,20 @@ PAPER_MODE = ["amplitude_sensitivity", "mass_sensitivity", "gravity_sensitivity"
 STUDIES = [(e, [f"+experiment={e}"]) for e in EXPERIMENTS] + [
     (f"{e}_paper_mode", [f"+experiment={e}", "tuning=paper", "objective=paper"]) for e in PAPER_MODE
 ]
+# beyond the paper, with --design-map: 2,560 decisions over (A, mu, g), ~4 min on two cores
+DESIGN_MAP = ("design_map", ["+experiment=design_map"])
 
 log = logging.getLogger("atpid.paper")
 
 
-def run_studies() -> int:
-    """Every study of ``STUDIES`` into ``data/sweeps/<name>/``; the first non-zero exit code."""
+def run_studies(studies: list[tuple[str, list[str]]]) -> int:
+    """Every study into ``data/sweeps/<name>/``; the first non-zero exit code."""
     from . import execute
     from .sweep import sweep
 
     execute.KEEP_WORKERS = True
     try:
-        for name, overrides in STUDIES:
+        for name, overrides in studies:
             log.info(f"study {name}")
             code = sweep([*overrides, f"name={name}"])
             if code:
@@ -57,14 +60,18 @@ def main(argv: list[str] | None = None) -> None:
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=Path("reports/paper"))
+    parser.add_argument(
+        "--design-map", action="store_true", help="the design map too (beyond the paper; its figures in the report)"
+    )
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    code = run_studies()
+    studies = STUDIES + ([DESIGN_MAP] if args.design_map else [])
+    code = run_studies(studies)
     if code:
         sys.exit(code)
     motion_figures.main(["--out", str(args.out)])
     impact_phase.main(["--out", str(args.out)])
-    report.main([str(Path("data/sweeps") / name) for name, _ in STUDIES] + ["--out", str(args.out)])
+    report.main([str(Path("data/sweeps") / name) for name, _ in studies] + ["--out", str(args.out)])
 
 
 if __name__ == "__main__":

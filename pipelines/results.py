@@ -80,14 +80,15 @@ SCHEMA: dict[str, tuple[str, str]] = {
     "a_pred": ("m", "Simplified Model amplitude, Eq. (23)"),
     "h_pred": ("m", "Eq. (15) height, clamped to [2r, max_height]"),
     "h_pred_clamped": ("", "whether the clamp changed h_pred"),
-    "h_pca": ("m", "height the PCA loop hands to the search"),
+    "start": ("", "pca.start: where the search started, pca (the loop) | learned (the height predictor)"),
+    "h_pca": ("m", "height the search starts from: the PCA loop's, or the predictor's (start = learned)"),
     "h_opt": ("m", "height chosen by the search"),
     "x_ud": ("m", "closed-damper steady amplitude"),
     "x_od": ("m", "steady response at h_opt, by the row's measure"),
     "x_od_error": ("m", "standard error of x_od (robust measure; null for the paper's)"),
     "x_pca": ("m", "two-period amplitude of the loop run that met the criteria"),
     "measure": ("", "the measure that judged every height of the row"),
-    "search": ("", "tuning.method: cliff | paper"),
+    "search": ("", "tuning.method: cliff | paper; cliff (learned start) after the predictor"),
     "loop_outcome": ("", "how the model-based loop ended: " + " | ".join(o.value for o in LoopOutcome)),
     "criteria_met": ("", "the optimality criteria Eqs. (1)-(5) held (loop run, or an open-loop run)"),
     "failed_criteria": ("", "criteria failed in the loop's last run (an open loop's: in its run)"),
@@ -99,7 +100,7 @@ SCHEMA: dict[str, tuple[str, str]] = {
     "simulated_s": ("s", "simulated time of those runs"),
     "compute_s": ("s", "wall-clock time of the decision or run (measured; varies run to run)"),
     "efficiency_pct": ("%", "damping efficiency (x_ud - x_od) / x_ud"),
-    "error_pct": ("%", "PCA error |h_pca - h_opt| / h_opt"),
+    "error_pct": ("%", "PCA error |h_pca - h_opt| / h_opt (the predictor's error with start = learned)"),
     "error_pred_pct": ("%", "error of Eq. (15), |h_pred - h_opt| / h_opt"),
     # open and closed loops
     "steady_amplitude": ("m", "last two periods' half peak-to-peak of the run (last segment)"),
@@ -217,6 +218,10 @@ def config_hash(config) -> str:
     data = {k: v for k, v in config.items() if k not in unkeyed}
     if "record" in data:
         data["record"] = {k: v for k, v in data["record"].items() if k not in RECORD_UNKEYED}
+    if data.get("pca", {}).get("start") == "learned":  # the predictor's file decides too
+        from atpid.predictor import shipped_digest
+
+        data["predictor"] = shipped_digest()
     return hashlib.sha256(dumps(data).encode()).hexdigest()[:16]
 
 

@@ -54,7 +54,9 @@ def test_measured_controller_moves_by_eq_15_and_damps(stand):
 def test_model_controller_commands_once_per_excitation(stand):
     control = ControlSettings(duration=4.0, schedule=[[0.0, 0.01], [2.0, 0.02]])
     ctrl = ModelBasedController(
-        stand, control, atpid.PCASettings(cm_duration=2.0), atpid.TuningSettings(max_iterations=3)
+        stand,
+        control,
+        atpid.DecisionSettings(atpid.PCASettings(cm_duration=2.0), atpid.TuningSettings(max_iterations=3)),
     )
     run = run_closed_loop(stand, ctrl, amplitude=0.01, control=control)
     assert len(run.commands) == 2  # on start and once after the change
@@ -140,7 +142,7 @@ def test_paper_targets_closed_loop(stand):
     assert 1 - measured.segment_amplitudes()[0] / closed >= 0.75
     model_1 = run_closed_loop(
         stand,
-        ModelBasedController(stand, control, atpid.PCASettings(), atpid.TuningSettings()),
+        ModelBasedController(stand, control),
         amplitude=0.01,
         control=control,
     )
@@ -161,7 +163,7 @@ def test_paper_targets_closed_loop(stand):
     ref = run_closed_loop(plant, ClosedController(), amplitude=0.02, control=sched).segment_amplitudes()
     model = run_closed_loop(
         plant,
-        ModelBasedController(plant, sched, atpid.PCASettings(), atpid.TuningSettings()),
+        ModelBasedController(plant, sched),
         amplitude=0.02,
         control=sched,
     )

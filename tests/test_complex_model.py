@@ -5,6 +5,7 @@ import pytest
 
 import atpid
 from atpid import reference
+from atpid.objective import steady_amplitude
 
 CASE_1 = dict(amplitude=0.02, height=0.3922)
 
@@ -35,8 +36,8 @@ def test_closed_damper_is_the_linear_resonance_of_both_masses(paper_plant):
     k, c, w = paper_plant.stiffness, paper_plant.damping, 2 * math.pi * paper_plant.resonance_hz
     mass = paper_plant.beam_mass + paper_plant.grain_kg
     analytic = 0.02 * abs(complex(k, c * w) / complex(k - mass * w * w, c * w))
-    assert tr.steady_amplitude() == pytest.approx(analytic, rel=0.01)
-    assert tr.steady_amplitude() == pytest.approx(0.44, abs=0.01)
+    assert steady_amplitude(tr) == pytest.approx(analytic, rel=0.01)
+    assert steady_amplitude(tr) == pytest.approx(0.44, abs=0.01)
     assert len(tr.impacts) == 0  # the grain is locked
     np.testing.assert_allclose(tr.x_g, tr.x_s)
 
@@ -45,7 +46,7 @@ def test_grain_out_of_reach_leaves_the_beam_alone():
     plant = atpid.Plant(gravity=0.0)
     tr = atpid.simulate(plant, 0.02, 4.0, 12.0, state=[0.0, 0.0, 2.0, 0.0])
     assert len(tr.impacts) == 0
-    assert tr.steady_amplitude() == pytest.approx(atpid.simplified_amplitude(plant, 0.02), rel=0.005)
+    assert steady_amplitude(tr) == pytest.approx(atpid.simplified_amplitude(plant, 0.02), rel=0.005)
     np.testing.assert_allclose(tr.x_g, 2.0)
 
 
@@ -136,7 +137,7 @@ def test_case_1_damps_the_beam(paper_plant):
     closed = atpid.closed_amplitude(paper_plant, 0.02)
     tr = atpid.simulate(paper_plant, **CASE_1, t_end=5.0)
     assert tr.ok
-    assert tr.steady_amplitude() < 0.5 * closed  # the paper: about 80 % less near this height
+    assert steady_amplitude(tr) < 0.5 * closed  # the paper: about 80 % less near this height
     impacts = tr.impacts
     assert set(impacts.wall) == {"floor", "ceiling"}
     assert (impacts.approach_speed > 0).all()
@@ -147,7 +148,7 @@ def test_steady_amplitude_is_taken_on_the_continuous_solution(paper_plant):
     tr = atpid.simulate(paper_plant, **CASE_1, t_end=5.0)
     window = 2 / paper_plant.resonance_hz
     fine = tr.at(np.linspace(5.0 - window, 5.0, 200_001))[:, 0]
-    assert tr.steady_amplitude() == pytest.approx((fine.max() - fine.min()) / 2, rel=1e-6)
+    assert steady_amplitude(tr) == pytest.approx((fine.max() - fine.min()) / 2, rel=1e-6)
 
 
 def test_resampling_and_frame(paper_plant):

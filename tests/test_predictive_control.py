@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import atpid
+from atpid.objective import amplitude_between, mean_amplitude, steady_amplitude
 from atpid.predictive_control import (
     LoopOutcome,
     ObjectiveSettings,
@@ -18,7 +19,7 @@ from atpid.predictive_control import (
 from atpid.tuning import TuningSettings, brute_force_scan, precise_tuning
 
 # The paper's precise tuning judged by the paper's two-period measure: its numbers, reproduced.
-PAPER = dict(tuning=TuningSettings.paper(), objective=ObjectiveSettings(measure="paper"))
+PAPER = atpid.DecisionSettings.paper()
 PAPER_MEASURE = ObjectiveSettings(measure="paper")
 
 
@@ -29,13 +30,13 @@ def case_1():
 
 @pytest.fixture(scope="module")
 def case_1_paper():
-    return atpid.optimise_height(atpid.Plant(grain_mass=0.1), 0.02, **PAPER)
+    return atpid.optimise_height(atpid.Plant(grain_mass=0.1), 0.02, PAPER)
 
 
 @pytest.fixture(scope="module")
 def case_2_sec2():
     """The paper's case 2 with the grain mass that its Sec. 2.2 gives it (conf/case/case_2_sec2.yaml)."""
-    return atpid.optimise_height(atpid.Plant(grain_mass=0.1), 0.01, **PAPER)
+    return atpid.optimise_height(atpid.Plant(grain_mass=0.1), 0.01, PAPER)
 
 
 @pytest.fixture(scope="module")
@@ -112,11 +113,11 @@ def test_case_2_paper_height_lies_where_the_grain_no_longer_reaches_the_ceiling(
     height, and it is more than 5 % above the best of the 60-point scan: with this objective
     the paper's case-2 height and the quality target exclude each other."""
     plant = atpid.Plant(grain_mass=0.2)
-    objective = tuning_objective(plant, 0.01, objective=PAPER_MEASURE)
+    objective = tuning_objective(plant, 0.01, atpid.DecisionSettings(objective=PAPER_MEASURE))
     window = np.linspace(0.8, 1.2, 6) * 0.205
     runs = [objective.run(h) for h in window]
     assert all(not np.any(run.impact_walls == 1) for run in runs)
-    amplitudes = [run.steady_amplitude() for run in runs]
+    amplitudes = [steady_amplitude(run) for run in runs]
     assert max(amplitudes) == pytest.approx(min(amplitudes), rel=1e-6)
     h_pred = atpid.predict_height(plant, atpid.simplified_amplitude(plant, 0.01))
     scan = brute_force_scan(objective, np.linspace(0.3, 1.5, 60) * h_pred, n_jobs=2)
@@ -130,7 +131,7 @@ def test_paper_cases_2_and_3_with_the_grain_masses_of_section_2(case_2_sec2, cas
     both heights come out within a few per cent (the issue asks 20 % for case 2), and case 2's
     height is about half of case 1's, as the linear law of Fig. 27a has it for half the amplitude."""
     assert case_2_sec2.h_opt == pytest.approx(0.205, rel=0.05)
-    case_3 = atpid.optimise_height(atpid.Plant(grain_mass=0.2), 0.02, **PAPER)
+    case_3 = atpid.optimise_height(atpid.Plant(grain_mass=0.2), 0.02, PAPER)
     assert case_3.h_opt == pytest.approx(0.198, rel=0.05)
     assert case_2_sec2.h_opt / case_1_paper.h_opt == pytest.approx(0.5, rel=0.10)
 
@@ -153,12 +154,12 @@ def test_search_matches_a_dense_scan_at_a_fifth_of_its_cost(amplitude, grain_mas
 def test_a_longer_objective_run_continues_the_objectives_own(paper_plant):
     """The objective judges a height by its 5 s run; run longer from the same start, the same
     motion goes on, so its first 5 s give the objective's amplitude to rounding."""
-    objective = tuning_objective(paper_plant, 0.02, objective=PAPER_MEASURE)
+    objective = tuning_objective(paper_plant, 0.02, atpid.DecisionSettings(objective=PAPER_MEASURE))
     height, duration = 0.3887, objective.t_end - objective.t0
     long = objective.run(height, duration=3 * duration)
     assert long.t_end == pytest.approx(objective.t0 + 3 * duration)
     window = objective.periods * long.period  # the objective's own measure
-    assert long.amplitude_between(objective.t_end - window, objective.t_end) == pytest.approx(
+    assert amplitude_between(long, objective.t_end - window, objective.t_end) == pytest.approx(
         objective(height), rel=1e-9
     )
     assert objective.runs == 2
@@ -276,7 +277,7 @@ def test_the_robust_measure_converges_with_its_window(paper_plant):
         values = []
         for state in starts:
             run = atpid.simulate(paper_plant, 0.02, height, objective.t0 + period, state=state, t0=objective.t0)
-            values.append(run.mean_amplitude(window)[0] if window > 2 else run.steady_amplitude(2))
+            values.append(mean_amplitude(run, window)[0] if window > 2 else steady_amplitude(run, 2))
         return np.std(values) / np.mean(values)
 
     assert spread(0.38, 2) < 1e-4 and spread(0.38, 40) < 1e-4
@@ -351,10 +352,11 @@ def test_the_first_cycle_ends_after_repeated_ceiling_impacts():
         (0.0025, 0.3, {}, LoopOutcome.NO_CYCLE_END),
         (0.005, 0.3, {}, LoopOutcome.CLAMPED_CLOSED),
         (0.02, 0.1, {"solver": atpid.SolverSettings(max_steps=200)}, LoopOutcome.RUN_FAILED),
+        (0.02, 0.1, {"pca": PCASettings(start="learned")}, LoopOutcome.LEARNED),
     ],
 )
 def test_every_loop_outcome_is_reached(amplitude, grain_mass, settings, outcome):
-    result = atpid.optimise_height(atpid.Plant(grain_mass=grain_mass), amplitude, **settings)
+    result = atpid.optimise_height(atpid.Plant(grain_mass=grain_mass), amplitude, atpid.DecisionSettings(**settings))
     assert result.loop_outcome == outcome.value
     assert result.criteria_met == (outcome is LoopOutcome.CRITERIA_MET)
     # a loop that met the criteria has nothing to explain; every other says why, in its own words
@@ -376,7 +378,8 @@ def test_the_loop_outcomes_are_one_vocabulary():
     from pipelines.results import SCHEMA
 
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    listed = readme.split("**Loop outcome** (`loop_outcome`):", 1)[1].split("`criteria_at_h_opt`", 1)[0]
+    listed = readme.split("**Loop outcome** (`loop_outcome`, one definition: `atpid.LoopOutcome`):", 1)[1]
+    listed = listed.split("`criteria_at_h_opt`", 1)[0]
     values = {o.value for o in LoopOutcome}
     assert set(re.findall(r"`([a-z_]+)`", listed)) - {"pca.fixed_point_tolerance"} == values
     assert set(re.findall(r"[a-z_]+", SCHEMA["loop_outcome"][1].split(":", 1)[1])) == values

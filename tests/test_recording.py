@@ -249,4 +249,3 @@ def test_atpid_view_refuses_bad_input_in_one_line(tmp_path, args, message):
     (tmp_path / "run.rrd").write_bytes(b"")
     proc = subprocess.run([sys.executable, "-m", "pipelines.view", *args], cwd=tmp_path, capture_output=True, text=True)
     assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr
-

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from . import REPORT, SECTIONS, closed_loop, compile, integrator, pca, scale, search, workers, write_section  # noqa: F401 (each registers its section)
+from . import REPORT, SECTIONS, closed_loop, compile, integrator, pca, predictor, scale, search, workers, write_section  # noqa: F401 (each registers its section)
 
 
 def main(argv: list[str] | None = None) -> None:

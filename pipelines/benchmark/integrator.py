@@ -9,6 +9,7 @@ import numpy as np
 
 import atpid
 from atpid import reference
+from atpid.objective import steady_amplitude
 
 from . import median_time, section, table
 
@@ -46,7 +47,7 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, rk4=True):
     )
     # the reference's steady amplitude, on a continuous solution at a tolerance as tight
     tight = atpid.simulate(plant, amplitude, height, t_end, solver=atpid.SolverSettings(rtol=1e-11, atol=1e-13))
-    ref_amp = tight.steady_amplitude()
+    ref_amp = steady_amplitude(tight)
     n_ref = len(onsets)
     rows = []
 
@@ -73,7 +74,7 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, rk4=True):
     row(
         "atpid.simulate (DP5 + events, rtol 1e-5)",
         t_atpid,
-        tr.steady_amplitude(),
+        steady_amplitude(tr),
         len(tr.impacts),
         agrees_until(t_ref, tr.at(t_ref)[:, 0]),
     )

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 import atpid
+from atpid.objective import mean_amplitude
 
 from . import median_time, section, table
 
@@ -24,7 +25,7 @@ def long_run_amplitude(objective, height: float, duration: float = 30.0, transie
     """The robust measure over a longer window: the mean per-period amplitude from ``transient``
     to ``duration`` of a run from the objective's start."""
     run = objective.run(height, duration)
-    return run.mean_amplitude(int((duration - transient) / run.period))[0]
+    return mean_amplitude(run, int((duration - transient) / run.period))[0]
 
 
 @section("pca")

@@ -13,7 +13,7 @@ from . import median_time, section, table
 # --- the height decision on every study point (issue: a height decision users can trust) ----
 
 STUDIES = ("paper_cases", "amplitude_sensitivity", "mass_sensitivity", "gravity_sensitivity")
-PAPER_MODE = dict(tuning=atpid.TuningSettings.paper(), objective=atpid.ObjectiveSettings(measure="paper"))
+PAPER_MODE = atpid.DecisionSettings.paper()
 DENSE, COARSE = 120, 60  # heights of the reference scan and of the 60-point baseline
 
 
@@ -40,7 +40,7 @@ def judge_point(point: tuple[float, float, float, float]) -> dict:
     amplitude, mu, g, h_max = point
     plant = atpid.Plant(grain_mass=mu, gravity=g, max_height=h_max)
     ours = atpid.optimise_height(plant, amplitude)
-    paper = atpid.optimise_height(plant, amplitude, **PAPER_MODE)
+    paper = atpid.optimise_height(plant, amplitude, PAPER_MODE)
     objective = atpid.predictive_control.tuning_objective(plant, amplitude)
     lo, hi = max(0.4 * ours.h_pca, plant.closed_height), min(2.5 * ours.h_pca, h_max)
     dense = atpid.brute_force_scan(objective, np.geomspace(lo, hi, DENSE))

@@ -17,6 +17,7 @@ import argparse
 from pathlib import Path
 
 from .closed_loops import closed_loop_figures, controller_figure, response_figure
+from .design_map import design_map_figures
 from .load import load, paper_mode, tagged, trace
 from .reference import PAPER_FIGURE, PAPER_NUMBERS
 from .studies import PAPER_MODE_SUFFIX, schedule_figures, sensitivity_figures, tuning_figure
@@ -61,6 +62,7 @@ def main(argv: list[str] | None = None) -> None:
     tuning_figure(data, out, written)
     schedule_figures(data, out, written)
     closed_loop_figures(data, out, written)
+    design_map_figures(data, out, written)
     # figures of single runs, made beforehand by pipelines.motion_figures and pipelines.impact_phase
     singles = [*out.glob("*.png"), *out.glob(f"*.{args.format}")]
     written += sorted({p for p in singles if p.stem in PAPER_FIGURE and p not in written})

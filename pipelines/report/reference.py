@@ -89,4 +89,10 @@ PAPER_FIGURE = {
     "closed_loop_responses": "no counterpart: this sweep's closed loops, beam and height against time",
     "controller_comparison": "no counterpart: the controllers side by side, reduction, settling time and moves",
     "impact_phase_vs_height": "no counterpart: why h_PCA lies below the optimum (python -m pipelines.impact_phase)",
+    "design_map_h_over_a": "beyond the paper, next to Figs. 27a-29a: h_opt / A over (A, mu), one panel per g",
+    "design_map_efficiency_pct": "beyond the paper, next to Fig. 31: the damping efficiency over (A, mu) per g",
+    "design_map_error_pct": "beyond the paper, next to Figs. 27b-29b: the PCA error over (A, mu) per g",
+    "design_map_loop_outcome": "beyond the paper: how the PCA loop ended, over (A, mu) per g",
+    "design_map_predictor_error": "beyond the paper, in the style of Figs. 27b-29b: the learned predictor's height "
+    "error on held-out points beside the PCA's",
 }

@@ -49,6 +49,7 @@ OUTCOME_MARKER = {
         LoopOutcome.NO_CYCLE_END: ("v", False),
         LoopOutcome.CLAMPED_CLOSED: ("D", False),
         LoopOutcome.RUN_FAILED: ("x", False),
+        LoopOutcome.LEARNED: ("P", False),
     }.items()
 }
 

@@ -195,10 +195,48 @@ def provenance(data: pd.DataFrame) -> str:
     return f"Computed by {made}; that is {current}."
 
 
+def learned_section(data: pd.DataFrame) -> list[str]:
+    """Beyond the paper: the design maps' counts, and the schedule's model-based closed loop in
+    learned mode beside the PCA mode."""
+    lines = []
+    maps = tagged(data, "design_map")
+    for sweep, d in maps.groupby("sweep"):
+        outcomes = ", ".join(f"{k} {v}" for k, v in d.loop_outcome.value_counts().items())
+        lines.append(
+            f"- Design map `{sweep}`: {len(d)} decisions over A {d.amplitude.min():g}-{d.amplitude.max():g} m, "
+            f"μ {d.grain_mass.min():g}-{d.grain_mass.max():g}, g = {', '.join(f'{g:g}' for g in sorted(d.gravity.unique()))}"
+            f" m/s²; {int((d.status == 'ok').sum())} ok; loop outcomes: {outcomes}. Median PCA error "
+            f"{d.error_pct.median():.1f} %, median efficiency {d.efficiency_pct.median():.1f} %. Its rows are in "
+            f"`data/sweeps/{sweep}/results.parquet` (not listed under All points)."
+        )
+    rows = []
+    for tag in ("schedule", "schedule_learned"):
+        sched = tagged(data, tag)
+        sched = sched[sched.control_mode == "model"] if "reduction_pct" in sched else sched[:0]
+        for _, r in sched.iterrows():
+            rows.append(
+                f"| {r.sweep} | {r.get('start', 'pca')} | {r.min_segment_reduction_pct:.1f} | {r.max_delay_s:.2f} | "
+                f"{r.max_decision_delay_s:g} |"
+            )
+    if len(rows) > 1:
+        lines += [
+            "",
+            "The schedule (Figs. 25-26) under the model-based controller, its decisions started from the PCA loop "
+            "and from the height predictor (`+experiment=schedule_learned`; compute delay in simulated time, "
+            "`control.compute_delay`; measured costs in reports/benchmark.md, section \"predictor\"):",
+            "",
+            "| sweep | start | worst segment reduction % | longest adaptation delay s | decision delay s |",
+            "|---|---|---|---|---|",
+            *rows,
+        ]
+    return ["## Beyond the paper: design maps and the learned height", "", *lines, ""] if lines else []
+
+
 def summary(data: pd.DataFrame, written: list[Path], out: Path) -> Path:
     """``summary.md`` (and the reference table as ``reference.json``) in ``out``."""
     cols = [c for c in COLUMNS if c in data.columns]
-    table = data[cols].sort_values(
+    listed = data[~data.index.isin(tagged(data, "design_map").index)]  # a map's thousands of rows stay in its table
+    table = listed[cols].sort_values(
         [c for c in ("sweep", "control_mode", "grain_mass", "gravity", "amplitude") if c in cols]
     )
     status = data.status.value_counts().to_dict()
@@ -237,6 +275,7 @@ def summary(data: pd.DataFrame, written: list[Path], out: Path) -> Path:
         *[f"- **{p.stem}** ({counterpart(p.stem)})\n\n  ![{p.stem}]({p.name})\n" for p in written],
         "",
         *closed_loop_section(data),
+        *learned_section(data),
         "## All points",
         "",
         table.to_markdown(index=False, floatfmt=".4g"),

@@ -408,16 +408,12 @@ def test_the_single_run_figures_are_the_papers(tmp_path):
     assert names == {n for n in PAPER_FIGURE if n.startswith(("fig16", "fig17", "fig18", "fig19", "fig20", "fig21"))}
 
 
-def test_the_paper_studies_run_in_one_process(here, monkeypatch):
+def test_the_paper_studies_run_in_one_process(here):
     """make paper's batch: every study through the same sweeper, in this process."""
     from pipelines import paper
 
-    monkeypatch.setattr(
-        paper,
-        "STUDIES",
-        [("smoke", ["+experiment=smoke"]), ("smoke_paper_mode", ["+experiment=smoke", "tuning=paper"])],
-    )
-    assert paper.run_studies() == 0
+    studies = [("smoke", ["+experiment=smoke"]), ("smoke_paper_mode", ["+experiment=smoke", "tuning=paper"])]
+    assert paper.run_studies(studies) == 0
     assert len(here.table("smoke")) == SMOKE_POINTS and len(here.table("smoke_paper_mode")) == SMOKE_POINTS
     assert set(here.table("smoke_paper_mode").search) == {"paper"}
 
@@ -493,4 +489,3 @@ def test_a_live_sweep_view_without_a_viewer_still_writes_sweep_rrd(here):
     assert here(*grid, "record.sweep_view=true", "name=view") == 0
     assert "4 done already" in here.log  # the same points: the view is no part of their key
     assert len(view_entries(here.dir("view") / "sweep.rrd")["/sweep/log"]) == 4  # the map as it stood
-

@@ -1,0 +1,503 @@
+"""The optimal height without a search: a predictor trained on a design map.
+
+A design map (``+experiment=design_map``) decides the height at thousands of points over
+(A, mu, g). ``HeightPredictor.fit`` turns its table into a small model of the optimal height
+h_opt(A, mu, g) for that plant; ``predict`` evaluates it vectorised; ``save`` / ``load`` keep
+it in a small versioned ``.npz`` file that records the plant's parameters, the domain, the
+code that made the map and the model's error on held-out points labelled by dense scans.
+
+Three kinds of model (chosen by measurement, ``reports/benchmark.md``, section "predictor"):
+
+- ``interpolation``: linear in (log A, mu, g) of log h_opt between the map's nodes (no
+  overshoot where the optimum jumps between branches); the shipped kind;
+- ``linear_law``: the paper's linear law h_opt = a(mu, g) A + b(mu, g), fitted at each (mu, g)
+  node of the map and interpolated between nodes;
+- ``network``: a small neural network (3 -> 24 -> 24 -> 1, tanh), the paper's suggestion,
+  trained by L-BFGS in numpy/scipy from a fixed seed.
+
+The predictor never extrapolates: outside its domain, for a plant whose dynamics differ from
+its own (beam, grain or contact parameters), or away from the resonance it was trained at, it
+raises ``ValueError`` naming the parameter. ``max_height`` is not part of the dynamics: a
+prediction above a plant's ``max_height`` is refused by ``predict_for``, which says so.
+"""
+
+from __future__ import annotations
+
+import bisect
+import functools
+import itertools
+import json
+import math
+import numbers
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy.ndimage import map_coordinates
+from scipy.optimize import minimize
+
+from .plant import Plant
+
+FORMAT = 1  # the file's version; a file of another version is refused
+KINDS = ("interpolation", "linear_law", "network")
+AXES = ("amplitude", "grain_mass", "gravity")
+# the plant's fields that its dynamics depend on beside the operating point's mu and g
+DYNAMICS = tuple(f.name for f in fields(Plant) if f.name not in ("grain_mass", "gravity", "max_height"))
+SHIPPED = Path(__file__).with_name("predictors") / "paper.npz"
+RESONANCE_TOLERANCE = 1e-6  # relative: the maps are made at the closed-damper resonance
+
+
+@dataclass
+class HeldOut:
+    """Points left out of the fit and labelled by dense scans (``dense_label``), with the
+    predictor's height and its robust response there: the predictor's own error record."""
+
+    frame: pd.DataFrame  # amplitude, grain_mass, gravity, h_dense, x_dense, h_pca, h_predicted, x_predicted
+
+    @property
+    def height_error_pct(self) -> np.ndarray:
+        f = self.frame
+        return 100 * np.abs(f.h_predicted - f.h_dense).to_numpy() / f.h_dense.to_numpy()
+
+    @property
+    def response_ratio(self) -> np.ndarray:
+        return (self.frame.x_predicted / self.frame.x_dense).to_numpy()
+
+    def summary(self) -> dict[str, float]:
+        err, ratio = self.height_error_pct, self.response_ratio
+        return {
+            "points": int(len(err)),
+            "median_error_pct": float(np.median(err)),
+            "p95_error_pct": float(np.percentile(err, 95)),
+            "max_error_pct": float(err.max()),
+            "within_3pct_response": float(np.mean(ratio <= 1.03)),
+        }
+
+
+@dataclass
+class HeightPredictor:
+    """h_opt(A, mu, g) for one plant, fitted on a design map.
+
+    kind : one of ``KINDS``. params : the model's arrays. plant : the plant's dynamics
+    parameters (``DYNAMICS``) the map was made for. domain : (low, high) of amplitude (m),
+    grain_mass and gravity (m/s^2). source : the source hash of the code that made the map.
+    max_height : the map's ceiling travel (m). heldout : the held-out record, if evaluated.
+    """
+
+    kind: str
+    params: dict[str, np.ndarray] = field(repr=False)
+    plant: dict[str, float]
+    domain: dict[str, tuple[float, float]]
+    source: str = ""
+    max_height: float = math.inf
+    heldout: HeldOut | None = field(default=None, repr=False)
+    name: str = "a fitted predictor"
+
+    # --- fitting ---------------------------------------------------------------------------
+    @classmethod
+    def fit(
+        cls, table: pd.DataFrame, plant: Plant, *, kind: str = "interpolation", source: str = ""
+    ) -> HeightPredictor:
+        """Fit on a design map's table (one ``ok`` row per (amplitude, grain_mass, gravity)
+        with its ``h_opt``), for ``plant`` (its mu and g are the table's)."""
+        if kind not in KINDS:
+            raise ValueError(f"kind={kind!r}: must be one of {', '.join(KINDS)}")
+        missing = [c for c in (*AXES, "h_opt", "status") if c not in table]
+        if missing:
+            raise ValueError(
+                f"table: no column {missing[0]!r} (a design map's table has amplitude, grain_mass, "
+                "gravity, h_opt and status)"
+            )
+        rows = table[(table.status == "ok") & np.isfinite(table.h_opt)]
+        if len(rows) < 8:
+            raise ValueError(f"table: {len(rows)} ok rows, too few to fit a predictor (at least 8)")
+        grid = _grid(rows)
+        fitted = {"interpolation": _fit_interpolation, "linear_law": _fit_linear_law, "network": _fit_network}[kind]
+        domain = {k: (float(rows[k].min()), float(rows[k].max())) for k in AXES}
+        return cls(
+            kind,
+            fitted(grid, rows),
+            {k: getattr(plant, k) for k in DYNAMICS},
+            domain,
+            source,
+            float(plant.max_height),
+        )
+
+    # --- use -------------------------------------------------------------------------------
+    def predict(self, amplitude, grain_mass, gravity) -> np.ndarray | float:
+        """The predicted optimal height (m), vectorised over broadcastable arrays (a float for
+        three scalars); a value outside the domain raises ``ValueError`` naming the parameter
+        and the domain."""
+        point = (amplitude, grain_mass, gravity)
+        if all(isinstance(v, numbers.Real) for v in point):  # one point: no array overhead
+            for key, v in zip(AXES, point, strict=True):
+                self._require_inside(key, v)
+            return self._evaluate_one(math.log(amplitude), float(grain_mass), float(gravity))
+        a, m, g = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in point))
+        for key, v in zip(AXES, (a, m, g), strict=True):
+            lo, hi = self._bounds(key)
+            bad = ~((v >= lo) & (v <= hi))  # NaN is outside too
+            if bad.any():
+                self._require_inside(key, float(v[bad].flat[0]))
+        out = self._evaluate(np.log(a.ravel()), m.ravel(), g.ravel())
+        return out.reshape(a.shape)
+
+    def _bounds(self, key: str) -> tuple[float, float]:
+        lo, hi = self.domain[key]
+        slack = 1e-9 * max(abs(lo), abs(hi), 1.0)  # the map's own values, through a round trip
+        return lo - slack, hi + slack
+
+    def _require_inside(self, key: str, value: float, name: str | None = None) -> None:
+        lo, hi = self._bounds(key)
+        if not lo <= value <= hi:  # NaN is outside too
+            low, high = self.domain[key]
+            raise ValueError(
+                f"{name or key}={float(value)!r}: outside the predictor's domain [{low:g}, {high:g}] ({self.name}); "
+                "it does not extrapolate: map the wider domain and train on it"
+            )
+
+    def check(self, plant: Plant, amplitude: float, *, key: str = "amplitude", frequency: float | None = None) -> None:
+        """``ValueError`` naming the parameter when the predictor does not know this plant,
+        this excitation amplitude or this frequency."""
+        for name in DYNAMICS:
+            mine, theirs = self.plant[name], getattr(plant, name)
+            if not math.isclose(mine, theirs, rel_tol=1e-9, abs_tol=0.0):
+                raise ValueError(
+                    f"plant.{name}={theirs!r}: the predictor ({self.name}) was trained for {name}={mine!r}; "
+                    "a plant whose dynamics differ needs its own map and predictor (python -m "
+                    "pipelines.train_predictor data/sweeps/<map>)"
+                )
+        if frequency is not None and not math.isclose(frequency, plant.resonance_hz, rel_tol=RESONANCE_TOLERANCE):
+            raise ValueError(
+                f"frequency={frequency!r}: the predictor was trained at the closed-damper resonance "
+                f"({plant.resonance_hz:.4f} Hz)"
+            )
+        if not isinstance(amplitude, numbers.Real) or isinstance(amplitude, bool):
+            raise ValueError(f"{key}={amplitude!r}: must be a number (m)")
+        self._require_inside("amplitude", amplitude, key)
+        self._require_inside("grain_mass", plant.grain_mass)
+        self._require_inside("gravity", plant.gravity)
+
+    def predict_for(
+        self, plant: Plant, amplitude: float, *, key: str = "amplitude", frequency: float | None = None
+    ) -> float:
+        """The predicted optimal height (m) for ``plant`` at ``amplitude``, checked (``check``);
+        a prediction above ``plant.max_height`` raises ``ValueError`` saying so."""
+        self.check(plant, amplitude, key=key, frequency=frequency)
+        h = float(self.predict(amplitude, plant.grain_mass, plant.gravity))
+        if h > plant.max_height:
+            raise ValueError(
+                f"plant.max_height={plant.max_height!r}: the predicted optimal height {h:.4g} m at {key}="
+                f"{amplitude!r} lies above it; raise plant.max_height to at least that"
+            )
+        return max(h, plant.closed_height)
+
+    def _evaluate(self, log_a: np.ndarray, mu: np.ndarray, g: np.ndarray) -> np.ndarray:
+        p = self.params
+        if self.kind == "interpolation":
+            nodes = (p["log_amplitude"], p["grain_mass"], p["gravity"])
+            return np.exp(_multilinear(p["log_height"], nodes, (log_a, mu, g)))
+        if self.kind == "linear_law":
+            nodes, at = (p["grain_mass"], p["gravity"]), (mu, g)
+            return _multilinear(p["slope"], nodes, at) * np.exp(log_a) + _multilinear(p["offset"], nodes, at)
+        return np.exp(_network(p, np.column_stack([log_a, mu, g])))
+
+    def _evaluate_one(self, log_a: float, mu: float, g: float) -> float:
+        """``_evaluate`` at one point, in plain Python where numpy's per-call overhead would
+        dominate (the same interpolation; ``predict`` of arrays agrees to rounding)."""
+        p = self._lists
+        if self.kind == "interpolation":
+            nodes = (p["log_amplitude"], p["grain_mass"], p["gravity"])
+            return math.exp(_multilinear_one(p["log_height"], nodes, (log_a, mu, g)))
+        if self.kind == "linear_law":
+            nodes, at = (p["grain_mass"], p["gravity"]), (mu, g)
+            return _multilinear_one(p["slope"], nodes, at) * math.exp(log_a) + _multilinear_one(p["offset"], nodes, at)
+        return float(self._evaluate(np.array([log_a]), np.array([mu]), np.array([g]))[0])
+
+    @functools.cached_property
+    def _lists(self) -> dict[str, list]:
+        """The parameters as (nested) Python lists, for ``_evaluate_one``."""
+        return {k: np.asarray(v).tolist() for k, v in self.params.items()}
+
+    # --- the file ----------------------------------------------------------------------------
+    def save(self, path: str | Path) -> Path:
+        """Write the predictor to ``path`` (``.npz``): its arrays and a JSON record."""
+        path = Path(path)
+        meta = {
+            "format": FORMAT,
+            "kind": self.kind,
+            "plant": self.plant,
+            "domain": self.domain,
+            "source": self.source,
+            "max_height": self.max_height,
+            "heldout": None if self.heldout is None else self.heldout.summary(),
+        }
+        arrays = {f"param_{k}": np.asarray(v) for k, v in self.params.items()}
+        if self.heldout is not None:
+            arrays.update({f"heldout_{c}": self.heldout.frame[c].to_numpy(float) for c in self.heldout.frame})
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "wb") as f:
+            np.savez_compressed(f, meta=np.array(json.dumps(meta, sort_keys=True)), **arrays)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> HeightPredictor:
+        """Read a predictor that ``save`` wrote; another file, or another version, is refused."""
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                meta = json.loads(str(data["meta"]))
+                arrays = {k: data[k] for k in data.files if k != "meta"}
+        except (OSError, ValueError, KeyError) as exc:
+            raise ValueError(f"predictor file {str(path)!r}: not a predictor atpid wrote ({exc})") from None
+        if meta.get("format") != FORMAT:
+            raise ValueError(f"predictor file {str(path)!r}: format {meta.get('format')!r}, this code reads {FORMAT}")
+        params = {k[len("param_") :]: v for k, v in arrays.items() if k.startswith("param_")}
+        held = {k[len("heldout_") :]: v for k, v in arrays.items() if k.startswith("heldout_")}
+        return cls(
+            meta["kind"],
+            params,
+            meta["plant"],
+            {k: tuple(v) for k, v in meta["domain"].items()},
+            meta["source"],
+            meta["max_height"],
+            HeldOut(pd.DataFrame(held)) if held else None,
+            name=path.name,
+        )
+
+    @property
+    def recorded(self) -> dict | None:
+        """The held-out summary as the file records it."""
+        return None if self.heldout is None else self.heldout.summary()
+
+
+@functools.cache
+def shipped_predictor() -> HeightPredictor:
+    """The predictor for the paper's plant that ships with atpid (``atpid/predictors/paper.npz``)."""
+    predictor = HeightPredictor.load(SHIPPED)
+    predictor.name = "the shipped predictor for the paper's plant"
+    return predictor
+
+
+@functools.cache
+def shipped_digest() -> str:
+    """The shipped predictor file's SHA-256 (16 hex digits): a learned start's decisions depend
+    on it as on the code (a sweep keys such points on it)."""
+    import hashlib
+
+    return hashlib.sha256(SHIPPED.read_bytes()).hexdigest()[:16]
+
+
+def predict_optimal_height(plant: Plant, amplitude: float) -> float:
+    """The optimal ceiling height (m) for ``plant`` at base amplitude ``amplitude`` (m), excited
+    at its closed-damper resonance, from the shipped predictor: no simulation.
+
+    Raises ``ValueError`` naming the parameter outside the predictor's domain (A 0.0025-0.9 m,
+    mu 0.05-0.45, g 0-9.81 m/s^2), for a plant whose dynamics differ from the paper's, or when
+    the prediction lies above ``plant.max_height``.
+    """
+    if not isinstance(plant, Plant):
+        raise TypeError(f"plant={plant!r}: must be an atpid.Plant")
+    return shipped_predictor().predict_for(plant, amplitude)
+
+
+# --- held-out labels: dense scans -------------------------------------------------------------
+DENSE_HEIGHTS = 120  # the dense scan's heights, geometric over 0.4-2.5 h_PCA (reports/benchmark.md)
+REFINE_HEIGHTS = 11  # then evenly between the best height's two neighbours
+
+
+def dense_label(plant: Plant, amplitude: float) -> dict[str, float]:
+    """The optimal height at one point by a dense scan: ``DENSE_HEIGHTS`` heights geometric
+    from 0.4 to 2.5 times the default decision's h_PCA (within [2r, max_height]), then
+    ``REFINE_HEIGHTS`` between the best one's neighbours; each judged by the robust measure
+    from the common start. Returns the point, h_dense and x_dense (its response)."""
+    from .predictive_control import optimise_height, tuning_objective
+    from .tuning import brute_force_scan
+
+    h_pca = optimise_height(plant, amplitude).h_pca
+    objective = tuning_objective(plant, amplitude)
+    lo, hi = max(0.4 * h_pca, plant.closed_height), min(2.5 * h_pca, plant.max_height)
+    heights = np.geomspace(lo, hi, DENSE_HEIGHTS)
+    coarse = brute_force_scan(objective, heights)
+    k = int(np.searchsorted(heights, coarse.height))
+    fine = np.linspace(heights[max(k - 1, 0)], heights[min(k + 1, len(heights) - 1)], REFINE_HEIGHTS + 2)[1:-1]
+    refined = brute_force_scan(objective, fine)
+    best = refined if refined.response_amplitude < coarse.response_amplitude else coarse
+    return {
+        "amplitude": float(amplitude),
+        "grain_mass": plant.grain_mass,
+        "gravity": plant.gravity,
+        "h_dense": best.height,
+        "x_dense": best.response_amplitude,
+        "h_pca": h_pca,
+    }
+
+
+def heldout_points(domain: dict[str, tuple[float, float]], count: int, seed: int) -> pd.DataFrame:
+    """``count`` points drawn at random in the domain: A log-uniform, mu and g uniform (so
+    gravities fall between a map's levels), from ``seed``."""
+    rng = np.random.default_rng(seed)
+    (a_lo, a_hi), (m_lo, m_hi), (g_lo, g_hi) = (domain[k] for k in AXES)
+    return pd.DataFrame(
+        {
+            "amplitude": np.exp(rng.uniform(math.log(a_lo), math.log(a_hi), count)),
+            "grain_mass": rng.uniform(m_lo, m_hi, count),
+            "gravity": rng.uniform(g_lo, g_hi, count),
+        }
+    )
+
+
+def response_at(plant: Plant, amplitude: float, height: float) -> float:
+    """The robust response (m) at ``height``, judged as the dense scan judges its heights."""
+    from .predictive_control import tuning_objective
+
+    return tuning_objective(plant, amplitude)(height)
+
+
+def evaluate(predictor: HeightPredictor, labels: pd.DataFrame, plant: Plant, n_jobs: int = 1) -> HeldOut:
+    """The predictor on dense-scan labels (``dense_label`` rows): its heights and the robust
+    response at each; ``plant`` gives the dynamics and max_height (its mu and g are replaced)."""
+    from joblib import Parallel, delayed
+
+    h = predictor.predict(labels.amplitude, labels.grain_mass, labels.gravity)
+    plants = [plant.replace(grain_mass=m, gravity=g) for m, g in zip(labels.grain_mass, labels.gravity, strict=True)]
+    heights = np.clip(h, plant.closed_height, plant.max_height)
+    jobs = (delayed(response_at)(p, a, x) for p, a, x in zip(plants, labels.amplitude, heights, strict=True))
+    x = Parallel(n_jobs=n_jobs, prefer="threads")(jobs)
+    kept = [c for c in ("amplitude", "grain_mass", "gravity", "h_dense", "x_dense", "h_pca") if c in labels]
+    frame = labels[kept].reset_index(drop=True).copy()
+    frame["h_predicted"], frame["x_predicted"] = heights, np.asarray(x, float)
+    return HeldOut(frame)
+
+
+# --- the map as a grid ------------------------------------------------------------------------
+@dataclass
+class _Grid:
+    log_amplitude: np.ndarray
+    grain_mass: np.ndarray
+    gravity: np.ndarray
+    log_height: np.ndarray  # (amplitudes, masses, gravities), gaps filled along the amplitude
+    filled: np.ndarray  # where a gap was filled
+
+
+def _grid(rows: pd.DataFrame) -> _Grid:
+    """The map's rows on its regular (A, mu, g) grid; a failed point's value is filled from
+    its neighbours along log A (linearly), so that the spline sees a full grid."""
+    axes = [np.unique(rows[k].to_numpy(float)) for k in AXES]
+    if min(len(a) for a in axes) < 2:
+        raise ValueError("table: a design map needs at least two values of each of amplitude, grain_mass, gravity")
+    values = np.full(tuple(len(a) for a in axes), np.nan)
+    index = [np.searchsorted(a, rows[k].to_numpy(float)) for a, k in zip(axes, AXES, strict=True)]
+    values[tuple(index)] = np.log(rows.h_opt.to_numpy(float))
+    filled = np.isnan(values)
+    log_a = np.log(axes[0])
+    for j in range(values.shape[1]):
+        for k in range(values.shape[2]):
+            column = values[:, j, k]
+            ok = ~np.isnan(column)
+            if not ok.any():
+                raise ValueError(f"table: no ok point at grain_mass={axes[1][j]:g}, gravity={axes[2][k]:g}")
+            values[~ok, j, k] = np.interp(log_a[~ok], log_a[ok], column[ok])
+    return _Grid(log_a, axes[1], axes[2], values, filled)
+
+
+def _fit_interpolation(grid: _Grid, rows: pd.DataFrame) -> dict[str, np.ndarray]:
+    return {
+        "log_amplitude": grid.log_amplitude,
+        "grain_mass": grid.grain_mass,
+        "gravity": grid.gravity,
+        "log_height": grid.log_height,
+    }
+
+
+def _multilinear_one(values: list, nodes: tuple[list, ...], at: tuple[float, ...]) -> float:
+    """``_multilinear`` at one point, on nested lists: the weighted corners of its grid cell."""
+    cell, weights = [], []
+    for x, axis in zip(at, nodes, strict=True):
+        i = min(max(bisect.bisect_right(axis, x) - 1, 0), len(axis) - 2)
+        cell.append(i)
+        weights.append(min(max((x - axis[i]) / (axis[i + 1] - axis[i]), 0.0), 1.0))
+    total = 0.0
+    for corner in itertools.product((0, 1), repeat=len(cell)):
+        w, v = 1.0, values
+        for i, c, t in zip(cell, corner, weights, strict=True):
+            w *= t if c else 1.0 - t
+            v = v[i + c]
+        total += w * v
+    return total
+
+
+def _multilinear(values: np.ndarray, nodes: tuple[np.ndarray, ...], at: tuple[np.ndarray, ...]) -> np.ndarray:
+    """Linear interpolation on a rectilinear grid: each coordinate becomes a fractional index
+    along its axis (``np.interp``), then scipy's ``map_coordinates`` (order 1) interpolates.
+    Continuous everywhere, never beyond its neighbours' values (no overshoot where the map's
+    optimum jumps); ten times faster per call than ``RegularGridInterpolator``."""
+    index = [np.interp(x, axis, np.arange(len(axis))) for x, axis in zip(at, nodes, strict=True)]
+    return map_coordinates(values, index, order=1, mode="nearest")
+
+
+def _fit_linear_law(grid: _Grid, rows: pd.DataFrame) -> dict[str, np.ndarray]:
+    """h = a A + b at each (mu, g) node, by least squares in relative terms."""
+    amplitude = np.exp(grid.log_amplitude)
+    heights = np.exp(grid.log_height)
+    shape = heights.shape[1:]
+    slope, offset = np.empty(shape), np.empty(shape)
+    for j in range(shape[0]):
+        for k in range(shape[1]):
+            h = heights[:, j, k]
+            design = np.column_stack([amplitude / h, 1 / h])  # (a A + b) / h = 1
+            (slope[j, k], offset[j, k]), *_ = np.linalg.lstsq(design, np.ones_like(h), rcond=None)
+    return {"grain_mass": grid.grain_mass, "gravity": grid.gravity, "slope": slope, "offset": offset}
+
+
+HIDDEN = 24  # units of each of the network's two hidden layers
+SEED = 20261216
+
+
+def _fit_network(grid: _Grid, rows: pd.DataFrame) -> dict[str, np.ndarray]:
+    """A 3 -> 24 -> 24 -> 1 tanh network on the standardised (log A, mu, g) -> log h of every
+    ok row, mean squared error, L-BFGS from a fixed seed (deterministic)."""
+    x = np.column_stack([np.log(rows.amplitude.to_numpy(float)), rows.grain_mass, rows.gravity]).astype(float)
+    y = np.log(rows.h_opt.to_numpy(float))
+    x_mean, x_std = x.mean(axis=0), x.std(axis=0)
+    y_mean, y_std = y.mean(), y.std()
+    xs, ys = (x - x_mean) / x_std, (y - y_mean) / y_std
+    shapes = [(3, HIDDEN), (HIDDEN,), (HIDDEN, HIDDEN), (HIDDEN,), (HIDDEN, 1), (1,)]
+    rng = np.random.default_rng(SEED)
+    theta0 = np.concatenate(
+        [rng.normal(0, 1 / math.sqrt(s[0]), s).ravel() if len(s) == 2 else np.zeros(s) for s in shapes]
+    )
+
+    def unpack(theta):
+        out, i = [], 0
+        for s in shapes:
+            n = int(np.prod(s))
+            out.append(theta[i : i + n].reshape(s))
+            i += n
+        return out
+
+    def loss(theta):
+        w1, b1, w2, b2, w3, b3 = unpack(theta)
+        a1 = np.tanh(xs @ w1 + b1)
+        a2 = np.tanh(a1 @ w2 + b2)
+        r = (a2 @ w3 + b3)[:, 0] - ys
+        n = len(ys)
+        g_out = (2 / n) * r[:, None]
+        g_w3, g_b3 = a2.T @ g_out, g_out.sum(axis=0)
+        g_a2 = g_out @ w3.T * (1 - a2**2)
+        g_w2, g_b2 = a1.T @ g_a2, g_a2.sum(axis=0)
+        g_a1 = g_a2 @ w2.T * (1 - a1**2)
+        g_w1, g_b1 = xs.T @ g_a1, g_a1.sum(axis=0)
+        grad = np.concatenate([g.ravel() for g in (g_w1, g_b1, g_w2, g_b2, g_w3, g_b3)])
+        return float(np.mean(r**2)), grad
+
+    theta = minimize(loss, theta0, jac=True, method="L-BFGS-B", options={"maxiter": 4000, "gtol": 1e-10}).x
+    w1, b1, w2, b2, w3, b3 = unpack(theta)
+    return dict(w1=w1, b1=b1, w2=w2, b2=b2, w3=w3, b3=b3, x_mean=x_mean, x_std=x_std, y=np.array([y_mean, y_std]))
+
+
+def _network(p: dict[str, np.ndarray], x: np.ndarray) -> np.ndarray:
+    xs = (x - p["x_mean"]) / p["x_std"]
+    a = np.tanh(np.tanh(xs @ p["w1"] + p["b1"]) @ p["w2"] + p["b2"])
+    return (a @ p["w3"] + p["b3"])[:, 0] * p["y"][1] + p["y"][0]

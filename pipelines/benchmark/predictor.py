@@ -1,0 +1,210 @@
+"""Section "predictor": the design map, the height predictors it trains, and decisions and
+closed loops started from the learned height, against the PCA."""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import atpid
+from atpid.controllers import ControlSettings, make_controller
+
+from . import median_time, section, table
+from .search import study_points
+
+MAP = Path("data/sweeps/design_map")
+DEPENDENCY = {"interpolation": "scipy (FITPACK splines, PCHIP)", "linear_law": "scipy (linear interpolation)",
+              "network": "numpy + scipy (L-BFGS)"}
+LEARNED = atpid.DecisionSettings(atpid.PCASettings(start="learned"))
+
+
+class SmoothGrid:
+    """A smooth interpolation of the same grid, for comparison: scipy's RegularGridInterpolator
+    on (log A, mu, g) -> log h_opt with a cubic method (``pchip``: monotone cubic per axis;
+    ``cubic``: cubic splines). Not shipped: measured against the kinds atpid ships."""
+
+    def __init__(self, frame, method: str):
+        from scipy.interpolate import RegularGridInterpolator
+
+        from atpid.predictor import _grid
+
+        g = _grid(frame[frame.status == "ok"])
+        self.kind = f"smooth interpolation ({method})"
+        self.rgi = RegularGridInterpolator((g.log_amplitude, g.grain_mass, g.gravity), g.log_height, method=method)
+
+    def predict(self, amplitude, grain_mass, gravity):
+        a, m, g = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (amplitude, grain_mass, gravity)))
+        return np.exp(self.rgi(np.column_stack([np.log(a.ravel()), m.ravel(), g.ravel()]))).reshape(a.shape)
+
+
+def run_map() -> tuple[float, int]:
+    """The design map from scratch (``resume=never``), timed: wall seconds and points."""
+    from pipelines.sweep import sweep
+
+    start = time.perf_counter()
+    code = sweep(["+experiment=design_map", "resume=never", "-m"])
+    if code != 0:
+        raise SystemExit(f"the design map sweep ended with exit code {code}")
+    wall = time.perf_counter() - start
+    import pandas as pd
+
+    return wall, len(pd.read_parquet(MAP / "results.parquet"))
+
+
+def single_call_us(predictor, repeats: int = 2000) -> float:
+    """Median of five batches: one prediction per call (a scalar A, mu, g), in microseconds."""
+    rng = np.random.default_rng(1)
+    a = np.exp(rng.uniform(np.log(0.003), np.log(0.8), repeats))
+    m, g = rng.uniform(0.06, 0.44, repeats), rng.uniform(0, 9.8, repeats)
+
+    def batch():
+        for i in range(repeats):
+            predictor.predict(a[i], m[i], g[i])
+
+    secs, _ = median_time(batch, 5)
+    return 1e6 * secs / repeats
+
+
+def vectorised_per_s(predictor, n: int = 100_000) -> float:
+    rng = np.random.default_rng(2)
+    a = np.exp(rng.uniform(np.log(0.003), np.log(0.8), n))
+    m, g = rng.uniform(0.06, 0.44, n), rng.uniform(0, 9.8, n)
+    secs, _ = median_time(lambda: predictor.predict(a, m, g), 5)
+    return n / secs
+
+
+def learned_decision(point) -> dict:
+    """One study point: the learned-start decision and the default one, against a dense scan."""
+    from atpid.predictor import dense_label
+
+    amplitude, mu, g, h_max = point
+    plant = atpid.Plant(grain_mass=mu, gravity=g, max_height=h_max)
+    label = dense_label(plant, amplitude)
+    learned = atpid.optimise_height(plant, amplitude, LEARNED)
+    return dict(point=point, ratio=learned.x_od / label["x_dense"], runs=learned.cm_runs, h_opt=learned.h_opt,
+                h_dense=label["h_dense"])
+
+
+# the simulated compute delay of each mode: the paper's stand's 0.7 s, and the learned decision's
+# (conf/experiment/schedule_learned.yaml: its measured compute, rounded up)
+DELAY = {"pca": 0.7, "learned": 0.02}
+
+
+def schedule_runs(measured_delay: bool) -> dict[str, dict]:
+    """The schedule experiment's model-based closed loop in PCA and learned mode (Sec. 3.7)."""
+    plant = atpid.Plant(grain_mass=0.1)
+    out = {}
+    for mode, decision in (("pca", atpid.DecisionSettings()), ("learned", LEARNED)):
+        sched = ControlSettings(
+            duration=15.0,
+            schedule=[[0.0, 0.02], [5.0, 0.01], [10.0, 0.015]],
+            compute_delay=DELAY[mode],
+            measured_delay=measured_delay,
+        )
+        ref = atpid.run_closed_loop(plant, make_controller("closed", plant, sched), amplitude=0.02, control=sched)
+        run = atpid.run_closed_loop(
+            plant, make_controller("model", plant, sched, decision=decision), amplitude=0.02, control=sched
+        )
+        out[mode] = dict(
+            reductions=100 * (1 - np.array(run.segment_amplitudes()) / np.array(ref.segment_amplitudes())),
+            delays=[d for _, d in run.delays()],
+            compute_ms=1e3 * run.commands.compute_s.to_numpy(),
+        )
+    return out
+
+
+@section("predictor")
+def bench_predictor(args) -> str:
+    from joblib import Parallel, delayed
+
+    from atpid.predictor import KINDS, HeightPredictor, evaluate
+    from pipelines.train_predictor import HELDOUT, SEED, labels, read_map
+
+    atpid.compile_kernels()
+    wall, points = run_map()
+    frame, plant, _ = read_map(MAP)
+    source = str(frame.source_hash.iloc[0])
+    rows, fitted = [], {}
+    held = None
+    for kind in KINDS:
+        fit_s, predictor = median_time(lambda k=kind: HeightPredictor.fit(frame, plant, kind=k, source=source), 1)
+        held = labels(MAP, predictor, plant, HELDOUT, SEED) if held is None else held
+        predictor.heldout = evaluate(predictor, held, plant, n_jobs=2)
+        with tempfile.TemporaryDirectory() as tmp:
+            size = predictor.save(Path(tmp) / "p.npz").stat().st_size / 1024
+        s = predictor.recorded
+        fitted[kind] = predictor
+        rows.append([
+            kind, f"{s['median_error_pct']:.2f}", f"{s['p95_error_pct']:.2f}", f"{s['max_error_pct']:.1f}",
+            f"{100 * s['within_3pct_response']:.1f} %", f"{single_call_us(predictor):.0f}",
+            f"{vectorised_per_s(predictor):.3g}", f"{size:.0f}", f"{fit_s:.1f}", DEPENDENCY[kind],
+        ])
+    for method in ("pchip", "cubic"):
+        fit_s, smooth = median_time(lambda m=method: SmoothGrid(frame, m), 1)
+        s = evaluate(smooth, held, plant, n_jobs=2).summary()
+        rows.append([
+            smooth.kind, f"{s['median_error_pct']:.2f}", f"{s['p95_error_pct']:.2f}", f"{s['max_error_pct']:.1f}",
+            f"{100 * s['within_3pct_response']:.1f} %", f"{single_call_us(smooth, 200):.0f}",
+            f"{vectorised_per_s(smooth, 2_000):.3g}", "(the grid's)", f"{fit_s:.1f}", "scipy",
+        ])
+    pca_err = 100 * np.abs(held.h_pca - held.h_dense) / held.h_dense
+    rows.append(["PCA loop h_PCA (today's start)", f"{np.median(pca_err):.2f}", f"{np.percentile(pca_err, 95):.2f}",
+                 f"{pca_err.max():.1f}", "", "", "", "", "", ""])
+    between = ~np.isin(np.round(held.gravity, 2), [0.0, 1.62, 3.71, 9.81])
+
+    # decisions started from the shipped predictor, at every distinct study point
+    study = study_points()
+    judged = Parallel(n_jobs=2)(delayed(learned_decision)(p) for p in study)
+    costs, default_costs = [], []
+    for amplitude, mu, g, h_max in study:
+        p = atpid.Plant(grain_mass=mu, gravity=g, max_height=h_max)
+        costs.append(median_time(lambda p=p, a=amplitude: atpid.optimise_height(p, a, LEARNED), 3)[0])
+        default_costs.append(median_time(lambda p=p, a=amplitude: atpid.optimise_height(p, a), 3)[0])
+    ratio = np.array([j["ratio"] for j in judged])
+    runs = np.array([j["runs"] for j in judged])
+    worst = judged[int(np.argmax(ratio))]["point"]
+    costs, default_costs = 1e3 * np.array(costs), 1e3 * np.array(default_costs)
+
+    fixed, measured = schedule_runs(False), schedule_runs(True)
+    sched_rows = []
+    for label, result in (("control.compute_delay", fixed), ("measured_delay=true", measured)):
+        for mode in ("pca", "learned"):
+            r = result[mode]
+            sched_rows.append([
+                f"{DELAY[mode]:g} s" if result is fixed else label, mode, ", ".join(f"{x:.1f}" for x in r["reductions"]), ", ".join(f"{d:.3f}" for d in r["delays"]),
+                ", ".join(f"{c:.1f}" for c in r["compute_ms"]),
+            ])
+    shipped = atpid.predictor.shipped_predictor()
+    return (
+        "## The design map and the height predictor (issue: design maps and the learned predictor)\n\n"
+        f"**The design map** (`+experiment=design_map`: 32 log-spaced A 0.0025-0.9 m x 20 μ 0.05-0.45 x g = 0, "
+        f"1.62, 3.71, 9.81 m/s², decision-only rows, `control_mode=decision`): {points} points in **{wall:.1f} s** "
+        f"on two workers, **{points / wall:.1f} points/s**; {int((frame.status == 'ok').sum())} ok.\n\n"
+        f"**The models** fitted on it, judged on {len(held)} held-out points drawn at random in the domain "
+        f"(A log-uniform, μ and g uniform: {int(between.sum())} of them at gravities between the map's levels), each "
+        "labelled by a dense scan (120 heights geometric over 0.4-2.5 h_PCA, then 11 between the best one's "
+        "neighbours, the robust measure from the common start). Error: |h - h_dense| / h_dense; response: the robust "
+        "response at the predicted height within 3 % of the dense scan's best. Speed on one core: a scalar call, "
+        "and 10^5 points in one call.\n\n"
+        + table(["model", "median %", "p95 %", "max %", "response within 3 %", "µs per call", "predictions/s "
+                 "vectorised", "file kB", "fit s", "dependency"], rows)
+        + "\n\n"
+        f"The shipped predictor (`atpid/predictors/paper.npz`, {atpid.predictor.SHIPPED.stat().st_size / 1024:.0f} "
+        f"kB) is the `{shipped.kind}` kind; its file records: {shipped.recorded}.\n\n"
+        f"**Decisions started from the predictor** (`pca.start=learned`: bracket the prediction at ±3 %, golden "
+        f"sections, at most 5 CM runs) at the {len(study)} distinct study points, judged by the robust measure "
+        f"against a dense scan: within 1 %: {np.sum(ratio <= 1.01)} / {len(ratio)}, within 3 %: "
+        f"{np.sum(ratio <= 1.03)} / {len(ratio)}; worst ratio {ratio.max():.3f} at A = {worst[0]:g}, μ = {worst[1]:g}, "
+        f"g = {worst[2]:g}. CM runs: median {np.median(runs):.0f}, max {runs.max()}. Compute (one core, median of 3 "
+        f"each): median **{np.median(costs):.1f} ms** (worst {costs.max():.1f} ms) against the PCA start's "
+        f"{np.median(default_costs):.1f} ms in the same process: **{np.median(default_costs / costs):.1f}x** "
+        "less.\n\n"
+        "**The schedule experiment in learned mode** (A = 0.02 → 0.01 → 0.015 m every 5 s, μ = 0.1, model-based "
+        "controller; reductions against the closed damper per segment, adaptation delay per change, compute per "
+        "decision as measured):\n\n"
+        + table(["decision delay", "start", "reductions %", "adaptation delays s", "compute ms"], sched_rows)
+        + "\n"
+    )

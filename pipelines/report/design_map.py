@@ -1,0 +1,140 @@
+"""The designer's charts, beyond the paper: a design map's decisions as filled contour maps over
+(log A, mu), one panel per gravity, and its predictor's held-out error beside the PCA's."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+from matplotlib.colors import BoundaryNorm, ListedColormap
+from matplotlib.patches import Patch
+
+from atpid.predictive_control import LoopOutcome
+
+from .load import tagged
+from .style import save
+
+BEYOND = "beyond the paper"
+# (column, what it is, colour map, levels) of each map
+MAPS = (
+    ("h_over_a", "optimal height over amplitude h_opt / A", "viridis", None),
+    ("efficiency_pct", "damping efficiency d (%)", "magma", np.arange(0, 101, 5)),
+    (
+        "error_pct",
+        "PCA error |h_PCA - h_opt| / h_opt (%)",
+        "cividis",
+        np.array([0, 2, 4, 6, 8, 10, 15, 20, 30, 50, 100]),
+    ),
+)
+OUTCOMES = [o.value for o in LoopOutcome]
+OUTCOME_COLOURS = ["#1b9e77", "#7570b3", "#e7298a", "#66a61e", "#e6ab02", "#d95f02", "#a6761d"]
+
+
+def design_map_figures(data: pd.DataFrame, out: Path, written: list[Path]) -> None:
+    """Every design map among the sweeps: its maps, and its predictor's error if trained."""
+    rows = tagged(data, "design_map")
+    rows = rows[rows.control_mode.isin(["decision", "model"])]
+    for sweep, d in rows.groupby("sweep"):
+        if min(d.amplitude.nunique(), d.grain_mass.nunique()) < 3:
+            continue
+        prefix = "design_map" if sweep == "design_map" else f"design_map_{sweep}"
+        _maps(d, out, prefix, written)
+        predictor = Path(d.sweep_dir.iloc[0]) / "predictor.npz"
+        if predictor.is_file():
+            _predictor_error(predictor, out, prefix, written)
+
+
+def _grid(d: pd.DataFrame, column: str):
+    """(A levels, mu levels, values[mu, A]) of one gravity's rows; NaN where a point failed."""
+    a, m = np.unique(d.amplitude), np.unique(d.grain_mass)
+    values = np.full((len(m), len(a)), np.nan)
+    ok = d[d.status == "ok"]
+    values[np.searchsorted(m, ok.grain_mass), np.searchsorted(a, ok.amplitude)] = ok[column].to_numpy(float)
+    return a, m, values
+
+
+def _panels(gravities, title: str):
+    n = len(gravities)
+    fig, axes = plt.subplots(1, n, figsize=(3.6 * n + 1.2, 3.7), sharex=True, sharey=True, squeeze=False)
+    fig.suptitle(f"Design map ({BEYOND}): {title}", fontsize=11)
+    for ax, g in zip(axes[0], gravities, strict=True):
+        ax.set_xscale("log")
+        ax.set_title(f"g = {g:g} m/s²", fontsize=10)
+        ax.set_xlabel("excitation amplitude A (m)")
+    axes[0, 0].set_ylabel("grain mass fraction μ")
+    return fig, axes[0]
+
+
+def _maps(d: pd.DataFrame, out: Path, prefix: str, written: list[Path]) -> None:
+    d = d.assign(h_over_a=d.h_opt / d.amplitude)
+    gravities = sorted(d.gravity.unique())
+    points = f"{len(d)} decisions, {int((d.status == 'ok').sum())} ok; white: failed"
+    for column, what, cmap, levels in MAPS:
+        fig, axes = _panels(gravities, what)
+        values = d.loc[d.status == "ok", column]
+        if levels is None:  # h_opt / A: log-spaced over the data's span
+            levels = np.geomspace(max(values.min(), 1e-3), values.max(), 12)
+        norm = BoundaryNorm(levels, plt.get_cmap(cmap).N, extend="max")
+        for ax, g in zip(axes, gravities, strict=True):
+            a, m, v = _grid(d[d.gravity == g], column)
+            filled = ax.contourf(a, m, np.ma.masked_invalid(v), levels=levels, cmap=cmap, norm=norm, extend="max")
+        bar = fig.colorbar(filled, ax=list(axes), shrink=0.9, pad=0.02)
+        bar.set_label(what)
+        if column == "h_over_a":
+            bar.set_ticks(levels[::2], labels=[f"{x:.2g}" for x in levels[::2]])
+        fig.text(0.01, 0.01, points, fontsize=7, color="0.35")
+        save(fig, out, f"{prefix}_{column}", written, layout=False)
+    fig, axes = _panels(gravities, "how the PCA loop ended")
+    cmap = ListedColormap(OUTCOME_COLOURS[: len(OUTCOMES)])
+    norm = BoundaryNorm(np.arange(len(OUTCOMES) + 1) - 0.5, cmap.N)
+    for ax, g in zip(axes, gravities, strict=True):
+        sub = d[d.gravity == g]
+        code = sub.loop_outcome.map({o: i for i, o in enumerate(OUTCOMES)}).astype(float)
+        a, m, v = _grid(sub.assign(code=code), "code")
+        ax.pcolormesh(_edges(a, log=True), _edges(m), np.ma.masked_invalid(v), cmap=cmap, norm=norm)
+    seen = [o for o in OUTCOMES if o in set(d.loop_outcome)]
+    handles = [Patch(color=OUTCOME_COLOURS[OUTCOMES.index(o)], label=o.replace("_", " ")) for o in seen]
+    fig.legend(handles=handles, loc="center right", fontsize=8, title="loop outcome", title_fontsize=8)
+    fig.subplots_adjust(right=0.86)
+    fig.text(0.01, 0.01, points, fontsize=7, color="0.35")
+    save(fig, out, f"{prefix}_loop_outcome", written, layout=False)
+
+
+def _edges(levels: np.ndarray, log: bool = False) -> np.ndarray:
+    """Cell edges half-way between grid levels (geometrically on a log axis)."""
+    x = np.log(levels) if log else levels
+    mid = 0.5 * (x[1:] + x[:-1])
+    edges = np.concatenate([[2 * x[0] - mid[0]], mid, [2 * x[-1] - mid[-1]]])
+    return np.exp(edges) if log else edges
+
+
+def _predictor_error(path: Path, out: Path, prefix: str, written: list[Path]) -> None:
+    """The predictor's and the PCA's height error on the held-out points, over A (in the style
+    of Figs. 27b-29b), against the dense scans' optimum."""
+    from atpid.predictor import HeightPredictor
+
+    predictor = HeightPredictor.load(path)
+    held = predictor.heldout
+    if held is None or "h_pca" not in held.frame:
+        return
+    f = held.frame
+    learned = held.height_error_pct
+    pca = 100 * np.abs(f.h_pca - f.h_dense) / f.h_dense
+    fig, ax = plt.subplots(figsize=(7.4, 4.6))
+    scatter = ax.scatter(f.amplitude, learned, c=f.gravity, cmap="plasma", s=16, label=f"learned ({predictor.kind})")
+    ax.scatter(f.amplitude, pca, facecolors="none", edgecolors="0.45", s=16, label="h_PCA (the loop)")
+    ax.set_xscale("log")
+    ax.set_yscale("symlog", linthresh=1.0)
+    ax.set(xlabel="excitation amplitude A (m)", ylabel="|h - h_dense| / h_dense (%)")
+    s = held.summary()
+    ax.set_title(
+        f"Height error on {s['points']} held-out points ({BEYOND}): learned median {s['median_error_pct']:.1f} %, "
+        f"PCA {np.median(pca):.1f} %",
+        fontsize=10,
+    )
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left")
+    fig.colorbar(scatter, ax=ax, pad=0.02).set_label("g (m/s²), learned points")
+    save(fig, out, f"{prefix}_predictor_error", written)

@@ -84,7 +84,9 @@ def test_the_predictor_refuses_what_it_does_not_know(plant, amplitude, key):
 
 
 def test_max_height_does_not_make_a_plant_different():
-    assert atpid.predict_optimal_height(PAPER, 0.02) == atpid.predict_optimal_height(PAPER.replace(max_height=5.0), 0.02)
+    assert atpid.predict_optimal_height(PAPER, 0.02) == atpid.predict_optimal_height(
+        PAPER.replace(max_height=5.0), 0.02
+    )
 
 
 def test_bad_arrays_and_bad_files_are_refused(tmp_path):

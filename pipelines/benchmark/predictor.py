@@ -16,8 +16,11 @@ from . import median_time, section, table
 from .search import study_points
 
 MAP = Path("data/sweeps/design_map")
-DEPENDENCY = {"interpolation": "scipy (FITPACK splines, PCHIP)", "linear_law": "scipy (linear interpolation)",
-              "network": "numpy + scipy (L-BFGS)"}
+DEPENDENCY = {
+    "interpolation": "scipy (FITPACK splines, PCHIP)",
+    "linear_law": "scipy (linear interpolation)",
+    "network": "numpy + scipy (L-BFGS)",
+}
 LEARNED = atpid.DecisionSettings(atpid.PCASettings(start="learned"))
 
 
@@ -84,8 +87,13 @@ def learned_decision(point) -> dict:
     plant = atpid.Plant(grain_mass=mu, gravity=g, max_height=h_max)
     label = dense_label(plant, amplitude)
     learned = atpid.optimise_height(plant, amplitude, LEARNED)
-    return dict(point=point, ratio=learned.x_od / label["x_dense"], runs=learned.cm_runs, h_opt=learned.h_opt,
-                h_dense=label["h_dense"])
+    return dict(
+        point=point,
+        ratio=learned.x_od / label["x_dense"],
+        runs=learned.cm_runs,
+        h_opt=learned.h_opt,
+        h_dense=label["h_dense"],
+    )
 
 
 # the simulated compute delay of each mode: the paper's stand's 0.7 s, and the learned decision's
@@ -137,22 +145,52 @@ def bench_predictor(args) -> str:
             size = predictor.save(Path(tmp) / "p.npz").stat().st_size / 1024
         s = predictor.recorded
         fitted[kind] = predictor
-        rows.append([
-            kind, f"{s['median_error_pct']:.2f}", f"{s['p95_error_pct']:.2f}", f"{s['max_error_pct']:.1f}",
-            f"{100 * s['within_3pct_response']:.1f} %", f"{single_call_us(predictor):.0f}",
-            f"{vectorised_per_s(predictor):.3g}", f"{size:.0f}", f"{fit_s:.1f}", DEPENDENCY[kind],
-        ])
+        rows.append(
+            [
+                kind,
+                f"{s['median_error_pct']:.2f}",
+                f"{s['p95_error_pct']:.2f}",
+                f"{s['max_error_pct']:.1f}",
+                f"{100 * s['within_3pct_response']:.1f} %",
+                f"{single_call_us(predictor):.0f}",
+                f"{vectorised_per_s(predictor):.3g}",
+                f"{size:.0f}",
+                f"{fit_s:.1f}",
+                DEPENDENCY[kind],
+            ]
+        )
     for method in ("pchip", "cubic"):
         fit_s, smooth = median_time(lambda m=method: SmoothGrid(frame, m), 1)
         s = evaluate(smooth, held, plant, n_jobs=2).summary()
-        rows.append([
-            smooth.kind, f"{s['median_error_pct']:.2f}", f"{s['p95_error_pct']:.2f}", f"{s['max_error_pct']:.1f}",
-            f"{100 * s['within_3pct_response']:.1f} %", f"{single_call_us(smooth, 200):.0f}",
-            f"{vectorised_per_s(smooth, 2_000):.3g}", "(the grid's)", f"{fit_s:.1f}", "scipy",
-        ])
+        rows.append(
+            [
+                smooth.kind,
+                f"{s['median_error_pct']:.2f}",
+                f"{s['p95_error_pct']:.2f}",
+                f"{s['max_error_pct']:.1f}",
+                f"{100 * s['within_3pct_response']:.1f} %",
+                f"{single_call_us(smooth, 200):.0f}",
+                f"{vectorised_per_s(smooth, 2_000):.3g}",
+                "(the grid's)",
+                f"{fit_s:.1f}",
+                "scipy",
+            ]
+        )
     pca_err = 100 * np.abs(held.h_pca - held.h_dense) / held.h_dense
-    rows.append(["PCA loop h_PCA (today's start)", f"{np.median(pca_err):.2f}", f"{np.percentile(pca_err, 95):.2f}",
-                 f"{pca_err.max():.1f}", "", "", "", "", "", ""])
+    rows.append(
+        [
+            "PCA loop h_PCA (today's start)",
+            f"{np.median(pca_err):.2f}",
+            f"{np.percentile(pca_err, 95):.2f}",
+            f"{pca_err.max():.1f}",
+            "",
+            "",
+            "",
+            "",
+            "",
+            "",
+        ]
+    )
     between = ~np.isin(np.round(held.gravity, 2), [0.0, 1.62, 3.71, 9.81])
 
     # decisions started from the shipped predictor, at every distinct study point
@@ -173,10 +211,15 @@ def bench_predictor(args) -> str:
     for label, result in (("control.compute_delay", fixed), ("measured_delay=true", measured)):
         for mode in ("pca", "learned"):
             r = result[mode]
-            sched_rows.append([
-                f"{DELAY[mode]:g} s" if result is fixed else label, mode, ", ".join(f"{x:.1f}" for x in r["reductions"]), ", ".join(f"{d:.3f}" for d in r["delays"]),
-                ", ".join(f"{c:.1f}" for c in r["compute_ms"]),
-            ])
+            sched_rows.append(
+                [
+                    f"{DELAY[mode]:g} s" if result is fixed else label,
+                    mode,
+                    ", ".join(f"{x:.1f}" for x in r["reductions"]),
+                    ", ".join(f"{d:.3f}" for d in r["delays"]),
+                    ", ".join(f"{c:.1f}" for c in r["compute_ms"]),
+                ]
+            )
     shipped = atpid.predictor.shipped_predictor()
     return (
         "## The design map and the height predictor (issue: design maps and the learned predictor)\n\n"
@@ -189,8 +232,21 @@ def bench_predictor(args) -> str:
         "neighbours, the robust measure from the common start). Error: |h - h_dense| / h_dense; response: the robust "
         "response at the predicted height within 3 % of the dense scan's best. Speed on one core: a scalar call, "
         "and 10^5 points in one call.\n\n"
-        + table(["model", "median %", "p95 %", "max %", "response within 3 %", "µs per call", "predictions/s "
-                 "vectorised", "file kB", "fit s", "dependency"], rows)
+        + table(
+            [
+                "model",
+                "median %",
+                "p95 %",
+                "max %",
+                "response within 3 %",
+                "µs per call",
+                "predictions/s vectorised",
+                "file kB",
+                "fit s",
+                "dependency",
+            ],
+            rows,
+        )
         + "\n\n"
         f"The shipped predictor (`atpid/predictors/paper.npz`, {atpid.predictor.SHIPPED.stat().st_size / 1024:.0f} "
         f"kB) is the `{shipped.kind}` kind; its file records: {shipped.recorded}.\n\n"

@@ -202,9 +202,10 @@ def learned_section(data: pd.DataFrame) -> list[str]:
     maps = tagged(data, "design_map")
     for sweep, d in maps.groupby("sweep"):
         outcomes = ", ".join(f"{k} {v}" for k, v in d.loop_outcome.value_counts().items())
+        gravities = ", ".join(f"{g:g}" for g in sorted(set(d.gravity)))
         lines.append(
             f"- Design map `{sweep}`: {len(d)} decisions over A {d.amplitude.min():g}-{d.amplitude.max():g} m, "
-            f"μ {d.grain_mass.min():g}-{d.grain_mass.max():g}, g = {', '.join(f'{g:g}' for g in sorted(d.gravity.unique()))}"
+            f"μ {d.grain_mass.min():g}-{d.grain_mass.max():g}, g = {gravities}"
             f" m/s²; {int((d.status == 'ok').sum())} ok; loop outcomes: {outcomes}. Median PCA error "
             f"{d.error_pct.median():.1f} %, median efficiency {d.efficiency_pct.median():.1f} %. Its rows are in "
             f"`data/sweeps/{sweep}/results.parquet` (not listed under All points)."
@@ -223,7 +224,7 @@ def learned_section(data: pd.DataFrame) -> list[str]:
             "",
             "The schedule (Figs. 25-26) under the model-based controller, its decisions started from the PCA loop "
             "and from the height predictor (`+experiment=schedule_learned`; compute delay in simulated time, "
-            "`control.compute_delay`; measured costs in reports/benchmark.md, section \"predictor\"):",
+            '`control.compute_delay`; measured costs in reports/benchmark.md, section "predictor"):',
             "",
             "| sweep | start | worst segment reduction % | longest adaptation delay s | decision delay s |",
             "|---|---|---|---|---|",

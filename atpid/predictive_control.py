@@ -68,7 +68,7 @@ class PCASettings:
     fixed_point_tolerance: float = 0.01
     start: str = "pca"
     learned_step: float = 0.03
-    learned_runs: int = 5
+    learned_runs: int = 6
 
     def __post_init__(self) -> None:
         if self.start not in STARTS:
@@ -501,15 +501,17 @@ def learned_start(plant: Plant, amplitude: float, frequency: float, predictor=No
 def search_height(measure: Objective, h_start: float, plant: Plant, settings: DecisionSettings) -> SearchResult:
     """The search from ``h_start`` within [2r, max_height]; every candidate is judged alike, by
     a run from the objective's common start. A learned start brackets the prediction narrowly
-    (``pca.learned_step``) within ``pca.learned_runs`` runs and probes no plateau: the
-    predictor was trained on the searches' own choices, plateau or edge."""
+    (``pca.learned_step``) within ``pca.learned_runs`` runs, climbs only where the response
+    falls by more than ``tuning.tolerance`` (a prediction on the flat plateau just above the
+    cliff finds the edge below it) and probes no plateau: the predictor was trained on the
+    searches' own choices, plateau or edge."""
     bounds = (plant.closed_height, plant.max_height)
     tuning, pca = settings.tuning, settings.pca
     if pca.start == "learned":
         local = dataclasses.replace(
             tuning, method="cliff", step_fraction=pca.learned_step, probes=0, max_iterations=pca.learned_runs
         )
-        return cliff_search(measure, h_start, settings=local, bounds=bounds)
+        return cliff_search(measure, h_start, settings=local, bounds=bounds, climb_margin=tuning.tolerance)
     if tuning.method == "paper":
         return precise_tuning(measure, h_start, settings=tuning, bounds=bounds)
     return cliff_search(measure, h_start, settings=tuning, bounds=bounds)

@@ -164,11 +164,14 @@ class _Evaluations:
         return h, self.values[h]
 
 
-def _bracket(f: _Evaluations, h0: float, ratio: float) -> tuple[float, float, float]:
-    """(lo, mid, hi) with f(mid) below both ends: walk from h0 in the falling direction."""
+def _bracket(f: _Evaluations, h0: float, ratio: float, margin: float = 0.0) -> tuple[float, float, float]:
+    """(lo, mid, hi) with f(mid) below both ends: walk from h0 in the falling direction. With
+    ``margin`` the walk goes up only where the first step up falls by more than that fraction:
+    on the plateau above a cliff the response is flat to a fraction of a percent, and the
+    edge lies below."""
     lo, hi = f.bounds
     up, down = min(h0 * ratio, hi), max(h0 / ratio, lo)
-    if f(up, "bracket") < f(h0, "bracket"):
+    if f(up, "bracket") < (1 - margin) * f(h0, "bracket"):
         a, b = h0, up
         while b < hi and not f.exhausted:
             c = min(b * ratio, hi)
@@ -211,6 +214,7 @@ def cliff_search(
     *,
     settings: TuningSettings = TuningSettings(),
     bounds: tuple[float, float] = (0.0, math.inf),
+    climb_margin: float = 0.0,
 ) -> SearchResult:
     """A height search that knows the landscape's shape (the default tuning).
 
@@ -232,12 +236,16 @@ def cliff_search(
         Starting height (m), h_PCA.
     bounds : (float, float)
         Heights are clamped to this interval (m).
+    climb_margin : float
+        The bracket walks up only where its first step up falls by more than this fraction
+        (0: any fall; a learned start, close to the edge, uses ``tolerance``).
     """
     if not (is_number(h_start) and h_start > 0):
         raise ValueError(f"h_start={h_start!r}: must be a finite height > 0")
     f = _Evaluations(objective, bounds, settings.max_iterations)
     ratio = 1 + settings.step_fraction
-    _golden(f, *_bracket(f, float(np.clip(h_start, *bounds)), ratio), settings.height_tolerance, "edge")
+    start = float(np.clip(h_start, *bounds))
+    _golden(f, *_bracket(f, start, ratio, climb_margin), settings.height_tolerance, "edge")
     edge, edge_amp = f.best()
     if settings.probes:
         probes = [edge * settings.probe_ratio ** (k / settings.probes) for k in range(settings.probes + 1)]

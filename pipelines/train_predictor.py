@@ -77,7 +77,12 @@ def labels(sweep_dir: Path, predictor, plant, count: int, seed: int, n_jobs: int
         delayed(dense_label)(plant.replace(grain_mass=m, gravity=g), a)
         for a, m, g in zip(points.amplitude, points.grain_mass, points.gravity, strict=True)
     )
-    frame = pd.DataFrame(Parallel(n_jobs=n_jobs)(jobs))
+    try:
+        frame = pd.DataFrame(Parallel(n_jobs=n_jobs)(jobs))
+    finally:  # joblib keeps its worker processes for the next call: none comes
+        from joblib.externals.loky import get_reusable_executor
+
+        get_reusable_executor().shutdown(wait=True)
     frame.attrs.update(seed=str(seed), source=code)
     frame.to_parquet(path)
     return frame

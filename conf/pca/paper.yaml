@@ -9,4 +9,4 @@ amplitude_periods: 2.0       # steady amplitude over the last periods of a run
 fixed_point_tolerance: 0.01   # stop when Eq. (39) returns the same height within 1 % (a fixed point)
 start: pca                   # pca: the search starts from the loop | learned: from the height predictor (no loop)
 learned_step: 0.03           # learned start: bracket the prediction at 1 +- 3 %
-learned_runs: 5              # learned start: CM runs of the search at most
+learned_runs: 6              # learned start: CM runs of the search at most (the prediction is one)

@@ -251,7 +251,7 @@ def bench_predictor(args) -> str:
         f"The shipped predictor (`atpid/predictors/paper.npz`, {atpid.predictor.SHIPPED.stat().st_size / 1024:.0f} "
         f"kB) is the `{shipped.kind}` kind; its file records: {shipped.recorded}.\n\n"
         f"**Decisions started from the predictor** (`pca.start=learned`: bracket the prediction at ±3 %, golden "
-        f"sections, at most 5 CM runs) at the {len(study)} distinct study points, judged by the robust measure "
+        f"sections, at most 6 CM runs, climbing only where the response falls by over 1 %) at the {len(study)} distinct study points, judged by the robust measure "
         f"against a dense scan: within 1 %: {np.sum(ratio <= 1.01)} / {len(ratio)}, within 3 %: "
         f"{np.sum(ratio <= 1.03)} / {len(ratio)}; worst ratio {ratio.max():.3f} at A = {worst[0]:g}, μ = {worst[1]:g}, "
         f"g = {worst[2]:g}. CM runs: median {np.median(runs):.0f}, max {runs.max()}. Compute (one core, median of 3 "

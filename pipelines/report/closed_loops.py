@@ -73,7 +73,9 @@ def _response_page(panels: list, out: Path, written: list[Path], name: str, titl
 def controller_figure(data: pd.DataFrame, out: Path, written: list[Path]) -> None:
     """For each sweep over two or more controllers: reduction, settling time and moves against
     the sweep's axis (the parameter that varies most, else its cases), one series per controller."""
-    runs = data[data.control_mode.isin(["measured", "model", "search"]) & data.get("reduction_pct").notna()]
+    if "reduction_pct" not in data:  # no closed loop among the sweeps (decision-only rows, say)
+        return
+    runs = data[data.control_mode.isin(["measured", "model", "search"]) & data.reduction_pct.notna()]
     sweeps = [name for name, d in runs.groupby("sweep") if d.control_mode.nunique() >= 2]
     for sweep in sweeps:
         d = runs[runs.sweep == sweep]

@@ -37,7 +37,7 @@ def design_map_figures(data: pd.DataFrame, out: Path, written: list[Path]) -> No
     rows = tagged(data, "design_map")
     rows = rows[rows.control_mode.isin(["decision", "model"])]
     for sweep, d in rows.groupby("sweep"):
-        if min(d.amplitude.nunique(), d.grain_mass.nunique()) < 3:
+        if min(d.amplitude.nunique(), d.grain_mass.nunique()) < 2:  # a map needs an area
             continue
         prefix = "design_map" if sweep == "design_map" else f"design_map_{sweep}"
         _maps(d, out, prefix, written)
@@ -96,8 +96,15 @@ def _maps(d: pd.DataFrame, out: Path, prefix: str, written: list[Path]) -> None:
         ax.pcolormesh(_edges(a, log=True), _edges(m), np.ma.masked_invalid(v), cmap=cmap, norm=norm)
     seen = [o for o in OUTCOMES if o in set(d.loop_outcome)]
     handles = [Patch(color=OUTCOME_COLOURS[OUTCOMES.index(o)], label=o.replace("_", " ")) for o in seen]
-    fig.legend(handles=handles, loc="center right", fontsize=8, title="loop outcome", title_fontsize=8)
-    fig.subplots_adjust(right=0.86)
+    fig.subplots_adjust(right=0.88)
+    fig.legend(
+        handles=handles,
+        loc="center left",
+        bbox_to_anchor=(0.885, 0.5),
+        fontsize=8,
+        title="loop outcome",
+        title_fontsize=8,
+    )
     fig.text(0.01, 0.01, points, fontsize=7, color="0.35")
     save(fig, out, f"{prefix}_loop_outcome", written, layout=False)
 
@@ -127,6 +134,7 @@ def _predictor_error(path: Path, out: Path, prefix: str, written: list[Path]) ->
     ax.scatter(f.amplitude, pca, facecolors="none", edgecolors="0.45", s=16, label="h_PCA (the loop)")
     ax.set_xscale("log")
     ax.set_yscale("symlog", linthresh=1.0)
+    ax.set_ylim(0, 1.5 * max(np.max(learned), np.max(pca)))
     ax.set(xlabel="excitation amplitude A (m)", ylabel="|h - h_dense| / h_dense (%)")
     s = held.summary()
     ax.set_title(

@@ -1,0 +1,70 @@
+"""The loop a designer runs: a design map (decision-only rows), a predictor trained on it, its
+report; at a small size, in this process."""
+
+import numpy as np
+import pytest
+
+import atpid
+from pipelines import report, train_predictor
+
+# a corner of the design map: 4 A x 2 mu x 2 g, each point's decision alone
+MAP = [
+    "+experiment=design_map",
+    "name=corner",
+    "amplitude=0.02,0.04,0.08,0.16",
+    "grain_mass=0.1,0.2",
+    "gravity=0.0,9.81",
+]
+
+
+@pytest.fixture
+def corner(here):
+    assert here(*MAP) == 0
+    return here
+
+
+def test_a_design_map_row_is_a_decision_without_a_closed_loop(corner):
+    table = corner.table("corner")
+    assert len(table) == 16 and set(table.control_mode) == {"decision"} and (table.status == "ok").all()
+    assert table.h_opt.notna().all() and table.efficiency_pct.gt(30).all()
+    assert "reduction_pct" not in table  # no closed loop ran
+    assert not (corner.dir("corner") / "traces" / "time_series").exists()
+    # the same decision as the API's, at one of its points
+    row = table[(table.amplitude == 0.04) & (table.grain_mass == 0.2) & (table.gravity == 9.81)].iloc[0]
+    plant = atpid.Plant(grain_mass=0.2, gravity=9.81, max_height=60.0)
+    assert row.h_opt == atpid.optimise_height(plant, 0.04).h_opt
+
+
+def test_map_train_use_and_report(corner, tmp_path):
+    folder = corner.dir("corner")
+    train_predictor.main([str(folder), "--heldout", "2"])
+    predictor = atpid.HeightPredictor.load(folder / "predictor.npz")
+    table = corner.table("corner")
+    # it reproduces its training points (nodes of its grid), and knows its domain and its map's code
+    h = predictor.predict(table.amplitude, table.grain_mass, table.gravity)
+    assert h == pytest.approx(table.h_opt.to_numpy(), rel=1e-12)
+    assert predictor.domain == {"amplitude": (0.02, 0.16), "grain_mass": (0.1, 0.2), "gravity": (0.0, 9.81)}
+    assert predictor.source == table.source_hash.iloc[0] and predictor.recorded["points"] == 2
+    # a decision on this plant started from it
+    plant = atpid.Plant(grain_mass=0.15, gravity=5.0, max_height=60.0)
+    settings = atpid.DecisionSettings(atpid.PCASettings(start="learned"))
+    result = atpid.optimise_height(plant, 0.05, settings, predictor=predictor)
+    assert result.loop_outcome == "learned" and result.h_pca == pytest.approx(predictor.predict(0.05, 0.15, 5.0))
+    with pytest.raises(ValueError, match="amplitude=0.01"):
+        atpid.optimise_height(plant, 0.01, settings, predictor=predictor)
+    report.main([str(folder), "--out", str(tmp_path)])
+    drawn = {p.stem for p in tmp_path.glob("*.png")}
+    assert {f"design_map_corner_{c}" for c in ("h_over_a", "efficiency_pct", "error_pct", "loop_outcome")} <= drawn
+    assert "design_map_corner_predictor_error" in drawn
+    assert "Design map `corner`: 16 decisions" in (tmp_path / "summary.md").read_text()
+
+
+def test_training_on_what_is_not_a_one_plant_map_is_refused(here, capsys):
+    assert here("control_mode=closed", "amplitude=0.01,0.02", "sim.duration=1.0", "name=open") == 0
+    with pytest.raises(SystemExit) as exit_:
+        train_predictor.main([str(here.dir("open"))])
+    assert exit_.value.code == 2 and "control_mode" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        train_predictor.main([str(here.dir("nothing"))])
+    assert "no results.parquet" in capsys.readouterr().err
+    assert np.isfinite(atpid.predict_optimal_height(atpid.Plant(), 0.02))

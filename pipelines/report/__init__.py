@@ -18,7 +18,7 @@ from pathlib import Path
 
 from .closed_loops import closed_loop_figures, controller_figure, response_figure
 from .design_map import design_map_figures
-from .load import load, paper_mode, tagged, trace
+from .load import DECIDING, load, paper_mode, tagged, trace
 from .reference import PAPER_FIGURE, PAPER_NUMBERS
 from .studies import PAPER_MODE_SUFFIX, schedule_figures, sensitivity_figures, tuning_figure
 from .style import FORMATS, OUTPUT
@@ -54,7 +54,7 @@ def main(argv: list[str] | None = None) -> None:
     out = args.out or ROOT / "reports" / data.sweep.iloc[0]
     out.mkdir(parents=True, exist_ok=True)
     studies = tagged(data, "sensitivity")
-    model = studies.control_mode == "model"
+    model = studies.control_mode.isin(DECIDING)
     written = sensitivity_figures(studies[model & ~paper_mode(studies)], out)
     reproduced = studies[model & paper_mode(studies)]
     if reproduced.amplitude.nunique() > 3:  # a sensitivity study run in paper mode too: its figures beside

@@ -13,7 +13,7 @@ from matplotlib.patches import Patch
 
 from atpid.predictive_control import LoopOutcome
 
-from .load import tagged
+from .load import DECIDING, tagged
 from .style import save
 
 BEYOND = "beyond the paper"
@@ -35,7 +35,7 @@ OUTCOME_COLOURS = ["#1b9e77", "#7570b3", "#e7298a", "#66a61e", "#e6ab02", "#d95f
 def design_map_figures(data: pd.DataFrame, out: Path, written: list[Path]) -> None:
     """Every design map among the sweeps: its maps, and its predictor's error if trained."""
     rows = tagged(data, "design_map")
-    rows = rows[rows.control_mode.isin(["decision", "model"])]
+    rows = rows[rows.control_mode.isin(DECIDING)]
     for sweep, d in rows.groupby("sweep"):
         if min(d.amplitude.nunique(), d.grain_mass.nunique()) < 2:  # a map needs an area
             continue

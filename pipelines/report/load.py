@@ -14,6 +14,9 @@ from ..config import DEFAULT_FIGURES
 from ..results import MERGED, CorruptFile, read_table
 from ..store import read_trace
 
+# the control modes whose rows hold a model-based decision (h_opt, efficiency, the loop's outcome)
+DECIDING = ("model", "decision")
+
 
 def figure_tags(sweep_dir: Path) -> tuple[str, ...]:
     """The figures a sweep feeds: its config's ``figures`` (an experiment's YAML sets them),

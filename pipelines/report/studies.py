@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.ticker import MaxNLocator
 
-from .load import nearest, paper_mode, tagged, trace
+from .load import DECIDING, nearest, paper_mode, tagged, trace
 from .reference import PAPER_AMPLITUDES
 from .style import log_if_wide, outcome_legend, outcome_points, save, series_label
 
@@ -102,7 +102,7 @@ def tuning_figure(data: pd.DataFrame, out: Path, written: list[Path]) -> None:
     """Fig. 24: every candidate of the search at case 1 (A = 0.02 m, mu = 0.1), in order, for
     the default search and, where a sweep ran it, the paper's tuning."""
     data = tagged(data, "tuning")
-    model = data[(data.control_mode == "model") & data.h_opt.notna()] if "h_opt" in data else data[:0]
+    model = data[data.control_mode.isin(DECIDING) & data.h_opt.notna()] if "h_opt" in data else data[:0]
     found = []
     for mode, label in ((False, "default: cliff search, robust measure"), (True, "paper's tuning and measure")):
         row = nearest(model[paper_mode(model) == mode], amplitude=0.02, grain_mass=0.1, gravity=9.81)

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from ..results import source_hash
-from .load import nearest, paper_mode, tagged
+from .load import DECIDING, nearest, paper_mode, tagged
 from .reference import CASES, PAPER_FIGURE, PAPER_NUMBERS
 from .studies import PAPER_MODE_SUFFIX
 
@@ -34,8 +34,8 @@ def reference_values(data: pd.DataFrame) -> dict[str, Ours]:
     """atpid's values for the paper's numbers (``reference.PAPER_NUMBERS``) that the data has
     points for: the default search and robust measure, and the paper's tuning and measure
     where a sweep ran them."""
-    model = data[(data.control_mode == "model") & ~paper_mode(data)]
-    reproduced = data[(data.control_mode == "model") & paper_mode(data)]
+    model = data[data.control_mode.isin(DECIDING) & ~paper_mode(data)]
+    reproduced = data[data.control_mode.isin(DECIDING) & paper_mode(data)]
     out: dict[str, Ours] = {}
 
     def at(frame, case):

@@ -33,7 +33,8 @@ class Ours:
 def reference_values(data: pd.DataFrame) -> dict[str, Ours]:
     """atpid's values for the paper's numbers (``reference.PAPER_NUMBERS``) that the data has
     points for: the default search and robust measure, and the paper's tuning and measure
-    where a sweep ran them."""
+    where a sweep ran them; a design map's rows (beyond the paper) are not among them."""
+    data = data[~data.index.isin(tagged(data, "design_map").index)]
     model = data[data.control_mode.isin(DECIDING) & ~paper_mode(data)]
     reproduced = data[data.control_mode.isin(DECIDING) & paper_mode(data)]
     out: dict[str, Ours] = {}
@@ -216,7 +217,8 @@ def learned_section(data: pd.DataFrame) -> list[str]:
         sched = sched[sched.control_mode == "model"] if "reduction_pct" in sched else sched[:0]
         for _, r in sched.iterrows():
             rows.append(
-                f"| {r.sweep} | {r.get('start', 'pca')} | {r.min_segment_reduction_pct:.1f} | {r.max_delay_s:.2f} | "
+                f"| {r.sweep} | {'learned' if tag == 'schedule_learned' else 'pca'} | "
+                f"{r.min_segment_reduction_pct:.1f} | {r.max_delay_s:.2f} | "
                 f"{r.max_decision_delay_s:g} |"
             )
     if len(rows) > 1:

@@ -48,7 +48,7 @@ def run_map() -> tuple[float, int]:
     from pipelines.sweep import sweep
 
     start = time.perf_counter()
-    code = sweep(["+experiment=design_map", "resume=never", "-m"])
+    code = sweep(["+experiment=design_map", "resume=never"])
     if code != 0:
         raise SystemExit(f"the design map sweep ended with exit code {code}")
     wall = time.perf_counter() - start

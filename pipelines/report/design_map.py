@@ -20,7 +20,7 @@ BEYOND = "beyond the paper"
 # (column, what it is, colour map, levels) of each map
 MAPS = (
     ("h_over_a", "optimal height over amplitude h_opt / A", "viridis", None),
-    ("efficiency_pct", "damping efficiency d (%)", "magma", np.arange(0, 101, 5)),
+    ("efficiency_pct", "damping efficiency d (%)", "magma", "linear"),
     (
         "error_pct",
         "PCA error |h_PCA - h_opt| / h_opt (%)",
@@ -76,10 +76,13 @@ def _maps(d: pd.DataFrame, out: Path, prefix: str, written: list[Path]) -> None:
         values = d.loc[d.status == "ok", column]
         if levels is None:  # h_opt / A: log-spaced over the data's span
             levels = np.geomspace(max(values.min(), 1e-3), values.max(), 12)
-        norm = BoundaryNorm(levels, plt.get_cmap(cmap).N, extend="max")
+        elif isinstance(levels, str):  # the efficiency: 2.5 % steps from the data's lowest to 100 %
+            levels = np.arange(2.5 * np.floor(values.min() / 2.5), 100.0 + 1e-9, 2.5)
+        extend = "max" if values.max() > levels[-1] else "neither"
+        norm = BoundaryNorm(levels, plt.get_cmap(cmap).N, extend=extend)
         for ax, g in zip(axes, gravities, strict=True):
             a, m, v = _grid(d[d.gravity == g], column)
-            filled = ax.contourf(a, m, np.ma.masked_invalid(v), levels=levels, cmap=cmap, norm=norm, extend="max")
+            filled = ax.contourf(a, m, np.ma.masked_invalid(v), levels=levels, cmap=cmap, norm=norm, extend=extend)
         bar = fig.colorbar(filled, ax=list(axes), shrink=0.9, pad=0.02)
         bar.set_label(what)
         if column == "h_over_a":

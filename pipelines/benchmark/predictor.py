@@ -17,7 +17,7 @@ from .search import study_points
 
 MAP = Path("data/sweeps/design_map")
 DEPENDENCY = {
-    "interpolation": "scipy (FITPACK splines, PCHIP)",
+    "interpolation": "numpy + scipy (ndimage.map_coordinates)",
     "linear_law": "scipy (linear interpolation)",
     "network": "numpy + scipy (L-BFGS)",
 }
@@ -227,7 +227,7 @@ def bench_predictor(args) -> str:
         f"1.62, 3.71, 9.81 m/s², decision-only rows, `control_mode=decision`): {points} points in **{wall:.1f} s** "
         f"on two workers, **{points / wall:.1f} points/s**; {int((frame.status == 'ok').sum())} ok.\n\n"
         f"**The models** fitted on it, judged on {len(held)} held-out points drawn at random in the domain "
-        f"(A log-uniform, μ and g uniform: {int(between.sum())} of them at gravities between the map's levels), each "
+        f"(A log-uniform, μ and g uniform: {int(between.sum())} of them at gravities other than the map's levels), each "
         "labelled by a dense scan (120 heights geometric over 0.4-2.5 h_PCA, then 11 between the best one's "
         "neighbours, the robust measure from the common start). Error: |h - h_dense| / h_dense; response: the robust "
         "response at the predicted height within 3 % of the dense scan's best. Speed on one core: a scalar call, "

@@ -22,6 +22,7 @@ DEPENDENCY = {
     "network": "numpy + scipy (L-BFGS)",
 }
 LEARNED = atpid.DecisionSettings(atpid.PCASettings(start="learned"))
+SPLIT = 0.03  # m: below, the optimum jumps between branches from one map node to the next
 
 
 class SmoothGrid:
@@ -191,6 +192,40 @@ def bench_predictor(args) -> str:
             "",
         ]
     )
+    # the map's own labels: the default decision at the held-out points, against the same scans
+    decided = Parallel(n_jobs=2, prefer="threads")(
+        delayed(atpid.optimise_height)(plant.replace(grain_mass=m, gravity=g), a)
+        for a, m, g in zip(held.amplitude, held.grain_mass, held.gravity, strict=True)
+    )
+    own_err = 100 * np.abs(np.array([d.h_opt for d in decided]) - held.h_dense) / held.h_dense
+    own_ratio = np.array([d.x_od for d in decided]) / held.x_dense
+    rows.append(
+        [
+            "the default decision itself (the map's labels)",
+            f"{np.median(own_err):.2f}",
+            f"{np.percentile(own_err, 95):.2f}",
+            f"{own_err.max():.1f}",
+            f"{100 * np.mean(own_ratio <= 1.03):.1f} %",
+            "",
+            "",
+            "",
+            "",
+            "",
+        ]
+    )
+    regular = (held.amplitude >= SPLIT).to_numpy()
+    shipped_held = fitted["interpolation"].heldout
+    ship_ratio, ship_err = shipped_held.response_ratio, shipped_held.height_error_pct
+
+    def split(ratio, err):
+        parts = []
+        for sel, where in ((regular, f"A >= {SPLIT:g} m"), (~regular, f"A < {SPLIT:g} m")):
+            parts.append(
+                f"{where} ({sel.sum()} points): median {np.median(err[sel]):.2f} %, p95 "
+                f"{np.percentile(err[sel], 95):.1f} %, response within 3 % at {100 * np.mean(ratio[sel] <= 1.03):.0f} %"
+            )
+        return "; ".join(parts)
+
     between = ~np.isin(np.round(held.gravity, 2), [0.0, 1.62, 3.71, 9.81])
 
     # decisions started from the shipped predictor, at every distinct study point
@@ -227,8 +262,8 @@ def bench_predictor(args) -> str:
         f"1.62, 3.71, 9.81 m/s², decision-only rows, `control_mode=decision`): {points} points in **{wall:.1f} s** "
         f"on two workers, **{points / wall:.1f} points/s**; {int((frame.status == 'ok').sum())} ok.\n\n"
         f"**The models** fitted on it, judged on {len(held)} held-out points drawn at random in the domain "
-        f"(A log-uniform, μ and g uniform: {int(between.sum())} of them at gravities other than the map's levels), each "
-        "labelled by a dense scan (120 heights geometric over 0.4-2.5 h_PCA, then 11 between the best one's "
+        f"(A log-uniform, μ and g uniform: {int(between.sum())} of them at gravities other than the map's levels), "
+        "each labelled by a dense scan (120 heights geometric over 0.4-2.5 h_PCA, then 11 between the best one's "
         "neighbours, the robust measure from the common start). Error: |h - h_dense| / h_dense; response: the robust "
         "response at the predicted height within 3 % of the dense scan's best. Speed on one core: a scalar call, "
         "and 10^5 points in one call.\n\n"
@@ -250,6 +285,9 @@ def bench_predictor(args) -> str:
         + "\n\n"
         f"The shipped predictor (`atpid/predictors/paper.npz`, {atpid.predictor.SHIPPED.stat().st_size / 1024:.0f} "
         f"kB) is the `{shipped.kind}` kind; its file records: {shipped.recorded}.\n\n"
+        f"By amplitude: the shipped kind {split(ship_ratio, ship_err)}. The default decision (the map's "
+        f"labels) {split(own_ratio.to_numpy(), own_err.to_numpy())}: a predictor of the map's decisions "
+        "inherits their scatter where the optimum jumps between the cliff's edge and intermittent branches.\n\n"
         f"**Decisions started from the predictor** (`pca.start=learned`: bracket the prediction at ±3 %, golden "
         "sections, at most 6 CM runs, climbing only where the response falls by over 1 %) at the "
         f"{len(study)} distinct study points, judged by the robust measure "

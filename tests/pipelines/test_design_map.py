@@ -17,34 +17,25 @@ MAP = [
 ]
 
 
-@pytest.fixture
-def corner(here):
+def test_map_train_use_and_report(here, tmp_path):
     assert here(*MAP) == 0
-    return here
-
-
-def test_a_design_map_row_is_a_decision_without_a_closed_loop(corner):
-    table = corner.table("corner")
+    table, folder = here.table("corner"), here.dir("corner")
+    # each row a decision without a closed loop
     assert len(table) == 16 and set(table.control_mode) == {"decision"} and (table.status == "ok").all()
     assert table.h_opt.notna().all() and table.efficiency_pct.gt(30).all()
     assert "reduction_pct" not in table  # no closed loop ran
-    assert not (corner.dir("corner") / "traces" / "time_series").exists()
+    assert not (folder / "traces" / "time_series").exists()
     # the same decision as the API's, at one of its points
     row = table[(table.amplitude == 0.04) & (table.grain_mass == 0.2) & (table.gravity == 9.81)].iloc[0]
-    plant = atpid.Plant(grain_mass=0.2, gravity=9.81, max_height=60.0)
-    assert row.h_opt == atpid.optimise_height(plant, 0.04).h_opt
+    assert row.h_opt == atpid.optimise_height(atpid.Plant(grain_mass=0.2, gravity=9.81, max_height=60.0), 0.04).h_opt
 
-
-def test_map_train_use_and_report(corner, tmp_path):
-    folder = corner.dir("corner")
-    train_predictor.main([str(folder), "--heldout", "2"])
+    train_predictor.main([str(folder), "--heldout", "1"])
     predictor = atpid.HeightPredictor.load(folder / "predictor.npz")
-    table = corner.table("corner")
     # it reproduces its training points (nodes of its grid), and knows its domain and its map's code
     h = predictor.predict(table.amplitude, table.grain_mass, table.gravity)
     assert h == pytest.approx(table.h_opt.to_numpy(), rel=1e-12)
     assert predictor.domain == {"amplitude": (0.02, 0.16), "grain_mass": (0.1, 0.2), "gravity": (0.0, 9.81)}
-    assert predictor.source == table.source_hash.iloc[0] and predictor.recorded["points"] == 2
+    assert predictor.source == table.source_hash.iloc[0] and predictor.recorded["points"] == 1
     # a decision on this plant started from it
     plant = atpid.Plant(grain_mass=0.15, gravity=5.0, max_height=60.0)
     settings = atpid.DecisionSettings(atpid.PCASettings(start="learned"))

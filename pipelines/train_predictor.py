@@ -40,11 +40,18 @@ def read_map(sweep_dir: Path):
         raise ValueError(f"sweep_dir={str(sweep_dir)!r}: no {MERGED} and .hydra/config.yaml there (a finished sweep)")
     table = read_table(table_path)
     config = OmegaConf.to_container(OmegaConf.load(config_path), resolve=False)
+    values: dict[str, set[str]] = {}  # the plant's keys, the frequency and the start, as the rows set them
     for overrides in table.get("overrides", pd.Series([], dtype=object)):
         for o in [] if overrides is None else list(overrides):
-            key = str(o).split("=", 1)[0].lstrip("+")
+            key, _, value = str(o).lstrip("+").partition("=")
             if (key.startswith("plant.") and key != "plant.max_height") or key in ("frequency", "pca.start"):
-                raise ValueError(f"{key}: the map sweeps it, a predictor is fitted for one plant at its resonance")
+                values.setdefault(key, set()).add(value)
+    for key, seen in sorted(values.items()):
+        if len(seen) > 1:  # one value for the whole map is that plant's (its config says it)
+            raise ValueError(
+                f"{key}: the map sweeps it ({', '.join(sorted(seen))}); a predictor is fitted for one plant at its "
+                "resonance"
+            )
     if config.get("frequency") is not None:
         raise ValueError(f"frequency={config['frequency']!r}: the predictor is for the closed-damper resonance")
     modes = set(table.control_mode)

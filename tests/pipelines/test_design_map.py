@@ -50,6 +50,21 @@ def test_map_train_use_and_report(here, tmp_path):
     assert "Design map `corner`: 16 decisions" in (tmp_path / "summary.md").read_text()
 
 
+def test_a_map_of_another_plant_trains_that_plants_predictor_and_a_swept_plant_is_refused(here, capsys):
+    grid = ["control_mode=decision", "amplitude=0.02,0.04", "grain_mass=0.1,0.2", "gravity=0.0,9.81"]
+    assert here(*grid, "plant.stiffness=500", "name=k500") == 0
+    train_predictor.main([str(here.dir("k500")), "--heldout", "0"])
+    predictor = atpid.HeightPredictor.load(here.dir("k500") / "predictor.npz")
+    assert predictor.plant["stiffness"] == 500.0 and predictor.heldout is None
+    predictor.check(atpid.Plant(stiffness=500.0, grain_mass=0.15), 0.03)  # its own plant: known
+    with pytest.raises(ValueError, match=r"plant\.stiffness=427\.6"):
+        predictor.check(atpid.Plant(grain_mass=0.15), 0.03)
+    assert here("control_mode=decision", "amplitude=0.02", "plant.stiffness=400,500", "name=swept") == 0
+    with pytest.raises(SystemExit) as exit_:
+        train_predictor.main([str(here.dir("swept"))])
+    assert exit_.value.code == 2 and "plant.stiffness: the map sweeps it (400, 500)" in capsys.readouterr().err
+
+
 def test_training_on_what_is_not_a_one_plant_map_is_refused(here, capsys):
     assert here("control_mode=closed", "amplitude=0.01,0.02", "sim.duration=1.0", "name=open") == 0
     with pytest.raises(SystemExit) as exit_:

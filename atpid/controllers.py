@@ -277,6 +277,11 @@ class SearchController(Controller):
         return Command(self.h, reason)
 
 
+def controller_model(plant: Plant, control: ControlSettings) -> Plant:
+    """The model-based controller's own model of the plant: k_s off by ``control.model_stiffness_error``."""
+    return plant.replace(stiffness=plant.stiffness * (1 + control.model_stiffness_error))
+
+
 def make_controller(
     mode: str,
     plant: Plant,
@@ -298,7 +303,6 @@ def make_controller(
         case "search":
             return SearchController(control)
         case "model":
-            model = plant.replace(stiffness=plant.stiffness * (1 + control.model_stiffness_error))
             known = known if control.model_stiffness_error == 0 else None
-            return ModelBasedController(model, control, decision, known)
+            return ModelBasedController(controller_model(plant, control), control, decision, known)
     raise ValueError(f"control_mode={mode!r}: no controller for this mode")

@@ -29,7 +29,7 @@ from .complex_model import (
     compile_kernels,
     simulate,
 )
-from .controllers import ClosedController, ControlSettings, ModelBasedController, make_controller
+from .controllers import ClosedController, ControlSettings, ModelBasedController, controller_model, make_controller
 from .criteria import check_run
 from .objective import ObjectiveSettings, steady_amplitude
 from .plant import Plant
@@ -199,7 +199,7 @@ class OperatingPoint:
             amplitudes.append((f"control.schedule amplitude at t={t!r}", a))
         for key, a in amplitudes:
             check_base_motion(key, a, plant)
-            if mode in (ControlMode.MODEL, ControlMode.DECISION):
+            if self.decides:
                 h_raw = predict_height(plant, simplified_amplitude(plant, a, self.frequency), clamp=False)
                 if h_raw > plant.max_height:
                     raise ValueError(
@@ -207,10 +207,10 @@ class OperatingPoint:
                         f"{plant.max_height:g} m; raise plant.max_height (the sensitivity studies use 40)"
                     )
         self._check_size(plant)
-        if self.pca.start == "learned" and (mode in (ControlMode.MODEL, ControlMode.DECISION)):
+        if self.pca.start == "learned" and self.decides:
             from .predictor import shipped_predictor
 
-            model = plant.replace(stiffness=plant.stiffness * (1 + self.control.model_stiffness_error))
+            model = controller_model(plant, self.control)
             f = excitation_frequency(model, self.frequency)
             for key, a in amplitudes:  # the learned start refuses outside its domain, before any work
                 shipped_predictor().predict_for(model, a, key=key, frequency=f)

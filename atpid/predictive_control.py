@@ -490,8 +490,9 @@ def learned_start(plant: Plant, amplitude: float, frequency: float, predictor=No
     """The search's start from the height predictor (``pca.start=learned``): no loop runs.
     ``predictor`` defaults to the one shipped for the paper's plant; a plant or an amplitude
     outside its domain raises ``ValueError`` naming the parameter."""
-    from .predictor import shipped_predictor
+    from .predictor import HeightPredictor, shipped_predictor
 
+    require_instance("predictor", predictor, HeightPredictor, optional=True)
     predictor = predictor if predictor is not None else shipped_predictor()
     h = predictor.predict_for(plant, amplitude, frequency=frequency)
     message = f"the search starts from the height predictor's {h:.4g} m ({predictor.name}); no PCA loop ran"

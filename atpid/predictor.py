@@ -378,19 +378,17 @@ class _Grid:
     grain_mass: np.ndarray
     gravity: np.ndarray
     log_height: np.ndarray  # (amplitudes, masses, gravities), gaps filled along the amplitude
-    filled: np.ndarray  # where a gap was filled
 
 
 def _grid(rows: pd.DataFrame) -> _Grid:
     """The map's rows on its regular (A, mu, g) grid; a failed point's value is filled from
-    its neighbours along log A (linearly), so that the spline sees a full grid."""
+    its neighbours along log A (linearly), so that the interpolation sees a full grid."""
     axes = [np.unique(rows[k].to_numpy(float)) for k in AXES]
     if min(len(a) for a in axes) < 2:
         raise ValueError("table: a design map needs at least two values of each of amplitude, grain_mass, gravity")
     values = np.full(tuple(len(a) for a in axes), np.nan)
     index = [np.searchsorted(a, rows[k].to_numpy(float)) for a, k in zip(axes, AXES, strict=True)]
     values[tuple(index)] = np.log(rows.h_opt.to_numpy(float))
-    filled = np.isnan(values)
     log_a = np.log(axes[0])
     for j in range(values.shape[1]):
         for k in range(values.shape[2]):
@@ -399,7 +397,7 @@ def _grid(rows: pd.DataFrame) -> _Grid:
             if not ok.any():
                 raise ValueError(f"table: no ok point at grain_mass={axes[1][j]:g}, gravity={axes[2][k]:g}")
             values[~ok, j, k] = np.interp(log_a[~ok], log_a[ok], column[ok])
-    return _Grid(log_a, axes[1], axes[2], values, filled)
+    return _Grid(log_a, axes[1], axes[2], values)
 
 
 def _fit_interpolation(grid: _Grid, rows: pd.DataFrame) -> dict[str, np.ndarray]:

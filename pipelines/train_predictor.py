@@ -59,10 +59,7 @@ def read_map(sweep_dir: Path):
         raise ValueError(f"control_mode: the map has {sorted(modes)}, a predictor trains on decision or model rows")
     if "start" in table and (table.start.dropna() != "pca").any():
         raise ValueError("pca.start: the map has learned-start rows; train on the PCA's own decisions")
-    plant_keys = {k: float(v) for k, v in config["plant"].items()}
-    plant_keys["max_height"] = float(config["plant"]["max_height"])
-    plant = atpid.Plant(**plant_keys)
-    return table, plant, config
+    return table, atpid.Plant(**{k: float(v) for k, v in config["plant"].items()})
 
 
 def labels(sweep_dir: Path, predictor, plant, count: int, seed: int, n_jobs: int = 2) -> pd.DataFrame:
@@ -99,7 +96,7 @@ def train(sweep_dir: Path, kind: str, count: int, seed: int, n_jobs: int = 2):
     """Fit, label the held-out points, evaluate: the predictor with its held-out record."""
     from atpid.predictor import HeightPredictor, evaluate
 
-    table, plant, _ = read_map(sweep_dir)
+    table, plant = read_map(sweep_dir)
     source = str(table.source_hash.iloc[0]) if "source_hash" in table else ""
     predictor = HeightPredictor.fit(table, plant, kind=kind, source=source)
     if count:

@@ -31,7 +31,7 @@ def test_a_fitted_predictor_reproduces_its_training_points(kind):
     predictor = HeightPredictor.fit(table, PAPER, kind=kind)
     h = predictor.predict(table.amplitude, table.grain_mass, table.gravity)
     error = np.abs(h - table.h_opt) / table.h_opt
-    # the linear law holds exactly, the smoothing spline to its 1 % allowance, the network to its fit
+    # the linear law holds exactly, the interpolation reproduces its nodes, the network its fit
     assert error.max() < {"linear_law": 1e-9, "interpolation": 0.01, "network": 0.03}[kind]
 
 

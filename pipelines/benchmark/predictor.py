@@ -134,7 +134,7 @@ def bench_predictor(args) -> str:
 
     atpid.compile_kernels()
     wall, points = run_map()
-    frame, plant, _ = read_map(MAP)
+    frame, plant = read_map(MAP)
     source = str(frame.source_hash.iloc[0])
     rows, fitted = [], {}
     held = None

@@ -57,6 +57,11 @@ def tagged(data: pd.DataFrame, tag: str) -> pd.DataFrame:
     return data[data.figures.str.split(",").apply(lambda tags: tag in tags)]
 
 
+def untagged(data: pd.DataFrame, tag: str) -> pd.DataFrame:
+    """The rows of the sweeps that do not feed the figures ``tag``."""
+    return data[~data.index.isin(tagged(data, tag).index)]
+
+
 def trace(row: pd.Series, name: str) -> pd.DataFrame | None:
     """A point's trace table (``traces/<name>/``, its rows of the point), None when it has none."""
     try:

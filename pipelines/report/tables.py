@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from ..results import source_hash
-from .load import DECIDING, nearest, paper_mode, tagged
+from .load import DECIDING, nearest, paper_mode, tagged, untagged
 from .reference import CASES, PAPER_FIGURE, PAPER_NUMBERS
 from .studies import PAPER_MODE_SUFFIX
 
@@ -30,11 +30,17 @@ class Ours:
     value: float | None = None
 
 
+def model_loops(data: pd.DataFrame, tag: str) -> pd.DataFrame:
+    """The model-based closed loops of the sweeps that feed the figures ``tag``."""
+    rows = tagged(data, tag)
+    return rows[rows.control_mode == "model"] if "reduction_pct" in rows else rows[:0]
+
+
 def reference_values(data: pd.DataFrame) -> dict[str, Ours]:
     """atpid's values for the paper's numbers (``reference.PAPER_NUMBERS``) that the data has
     points for: the default search and robust measure, and the paper's tuning and measure
     where a sweep ran them; a design map's rows (beyond the paper) are not among them."""
-    data = data[~data.index.isin(tagged(data, "design_map").index)]
+    data = untagged(data, "design_map")
     model = data[data.control_mode.isin(DECIDING) & ~paper_mode(data)]
     reproduced = data[data.control_mode.isin(DECIDING) & paper_mode(data)]
     out: dict[str, Ours] = {}
@@ -81,8 +87,7 @@ def reference_values(data: pd.DataFrame) -> dict[str, Ours]:
         if len(stands):
             text = ", ".join(f"{r:.0f} %" for r in stands.sort_values("case").reduction_pct)
             out["stand.reduction"] = Ours(text)
-    sched = tagged(data, "schedule")
-    sched = sched[sched.control_mode == "model"] if "reduction_pct" in sched else sched[:0]
+    sched = model_loops(data, "schedule")
     if len(sched):
         row = sched.iloc[0]
         out["schedule.worst_reduction"] = Ours(f"{row.min_segment_reduction_pct:.0f} %", row.min_segment_reduction_pct)
@@ -213,9 +218,7 @@ def learned_section(data: pd.DataFrame) -> list[str]:
         )
     rows = []
     for tag in ("schedule", "schedule_learned"):
-        sched = tagged(data, tag)
-        sched = sched[sched.control_mode == "model"] if "reduction_pct" in sched else sched[:0]
-        for _, r in sched.iterrows():
+        for _, r in model_loops(data, tag).iterrows():
             rows.append(
                 f"| {r.sweep} | {'learned' if tag == 'schedule_learned' else 'pca'} | "
                 f"{r.min_segment_reduction_pct:.1f} | {r.max_delay_s:.2f} | "
@@ -238,7 +241,7 @@ def learned_section(data: pd.DataFrame) -> list[str]:
 def summary(data: pd.DataFrame, written: list[Path], out: Path) -> Path:
     """``summary.md`` (and the reference table as ``reference.json``) in ``out``."""
     cols = [c for c in COLUMNS if c in data.columns]
-    listed = data[~data.index.isin(tagged(data, "design_map").index)]  # a map's thousands of rows stay in its table
+    listed = untagged(data, "design_map")  # a map's thousands of rows stay in its table
     table = listed[cols].sort_values(
         [c for c in ("sweep", "control_mode", "grain_mass", "gravity", "amplitude") if c in cols]
     )

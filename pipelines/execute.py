@@ -396,7 +396,9 @@ class Pool:
         except BaseException:
             for future in futures:
                 future.cancel()
-            executor.shutdown(wait=False, kill_workers=True)
+            # killed, and waited for: until a killed worker is reaped its pid still answers, and
+            # the sweep's release of dead processes' claims would keep the claims it held
+            executor.shutdown(wait=True, kill_workers=True)
             raise
         finally:
             progress.stop_following()

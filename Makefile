@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run demo test test-all benchmark lint clean paper design-map predictor wheel-check
+.PHONY: run demo test test-all slurm-check benchmark lint clean paper design-map predictor wheel-check
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -31,7 +31,16 @@ test: $(STAMP)
 	$(PY) -m pytest -q
 
 test-all: $(STAMP)
-	$(PY) -m pytest -q -m ''
+	$(PY) -m pytest -q -m 'not slurm'
+
+# The cluster path on a real scheduler: a single-node SLURM cluster on this host (Debian's
+# slurm-wlm and munge, installed when missing; config, state and logs under SLURM_DIR), the
+# tests/slurm tier against it, and the daemons stopped whatever the outcome (~5 min).
+SLURM_DIR ?= /tmp/atpid-slurm
+slurm-check: $(STAMP)
+	tests/slurm/cluster.sh start $(SLURM_DIR)
+	SLURM_CONF=$(SLURM_DIR)/slurm.conf ATPID_REAL_SLURM=1 $(PY) -m pytest -q -m slurm tests/slurm; \
+		rc=$$?; tests/slurm/cluster.sh stop $(SLURM_DIR); exit $$rc
 
 benchmark: $(STAMP)
 	$(PY) -m pipelines.benchmark

@@ -412,6 +412,9 @@ def run_point(point: OperatingPoint, *, plant: Plant | None = None, on_tick: Tic
     try:
         result = _dispatch(point, plant, on_tick)
     except Exception as exc:  # a failed job must leave a row, and the sweep goes on
+        stop = interruption(exc)
+        if stop is not None:  # Ctrl-C inside the numba kernel comes out as a SystemError
+            raise stop from None
         detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
         result = PointResult({"status": "failed", "message": detail})
     problem = _meaningless(result.row, plant, point) if result.row.get("status") == "ok" else None
@@ -419,6 +422,21 @@ def run_point(point: OperatingPoint, *, plant: Plant | None = None, on_tick: Tic
         result.row.update(status="failed", message=problem)
     result.row = {**params, **result.row, "wall_s": time.perf_counter() - start}
     return result
+
+
+def interruption(exc: BaseException) -> BaseException | None:
+    """The Ctrl-C (or other ``BaseException`` that is no error, such as a SIGTERM raised as
+    one) behind an exception, else None. A signal that lands inside a numba kernel reaches
+    Python as a ``SystemError`` whose chain ends in the ``KeyboardInterrupt``: it stops the
+    run, it is not the run's failure."""
+    seen: set[int] = set()
+    link: BaseException | None = exc
+    while link is not None and id(link) not in seen:
+        if not isinstance(link, Exception):
+            return link
+        seen.add(id(link))
+        link = link.__cause__ or link.__context__
+    return None
 
 
 # the measurements a row's status vouches for, where the mode gives them

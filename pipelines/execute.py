@@ -13,24 +13,32 @@ batch (``pipelines.store``), more often in a long chunk (every ``FLUSH_POINTS`` 
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import json
 import logging
 import math
 import os
+import queue
 import shutil
 import signal
 import socket
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Collection, Iterator, Sequence
 from dataclasses import dataclass, replace
+from multiprocessing import resource_tracker as stdlib_tracker
 from pathlib import Path
 
 import numpy as np
+from joblib.externals.loky import process_executor
+from joblib.externals.loky.backend import resource_tracker as loky_tracker
 
+from atpid.complex_model import JOB_MEMORY
 from atpid.operating_point import PointResult, run_point
 
+from .lifecycle import pause
 from .point import Point
 from .results import UNKEYED, pid_alive, summary_line
 from .store import CLAIM_REFRESH_S, RECORDINGS, Claim, write_batch
@@ -207,14 +215,23 @@ def run_chunk(
     progress=None,
     on_tick: Tick | None = None,
     until: Callable[[], bool] | None = None,
+    watch: bool = True,
+    skip: Collection[str] = (),
+    flush_s: float = FLUSH_S,
 ) -> list[Done]:
     """Compute a chunk of points and write them in batches; the points another live process
     has claimed are left to it (status ``claimed``). ``progress``: a folder (``Tally``) or a
     callable told of each point done (a list of ``landing``s). ``until``: stop before the next
-    point once it says so (the points not begun have no report)."""
+    point once it says so (the points not begun have no report). ``watch``: exit when the
+    sweep's process is gone (a worker on this machine; a cluster's task lives on its own).
+    ``skip``: points that already have their row (a task run again after a requeue).
+    ``flush_s``: the longest time between two batches.
+    However the chunk ends, the rows computed are written first: a Ctrl-C, a SIGTERM or a
+    task's time limit costs only the point it was computing."""
     from .warmup import compile_kernels
 
-    watch_sweep()
+    if watch:
+        watch_sweep()
     compile_kernels()  # a cache load: the sweep compiled before fanning out
     report = Tally(progress) if isinstance(progress, Path) else progress
     held: list[Claim] = []
@@ -242,6 +259,9 @@ def run_chunk(
         for point in points:
             if until is not None and reports and until():
                 break
+            if point.key in skip:
+                reports.append(Done(point.key, point.job, "written", "its row was written before, kept"))
+                continue
             claim = Claim(root, point.key)
             holder = claim.take()
             if holder is not None:
@@ -259,17 +279,27 @@ def run_chunk(
                 log.warning(f"{point.job}: {line}")
             if report:
                 report([landing(point, row)])
-            if len(rows) >= FLUSH_POINTS or time.perf_counter() - since > FLUSH_S:
+            if len(rows) >= FLUSH_POINTS or time.perf_counter() - since > flush_s:
                 flush()
         flush()
-    except KeyboardInterrupt:  # Ctrl-C: the points computed are kept, then the sweep stops
+    except BaseException:  # Ctrl-C, SIGTERM, a time limit: the points computed are kept, then it stops
         flush()
         raise
     finally:
         stop.set()
         for claim in held:  # a chunk that raised: its points are not done, and not held either
             claim.release()
+        trim_memory()
     return reports
+
+
+def trim_memory() -> None:
+    """Hand the heap that a chunk freed back to the system (glibc keeps it otherwise): a worker
+    that ran a long closed loop would look, to loky's leak check, as if it leaked."""
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):  # not glibc
+        pass
 
 
 # --- where the chunks run ------------------------------------------------------------------
@@ -310,17 +340,158 @@ def _warm() -> int:
 
     watch_sweep()
     compile_kernels()
+    pause("workers_start")
     return os.getpid()
+
+
+@contextlib.contextmanager
+def children_ignore_sigint() -> Iterator[None]:
+    """SIGINT blocked in this thread while it starts worker processes: they inherit the mask,
+    so a Ctrl-C at the terminal (which reaches the whole process group) stays pending in them
+    until their first act ignores it; it is the sweep's alone. In this process the signal is
+    not lost: the other threads, and this one after the block, still take it. Both resource
+    trackers are started first: starting one unblocks SIGINT in the thread that starts it."""
+    stdlib_tracker.ensure_running()
+    loky_tracker.ensure_running()
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+def _work(root: Path, chunk: list[Point], tally: Path) -> list[Done]:
+    """A worker's chunk."""
+    pause("workers_compute")
+    return run_chunk(root, chunk, tally)
+
+
+class Workers:
+    """The pool's workers at work on a sweep's chunks: started from any thread (SIGINT ignored
+    while they start, so that they ignore it from birth: a Ctrl-C is the sweep's to handle), fed one chunk
+    per free worker (``limit``: fewer while this process computes a point itself), their reports
+    collected here, and killed outright when the sweep stops early."""
+
+    def __init__(self, n_jobs: int, root: Path, progress: Progress):
+        self.n_jobs, self.root, self.progress = n_jobs, root, progress
+        self.executor = None
+        self.warm: list = []
+        self.started = threading.Event()
+        self.lock = threading.Condition()
+        self.chunks: list[list[Point]] = []
+        self.submitted = 0
+        self.running = 0
+        self.limit = n_jobs
+        self.finished: queue.Queue = queue.Queue()
+        self.tally: Path | None = None
+        self.follow: threading.Thread | None = None
+        self.feeder: threading.Thread | None = None
+        self.closed = False
+
+    def start(self) -> None:
+        """Start the workers (once); returns at once, they get ready on their own."""
+        with self.lock:
+            if self.executor is not None or self.closed:
+                return
+            with children_ignore_sigint():
+                self.executor = _pool(self.n_jobs)
+                self.warm = [self.executor.submit(_warm) for _ in range(self.n_jobs)]
+            self.started.set()
+
+    def ready(self) -> bool:
+        return self.executor is not None and all(f.done() for f in self.warm)
+
+    def give(self, chunks: list[list[Point]], limit: int | None = None) -> None:
+        """Hand these chunks to the workers, at most ``limit`` at a time (all of them by default)."""
+        self.start()
+        with self.lock:
+            if self.closed:
+                return
+            self.chunks.extend(chunks)
+            self.limit = self.n_jobs if limit is None else limit
+            self.lock.notify_all()
+        if self.tally is None:
+            self.tally = self.root / TALLY / str(os.getpid())
+            shutil.rmtree(self.tally, ignore_errors=True)
+            self.tally.mkdir(parents=True)
+            self.follow = threading.Thread(target=self.progress.follow, args=(self.tally,), daemon=True)
+            self.follow.start()
+        if self.feeder is None:
+            self.feeder = threading.Thread(target=self._feed, name="feeder", daemon=True)
+            self.feeder.start()
+
+    def unlimit(self) -> None:
+        with self.lock:
+            self.limit = self.n_jobs
+            self.lock.notify_all()
+
+    def _feed(self) -> None:
+        while True:
+            with self.lock:
+                while self.chunks and self.running >= self.limit:
+                    self.lock.wait(0.5)
+                if not self.chunks:
+                    return
+                chunk = self.chunks.pop(0)
+                self.running += 1
+                self.submitted += 1
+            try:
+                future = self.executor.submit(_work, self.root, chunk, self.tally)
+            except Exception as exc:  # noqa: BLE001 (a broken pool: said where the reports are read)
+                self.finished.put(exc)
+                return
+            future.add_done_callback(self._done)
+
+    def _done(self, future) -> None:
+        with self.lock:
+            self.running -= 1
+            self.lock.notify_all()
+        self.finished.put(future)
+
+    def reports(self) -> Iterator[list[Done]]:
+        """Each chunk's reports as it finishes, until every chunk given has finished."""
+        for f in self.warm:
+            f.result()  # a worker that could not start says so here
+        received = 0
+        while True:
+            with self.lock:
+                if received == self.submitted and not self.chunks:
+                    return
+            try:
+                item = self.finished.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            if isinstance(item, Exception):
+                raise item
+            received += 1
+            yield item.result()
+
+    def close(self, killed: bool) -> None:
+        """Stop following the workers; ``killed``, kill them and wait until they are reaped
+        (until then a killed worker's pid still answers, and its claims would look held)."""
+        with self.lock:  # after this, nothing starts or submits (the early start's thread included)
+            self.closed = True
+            self.chunks.clear()
+            self.lock.notify_all()
+        if killed and self.executor is not None:
+            kill_workers()
+        self.progress.stop_following()
+        if self.follow is not None:
+            self.follow.join(timeout=5)
+        if self.tally is not None:
+            shutil.rmtree(self.tally, ignore_errors=True)
 
 
 @dataclass
 class Pool:
     """joblib's worker processes (loky) on this machine, a chunk at a time each.
 
-    The first point runs here, and its time decides: a sweep whose work is shorter than a
+    The first point runs here, and its time decides. A sweep whose work is shorter than a
     worker's start-up (``WORKER_START_S``) stays in this process, so that it is not slower on
-    two workers than on one. Otherwise this process goes on computing points while the
-    workers start, then hands them the rest in chunks (``guided``)."""
+    two workers than on one. A first point that runs longer than that starts the workers while
+    it runs, and they take the rest at once (one worker fewer until it ends), so that no core
+    waits for it. Otherwise this process goes on computing points while the workers start,
+    then hands them the rest in chunks (``guided``)."""
 
     n_jobs: int
     points_per_chunk: int | None = None
@@ -334,76 +505,59 @@ class Pool:
         return chunked(points, self.points_per_chunk) if self.points_per_chunk else guided(points, self.n_jobs)
 
     def run(self, root: Path, points: Sequence[Point], progress: Progress) -> Iterator[list[Done]]:
-        todo = list(points)
-        if not todo:
+        first, rest = list(points[:1]), list(points[1:])
+        if not first:
             return
-        # fanning out whatever the first point's time: the workers start while it runs
-        executor = _pool(self.n_jobs) if self.always else None
-        warm = self._start(executor) if executor is not None else None
+        workers = Workers(self.n_jobs, root, progress)
+
+        def early() -> None:  # the first point outlasts a worker's start-up: the rest go to workers now
+            workers.give(self.chunks(rest), limit=self.n_jobs - 1)
+
+        timer = threading.Timer(0.0 if self.always else WORKER_START_S, early) if rest else None
+        if timer is not None:
+            timer.daemon = True
+            timer.start()
+        killed = True
         try:
             start = time.perf_counter()
-            yield run_chunk(root, todo[:1], progress.landed, progress.tick)
-            per_point, todo = time.perf_counter() - start, todo[1:]
-            if not self.always and not worth_workers(len(todo), per_point, self.n_jobs):
-                if todo:
-                    log.info(f"{len(todo)} more points of ~{per_point:.2f} s: faster here than on worker processes")
-                yield from Serial(self.points_per_chunk).run(root, todo, progress)
+            pause("first_point")
+            yield run_chunk(root, first, progress.landed, progress.tick)
+            per_point = time.perf_counter() - start
+            if timer is not None:
+                timer.cancel()
+                timer.join()
+            if workers.started.is_set():
+                workers.unlimit()  # this process is done with its point: every worker may take a chunk
+            elif not worth_workers(len(rest), per_point, self.n_jobs):
+                if rest:
+                    log.info(
+                        f"{counted(len(rest), 'more point')} of ~{per_point:.2f} s: computed here, "
+                        "where starting workers would cost more than they save"
+                    )
+                yield from Serial(self.points_per_chunk).run(root, rest, progress)
+                killed = False
                 return
-            executor = executor or _pool(self.n_jobs)
-            warm = warm or self._start(executor)
-            yield from self._fan_out(executor, warm, root, todo, progress, per_point < WORKER_START_S / 2)
+            else:
+                workers.start()
+                if per_point < WORKER_START_S / 2:  # computing here while they start: one batch
+                    reports = run_chunk(root, rest, progress.landed, progress.tick, until=workers.ready)
+                    rest = rest[len(reports) :]
+                    yield reports
+                if rest:
+                    workers.give(self.chunks(rest))
+            yield from workers.reports()
+            killed = False
         finally:
-            if executor is not None and not KEEP_WORKERS:
+            if timer is not None:
+                timer.cancel()
+            workers.close(killed)
+            if not killed and not KEEP_WORKERS:
                 shutdown_workers()
 
-    def _start(self, executor) -> list:
-        """Start the workers (each made ready by ``_warm``), with Ctrl-C ignored meanwhile: they
-        inherit that from birth, so that a Ctrl-C at any moment is this process's alone (it stops
-        them and merges)."""
-        main = threading.current_thread() is threading.main_thread()  # only it may set handlers
-        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
-        try:
-            return [executor.submit(_warm) for _ in range(self.n_jobs)]
-        finally:
-            if main:
-                signal.signal(signal.SIGINT, previous)
 
-    def _fan_out(
-        self, executor, warm: list, root, todo: list[Point], progress: Progress, meanwhile: bool
-    ) -> Iterator[list[Done]]:
-        """The chunks to the workers; ``meanwhile``, this process computes points while they start
-        (where a point is shorter than their start-up, else it would keep them waiting)."""
-        from concurrent.futures import as_completed
-
-        if meanwhile:  # one batch of however many points this process computes meanwhile
-            started = lambda: all(f.done() for f in warm)  # noqa: E731
-            reports = run_chunk(root, todo, progress.landed, progress.tick, until=started)
-            todo = todo[len(reports) :]
-            yield reports
-        for f in warm:
-            f.result()  # a worker that could not start says so here
-        if not todo:
-            return
-        tally = root / TALLY / str(os.getpid())
-        shutil.rmtree(tally, ignore_errors=True)
-        tally.mkdir(parents=True)
-        follow = threading.Thread(target=progress.follow, args=(tally,), name="progress", daemon=True)
-        follow.start()
-        futures = [executor.submit(run_chunk, root, chunk, tally) for chunk in self.chunks(todo)]
-        try:
-            for future in as_completed(futures):
-                yield future.result()
-        except BaseException:
-            for future in futures:
-                future.cancel()
-            # killed, and waited for: until a killed worker is reaped its pid still answers, and
-            # the sweep's release of dead processes' claims would keep the claims it held
-            executor.shutdown(wait=True, kill_workers=True)
-            raise
-        finally:
-            progress.stop_following()
-            follow.join(timeout=5)
-            shutil.rmtree(tally, ignore_errors=True)
+def counted(n: int, noun: str) -> str:
+    """``1 point``, ``3 points``."""
+    return f"{n:,} {noun}{'' if n == 1 else 's'}"
 
 
 KEEP_WORKERS = False  # a batch of sweeps in one process (pipelines.paper) keeps its workers between them
@@ -417,118 +571,45 @@ def _pool(n_jobs: int):
     global _executor
     # each worker watches the sweep from its start, before any task reaches it: killed while
     # its workers start, the sweep would otherwise leave them waiting for tasks that never come
-    _executor = get_reusable_executor(max_workers=n_jobs, initializer=watch_sweep)
+    _executor = get_reusable_executor(max_workers=n_jobs, initializer=_worker_setup)
     return _executor
+
+
+def _worker_setup() -> None:
+    """A worker's first act: watch the sweep's process, and let loky's leak check allow what one
+    job may hold (``JOB_MEMORY``, checked up front for every run) rather than its 300 MB."""
+    watch_sweep()
+    process_executor._MAX_MEMORY_LEAK_SIZE = max(process_executor._MAX_MEMORY_LEAK_SIZE, JOB_MEMORY)
 
 
 def shutdown_workers() -> None:
     """Stop the worker processes this process started, if any."""
     global _executor
     if _executor is not None:
-        _executor.shutdown(wait=True, kill_workers=True)
+        _executor.shutdown(wait=True)
         _executor = None
 
 
-@dataclass
-class Cluster:
-    """submitit's executor: SLURM (``kind="slurm"``) or its local executor (``"local"``), one
-    task per ``points_per_task`` points."""
-
-    kind: str
-    folder: str
-    points_per_task: int | None
-    parameters: dict
-
-    @property
-    def name(self) -> str:
-        return f"submitit ({self.kind})"
-
-    def task_size(self, n: int) -> int:
-        return self.points_per_task or max(1, math.ceil(n / (os.cpu_count() or 1)))
-
-    def run(self, root: Path, points: Sequence[Point], progress: Progress) -> Iterator[list[Done]]:
-        import submitit
-
-        executor = submitit.AutoExecutor(folder=self.folder, cluster=self.kind)
-        executor.update_parameters(**self.parameters)
-        chunks = chunked(points, self.task_size(len(points)))
-        tally = root / TALLY / str(os.getpid())
-        shutil.rmtree(tally, ignore_errors=True)
-        tally.mkdir(parents=True)
-        jobs = executor.map_array(run_chunk, [root] * len(chunks), chunks, [tally] * len(chunks))
-        log.info(f"submitted {len(jobs)} tasks of up to {len(chunks[0])} points (submitit logs: {self.folder})")
-        follow = threading.Thread(target=progress.follow, args=(tally, 1.0), name="progress", daemon=True)
-        follow.start()
-        pending = dict(enumerate(jobs))
+def kill_workers() -> None:
+    """Kill the worker processes outright and reap them (a sweep that stops early). loky's own
+    ``shutdown(kill_workers=True)`` with chunks in flight can leave its manager thread raising
+    on futures it cancelled, and the sweep waiting on it."""
+    global _executor
+    executor, _executor = _executor, None
+    if executor is None:
+        return
+    processes = list(getattr(executor, "_processes", {}).values())
+    for process in processes:
         try:
-            while pending:
-                for i, job in list(pending.items()):
-                    if job.done():
-                        del pending[i]
-                        yield job.result()  # raises what the task raised
-                time.sleep(0.5)
-        except BaseException:
-            for job in pending.values():
-                job.cancel(check=False)
-            raise
-        finally:
-            progress.stop_following()
-            follow.join(timeout=5)
-            shutil.rmtree(tally, ignore_errors=True)
-
-
-SUBMITIT_KEYS = {"timeout_min", "mem_gb", "cpus_per_task", "tasks_per_node", "nodes", "gpus_per_node", "name"}
-
-
-def dispatcher(launcher, n_points: int) -> Serial | Pool | Cluster:
-    """Where the chunks run, from the ``hydra.launcher`` config (ValueError names a bad key)."""
-    target = str(launcher.get("_target_", ""))
-    kind = launcher.get("kind", "basic" if "BasicLauncher" in target else None)
-    if kind == "basic":
-        return Serial()
-    if kind == "joblib":
-        n_jobs = launcher.get("n_jobs")
-        if not isinstance(n_jobs, int) or isinstance(n_jobs, bool) or n_jobs == 0 or n_jobs < -1:
-            raise ValueError(f"hydra.launcher.n_jobs={n_jobs!r}: must be a positive integer (or -1: every core)")
-        cores = os.cpu_count() or 1
-        if n_jobs == -1:
-            n_jobs = cores
-        elif n_jobs > cores:
-            log.warning(f"hydra.launcher.n_jobs={n_jobs}: this machine has {cores} cores; using {cores}")
-            n_jobs = cores
-        per_chunk = launcher.get("points_per_chunk")
-        _check_count("hydra.launcher.points_per_chunk", per_chunk)
-        if n_jobs == 1:
-            return Serial(per_chunk)
-        fan_out = launcher.get("fan_out", "auto")
-        if fan_out not in ("auto", "always"):
-            raise ValueError(f"hydra.launcher.fan_out={fan_out!r}: must be auto or always")
-        return Pool(n_jobs, per_chunk, fan_out == "always")
-    if kind in ("submitit_local", "submitit_slurm"):
-        cluster = kind.removeprefix("submitit_")
-        if cluster == "slurm" and shutil.which("srun") is None:
-            raise ValueError(
-                "hydra/launcher=slurm: no SLURM on this machine (srun not found); run from a cluster's "
-                "login node, or use hydra/launcher=local (the same path on this machine)"
-            )
-        per_task = launcher.get("points_per_task")
-        _check_count("hydra.launcher.points_per_task", per_task)
-        params = {}
-        for key, value in launcher.items():
-            if key in ("_target_", "kind", "points_per_task", "submitit_folder") or value is None:
-                continue
-            params[key if key in SUBMITIT_KEYS or cluster == "local" else f"slurm_{key}"] = value
-        if cluster == "local":
-            params = {k: v for k, v in params.items() if k in SUBMITIT_KEYS}
-        return Cluster(cluster, str(launcher.submitit_folder), per_task, params)
-    raise ValueError(
-        f"hydra.launcher: {target or kind!r} is not a launcher atpid's sweeper runs (cores, local, slurm, basic)"
-    )
-
-
-def _check_count(key: str, value) -> None:
-    if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value < 1):
-        raise ValueError(f"{key}={value!r}: must be a positive integer (or null: sized by the sweep)")
+            os.kill(process.pid, signal.SIGKILL)
+        except (OSError, TypeError):  # gone already, or never started
+            pass
+    for process in processes:
+        process.join(timeout=5)
+    try:
+        executor.shutdown(wait=False)
+    except Exception:  # noqa: BLE001 (a broken pool: its workers are gone already)
+        pass
 
 
 def worth_workers(n_left: int, seconds_per_point: float, n_jobs: int) -> bool:
@@ -552,6 +633,7 @@ class Progress:
         self.stream = stream or sys.stderr
         self.done = 0
         self.detail = ""
+        self.status = ""  # what the launcher says of its tasks (a cluster's: pending, running, failed)
         self.start = time.perf_counter()
         self.lock = threading.Lock()
         self.bar = None
@@ -625,7 +707,7 @@ class Progress:
         rate = self.done / elapsed if elapsed > 0 else 0.0
         left = (self.total - self.done) / rate if rate > 0 else math.nan
         eta = f"ETA {_clock(left)}" if math.isfinite(left) else "ETA unknown"
-        detail = f"; {self.detail}" if self.detail else ""
+        detail = "".join(f"; {d}" for d in (self.status, self.detail) if d)
         return f"{self.done:,}/{self.total:,} {self.label}, {rate:.1f}/s, {_clock(elapsed)} elapsed, {eta}{detail}"
 
     def _heartbeat(self) -> None:

@@ -303,13 +303,19 @@ def read_table(path: Path) -> pd.DataFrame:
 
 
 def pid_alive(pid: int) -> bool:
+    """Whether a process with this pid runs: a zombie (dead, its parent has not reaped it yet)
+    does not."""
     try:
         os.kill(pid, 0)
     except (ProcessLookupError, OverflowError):  # gone, or no pid at all (a garbage claim)
         return False
     except PermissionError:
         return True
-    return True
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):  # no /proc (not Linux), or gone meanwhile
+        return True
 
 
 def summary_line(row: dict) -> str:

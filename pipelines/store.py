@@ -33,6 +33,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 
+from .lifecycle import pause
 from .results import (
     MERGED,
     CorruptFile,
@@ -83,6 +84,7 @@ def write_batch(
         for row in rows:
             lost = [k for k in errors if k in row["traces"]]
             row["trace_error"] = f"not written: {', '.join(lost)}" if lost else row.get("trace_error")
+    pause("batch_write")  # the traces written, the rows not yet
     finished = pd.Timestamp.now(tz="UTC")  # a row's own code and time, if it has them (a migrated row), win
     # built as objects, then typed column by column: a missing integer does not make a float column
     frame = typed(pd.DataFrame([{**meta, "finished": finished, **row} for row in rows], dtype=object))

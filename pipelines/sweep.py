@@ -9,7 +9,8 @@ worker process (``pipelines.execute``) and written as Parquet datasets in batche
 into ``data/sweeps/<name>/results.parquet`` (``pipelines.store``). A re-run into the same folder
 skips the points done. Exit codes: 0 the table holds every point; 2 bad input (nothing ran);
 3 some point has no row (each is named; a re-run computes them); 4 another live sweep still
-holds some points; 130 interrupted (what was done is merged).
+holds some points; 130 interrupted by Ctrl-C, 143 by SIGTERM (what was done is merged; a
+second signal during that clean-up stops it at once, losing nothing written).
 """
 
 from __future__ import annotations
@@ -28,8 +29,11 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
+from .cluster import TasksLost
 from .config import register
-from .execute import SWEEP_PID, Progress, dispatcher, landing, run_chunk
+from .execute import SWEEP_PID, Progress, counted, kill_workers, landing, run_chunk
+from .launchers import dispatcher
+from .lifecycle import INTERRUPTED, Terminated, cleaning_up, exit_code, pause, terminable
 from .plan import BadInput, Planner, single_point
 from .point import Point
 from .store import (
@@ -48,7 +52,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("atpid.sweep")
 
-COMPLETE, BAD_INPUT, INCOMPLETE, HELD, INTERRUPTED = 0, 2, 3, 4, 130
+COMPLETE, BAD_INPUT, INCOMPLETE, HELD = 0, 2, 3, 4
 # Hydra's keys that would move what a sweep writes out of data/sweeps/<name>/ (or data/runs/<name>/)
 OUTPUT_KEYS = ("hydra.sweep.", "hydra.run.", "hydra.output_subdir", "hydra.runtime.", "hydra.job.chdir")
 RETRIES = 1  # a worker killed once (the OOM killer, a signal) costs its points one more run, not the sweep
@@ -75,8 +79,21 @@ def _compile() -> None:
 
 
 def multirun(master: DictConfig, loader, params: Sequence[str], arguments: Sequence[str]) -> int:
-    """The whole sweep: check every point, compute those not done, merge; the exit code."""
+    """The whole sweep: check every point, compute those not done, merge; the exit code.
+
+    Ctrl-C or SIGTERM at any moment stops it within seconds: the workers are killed (a
+    cluster's tasks cancelled), what is done is merged, and it exits 130 (143 for SIGTERM);
+    a second signal during that clean-up ends it at once (``pipelines.lifecycle``)."""
     started = time.perf_counter()
+    with terminable():
+        try:
+            return _multirun(master, loader, params, arguments, started)
+        except (KeyboardInterrupt, Terminated) as exc:  # before any work: nothing to keep
+            print(f"interrupted ({_signal_name(exc)}) before any point was computed", file=sys.stderr)
+            return exit_code(exc)
+
+
+def _multirun(master: DictConfig, loader, params: Sequence[str], arguments: Sequence[str], started: float) -> int:
     try:
         from .config import check_name
 
@@ -90,8 +107,11 @@ def multirun(master: DictConfig, loader, params: Sequence[str], arguments: Seque
     except (BadInput, ValueError) as exc:
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return BAD_INPUT
+    sweep = Sweep(root, master, points, list(arguments), launcher, started, planner.varying)
     try:
-        return _run(root, master, points, list(arguments), launcher, started, planner.varying)
+        return sweep.run()
+    except (KeyboardInterrupt, Terminated) as exc:
+        return sweep.stopped(exc)
     except OSError as exc:
         if exc.errno != errno.ENOSPC:
             raise
@@ -102,60 +122,91 @@ def multirun(master: DictConfig, loader, params: Sequence[str], arguments: Seque
         return INCOMPLETE
 
 
-def _run(
-    root: Path, master: DictConfig, points: list[Point], arguments, launcher, started: float, varying: set[str]
-) -> int:
-    _save_configs(root, master, arguments)
-    # the workers on this machine watch this process (pipelines.execute.watch_sweep); a cluster's do not
-    os.environ[SWEEP_PID] = f"{os.getpid()}@{socket.gethostname()}"
-    _compile()
-    remove_stale_temporaries(root)
-    stored = load(root)
-    for problem in stored.corrupt:
-        log.error(f"corrupt batch moved to corrupt/, its points are recomputed: {problem}")
-    policy = points[0].config["resume"]
-    rows = stored.rows
-    todo = [p for p in points if p.key not in rows.index or not done(rows.loc[p.key], policy)]
-    kept = len(points) - len(todo)
-    setup = time.perf_counter() - started
-    log.info(
-        f"{len(points):,} points: {kept:,} done already (resume={policy}), {len(todo):,} to compute "
-        f"on {launcher.name} ({setup:.1f} s to check and load)"
-    )
-    failure, interrupted = None, False
-    view = open_view(root, points, varying, master.record)
-    if view is not None:  # the points done before: the map starts where it stood
-        computing = {p.key for p in todo}
-        view([landing(p, rows.loc[p.key].to_dict()) for p in points if p.key not in computing])
-    with Progress(len(todo)) as progress:
+def _signal_name(exc: BaseException) -> str:
+    return "SIGTERM" if isinstance(exc, Terminated) else "Ctrl-C"
+
+
+class Sweep:
+    """One sweep's run into its folder: its points not done computed, merged, judged."""
+
+    def __init__(self, root, master, points: list[Point], arguments, launcher, started: float, varying: set[str]):
+        self.root, self.master, self.points, self.arguments = root, master, points, arguments
+        self.launcher, self.started, self.varying = launcher, started, varying
+        self.view: SweepView | None = None
+        self.progress: Progress | None = None
+
+    def run(self) -> int:
+        root, points, launcher = self.root, self.points, self.launcher
+        _save_configs(root, self.master, self.arguments)
+        # the workers on this machine watch this process (pipelines.execute.watch_sweep); a cluster's do not
+        os.environ[SWEEP_PID] = f"{os.getpid()}@{socket.gethostname()}"
+        pause("compile")
+        _compile()
+        remove_stale_temporaries(root)
+        stored = load(root)
+        for problem in stored.corrupt:
+            log.error(f"corrupt batch moved to corrupt/, its points are recomputed: {problem}")
+        policy = points[0].config["resume"]
+        rows = stored.rows
+        todo = [p for p in points if p.key not in rows.index or not done(rows.loc[p.key], policy)]
+        kept = len(points) - len(todo)
+        setup = time.perf_counter() - self.started
+        log.info(
+            f"{counted(len(points), 'point')}: {kept:,} done already (resume={policy}), {len(todo):,} to compute "
+            f"on {launcher.name} ({setup:.1f} s to check and load)"
+        )
+        failure = None
+        self.view = view = open_view(root, points, self.varying, self.master.record)
+        if view is not None:  # the points done before: the map starts where it stood
+            computing = {p.key for p in todo}
+            view([landing(p, rows.loc[p.key].to_dict()) for p in points if p.key not in computing])
+        with Progress(len(todo)) as progress:
+            self.progress = progress
+            if view is not None:
+                progress.listeners.append(view)
+            for attempt in range(1 + RETRIES):
+                try:
+                    _compute(root, todo, launcher, progress)
+                    failure = None
+                    break
+                except OSError as exc:
+                    if exc.errno != errno.ENOSPC:
+                        raise
+                    failure = f"no space left on the device ({exc.filename or root})"
+                    print(f"error: {failure}; free some, then re-run to resume", file=sys.stderr)
+                    break
+                except TasksLost as exc:  # a cluster's tasks: a re-run submits their points, not this sweep
+                    failure = " ".join(str(exc).split())
+                    break
+                except Exception as exc:  # a chunk raised, or the launcher lost a worker (and its chunks with it)
+                    failure = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+                    again = "; running the points without a row once more" if attempt < RETRIES else ""
+                    log.error(f"the sweep did not finish: {failure}{again}")
+                    have = load(root).rows
+                    todo = [p for p in todo if p.key not in have.index or have.loc[p.key].status != "ok"]
+        self._close_view()
+        expected = {p.key: {"job": p.job, **p.parameters} for p in points}
+        pause("merge")
+        merged = merge(root, expected, cause=failure)
+        release_stale_claims(root)
+        return _verdict(root, merged, points, False, failure)
+
+    def _close_view(self) -> None:
+        view, self.view = self.view, None
         if view is not None:
-            progress.listeners.append(view)
-        for attempt in range(1 + RETRIES):
-            try:
-                _compute(root, todo, launcher, progress)
-                failure = None
-                break
-            except KeyboardInterrupt:
-                interrupted = True
-                break
-            except OSError as exc:
-                if exc.errno != errno.ENOSPC:
-                    raise
-                failure = f"no space left on the device ({exc.filename or root})"
-                print(f"error: {failure}; free some, then re-run to resume", file=sys.stderr)
-                break
-            except Exception as exc:  # a chunk raised, or the launcher lost a worker (and its chunks with it)
-                failure = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
-                again = "; running the points without a row once more" if attempt < RETRIES else ""
-                log.error(f"the sweep did not finish: {failure}{again}")
-                have = load(root).rows
-                todo = [p for p in todo if p.key not in have.index or have.loc[p.key].status != "ok"]
-    if view is not None:
-        view.close()
-    expected = {p.key: {"job": p.job, **p.parameters} for p in points}
-    merged = merge(root, {} if interrupted else expected, cause=failure)
-    release_stale_claims(root)
-    return _verdict(root, merged, points, interrupted, failure)
+            view.close()
+
+    def stopped(self, exc: BaseException) -> int:
+        """Ctrl-C or SIGTERM: the workers are gone (their launcher killed them on the way out);
+        what is done is merged; a second signal meanwhile ends the process at once."""
+        code = exit_code(exc)
+        with cleaning_up(code, kill_workers):
+            pause("cleanup")
+            kill_workers()  # whatever the launcher left (a Ctrl-C between its steps)
+            self._close_view()
+            merged = merge(self.root)
+            release_stale_claims(self.root)
+            return _verdict(self.root, merged, self.points, True, None, _signal_name(exc), code)
 
 
 def open_view(root: Path, points: list[Point], varying: set[str], record) -> SweepView | None:
@@ -185,21 +236,33 @@ def _say(reports) -> None:
         log.debug(f"{r.job}: {r.line}")
 
 
-def _verdict(root: Path, merged, points: list[Point], interrupted: bool, failure: str | None) -> int:
+def _verdict(
+    root: Path,
+    merged,
+    points: list[Point],
+    interrupted: bool,
+    failure: str | None,
+    signal_name: str = "Ctrl-C",
+    code: int = INTERRUPTED,
+) -> int:
     for problem in merged.corrupt:
         log.error(f"corrupt batch moved to corrupt/ (the next run recomputes it): {problem}")
     if merged.path is None:
+        if interrupted:
+            log.error(f"interrupted ({signal_name}): no point has a row yet; re-run the same command to compute them")
+            return code
         log.error(f"nothing to merge under {root}: no point has a row yet")
-        return INTERRUPTED if interrupted else INCOMPLETE
+        return INCOMPLETE
     rows = merged.rows
     have = rows[rows.job != MISSING_JOB]
     log.info(f"results: {merged.path}  (pandas.read_parquet('{merged.path}'))")
     if interrupted:
+        mine = have.point.isin({p.key for p in points}).sum()
         log.error(
-            f"interrupted: {len(have):,} of {len(points):,} points have a row in {merged.path}; "
+            f"interrupted ({signal_name}): {mine:,} of {counted(len(points), 'point')} have a row in {merged.path}; "
             "re-run the same command to compute the rest"
         )
-        return INTERRUPTED
+        return code
     missing = rows[rows.job == MISSING_JOB]
     held = claimed(root, missing.point)
     if held:
@@ -259,13 +322,18 @@ def main(cfg: DictConfig) -> None:
     except ValueError as exc:  # bad input: a clear message and a non-zero exit, no traceback
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         sys.exit(BAD_INPUT)
-    _compile()
-    stored = load(root)
-    if point.key in stored.rows.index and done(stored.rows.loc[point.key], point.config["resume"]):
-        log.info(f"{point.job}: done already, skipped")
-    else:
-        with Progress(1) as progress:
-            run_chunk(root, [point], progress.landed, progress.tick)
+    with terminable():
+        try:
+            _compile()
+            stored = load(root)
+            if point.key in stored.rows.index and done(stored.rows.loc[point.key], point.config["resume"]):
+                log.info(f"{point.job}: done already, skipped")
+            else:
+                with Progress(1) as progress:
+                    run_chunk(root, [point], progress.landed, progress.tick)
+        except (KeyboardInterrupt, Terminated) as exc:
+            log.error(f"interrupted ({_signal_name(exc)}): {point.job} has no row; re-run the same command")
+            sys.exit(exit_code(exc))
     merged = merge(root, {point.key: {"job": point.job, **point.parameters}})
     row = merged.rows.iloc[0]
     log.info(f"{point.job}: {row.status} {row.message if isinstance(row.message, str) else ''}".strip())

@@ -44,6 +44,29 @@ def no_process_outlives_the_suite():
     assert not described, "processes outlived the test suite: " + "; ".join(described)
 
 
+# The scheduler's commands that the suite shadows, so that no test reaches a real SLURM on a
+# machine that has one (a test that asks for hydra/launcher=slurm meets this one-line refusal);
+# make slurm-check sets ATPID_REAL_SLURM=1 for the tier that is made for the real scheduler.
+SCHEDULER = ("sbatch", "srun", "squeue", "scancel", "sacct", "sinfo", "scontrol")
+NO_SCHEDULER = "the test suite reaches no real scheduler (make slurm-check does)"
+
+
+@pytest.fixture(scope="session", autouse=True)
+def no_real_scheduler(tmp_path_factory):
+    if os.environ.get("ATPID_REAL_SLURM") == "1":
+        yield
+        return
+    shadow = tmp_path_factory.mktemp("no-scheduler")
+    for name in SCHEDULER:
+        path = shadow / name
+        path.write_text(f"#!/bin/sh\necho '{name}: {NO_SCHEDULER}' >&2\nexit 1\n")
+        path.chmod(0o755)
+    previous = os.environ["PATH"]
+    os.environ["PATH"] = f"{shadow}{os.pathsep}{previous}"
+    yield
+    os.environ["PATH"] = previous
+
+
 @pytest.fixture(scope="session")
 def paper_plant():
     return atpid.Plant(grain_mass=0.1)

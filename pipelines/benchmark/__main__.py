@@ -4,7 +4,20 @@ from __future__ import annotations
 
 import argparse
 
-from . import REPORT, SECTIONS, closed_loop, compile, integrator, pca, predictor, scale, search, workers, write_section  # noqa: F401 (each registers its section)
+from . import (  # noqa: F401 (each registers its section)
+    REPORT,
+    SECTIONS,
+    closed_loop,
+    compile,
+    integrator,
+    lifecycle,
+    pca,
+    predictor,
+    scale,
+    search,
+    workers,
+    write_section,
+)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -4,7 +4,6 @@ the table afterwards."""
 
 import errno
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -16,7 +15,7 @@ import pytest
 
 from pipelines import collect, store
 from pipelines.collect import INCOMPLETE
-from pipelines.store import CLAIMS, CORRUPT, ROWS, TRACES, Claim
+from pipelines.store import CORRUPT, ROWS, TRACES, Claim
 
 from .conftest import SMALL, comparable, run_sweep, small
 
@@ -232,35 +231,6 @@ def test_a_worker_killed_every_time_leaves_failed_rows_naming_the_cause(tmp_path
     again = run_sweep(*SIX, *small("control.duration=300"), "name=sweep", "-m", timeout=600, cwd=tmp_path)
     assert again.returncode == 0, again.stderr[-3000:]
     assert (pd.read_parquet(out / "results.parquet").status == "ok").all()
-
-
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
-def test_workers_die_with_a_terminated_sweep(tmp_path, sig):
-    """SIGTERM (or SIGKILL) of the sweep's main process: its workers notice and exit; no chunk
-    goes on writing into the folder."""
-    proc = start_sweep(tmp_path, "control.duration=1800")
-    assert wait_for(lambda: len(busy_workers(proc.pid)) == 2)
-    workers = children_of(proc.pid)
-    os.kill(proc.pid, sig)
-    proc.wait(timeout=30)
-    gone = wait_for(lambda: not any(w.is_running() and w.status() != psutil.STATUS_ZOMBIE for w in workers), 30)
-    for w in workers:  # whatever is left, so that the suite leaves nothing behind
-        if w.is_running():
-            w.kill()
-    assert gone, "workers outlived the sweep"
-
-
-def test_ctrl_c_merges_what_is_done_and_says_how_to_resume(tmp_path):
-    proc = start_sweep(tmp_path, "control.duration=600")
-    out = tmp_path / "data" / "sweeps" / "sweep"
-    assert wait_for(lambda: len(list(out.glob(f"{ROWS}/*.parquet"))) >= 1, 240)
-    os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C reaches the whole foreground group
-    output, _ = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "Traceback" not in output, output[-3000:]
-    assert "interrupted" in output and "re-run the same command" in output
-    table = pd.read_parquet(out / "results.parquet")
-    assert 1 <= len(table) < 3 and (table.status == "ok").all()
-    assert not list(out.glob(f"{CLAIMS}/*"))
 
 
 def test_two_sweeps_into_one_name_compute_each_point_once(tmp_path, reference):

@@ -13,7 +13,8 @@ import pandas.testing as pdt
 import pyarrow.parquet as pq
 import pytest
 
-from pipelines.execute import Pool, Progress, dispatcher
+from pipelines.execute import Pool, Progress
+from pipelines.launchers import dispatcher
 from pipelines.store import ROWS, TRACES
 
 from .conftest import SMALL, comparable, run_sweep, small
@@ -97,7 +98,8 @@ def test_the_users_command(tmp_path):
         ("name=.", "name='.'"),
     ],
 )
-def test_a_bad_point_stops_the_sweep_before_anything_is_written(here, capsys, override, shown):
+def test_a_bad_point_stops_the_sweep_before_anything_is_written(here, capsys, monkeypatch, override, shown):
+    monkeypatch.setattr("pipelines.launchers.shutil.which", lambda name: None)  # a machine without SLURM
     code = here(override, "amplitude=0.01,0.02", *SMALL)
     err = capsys.readouterr().err
     assert code == 2 and shown in err
@@ -106,7 +108,7 @@ def test_a_bad_point_stops_the_sweep_before_anything_is_written(here, capsys, ov
 
 
 @pytest.mark.parametrize(
-    "line", ["grain_mass=0.1,1.5", "hydra/launcher=slurm", "grain_mass=0.1,,0.2", "amplitude=0.01,0.02"]
+    "line", ["grain_mass=0.1,1.5", "hydra.launcher.n_jobs=0", "grain_mass=0.1,,0.2", "amplitude=0.01,0.02"]
 )
 def test_the_command_line_says_it_in_one_line_with_exit_2(tmp_path, line):
     """As a single run does: one line naming the key and value, no traceback, nothing written
@@ -343,6 +345,20 @@ def test_a_log_line_on_a_terminal_goes_above_the_bar(monkeypatch):
     lines = [line.strip() for line in terminal.getvalue().replace("\r", "\n").splitlines()]
     assert "a point failed" in lines
     assert any(line.startswith("sweep:") and "2/4" in line for line in lines)
+
+
+def test_the_suite_reaches_no_real_scheduler(here, capsys):
+    """With or without SLURM on the machine, a test that asks for it meets the suite's shadow
+    commands: one line, and the sweep's points are failed rows, not jobs on a real cluster."""
+    import shutil
+
+    if os.environ.get("ATPID_REAL_SLURM") == "1":
+        pytest.skip("the real-scheduler tier (make slurm-check) lets the suite reach SLURM")
+    shadow = "the test suite reaches no real scheduler"
+    assert shadow in Path(shutil.which("sbatch")).read_text()
+    assert here("hydra/launcher=slurm", "amplitude=0.01,0.02", *SMALL, "name=guarded") == 3
+    table = here.table("guarded")
+    assert (table.status == "failed").all() and table.message.str.contains(shadow).all()
 
 
 def test_workers_are_bounded_by_the_machine(caplog):

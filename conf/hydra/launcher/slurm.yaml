@@ -9,4 +9,5 @@ mem_gb: 2
 tasks_per_node: 1
 array_parallelism: 64
 partition: null              # set to your cluster's partition
+flush_s: 60                  # a task writes its rows at least this often (s): what a killed task can lose
 submitit_folder: ${hydra.sweep.dir}/.submitit/%j

@@ -27,11 +27,12 @@ run: $(STAMP)
 demo: $(STAMP)
 	$(PY) -m pipelines.demo
 
+# the suite on both cores (pytest-xdist): 5 min 43 s against 12 min 52 s in one process, this machine
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2
 
 test-all: $(STAMP)
-	$(PY) -m pytest -q -m 'not slurm'
+	$(PY) -m pytest -q -n 2 -m 'not slurm'
 
 # The cluster path on a real scheduler: a single-node SLURM cluster on this host (Debian's
 # slurm-wlm and munge, installed when missing; config, state and logs under SLURM_DIR), the

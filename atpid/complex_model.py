@@ -313,9 +313,20 @@ class Trajectory:
         idx = np.searchsorted(tk, times, side="right") - 1
         return np.clip(idx, 0, len(tk) - 2)
 
-    def at(self, times: np.ndarray | Sequence[float]) -> np.ndarray:
-        """State ``(x_s, v_s, x_g, v_g)`` at the given times (rows), from the dense output."""
+    def at(self, times: np.ndarray | Sequence[float], extrapolate: bool = False) -> np.ndarray:
+        """State ``(x_s, v_s, x_g, v_g)`` at the given times (rows), from the dense output.
+
+        A time outside the run ``[t0, t_end]`` raises ``ValueError``: the dense output says
+        nothing there (a cubic continued past its knots grows without bound). ``extrapolate=True``
+        continues the first or last step's cubic anyway."""
         times = np.asarray(times, dtype=float)
+        slack = 1e-9 * max(1.0, abs(self.t_end))  # a sample time rounded onto the run's ends
+        outside = (times < self.t0 - slack) | (times > self.t_end + slack) | ~np.isfinite(times)
+        if not extrapolate and outside.any():
+            bad = times[outside].flat[0]
+            raise ValueError(
+                f"t={bad!r}: outside the run [{self.t0:g}, {self.t_end:g}] s (extrapolate=True to continue it)"
+            )
         if len(self.knots_t) < 2:
             return np.repeat(self.knots_y[:1], len(times), axis=0)
         i = self._intervals(times)
@@ -523,6 +534,10 @@ def simulate(
     if not (is_number(t_end) and t_end > t0):
         raise ValueError(f"t_end={t_end!r}: must be a finite number > t0 = {t0!r} (s)")
     f = excitation_frequency(plant, frequency)
+    if sample_rate is not None:
+        if not (is_number(sample_rate) and sample_rate > 0):
+            raise ValueError(f"sample_rate={sample_rate!r}: must be a finite number > 0 (Hz)")
+        check_samples("sample_rate", sample_rate, t_end - t0, "t_end - t0")
     needed = BYTES_PER_PERIOD * (t_end - t0) * f
     if needed > JOB_MEMORY:
         raise ValueError(

@@ -76,6 +76,11 @@ class ControlSettings:
                 raise ValueError(f"control.schedule entry {list(entry)!r}: time (s) and amplitude (m) must be numbers")
             if not (math.isfinite(t) and t >= 0 and t > last):
                 raise ValueError(f"control.schedule time {t!r}: times must be >= 0 and increasing")
+            if t >= self.duration:
+                raise ValueError(
+                    f"control.schedule time {t!r}: at or after the run's end control.duration={self.duration!r} s, "
+                    "the change would never take effect"
+                )
             if not (math.isfinite(a) and RANGES["amplitude"].inside(a)):  # as the top-level amplitude
                 raise ValueError(
                     f"control.schedule amplitude {a!r} at t={t!r}: must be {RANGES['amplitude'].describe()}"

@@ -25,6 +25,7 @@ import pandas as pd
 from .complex_model import SolverSettings, Trajectory, simulate
 from .plant import Plant
 from .ranges import check_fields, warn_ignored
+from .settings import is_number
 
 
 def amplitude_between(run: Trajectory, t_from: float, t_to: float) -> float:
@@ -38,6 +39,8 @@ def amplitude_between(run: Trajectory, t_from: float, t_to: float) -> float:
 def steady_amplitude(run: Trajectory, periods: float = 2.0) -> float:
     """Half the peak-to-peak of x_s over the run's last ``periods`` vibration periods (m),
     Sec. 3.6's measure."""
+    if not (is_number(periods) and periods > 0):
+        raise ValueError(f"periods={periods!r}: must be a number of periods > 0")
     t_from = run.t_end - periods * run.period
     if t_from < run.t0:
         raise ValueError(f"periods={periods!r}: the run is shorter than {periods} periods")
@@ -49,6 +52,8 @@ def mean_amplitude(run: Trajectory, periods: int) -> tuple[float, float]:
     ``periods`` whole periods, and its standard error (m): the robust steady response. The
     standard error is the spread of the per-period values over sqrt(periods), 0 for a
     periodic motion."""
+    if not (isinstance(periods, (int, np.integer)) and not isinstance(periods, bool) and periods >= 1):
+        raise ValueError(f"periods={periods!r}: must be a whole number of periods >= 1")
     edges = run.t_end - run.period * np.arange(periods, -1, -1)
     if edges[0] < run.t0 - 1e-9 * run.period:
         raise ValueError(f"periods={periods!r}: the run is shorter than {periods} periods")

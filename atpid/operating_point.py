@@ -190,12 +190,7 @@ class OperatingPoint:
                 )
         # the top-level amplitude and every schedule entry's get the same checks
         amplitudes = [("amplitude", self.amplitude)] if not self.control.schedule else []
-        for t, a in self.control.schedule:
-            if t >= self.control.duration:
-                raise ValueError(
-                    f"control.schedule time {t!r}: at or after the run's end control.duration="
-                    f"{self.control.duration!r} s, the change would never take effect"
-                )
+        for t, a in self.control.schedule:  # each change lies inside the run (ControlSettings checks)
             amplitudes.append((f"control.schedule amplitude at t={t!r}", a))
         for key, a in amplitudes:
             check_base_motion(key, a, plant)

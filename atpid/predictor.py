@@ -110,6 +110,12 @@ class HeightPredictor:
                 "gravity, h_opt and status)"
             )
         rows = table[(table.status == "ok") & np.isfinite(table.h_opt)]
+        if (rows.h_opt <= 0).any():
+            bad = rows[rows.h_opt <= 0].iloc[0]
+            raise ValueError(
+                f"table: h_opt={float(bad.h_opt)!r} at amplitude={float(bad.amplitude)!r}, "
+                f"grain_mass={float(bad.grain_mass)!r}: a container height must be > 0 m"
+            )
         if len(rows) < 8:
             raise ValueError(f"table: {len(rows)} ok rows, too few to fit a predictor (at least 8)")
         grid = _grid(rows)

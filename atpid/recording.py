@@ -15,6 +15,7 @@ own ``RecordingStream`` and a default blueprint with the plots and the spatial v
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
 import os
@@ -66,6 +67,10 @@ def _port_open(url: str, timeout: float = 0.5) -> bool:
         return False
 
 
+class NoViewer(ValueError):
+    """Live mode found no viewer to stream to."""
+
+
 def open_stream(
     path: Path | None, settings: RecordSettings, name: str = "atpid", layout: rrb.Blueprint | None = None
 ) -> tuple[rr.RecordingStream, str]:
@@ -95,6 +100,8 @@ def open_stream(
         if _port_open(url):
             sinks.append(rr.GrpcSink(url))
             where = "live+file" if path is not None else "live"
+        elif path is None:
+            raise NoViewer(f"record.mode=live: no rerun viewer at {url} (none running, none could be spawned)")
         else:
             log.warning(
                 f"record.mode=live: no rerun viewer at {url} (none running, none could be spawned); "
@@ -240,32 +247,76 @@ def record(
         Height commands (``ClosedLoopRun.commands``), logged as text entries.
     """
     path = None if path is None else Path(path)
-    rec, _ = open_stream(path, settings)
+    if path is None or settings.mode == "live":
+        rec, _ = open_stream(path, settings)
+        log_static(rec, run.plant)
+        log_trajectory(rec, run, settings.rate)
+        log_impacts(rec, run)
+        log_commands(rec, commands)
+        rec.disconnect()  # flushes and closes the file
+        return path
+    rec = rr.RecordingStream("atpid", recording_id=f"atpid-{time.time_ns()}")
+    rec.disable_timeline("log_time")
+    rec.disable_timeline("log_tick")
+    memory = rec.memory_recording()
+    rec.send_blueprint(blueprint())
     log_static(rec, run.plant)
     log_trajectory(rec, run, settings.rate)
     log_impacts(rec, run)
     log_commands(rec, commands)
-    rec.disconnect()  # flushes and closes the file
+    rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+    write_atomically(path, memory.drain_as_bytes())
     return path
+
+
+FLUSH_TIMEOUT_S = 60.0  # encoding a recording in memory takes well under a second
+
+
+def write_atomically(path: Path, data: bytes) -> None:
+    """Write a file under a temporary name, then rename it: a full disk or a read-only folder
+    raises ``OSError`` and leaves no part of a file (rerun's own file sink would wait forever on
+    a full disk)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 class LiveRecorder:
     """Streams a closed-loop run as it unfolds, in batches of ``settings.live_batch`` s of
-    simulated time (one chunk per series and batch).
+    simulated time (one chunk per series and batch), to a viewer; the file (``path``) is
+    written whole at the end, as ``record`` writes it. Where no viewer can be reached, only the
+    file is written (``where`` says which).
 
     Pass ``on_tick`` to ``run_closed_loop``; ``close`` sends the rest, the impacts and the
     commands at the end.
     """
 
     def __init__(self, plant: Plant, path: Path | None, settings: RecordSettings):
-        self.rec, self.where = open_stream(path, settings)
-        self.settings, self.path = settings, path
+        self.settings, self.path = settings, None if path is None else Path(path)
+        self.rec: rr.RecordingStream | None = None
+        try:
+            self.rec, _ = open_stream(None, settings)  # the viewer alone: the file is written at the end
+            self.where = "live+file" if self.path is not None else "live"
+        except NoViewer as exc:
+            if self.path is None:
+                raise ValueError(f"{exc}; live mode without a viewer needs a file to fall back to") from None
+            log.warning(f"{exc}; recording to {self.path} only")
+            self.where = "file"
         self.radius = plant.grain_radius
         self.pending: list[dict[str, np.ndarray]] = []
         self.t_sent = 0.0
-        log_static(self.rec, plant)
+        if self.rec is not None:
+            log_static(self.rec, plant)
 
     def on_tick(self, t: float, segment: Trajectory, commands: list) -> None:
+        if self.rec is None:
+            return
         self.pending.append(samples(segment, self.settings.rate))
         if t - self.t_sent >= self.settings.live_batch - 1e-9:
             self.send()
@@ -280,9 +331,12 @@ class LiveRecorder:
         self.rec.flush()
 
     def close(self, run: Trajectory, commands: pd.DataFrame | None) -> Path | None:
-        self.send()
-        log_impacts(self.rec, run)
-        log_commands(self.rec, commands)
-        self.rec.flush()
-        self.rec.disconnect()
+        if self.rec is not None:
+            self.send()
+            log_impacts(self.rec, run)
+            log_commands(self.rec, commands)
+            self.rec.flush()
+            self.rec.disconnect()
+        if self.path is not None:
+            record(run, self.path, settings=dataclasses.replace(self.settings, mode="file"), commands=commands)
         return self.path

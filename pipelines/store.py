@@ -268,6 +268,27 @@ def merge(
     return Merged(out, rows, stored.corrupt)
 
 
+def up_to_date(root: Path, stored: Stored, expected: Mapping[str, dict]) -> Merged | None:
+    """The merged table as it stands, where a merge would write nothing new: it holds exactly
+    the rows the batches hold (no batch newer than it, none to compact) and every expected point.
+    None where a merge is needed."""
+    out = Path(root) / MERGED
+    batches = list((Path(root) / ROWS).glob("part-*.parquet"))
+    if not out.is_file() or not batches or stored.corrupt or len(stored.all) != len(stored.rows):
+        return None
+    if max(p.stat().st_mtime for p in batches) > out.stat().st_mtime:
+        return None
+    try:
+        rows = read_table(out)
+    except CorruptFile:
+        return None
+    if set(rows.point) != set(stored.rows.index) or not set(expected) <= set(rows.point):
+        return None
+    if (rows.get("source_hash", pd.Series(dtype=object)) != source_hash()).ne(rows.get("stale", False)).any():
+        return None  # the stale marks are another code's
+    return Merged(out, rows, [])
+
+
 def read_trace(root: Path, kind: str, point: str) -> pd.DataFrame | None:
     """One point's trace of one kind (without its ``point`` column), None when it has none."""
     folder = Path(root) / TRACES / kind

@@ -45,6 +45,7 @@ from .store import (
     old_layout,
     release_stale_claims,
     remove_stale_temporaries,
+    up_to_date,
 )
 
 if TYPE_CHECKING:
@@ -62,14 +63,20 @@ register()
 
 def _save_configs(root: Path, master: DictConfig, arguments: Sequence[str]) -> None:
     """The sweep's config, once for the sweep: ``multirun.yaml`` and ``.hydra/`` (the job config
-    less the swept values, Hydra's config, the overrides)."""
-    hydra_dir = root / ".hydra"
-    hydra_dir.mkdir(parents=True, exist_ok=True)
-    OmegaConf.save(master, root / "multirun.yaml")
+    less the swept values, Hydra's config, the overrides). A file that already says the same
+    is left as it is (a re-run of a finished sweep writes nothing)."""
     job = OmegaConf.masked_copy(master, [k for k in master if k != "hydra"])
-    OmegaConf.save(job, hydra_dir / "config.yaml")
-    OmegaConf.save(master.hydra, hydra_dir / "hydra.yaml")
-    OmegaConf.save(OmegaConf.create(list(arguments)), hydra_dir / "overrides.yaml")
+    files = {
+        root / "multirun.yaml": master,
+        root / ".hydra" / "config.yaml": job,
+        root / ".hydra" / "hydra.yaml": master.hydra,
+        root / ".hydra" / "overrides.yaml": OmegaConf.create(list(arguments)),
+    }
+    for path, config in files.items():
+        text = OmegaConf.to_yaml(config)
+        if not path.is_file() or path.read_text() != text:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(text)
 
 
 def _compile() -> None:
@@ -113,13 +120,22 @@ def _multirun(master: DictConfig, loader, params: Sequence[str], arguments: Sequ
     except (KeyboardInterrupt, Terminated) as exc:
         return sweep.stopped(exc)
     except OSError as exc:
-        if exc.errno != errno.ENOSPC:
+        if exc.errno not in UNWRITABLE:
             raise
-        print(
-            f"error: no space left on the device ({exc.filename or root}); free some, then re-run to resume",
-            file=sys.stderr,
-        )
+        print(f"error: {_unwritable(exc, root)}", file=sys.stderr)
         return INCOMPLETE
+
+
+UNWRITABLE = (errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EPERM, errno.EDQUOT)
+
+
+def _unwritable(exc: OSError, root: Path) -> str:
+    where = exc.filename or root
+    if exc.errno == errno.ENOSPC or exc.errno == errno.EDQUOT:
+        return f"no space left on the device ({where}); free some, then re-run to resume"
+    return (
+        f"cannot write into the sweep's folder ({where}: {exc.strerror}); make it writable, or sweep into another name="
+    )
 
 
 def _signal_name(exc: BaseException) -> str:
@@ -187,8 +203,10 @@ class Sweep:
         self._close_view()
         expected = {p.key: {"job": p.job, **p.parameters} for p in points}
         pause("merge")
-        merged = merge(root, expected, cause=failure)
-        release_stale_claims(root)
+        merged = up_to_date(root, stored, expected) if not todo else None
+        if merged is None:
+            merged = merge(root, expected, cause=failure)
+            release_stale_claims(root)
         return _verdict(root, merged, points, False, failure)
 
     def _close_view(self) -> None:
@@ -274,8 +292,9 @@ def _verdict(
     lacking = []
     if "trace_error" in have:
         lacking.append((have.trace_error.notna(), "traces could not be written (trace_error)"))
-    if "recording_error" in have:
-        lacking.append((have.recording_error.notna() & have.recording.isna(), "recordings could not be written"))
+    if "recording_error" in have:  # every recording failed: no recording column at all
+        written = have["recording"].notna() if "recording" in have else False
+        lacking.append((have.recording_error.notna() & ~written, "recordings could not be written"))
     for bad, what in lacking:
         if bad.any():
             log.error(f"{int(bad.sum())} points' {what}: they are not done; re-run to write them")

@@ -31,13 +31,92 @@ def viewer_binary() -> Path:
     return Path(str(importlib.resources.files("rerun_cli") / "rerun"))
 
 
+RECORDING_MAGIC = b"RRF"  # an .rrd file's first bytes (RRF2 and its predecessors)
+
+
 def _port_free(bind: str, port: int) -> bool:
-    with socket.socket() as s:
+    """Whether a server could listen on the port now: ``SO_REUSEADDR`` as the viewer's own
+    servers set it, so that the sockets of a connection that just closed (TIME_WAIT) do not
+    count as busy."""
+    family = socket.AF_INET6 if ":" in bind else socket.AF_INET
+    with socket.socket(family) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             s.bind((bind, port))
         except OSError:
             return False
     return True
+
+
+def _bind_problem(bind: str) -> str | None:
+    """Why this machine cannot serve on ``bind``, else None."""
+    try:
+        infos = socket.getaddrinfo(bind, 0, type=socket.SOCK_STREAM)
+    except socket.gaierror as exc:
+        return f"not an address or a host name this machine resolves ({exc.strerror})"
+    family, _, _, _, address = infos[0]
+    with socket.socket(family) as s:
+        try:
+            s.bind((address[0], 0))
+        except OSError as exc:
+            return f"not an address of this machine ({exc.strerror})"
+    return None
+
+
+def _listener(port: int) -> tuple[int, str] | None:
+    """The process listening on a TCP port of this machine (pid, command line), where /proc says."""
+    inodes = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            lines = Path(table).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            fields = line.split()
+            if len(fields) > 9 and fields[3] == "0A" and int(fields[1].rsplit(":", 1)[1], 16) == port:  # LISTEN
+                inodes.add(f"socket:[{fields[9]}]")
+    for proc in Path("/proc").iterdir() if inodes else ():
+        if not proc.name.isdigit():
+            continue
+        try:
+            if any(os.readlink(fd) in inodes for fd in (proc / "fd").iterdir()):
+                command = (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace").strip()
+                return int(proc.name), command
+        except OSError:
+            continue
+    return None
+
+
+def _busy(key: str, port: int, bind: str) -> str:
+    """What to say of a port already in use: its holder, and how to stop it where it is a viewer."""
+    holder = _listener(port)
+    if holder is None:
+        return f"{key}={port}: already in use on {bind} (pick another)"
+    pid, command = holder
+    if "rerun" in command:
+        return (
+            f"{key}={port}: held by a rerun viewer still running (pid {pid}: {command[:80]}); "
+            f"stop it with kill {pid}, or pick another port"
+        )
+    return f"{key}={port}: already in use on {bind} by pid {pid} ({command[:80]}); pick another"
+
+
+def _recording_problem(path: Path) -> str | None:
+    """Why ``path`` is not a rerun recording to open, else None."""
+    if path.is_dir():
+        return "a folder, not a recording file"
+    if not path.is_file():
+        return "no such file"
+    if path.suffix != ".rrd":
+        return "not a rerun recording (.rrd)"
+    try:
+        with open(path, "rb") as f:
+            head = f.read(len(RECORDING_MAGIC))
+    except OSError as exc:
+        return f"cannot be read ({exc.strerror})"
+    if head != RECORDING_MAGIC:
+        return "not a rerun recording (it does not start as an .rrd file does)"
+    return None
 
 
 def _answers(bind: str, port: int) -> bool:
@@ -73,17 +152,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--web-port", type=int, default=9090, help="HTTP port of the web viewer with --web (9090)")
     args = parser.parse_args(argv)
     path = args.recording
-    if not path.is_file():
-        parser.error(f"recording={str(path)!r}: no such file")
-    if path.suffix != ".rrd":
-        parser.error(f"recording={str(path)!r}: not a rerun recording (.rrd)")
+    problem = _recording_problem(path)
+    if problem is not None:
+        parser.error(f"recording={str(path)!r}: {problem}")
     env = {**os.environ, "RERUN_ANALYTICS": "false"}
     if args.web:
         for key, port in (("--port", args.port), ("--web-port", args.web_port)):
             if not 0 < port < 65536:
                 parser.error(f"{key}={port}: not a port number")
+        if args.port == args.web_port:
+            parser.error(f"--port={args.port} and --web-port={args.web_port}: the viewer needs two different ports")
+        problem = _bind_problem(args.bind)
+        if problem is not None:
+            parser.error(f"--bind={args.bind}: {problem}")
+        for key, port in (("--port", args.port), ("--web-port", args.web_port)):
             if not _port_free(args.bind, port):
-                parser.error(f"{key}={port}: already in use on {args.bind} (a viewer still running? pick another)")
+                parser.error(_busy(key, port, args.bind))
         command = [
             str(viewer_binary()),
             "--serve-web",

@@ -127,13 +127,11 @@ def test_live_mode_without_a_viewer_falls_back_to_the_file(tmp_path, caplog):
     assert recorder.where == "file"
     assert "no rerun viewer" in caplog.text
     columns = read_columns(path)
-    # streamed in batches, and nothing lost: the samples cover the whole run
+    # nothing streamed (no viewer), nothing lost: the file, written whole at the end, covers the run
+    assert recorder.rec is None and len(ticks) > 4
     times = np.array([t.total_seconds() for t in columns["/plot/beam"]["sim_time"]])
     assert times.min() <= 1 / 200.0 and times.max() >= result.trajectory.t_end - 1 / 200.0
     assert np.all(np.diff(times) <= 1 / 200.0 + 1e-9)  # no gap
-    chunks = [c for c in rrc.RrdReader(path).stream() if c.entity_path == "/plot/beam" and not c.is_static]
-    # one chunk per second of simulated time (record.live_batch), not one per half-period tick
-    assert 2 <= len(chunks) <= 3 < len(ticks) // 4
     assert len(columns["/events/commands"]["TextLog:text"]) == len(result.commands)
     assert set(columns["/events/commands"]["TextLog:level"][0]) <= {"INFO"}  # commands are news, not warnings
 
@@ -246,6 +244,80 @@ def test_atpid_view_serves_the_web_viewer_and_stops_all_of_it_on_ctrl_c(tmp_path
 )
 def test_atpid_view_refuses_bad_input_in_one_line(tmp_path, args, message):
     (tmp_path / "run.txt").write_text("x")
-    (tmp_path / "run.rrd").write_bytes(b"")
+    (tmp_path / "run.rrd").write_bytes(b"RRF2" + bytes(12))
     proc = subprocess.run([sys.executable, "-m", "pipelines.view", *args], cwd=tmp_path, capture_output=True, text=True)
     assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr
+
+
+def _refusal(capsys, args) -> str:
+    from pipelines import view
+
+    with pytest.raises(SystemExit) as stop:
+        view.main(args)
+    assert stop.value.code == 2
+    return capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["notes.rrd"], "not a rerun recording (it does not start as an .rrd file does)"),  # text renamed .rrd
+        (["folder.rrd"], "a folder, not a recording file"),
+        (["run.rrd", "--web", "--port", "9876", "--web-port", "9876"], "the viewer needs two different ports"),
+        (["run.rrd", "--web", "--bind", "203.0.113.7"], "--bind=203.0.113.7: not an address of this machine"),
+        (["run.rrd", "--web", "--bind", "no-such-host.invalid"], "not an address or a host name"),
+    ],
+)
+def test_atpid_view_says_what_is_wrong(tmp_path, monkeypatch, capsys, args, message):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "notes.rrd").write_text("some notes, not a recording")
+    (tmp_path / "folder.rrd").mkdir()
+    (tmp_path / "run.rrd").write_bytes(b"RRF2" + bytes(12))
+    assert message in _refusal(capsys, args)
+
+
+def test_atpid_view_names_a_stale_viewer_on_its_port(tmp_path, monkeypatch, capsys):
+    """A viewer left running (a kill -9 of atpid-view leaves it holding its ports): the refusal
+    names its pid and how to stop it."""
+    port = _free_port()
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            f"import socket, time; s = socket.socket(); s.bind(('127.0.0.1', {port})); "
+            "s.listen(); print('up', flush=True); time.sleep(60)",
+            "rerun",
+            "--serve-web",
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "up"
+        monkeypatch.chdir(tmp_path)
+        (tmp_path / "run.rrd").write_bytes(b"RRF2" + bytes(12))
+        err = _refusal(capsys, ["run.rrd", "--web", "--port", str(port), "--web-port", str(_free_port())])
+        assert f"held by a rerun viewer still running (pid {holder.pid}" in err and f"kill {holder.pid}" in err
+    finally:
+        holder.kill()
+        holder.wait()
+
+
+def test_a_port_whose_last_connection_just_closed_is_free(tmp_path):
+    """Sockets in TIME_WAIT (a browser tab that was connected) do not make the viewer's own
+    ports look busy: it restarts on them at once."""
+    from pipelines.view import _port_free
+
+    with socket.socket() as server:
+        server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        server.bind(("127.0.0.1", 0))
+        port = server.getsockname()[1]
+        server.listen()
+        client = socket.create_connection(("127.0.0.1", port))
+        conn, _ = server.accept()
+        conn.close()  # the server side closes first: its end of the connection waits in TIME_WAIT
+        client.close()
+    with socket.socket() as plain:  # a probe without SO_REUSEADDR calls it busy
+        with pytest.raises(OSError):
+            plain.bind(("127.0.0.1", port))
+    assert _port_free("127.0.0.1", port)

@@ -4,9 +4,10 @@
   15 s closed loop) on joblib's two workers, submitit's local executor and a real single-node
   SLURM cluster on this host (``tests/slurm/cluster.sh``, started here and stopped after; the
   SLURM row is left out, with the reason, where the daemons cannot start).
-- Four long closed loops (``control.duration=1500``, ~20 s a point) on one worker, on two with
-  the workers started while the first point runs (the default), and on two started at once
-  (``fan_out=always``): that no core waits for the first point.
+- Four long closed loops (``control.duration=3000``, ~45 s a point here) on one worker, on two
+  with the workers started while the first point runs (the default), and on two started at once
+  (``fan_out=always``): that no core waits for the first point, and that no worker is replaced
+  (loky's "A worker stopped while some jobs were given" is counted in every run's output).
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ from .scale import MAP, Run, say
 
 TIMING = ["finished", "wall_s", "compute_s", "loop_compute_s", "max_compute_s"]
 CLUSTER = REPORT.parents[1] / "tests" / "slurm" / "cluster.sh"
-LONG = ["grain_mass=0.1,0.15,0.2,0.25", "control.duration=1500", "control.compute_delay=0.02"]
+LONG = ["grain_mass=0.1,0.15,0.2,0.25", "control.duration=3000", "control.compute_delay=0.02"]
+REPLACED = "A worker stopped while some jobs were given"
 
 
 def same(a, b) -> bool:
@@ -43,7 +45,7 @@ def start_cluster(folder: Path) -> tuple[dict | None, str]:
 def bench_lifecycle(args) -> str:
     import pandas as pd
 
-    repeats = 1 if args.quick else 2
+    repeats = 1
     lines = []
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -91,17 +93,20 @@ def bench_lifecycle(args) -> str:
         )
 
         walls: dict[str, list[float]] = {"one": [], "two": [], "always": []}
+        replaced = 0
         for r in range(repeats):
             for label, extra in (
                 ("one", ["hydra.launcher.n_jobs=1"]),
                 ("two", []),
                 ("always", ["hydra.launcher.fan_out=always"]),
             ):
-                walls[label].append(Run([*LONG, *extra, f"name=long_{label}_{r}", "-m"], tmp).wall)
+                run = Run([*LONG, *extra, f"name=long_{label}_{r}", "-m"], tmp)
+                walls[label].append(run.wall)
+                replaced += run.output.count(REPLACED)
                 say(f"4 long closed loops, {label}: {walls[label][-1]:.1f} s")
         one, two, always = (statistics.median(walls[k]) for k in ("one", "two", "always"))
         lines.append(
-            f"\n**Four long closed loops** (`{' '.join(LONG)}`), whole commands, median of {repeats}:\n\n"
+            f"\n**Four long closed loops** (`{' '.join(LONG)}`), whole commands, one run each (a run is minutes):\n\n"
             + table(
                 ["launcher", "wall s", "x one worker"],
                 [
@@ -114,7 +119,8 @@ def bench_lifecycle(args) -> str:
                     ["two, started at once (`hydra.launcher.fan_out=always`)", f"{always:.1f}", f"{always / one:.2f}"],
                 ],
             )
-            + "\n\nThe best two cores can do is 0.50x (two points each, no start-up)."
+            + "\n\nThe best two cores can do is 0.50x (two points each, no start-up). Workers replaced by loky "
+            f'(its warning "{REPLACED}...") in these {3 * repeats} runs: {replaced}.'
         )
     return "## Lifecycle: the launchers side by side (issue: a sweep's whole life on a real scheduler)\n\n" + "\n".join(
         lines

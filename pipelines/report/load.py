@@ -37,8 +37,10 @@ def load(sweep_dirs: list[Path]) -> pd.DataFrame:
     frames = []
     for d in sweep_dirs:
         path = d / MERGED if d.is_dir() else d
+        if not d.exists():
+            raise SystemExit(f"error: sweep_dir={str(d)!r}: no such folder (a sweep's is data/sweeps/<name>)")
         if not path.exists():
-            raise SystemExit(f"sweep_dir={str(d)!r}: no {MERGED} there (run python -m pipelines.collect {d})")
+            raise SystemExit(f"error: sweep_dir={str(d)!r}: no {MERGED} there (run python -m pipelines.collect {d})")
         try:
             frame = read_table(path)
         except CorruptFile as exc:

@@ -53,11 +53,9 @@ def test_a_run_too_short_to_measure_is_failed_not_ok():
 
 
 def test_a_schedule_past_the_run_end_is_refused_in_the_api_too():
-    point = OperatingPoint(
-        control_mode="measured", control=ControlSettings(duration=3.0, schedule=[[0, 0.02], [9, 0.01]])
-    )
-    with pytest.raises(ValueError, match="control.schedule time 9"):
-        point.validate()
+    """Refused where the settings are made, before any point or run can hold them."""
+    with pytest.raises(ValueError, match="control.schedule time 9: at or after the run's end"):
+        ControlSettings(duration=3.0, schedule=[[0, 0.02], [9, 0.01]])
 
 
 def test_off_resonance_rows_say_so():

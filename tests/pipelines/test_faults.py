@@ -91,6 +91,28 @@ def test_a_recording_that_cannot_be_written_keeps_the_result_and_is_not_done(her
     assert path.stat().st_size > 10_000 and here.table("rec").recording.notna().all()
 
 
+def test_a_full_disk_while_recording_ends_the_point_with_its_cause_and_the_sweep_with_exit_3(here, monkeypatch):
+    """ENOSPC while a recording is written (rerun's own file sink waited forever on it): the
+    point keeps its result with recording_error, no partial file is left, the sweep exits 3."""
+    import errno
+
+    import atpid.recording
+
+    real_open = open
+
+    def full(path, mode="r", *a, **k):
+        if "w" in mode and str(path).endswith(".tmp"):
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        return real_open(path, mode, *a, **k)
+
+    monkeypatch.setattr(atpid.recording, "open", full, raising=False)
+    args = ["amplitude=0.01,0.02", "control_mode=measured", "grain_mass=0.2", "record=rerun", *SMALL, "name=full"]
+    assert here(*args, *IN_THIS_PROCESS) == INCOMPLETE
+    table = here.table("full")
+    assert (table.status == "ok").all() and table.recording_error.str.contains("No space left").all()
+    assert not list(here.dir("full").glob("recordings/*"))  # no part of a file
+
+
 def test_a_live_viewer_that_drops_out_costs_only_the_stream(tmp_path, monkeypatch):
     """A viewer that fails mid-run: streaming stops, the run goes on, the file is written whole."""
     import atpid
@@ -414,3 +436,31 @@ def test_a_report_without_its_sweeps_config_or_a_trace_still_draws(here, capsys)
     err = capsys.readouterr().err
     assert "figure drawn without a trace that cannot be read" in err
     assert (here.root / "r" / "summary.md").exists() and not (here.root / "r" / "fig24_tuning_candidates.png").exists()
+
+
+def test_a_read_only_sweep_folder_is_one_line_and_exit_3_and_a_finished_one_writes_nothing(here, capsys, monkeypatch):
+    """A finished sweep run again writes nothing at all (so a read-only folder is no
+    obstacle); a sweep with points to compute into a folder that cannot be written: one line
+    naming the folder, exit 3, no traceback."""
+    import errno
+    import pathlib
+
+    args = [*POINTS, *small(), *EACH_ITS_OWN_BATCH, "name=sweep"]
+    out = here.dir("sweep")
+    assert here(*args) == 0
+    before = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}
+    assert here(*args) == 0
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()} == before  # nothing written
+
+    def read_only(path, *a, **k):
+        raise OSError(errno.EROFS, "Read-only file system", str(path))
+
+    for name in ("write_text", "mkdir", "write_bytes"):
+        monkeypatch.setattr(pathlib.Path, name, read_only)
+    monkeypatch.setattr(os, "replace", read_only)
+    capsys.readouterr()
+    assert here(*args) == 0  # still done: nothing to write
+    assert here("amplitude=0.01,0.013", *small(), "name=sweep") == 3
+    err = capsys.readouterr().err
+    assert err.startswith("error: cannot write into the sweep's folder") and "Read-only file system" in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1

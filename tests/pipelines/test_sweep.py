@@ -1,7 +1,6 @@
 import io
 import logging
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -17,7 +16,7 @@ from pipelines.execute import Pool, Progress
 from pipelines.launchers import dispatcher
 from pipelines.store import ROWS, TRACES
 
-from .conftest import SMALL, comparable, run_sweep, small
+from .conftest import SMALL, comparable, run_sweep
 
 SMOKE_POINTS = 8  # grain_mass x amplitude x gravity, 2 each
 
@@ -154,41 +153,6 @@ def test_recomputed_points_leave_their_traces_once(here):
     for key, one in series.groupby("point"):
         assert one.t.is_unique, key
     assert len(list((out / ROWS).glob("*.parquet"))) == len(list((out / TRACES / "time_series").glob("*.parquet")))
-
-
-def test_resume_after_a_killed_sweep(tmp_path):
-    """SIGKILL mid-way: the batches written are kept; the re-run computes the rest, and the
-    table equals an uninterrupted run's."""
-    args = [
-        "amplitude=0.01,0.02,0.03,0.05,0.07,0.09",
-        *small("control.duration=6"),  # points of half a second or so: the kill lands mid-way
-        "hydra.launcher.fan_out=always",
-        "hydra.launcher.points_per_chunk=1",
-    ]
-    assert run_sweep(*args, "name=whole", "-m", cwd=tmp_path).returncode == 0
-    killed = tmp_path / "data" / "sweeps" / "killed"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "pipelines.sweep", *args, "name=killed", "-m"],
-        cwd=tmp_path,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,
-    )
-    deadline = time.time() + 240
-    while not list(killed.glob(f"{ROWS}/*.parquet")) and time.time() < deadline:
-        time.sleep(0.05)
-    os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait()
-    done = len(pd.concat([pd.read_parquet(p) for p in killed.glob(f"{ROWS}/*.parquet")]))
-    assert 1 <= done < 6, "the sweep should have been killed mid-way"
-    again = run_sweep(*args, "name=killed", "-m", cwd=tmp_path)
-    assert again.returncode == 0, again.stderr[-3000:]
-    assert f"{done} done already" in again.stderr + again.stdout
-    pdt.assert_frame_equal(
-        comparable(pd.read_parquet(tmp_path / "data" / "sweeps" / "whole" / "results.parquet")),
-        comparable(pd.read_parquet(killed / "results.parquet")),
-    )
-    assert not list(killed.glob("**/*.tmp")) and not list(killed.glob(".claims/*"))
 
 
 def test_collect_merges_by_hand(here):

@@ -161,7 +161,7 @@ class Cluster:
                         reports = self._update(task, states, local=queue is None)
                         if reports is not None:
                             yield reports
-                progress.status = self.status()
+                progress.set_status(self.status())
                 if not all(t.ended for t in self.tasks):
                     time.sleep(self.poll_s)
         except BaseException:

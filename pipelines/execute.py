@@ -678,6 +678,13 @@ class Progress:
         for listener in self.listeners:
             listener(points)
 
+    def set_status(self, status: str) -> None:
+        """What the launcher says of its tasks, on the bar and in every progress line."""
+        with self.lock:
+            self.status = status
+            if self.bar is not None:
+                self.bar.set_postfix_str(status, refresh=True)
+
     def tick(self, t: float, segment, commands) -> None:
         """A closed loop in this process says how far it is (simulated time)."""
         self.detail = f"the current point at {t:.0f} s simulated"

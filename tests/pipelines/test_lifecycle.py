@@ -178,3 +178,19 @@ def test_a_second_ctrl_c_during_the_clean_up_stops_at_once_and_loses_nothing(tmp
     code, table = resumed(tmp_path)
     assert code == 0
     pdt.assert_frame_equal(reference, table, check_exact=True)
+
+
+def test_a_ctrl_c_inside_the_numba_kernel_stops_the_run_and_is_no_failed_row():
+    """A signal that lands inside the integrator reaches Python as a SystemError whose chain
+    ends in the KeyboardInterrupt: run_point raises the interrupt, it does not make it a row."""
+    from atpid.operating_point import OperatingPoint, RunSettings, run_point
+
+    point = OperatingPoint(control_mode="fixed", height=0.39, run=RunSettings(duration=3000.0))
+    point.validate()
+    timer = threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_point(point)
+    finally:
+        timer.cancel()

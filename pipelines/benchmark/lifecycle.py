@@ -27,10 +27,23 @@ LONG = ["grain_mass=0.1,0.15,0.2,0.25", "control.duration=3000", "control.comput
 REPLACED = "A worker stopped while some jobs were given"
 
 
-def same(a, b) -> bool:
-    keep = [c for c in a.columns if c not in TIMING]
+def same(a, b) -> str:
+    """'True' where the tables agree but for the timing columns, else what differs: the
+    columns only one has, and per column the rows whose values differ (NaN equal to NaN)."""
     order = ["job", "point"]
-    return a[keep].sort_values(order).reset_index(drop=True).equals(b[keep].sort_values(order).reset_index(drop=True))
+    a, b = (t.sort_values(order).reset_index(drop=True) for t in (a, b))
+    only = sorted(set(a.columns) ^ set(b.columns))
+    if len(a) != len(b) or not a.point.equals(b.point):
+        return f"False: other points ({len(a)} against {len(b)} rows)"
+    differ = []
+    for column in (c for c in a.columns if c in b.columns and c not in TIMING):
+        x, y = a[column].astype(object), b[column].astype(object)
+        rows = int((x.ne(y) & ~(x.isna() & y.isna())).sum())
+        if rows:
+            differ.append(f"{column} ({rows} rows)")
+    if not only and not differ:
+        return "True"
+    return "False: " + "; ".join([*(f"only in one: {c}" for c in only), *differ])
 
 
 def start_cluster(folder: Path) -> tuple[dict | None, str]:
@@ -65,7 +78,7 @@ def bench_lifecycle(args) -> str:
                 "submitit's local executor, 8 tasks of 125 (`hydra/launcher=local`)",
                 f"{local_s:.1f}",
                 f"{local_s / joblib_s:.2f}",
-                str(same(reference, local)),
+                same(reference, local),
             ],
         ]
         env, said = start_cluster(tmp / "slurm")
@@ -81,7 +94,7 @@ def bench_lifecycle(args) -> str:
                         "SLURM (single node, this host), 8 array tasks of 125 (`hydra/launcher=slurm`)",
                         f"{slurm_s:.1f}",
                         f"{slurm_s / joblib_s:.2f}",
-                        str(same(reference, slurm)),
+                        same(reference, slurm),
                     ]
                 )
             finally:

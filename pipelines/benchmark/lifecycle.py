@@ -21,7 +21,8 @@ from pathlib import Path
 from . import REPORT, section, table
 from .scale import MAP, Run, say
 
-TIMING = ["finished", "wall_s", "compute_s", "loop_compute_s", "max_compute_s"]
+# timing, and the git revision (provenance: "-dirty" while the working tree has edits)
+TIMING = ["finished", "wall_s", "compute_s", "loop_compute_s", "max_compute_s", "revision"]
 CLUSTER = REPORT.parents[1] / "tests" / "slurm" / "cluster.sh"
 LONG = ["grain_mass=0.1,0.15,0.2,0.25", "control.duration=3000", "control.compute_delay=0.02"]
 REPLACED = "A worker stopped while some jobs were given"

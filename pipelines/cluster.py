@@ -37,7 +37,7 @@ from pathlib import Path
 import pandas as pd
 import pyarrow.parquet as pq
 
-from .execute import TALLY, Done, Progress, chunked, counted, run_chunk
+from .execute import Done, Progress, chunked, counted, fresh_tally, run_chunk
 from .lifecycle import TimeLimit, raise_terminated, raise_time_limit
 from .point import Point
 from .store import ROWS
@@ -137,9 +137,7 @@ class Cluster:
         executor = submitit.AutoExecutor(folder=self.folder, cluster=self.kind)
         executor.update_parameters(**self.parameters)
         chunks = chunked(points, self.task_size(len(points)))
-        tally = root / TALLY / str(os.getpid())
-        shutil.rmtree(tally, ignore_errors=True)
-        tally.mkdir(parents=True)
+        tally = fresh_tally(root)
         submitted = time.time()
         n = len(chunks)
         jobs = executor.map_array(run_task, [root] * n, chunks, [tally] * n, [submitted] * n, [self.flush_s] * n)

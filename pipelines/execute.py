@@ -186,6 +186,14 @@ def landing(point: Point, row: dict) -> dict:
     return out
 
 
+def fresh_tally(root: Path) -> Path:
+    """This sweep process's empty folder of the workers' tallies (``TALLY``)."""
+    tally = root / TALLY / str(os.getpid())
+    shutil.rmtree(tally, ignore_errors=True)
+    tally.mkdir(parents=True)
+    return tally
+
+
 class Tally:
     """A worker's points done, as JSON lines appended to a file of its own that the sweep's
     process reads (no channel to keep open, and it works across a cluster's shared folder)."""
@@ -411,12 +419,10 @@ class Workers:
             self.limit = self.n_jobs if limit is None else limit
             self.lock.notify_all()
         if self.tally is None:
-            self.tally = self.root / TALLY / str(os.getpid())
-            shutil.rmtree(self.tally, ignore_errors=True)
-            self.tally.mkdir(parents=True)
+            self.tally = fresh_tally(self.root)
             self.follow = threading.Thread(target=self.progress.follow, args=(self.tally,), daemon=True)
             self.follow.start()
-        if self.feeder is None:
+        if self.feeder is None or not self.feeder.is_alive():  # a feeder ends once it has fed all it had
             self.feeder = threading.Thread(target=self._feed, name="feeder", daemon=True)
             self.feeder.start()
 

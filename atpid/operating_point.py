@@ -36,7 +36,13 @@ from .plant import Plant
 from .predictive_control import DecisionSettings, PCASettings, optimise_height
 from .ranges import check, check_fields
 from .settings import require_bool, require_instance
-from .simplified_model import closed_amplitude, excitation_frequency, predict_height, simplified_amplitude
+from .simplified_model import (
+    closed_amplitude,
+    excitation_frequency,
+    predict_height,
+    response_bound,
+    simplified_amplitude,
+)
 from .tuning import TuningSettings
 
 
@@ -436,20 +442,34 @@ def interruption(exc: BaseException) -> BaseException | None:
 
 # the measurements a row's status vouches for, where the mode gives them
 VOUCHED = ("h_opt", "x_ud", "x_od", "efficiency_pct", "steady_amplitude", "closed_amplitude", "reduction_pct")
-ABSURD = 100.0  # a response this many times the closed damper's linear one is no damper's
+RESPONSES = ("x_ud", "x_od", "steady_amplitude", "closed_amplitude")
+HEIGHTS = ("h_opt", "h_pca")
+# the energy bound holds for the steady response at the excitation's frequency; the margin
+# covers a half peak-to-peak over a few periods of a not quite periodic motion and the motor's
+# work on the grain while the ceiling moves
+BOUND_MARGIN = 1.5
 
 
 def _meaningless(row: dict, plant: Plant, point: OperatingPoint) -> str | None:
-    """Why an 'ok' row's numbers mean nothing (not finite, or absurd), else None: such a row is
-    failed, naming the column."""
-    amplitudes = [a for _, a in point.control.schedule] or [point.amplitude]
-    scale = max(closed_amplitude(plant, a, point.frequency) for a in amplitudes)
+    """Why an 'ok' row's numbers mean nothing, else None: not finite, a response the base
+    motion cannot drive (``response_bound``), or a height outside the ceiling's travel. Such a
+    row is failed, naming the column."""
     for key in VOUCHED:
         value = row.get(key)
-        if value is None:
-            continue
-        if not math.isfinite(value):
+        if value is not None and not math.isfinite(value):
             return f"{key}={value!r}: not a finite number"
-        if key in ("x_ud", "x_od", "steady_amplitude", "closed_amplitude") and abs(value) > ABSURD * scale:
-            return f"{key}={value:.3g} m: over {ABSURD:g} times the closed damper's response ({scale:.3g} m)"
+    amplitudes = [a for _, a in point.control.schedule] or [point.amplitude]
+    bound = max(response_bound(plant, a, point.frequency) for a in amplitudes)
+    for key in RESPONSES:
+        value = row.get(key)
+        if value is not None and abs(value) > BOUND_MARGIN * bound:
+            return (
+                f"{key}={value:.4g} m: more than the base motion can drive "
+                f"({bound:.4g} m with the beam's own damping alone, x{BOUND_MARGIN:g} margin)"
+            )
+    lo, hi = plant.closed_height, plant.max_height
+    for key in HEIGHTS:
+        value = row.get(key)
+        if value is not None and math.isfinite(value) and not lo - 1e-12 <= value <= hi + 1e-12:
+            return f"{key}={value:.4g} m: outside the ceiling's travel [{lo:g}, {hi:g}] m"
     return None

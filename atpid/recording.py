@@ -22,6 +22,7 @@ import os
 import shutil
 import socket
 import time
+from collections.abc import Callable
 from pathlib import Path
 from urllib.parse import urlparse
 
@@ -71,46 +72,55 @@ class NoViewer(ValueError):
     """Live mode found no viewer to stream to."""
 
 
-def open_stream(
-    path: Path | None, settings: RecordSettings, name: str = "atpid", layout: rrb.Blueprint | None = None
-) -> tuple[rr.RecordingStream, str]:
-    """A recording stream for one run (``layout``: its default blueprint, the run's views
-    unless given); returns it and where it goes ('file', 'live+file').
-
-    Live mode connects to ``connect_url`` or spawns a viewer; when none can be reached (no
-    viewer, no display) it says so and records to the file alone, so nothing is lost.
-    """
+def _new_stream(name: str) -> rr.RecordingStream:
+    """A recording stream of its own (never the global one), on the simulated timeline only."""
     rec = rr.RecordingStream("atpid", recording_id=f"{name}-{time.time_ns()}")
     rec.disable_timeline("log_time")
     rec.disable_timeline("log_tick")
-    if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    sinks = [rr.FileSink(str(path))] if path is not None else []
-    where = "file"
-    if settings.mode == "live":
-        url = settings.connect_url or DEFAULT_URL
-        if not settings.connect_url and not _port_open(url):
-            if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
-                if shutil.which("rerun"):
-                    rec.spawn(connect=False)
-                    for _ in range(20):
-                        if _port_open(url):
-                            break
-                        time.sleep(0.1)
-        if _port_open(url):
-            sinks.append(rr.GrpcSink(url))
-            where = "live+file" if path is not None else "live"
-        elif path is None:
-            raise NoViewer(f"record.mode=live: no rerun viewer at {url} (none running, none could be spawned)")
-        else:
-            log.warning(
-                f"record.mode=live: no rerun viewer at {url} (none running, none could be spawned); "
-                f"recording to {path} only"
-            )
-    if not sinks:
-        raise ValueError("record: live mode without a viewer needs a file to fall back to")
-    rec.set_sinks(*sinks, default_blueprint=layout or blueprint())
-    return rec, where
+    return rec
+
+
+def _viewer_url(settings: RecordSettings) -> str | None:
+    """The url of a viewer that live mode can reach: ``connect_url``, or a viewer on the
+    default port (one is spawned where there is a display and none runs); None if none."""
+    url = settings.connect_url or DEFAULT_URL
+    if not settings.connect_url and not _port_open(url):
+        if (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) and shutil.which("rerun"):
+            _new_stream("spawn").spawn(connect=False)
+            for _ in range(20):
+                if _port_open(url):
+                    break
+                time.sleep(0.1)
+    return url if _port_open(url) else None
+
+
+def open_viewer(
+    settings: RecordSettings, name: str = "atpid", layout: rrb.Blueprint | None = None
+) -> rr.RecordingStream:
+    """A recording stream to the viewer that live mode reaches (``connect_url``, or one on the
+    default port, spawned where there is a display and none runs); ``NoViewer`` if none."""
+    url = _viewer_url(settings)
+    if url is None:
+        where = settings.connect_url or DEFAULT_URL
+        raise NoViewer(f"record.mode=live: no rerun viewer at {where} (none running, none could be spawned)")
+    rec = _new_stream(name)
+    rec.set_sinks(rr.GrpcSink(url), default_blueprint=layout or blueprint())
+    return rec
+
+
+def write_recording(
+    path: Path, fill: Callable[[rr.RecordingStream], None], name: str = "atpid", layout: rrb.Blueprint | None = None
+) -> Path:
+    """Encode a recording in memory (``fill`` logs into the stream it is given) and write it
+    whole: a full disk or a read-only folder raises ``OSError`` at once and leaves no part of a
+    file, where rerun's own file sink would wait forever at close."""
+    rec = _new_stream(name)
+    memory = rec.memory_recording()
+    rec.send_blueprint(layout or blueprint())
+    fill(rec)
+    rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+    write_atomically(path, memory.drain_as_bytes())
+    return path
 
 
 @functools.cache
@@ -247,26 +257,27 @@ def record(
         Height commands (``ClosedLoopRun.commands``), logged as text entries.
     """
     path = None if path is None else Path(path)
-    if path is None or settings.mode == "live":
-        rec, _ = open_stream(path, settings)
-        log_static(rec, run.plant)
-        log_trajectory(rec, run, settings.rate)
-        log_impacts(rec, run)
-        log_commands(rec, commands)
-        rec.disconnect()  # flushes and closes the file
-        return path
-    rec = rr.RecordingStream("atpid", recording_id=f"atpid-{time.time_ns()}")
-    rec.disable_timeline("log_time")
-    rec.disable_timeline("log_tick")
-    memory = rec.memory_recording()
-    rec.send_blueprint(blueprint())
+    if settings.mode == "live":
+        try:
+            live = open_viewer(settings)
+        except NoViewer as exc:
+            if path is None:
+                raise
+            log.warning(f"{exc}; recording to {path} only")
+        else:
+            _log_run(live, run, settings.rate, commands)
+            live.flush(timeout_sec=FLUSH_TIMEOUT_S)
+            live.disconnect()
+    if path is None:
+        return None
+    return write_recording(path, lambda rec: _log_run(rec, run, settings.rate, commands))
+
+
+def _log_run(rec: rr.RecordingStream, run: Trajectory, rate: float, commands: pd.DataFrame | None) -> None:
     log_static(rec, run.plant)
-    log_trajectory(rec, run, settings.rate)
+    log_trajectory(rec, run, rate)
     log_impacts(rec, run)
     log_commands(rec, commands)
-    rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
-    write_atomically(path, memory.drain_as_bytes())
-    return path
 
 
 FLUSH_TIMEOUT_S = 60.0  # encoding a recording in memory takes well under a second
@@ -301,7 +312,7 @@ class LiveRecorder:
         self.settings, self.path = settings, None if path is None else Path(path)
         self.rec: rr.RecordingStream | None = None
         try:
-            self.rec, _ = open_stream(None, settings)  # the viewer alone: the file is written at the end
+            self.rec = open_viewer(settings)  # the viewer alone: the file is written at the end
             self.where = "live+file" if self.path is not None else "live"
         except NoViewer as exc:
             if self.path is None:

@@ -60,6 +60,20 @@ def closed_amplitude(plant: Plant, amplitude: float, frequency: float | None = N
     return amplitude * math.hypot(k, c * omega) / math.hypot(k - mass * omega**2, c * omega)
 
 
+def response_bound(plant: Plant, amplitude: float, frequency: float | None = None) -> float:
+    """The largest steady amplitude (m) that base motion of ``amplitude`` can drive the beam to.
+
+    Over a steady period the beam's spring and inertia do no net work, and the grain (at a fixed
+    ceiling) only takes energy out, so the base's power through spring and damper pays at least
+    the beam's own damping loss: ``c <v^2> <= rms(k u + c u') rms(v)``. For a response at the
+    excitation's frequency that is ``X <= A hypot(k, c w) / (c w)``, which the closed damper
+    reaches at its resonance and no damper exceeds.
+    """
+    amplitude = float(require_positive("amplitude", amplitude, unit="m"))
+    omega = 2 * math.pi * excitation_frequency(plant, frequency)
+    return amplitude * math.hypot(plant.stiffness, plant.damping * omega) / (plant.damping * omega)
+
+
 def clamp_height(plant: Plant, height: float) -> tuple[float, bool]:
     """Clamp a commanded height to [2r, max_height]; returns (height, clamped?).
 

@@ -47,3 +47,19 @@ def test_bad_amplitude(paper_plant, bad):
         atpid.predict_height(paper_plant, bad)
     with pytest.raises(ValueError, match="frequency"):
         atpid.simplified_amplitude(paper_plant, 0.02, bad)
+
+
+def test_the_closed_damper_at_resonance_reaches_the_response_bound_and_nothing_passes_it(paper_plant):
+    """X <= A hypot(k, c w) / (c w): equality for the closed damper at its own resonance, below it
+    off resonance, and the grain's impacts (a loss) keep a run's steady response under it."""
+    from atpid.objective import steady_amplitude
+    from atpid.simplified_model import response_bound
+
+    a = 0.02
+    bound = response_bound(paper_plant, a)
+    assert atpid.closed_amplitude(paper_plant, a) == pytest.approx(bound, rel=1e-12)
+    off = 1.1 * paper_plant.resonance_hz
+    assert atpid.closed_amplitude(paper_plant, a, off) < 0.5 * response_bound(paper_plant, a, off)
+    for height in (0.05, 0.2, 0.39, 1.0):
+        run = atpid.simulate(paper_plant, a, height, 12.0)
+        assert steady_amplitude(run) < bound, height

@@ -17,7 +17,7 @@ from . import median_time, section, table
 def bench_closed_loop(args) -> str:
     from atpid.closed_loop import SensorSettings, run_closed_loop
     from atpid.controllers import ControlSettings, make_controller
-    from atpid.recording import RecordSettings, open_stream, record
+    from atpid.recording import record, write_recording
 
     rows = []
     stand = atpid.Plant(grain_mass=0.2)
@@ -66,9 +66,7 @@ def bench_closed_loop(args) -> str:
                 lambda run=run: record(run.trajectory, Path(tmp) / "r.rrd", commands=run.commands), 7
             )
             overhead[seconds] = (rec_s, run_s)
-        empty_s, _ = median_time(
-            lambda: open_stream(Path(tmp) / "e.rrd", RecordSettings(rerun=True))[0].disconnect(), 7
-        )
+        empty_s, _ = median_time(lambda: write_recording(Path(tmp) / "e.rrd", lambda rec: None), 7)
     rec_s, run_s = overhead[15.0]
     rec_60, run_60 = overhead[60.0]
     return (

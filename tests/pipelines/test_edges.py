@@ -116,3 +116,23 @@ def test_the_closed_loop_api_checks_as_the_command_line_does(kw, key):
     args = dict(amplitude=0.01, control=ControlSettings(duration=1.0)) | kw
     with pytest.raises(ValueError, match=key):
         atpid.run_closed_loop(atpid.Plant(grain_mass=0.2), MeasuredResponseController(ControlSettings()), **args)
+
+
+@pytest.mark.parametrize(
+    "row, named",
+    [
+        ({"steady_amplitude": 2.0}, "steady_amplitude=2 m: more than the base motion can drive"),
+        ({"x_od": -5.0}, "x_od=-5 m: more than the base motion can drive"),
+        ({"h_opt": 7.5}, "h_opt=7.5 m: outside the ceiling's travel [0.017, 5] m"),
+        ({"h_opt": 0.3, "h_pca": 0.001}, "h_pca=0.001 m: outside the ceiling's travel"),
+    ],
+)
+def test_an_ok_row_beyond_what_the_physics_allows_is_failed_with_the_column(monkeypatch, row, named):
+    """Base motion of 0.02 m drives the beam to 0.445 m at most (its own damping alone); a
+    larger response, or a height the ceiling cannot reach, is no measurement."""
+    from atpid import operating_point
+    from atpid.operating_point import PointResult
+
+    monkeypatch.setattr(operating_point, "_dispatch", lambda *a: PointResult({"status": "ok", "message": None, **row}))
+    result = run_point(OperatingPoint(amplitude=0.02, control_mode="closed"))
+    assert result.status == "failed" and named in result.row["message"], result.row["message"]

@@ -383,10 +383,31 @@ def test_a_sweep_view_that_cannot_be_written_costs_no_point(here, reference):
     pdt.assert_frame_equal(comparable(here.table("sweep")), comparable(reference))
 
 
+def test_a_full_disk_for_the_sweep_view_is_said_once_and_costs_no_point(here, monkeypatch, reference):
+    """sweep.rrd is encoded in memory and renamed into place: ENOSPC there stops the view with
+    one line within the sweep (rerun's file sink hung at close), and leaves no part of a file."""
+    import errno
+
+    import atpid.recording
+
+    real_open = open
+
+    def full(path, mode="r", *a, **k):
+        if "w" in mode and "sweep.rrd" in str(path):
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        return real_open(path, mode, *a, **k)
+
+    monkeypatch.setattr(atpid.recording, "open", full, raising=False)
+    assert sweep_into(here, "record.sweep_view=true") == 0
+    assert here.log.count("sweep view: stopped (OSError: [Errno 28] No space left on device") == 1
+    assert not list(here.dir("sweep").glob("*sweep.rrd*"))
+    pdt.assert_frame_equal(comparable(here.table("sweep")), comparable(reference))
+
+
 def test_a_sweep_view_that_fails_mid_sweep_says_so_once(here, monkeypatch, reference):
     from pipelines import sweep_view
 
-    def broken(self, point):
+    def broken(self, *point):
         raise RuntimeError("viewer gone")
 
     monkeypatch.setattr(sweep_view.SweepView, "_add", broken)

@@ -463,9 +463,22 @@ def test_a_live_sweep_view_without_a_viewer_still_writes_sweep_rrd(here):
         (entity,) = [e for e in entries if e.startswith(f"/sweep/{measure}/")]
         rows = entries[entity]
         assert sorted(seq for seq, _ in rows) == [1, 2, 3, 4]  # one entry per point, in landing order
-        assert sorted(map(tuple, (np.round(pos, 6) for _, pos in rows))) == sorted(
-            zip(table.amplitude, table.grain_mass, strict=True)
-        )
+        # in the panel's unit square: amplitude across, grain mass up (drawn as 1 - y)
+        shown = [((a - 0.01) / 0.01, 1 - (mu - 0.1) / 0.1) for a, mu in zip(table.amplitude, table.grain_mass)]
+        assert sorted(map(tuple, (np.round(pos, 6) for _, pos in rows))) == sorted(map(tuple, np.round(shown, 6)))
     assert here(*grid, "record.sweep_view=true", "name=view") == 0
     assert "4 done already" in here.log  # the same points: the view is no part of their key
     assert len(view_entries(here.dir("view") / "sweep.rrd")["/sweep/log"]) == 4  # the map as it stood
+
+
+def test_a_sweep_view_has_a_panel_only_for_the_measures_that_land(here):
+    """Closed dampers decide nothing: their view has the reduction panel and no empty h_opt or
+    efficiency panel; a log-spaced axis is drawn with its decades."""
+    from pipelines.sweep_view import Axis
+
+    assert here("amplitude=0.001,0.01,0.1", "control_mode=closed", "record.sweep_view=true", *SMALL, "name=v") == 0
+    entries = view_entries(here.dir("v") / "sweep.rrd")
+    assert {e.split("/")[2] for e in entries} == {"log", "reduction_pct"}
+    axis = Axis.of("amplitude", [0.001, 0.01, 0.1])
+    assert axis.log and [label for _, label in axis.ticks()] == ["0.001", "0.01", "0.1"]
+    assert sorted(round(pos[0], 9) for _, pos in entries["/sweep/reduction_pct/all"]) == [0.0, 0.5, 1.0]

@@ -25,10 +25,12 @@ from __future__ import annotations
 
 import bisect
 import functools
+import io
 import itertools
 import json
 import math
 import numbers
+import os
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
@@ -46,6 +48,62 @@ AXES = ("amplitude", "grain_mass", "gravity")
 DYNAMICS = tuple(f.name for f in fields(Plant) if f.name not in ("grain_mass", "gravity", "max_height"))
 SHIPPED = Path(__file__).with_name("predictors") / "paper.npz"
 RESONANCE_TOLERANCE = 1e-6  # relative: the maps are made at the closed-damper resonance
+
+
+def _finite_number(value: object) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+
+
+# each kind's arrays: name -> shape, a letter standing for a length the file sets (n: amplitudes,
+# m: grain masses, k: gravities, h: hidden units); the axes must rise and have two nodes or more
+SHAPES = {
+    "interpolation": {"log_amplitude": "n", "grain_mass": "m", "gravity": "k", "log_height": "nmk"},
+    "linear_law": {"grain_mass": "m", "gravity": "k", "slope": "mk", "offset": "mk"},
+    "network": {
+        "w1": (3, "h"),
+        "b1": "h",
+        "w2": "hh",
+        "b2": "h",
+        "w3": ("h", 1),
+        "b3": (1,),
+        "x_mean": (3,),
+        "x_std": (3,),
+        "y": (2,),
+    },
+}
+GRID_AXES = ("log_amplitude", "grain_mass", "gravity")
+
+
+def _check_params(kind: str, params: dict[str, np.ndarray]) -> None:
+    """``ValueError`` naming the array when a kind's arrays are missing, of the wrong shape or
+    type, not finite, or (a grid's axes) not rising."""
+    lengths: dict[str, int] = {}
+    for key, shape in SHAPES[kind].items():
+        if key not in params:
+            raise ValueError(f"no array {key!r}, which a {kind} predictor needs")
+        value = params[key]
+        if value.dtype.kind != "f":
+            raise ValueError(f"array {key!r} holds {value.dtype}, not floats")
+        if value.ndim != len(shape):
+            raise ValueError(f"array {key!r} has {value.ndim} dimensions, a {kind} predictor's has {len(shape)}")
+        for size, want in zip(value.shape, shape, strict=True):
+            want = lengths.setdefault(want, size) if isinstance(want, str) else want
+            if size != want:
+                raise ValueError(f"array {key!r} has shape {value.shape}, which does not fit the others")
+        if not np.isfinite(value).all():
+            raise ValueError(f"array {key!r} holds values that are not finite")
+        if key in GRID_AXES and (len(value) < 2 or not (np.diff(value) > 0).all()):
+            raise ValueError(f"array {key!r}: a grid axis needs two or more rising nodes")
+    if kind == "network" and not (params["x_std"] > 0).all():
+        raise ValueError("array 'x_std' must be > 0")
+
+
+def _real_array(key: str, value: object) -> np.ndarray:
+    """``value`` as an array of real numbers; strings, complex numbers and booleans are refused."""
+    array = np.asarray(value)
+    if array.dtype.kind not in "iuf":
+        raise ValueError(f"{key}={value!r}: must be a real number or an array of them (m, -, m/s^2)")
+    return array.astype(float)
 
 
 @dataclass
@@ -136,11 +194,11 @@ class HeightPredictor:
         three scalars); a value outside the domain raises ``ValueError`` naming the parameter
         and the domain."""
         point = (amplitude, grain_mass, gravity)
-        if all(isinstance(v, numbers.Real) for v in point):  # one point: no array overhead
+        if all(isinstance(v, numbers.Real) and not isinstance(v, bool) for v in point):  # no array overhead
             for key, v in zip(AXES, point, strict=True):
                 self._require_inside(key, v)
             return self._evaluate_one(math.log(amplitude), float(grain_mass), float(gravity))
-        a, m, g = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in point))
+        a, m, g = np.broadcast_arrays(*(_real_array(k, v) for k, v in zip(AXES, point, strict=True)))
         for key, v in zip(AXES, (a, m, g), strict=True):
             lo, hi = self._bounds(key)
             bad = ~((v >= lo) & (v <= hi))  # NaN is outside too
@@ -242,34 +300,83 @@ class HeightPredictor:
         arrays = {f"param_{k}": np.asarray(v) for k, v in self.params.items()}
         if self.heldout is not None:
             arrays.update({f"heldout_{c}": self.heldout.frame[c].to_numpy(float) for c in self.heldout.frame})
+        if path.exists() and not path.is_file():
+            raise ValueError(f"path={str(path)!r}: exists and is not a regular file")
+        buffer = io.BytesIO()
+        np.savez_compressed(buffer, meta=np.array(json.dumps(meta, sort_keys=True)), **arrays)
         path.parent.mkdir(parents=True, exist_ok=True)
-        with open(path, "wb") as f:
-            np.savez_compressed(f, meta=np.array(json.dumps(meta, sort_keys=True)), **arrays)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        try:  # under a temporary name, then renamed: a full disk leaves the old file whole
+            tmp.write_bytes(buffer.getvalue())
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
         return path
 
     @classmethod
     def load(cls, path: str | Path) -> HeightPredictor:
-        """Read a predictor that ``save`` wrote; another file, or another version, is refused."""
+        """Read a predictor that ``save`` wrote, checked whole: its version, kind, domain,
+        plant record and every array's shape, and finite values. Anything else raises one
+        ``ValueError`` naming the file and what is wrong, so that a loaded predictor can
+        always predict."""
         path = Path(path)
+        where = f"predictor file {str(path)!r}"
         try:
             with np.load(path, allow_pickle=False) as data:
+                if not hasattr(data, "files"):
+                    raise ValueError("a single array, not a predictor's .npz")
                 meta = json.loads(str(data["meta"]))
                 arrays = {k: data[k] for k in data.files if k != "meta"}
-        except (OSError, ValueError, KeyError) as exc:
-            raise ValueError(f"predictor file {str(path)!r}: not a predictor atpid wrote ({exc})") from None
+        except FileNotFoundError:
+            raise ValueError(f"{where}: no such file") from None
+        except IsADirectoryError:
+            raise ValueError(f"{where}: a folder, not a file") from None
+        except Exception as exc:  # noqa: BLE001 (zip, npy and JSON each have their own errors)
+            raise ValueError(f"{where}: not a predictor atpid wrote ({type(exc).__name__}: {exc})") from None
+        try:
+            return cls._from_file(meta, arrays, path.name)
+        except (ValueError, TypeError, KeyError) as exc:
+            raise ValueError(f"{where}: {exc}") from None
+
+    @classmethod
+    def _from_file(cls, meta: object, arrays: dict[str, np.ndarray], name: str) -> HeightPredictor:
+        if not isinstance(meta, dict):
+            raise ValueError(f"its record is a {type(meta).__name__}, not a mapping")
         if meta.get("format") != FORMAT:
-            raise ValueError(f"predictor file {str(path)!r}: format {meta.get('format')!r}, this code reads {FORMAT}")
+            raise ValueError(f"format {meta.get('format')!r}, this code reads {FORMAT}")
+        missing = [k for k in ("kind", "plant", "domain", "source", "max_height") if k not in meta]
+        if missing:
+            raise ValueError(f"its record has no {missing[0]!r}")
+        kind = meta["kind"]
+        if kind not in KINDS:
+            raise ValueError(f"kind={kind!r}: must be one of {', '.join(KINDS)}")
+        plant = meta["plant"]
+        if not isinstance(plant, dict) or any(not _finite_number(plant.get(k)) for k in DYNAMICS):
+            bad = next(k for k in DYNAMICS if not isinstance(plant, dict) or not _finite_number(plant.get(k)))
+            raise ValueError(f"plant record: {bad} missing or not a finite number")
+        domain = meta["domain"]
+        if not isinstance(domain, dict):
+            raise ValueError("domain: not a mapping of amplitude, grain_mass and gravity")
+        for axis in AXES:
+            span = domain.get(axis)
+            if not (
+                isinstance(span, list) and len(span) == 2 and all(map(_finite_number, span)) and span[0] <= span[1]
+            ):
+                raise ValueError(f"domain.{axis}={span!r}: must be [low, high], finite, low <= high")
+        if not (_finite_number(meta["max_height"]) or meta["max_height"] == math.inf):
+            raise ValueError(f"max_height={meta['max_height']!r}: must be a number (m)")
         params = {k[len("param_") :]: v for k, v in arrays.items() if k.startswith("param_")}
+        _check_params(kind, params)
         held = {k[len("heldout_") :]: v for k, v in arrays.items() if k.startswith("heldout_")}
         return cls(
-            meta["kind"],
+            kind,
             params,
-            meta["plant"],
-            {k: tuple(v) for k, v in meta["domain"].items()},
-            meta["source"],
-            meta["max_height"],
+            {k: float(plant[k]) for k in DYNAMICS},
+            {k: (float(domain[k][0]), float(domain[k][1])) for k in AXES},
+            str(meta["source"]),
+            float(meta["max_height"]),
             HeldOut(pd.DataFrame(held)) if held else None,
-            name=path.name,
+            name=name,
         )
 
     @property

@@ -11,37 +11,39 @@ from __future__ import annotations
 
 import argparse
 import logging
-import sys
 from pathlib import Path
 
+from .cli import COMPLETE, INCOMPLETE, BadArgument, guarded
 from .store import merge, migrate, old_layout
 
 log = logging.getLogger("atpid.collect")
 
-INCOMPLETE = 3  # exit code of a sweep or a merge whose table lacks points
 
-
-def main(argv: list[str] | None = None) -> None:
+@guarded
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("sweep_dir", type=Path)
     parser.add_argument("--migrate", action="store_true", help="convert a folder of the old layout first")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     if not args.sweep_dir.is_dir():
-        parser.error(f"sweep_dir={str(args.sweep_dir)!r}: no such folder")
+        raise BadArgument(f"sweep_dir={str(args.sweep_dir)!r}: no such folder")
+    aside: list[str] = []
     if old_layout(args.sweep_dir):
         if not args.migrate:
-            print(f"error: {old_layout(args.sweep_dir)}", file=sys.stderr)
-            sys.exit(2)
-        log.info(f"migrated {migrate(args.sweep_dir)} points to the batched layout")
+            raise BadArgument(old_layout(args.sweep_dir))
+        migrated, aside = migrate(args.sweep_dir)
+        for problem in aside:
+            log.error(f"not migrated, moved aside (its point is recomputed by the next run): {problem}")
+        log.info(f"migrated {migrated} points to the batched layout")
     merged = merge(args.sweep_dir)
     for problem in merged.corrupt:
         log.error(f"corrupt batch moved to corrupt/ (the next run of the sweep recomputes it): {problem}")
     if merged.path is None:
         log.error(f"nothing to merge under {args.sweep_dir}: no point has a row yet")
-        sys.exit(INCOMPLETE)
+        return INCOMPLETE
     log.info(f"results: {merged.path}  (pandas.read_parquet('{merged.path}'), {len(merged.rows)} rows)")
-    sys.exit(INCOMPLETE if merged.corrupt else 0)
+    return INCOMPLETE if merged.corrupt or aside else COMPLETE
 
 
 if __name__ == "__main__":

@@ -596,12 +596,14 @@ def shutdown_workers() -> None:
         _executor = None
 
 
-def kill_workers() -> None:
-    """Kill the worker processes outright and reap them (a sweep that stops early). loky's own
-    ``shutdown(kill_workers=True)`` with chunks in flight can leave its manager thread raising
-    on futures it cancelled, and the sweep waiting on it."""
+def kill_workers(executor=None) -> None:
+    """Kill the worker processes outright and reap them (a sweep that stops early; ``executor``:
+    another loky executor than the sweep's). loky's own ``shutdown(kill_workers=True)`` with
+    chunks in flight can leave its manager thread raising on futures it cancelled, and the
+    sweep waiting on it."""
     global _executor
-    executor, _executor = _executor, None
+    if executor is None:
+        executor, _executor = _executor, None
     if executor is None:
         return
     processes = list(getattr(executor, "_processes", {}).values())

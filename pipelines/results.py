@@ -291,7 +291,7 @@ class CorruptFile(Exception):
 
     def __init__(self, path: Path, reason: str):
         super().__init__(f"{path}: {reason}")
-        self.path = path
+        self.path, self.reason = path, reason
 
 
 def read_table(path: Path) -> pd.DataFrame:

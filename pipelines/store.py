@@ -316,21 +316,28 @@ def old_layout(root: Path) -> str | None:
     return None
 
 
-def migrate(root: Path) -> int:
+def migrate(root: Path) -> tuple[int, list[str]]:
     """Convert a folder of the old layout: every point's row and traces into one batch (their
     keys kept, so resume still knows them), recordings into ``recordings/``; the old folders
-    are removed once the batch is written. Returns the points migrated."""
+    are removed once the batch is written. A point folder that cannot be read whole (a row or
+    trace that is corrupt, a row without its key) is moved to ``corrupt/`` as it is, with
+    what could be read: never deleted, and its point is recomputed. Returns the points
+    migrated and, for each folder moved aside, why."""
     import shutil
 
-    rows, traces, folders = [], {}, []
+    rows, traces, folders, aside = [], {}, [], []
     for path in sorted(Path(root).glob(f"*/{OLD_ROW}")):
         job = path.parent
         try:
             row = read_table(path).iloc[0].to_dict()
             kinds = {p.stem: read_table(p) for p in sorted((job / "traces").glob("*.parquet"))}
-        except CorruptFile as exc:
-            log.warning(f"not migrated, unreadable (its point is recomputed): {exc}")
-            folders.append(job)
+            if not isinstance(row.get("config_hash"), str):
+                raise CorruptFile(path, "a row without its config_hash (its point's key)")
+        except (CorruptFile, IndexError) as exc:
+            target = Path(root) / CORRUPT / job.name
+            target.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(job, target)
+            aside.append(f"{job.name}: {exc} -> {target}")
             continue
         key = row.pop("config_hash")
         row.update(point=key, job=job.name, traces=sorted(kinds))
@@ -346,9 +353,9 @@ def migrate(root: Path) -> int:
         folders.append(job)
     if rows:
         write_batch(Path(root), f"{os.getpid()}x00000-migrated", rows, traces)
-    for job in folders:
+    for job in folders:  # only those whose every file is now in the batch
         shutil.rmtree(job, ignore_errors=True)
-    return len(rows)
+    return len(rows), aside
 
 
 # --- claims ---------------------------------------------------------------------------------

@@ -29,6 +29,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
+from .cli import BAD_INPUT, COMPLETE, INCOMPLETE
 from .cluster import TasksLost
 from .config import register
 from .execute import SWEEP_PID, Progress, counted, kill_workers, landing, run_chunk
@@ -53,7 +54,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("atpid.sweep")
 
-COMPLETE, BAD_INPUT, INCOMPLETE, HELD = 0, 2, 3, 4
+HELD = 4  # beside the contract's 0, 2 and 3 (pipelines.cli)
 # Hydra's keys that would move what a sweep writes out of data/sweeps/<name>/ (or data/runs/<name>/)
 OUTPUT_KEYS = ("hydra.sweep.", "hydra.run.", "hydra.output_subdir", "hydra.runtime.", "hydra.job.chdir")
 RETRIES = 1  # a worker killed once (the OOM killer, a signal) costs its points one more run, not the sweep

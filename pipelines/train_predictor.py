@@ -9,22 +9,33 @@ and that held-out error. Use it with ``atpid.HeightPredictor.load(path)``, then
 ``predictor.predict(A, mu, g)`` or ``atpid.optimise_height(plant, A, settings, predictor=...)``
 with ``pca.start="learned"``.
 
-Exit code 0: written; 2: bad input (a folder that is not a one-plant map).
+Exit code 0: written; 2: bad input (a folder that is not a one-plant map, a bad argument);
+3: a fault (a corrupt table or config, an unwritable ``--out``): one line naming the file,
+and nothing already written is lost (the labels are cached as they are made; the predictor
+file is renamed into place whole). Ctrl-C: 130.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
+import io
 import logging
-import sys
+import os
 from pathlib import Path
 
 import pandas as pd
 from omegaconf import OmegaConf
 
+from .cli import BadArgument, guarded
+from .results import CorruptFile
+
 log = logging.getLogger("atpid.train_predictor")
 
 HELDOUT = 200  # held-out points by default (each a dense scan of ~130 CM runs)
+HELDOUT_MAX = 20_000  # more is a mistake: ~2 h of dense scans on two cores
+LABEL_S = 0.8  # one dense label's cost on one core here, measured: 0.74-0.86 s (A = 0.005-0.08 m)
+ESTIMATE_FROM = 500  # held-out counts from which the estimate is printed before the work
 SEED = 2026
 LABELS = "heldout.parquet"
 
@@ -39,7 +50,14 @@ def read_map(sweep_dir: Path):
     if not table_path.is_file() or not config_path.is_file():
         raise ValueError(f"sweep_dir={str(sweep_dir)!r}: no {MERGED} and .hydra/config.yaml there (a finished sweep)")
     table = read_table(table_path)
-    config = OmegaConf.to_container(OmegaConf.load(config_path), resolve=False)
+    try:
+        config = OmegaConf.to_container(OmegaConf.load(config_path), resolve=False)
+        if not isinstance(config, dict) or not isinstance(config.get("plant"), dict):
+            raise ValueError("no plant section")
+    except Exception as exc:  # noqa: BLE001 (yaml and omegaconf each have their own errors)
+        raise CorruptFile(
+            config_path, f"not the sweep's config ({type(exc).__name__}: {' '.join(str(exc).split())[:120]})"
+        ) from None
     values: dict[str, set[str]] = {}  # the plant's keys, the frequency and the start, as the rows set them
     for overrides in table.get("overrides", pd.Series([], dtype=object)):
         for o in [] if overrides is None else list(overrides):
@@ -59,7 +77,22 @@ def read_map(sweep_dir: Path):
         raise ValueError(f"control_mode: the map has {sorted(modes)}, a predictor trains on decision or model rows")
     if "start" in table and (table.start.dropna() != "pca").any():
         raise ValueError("pca.start: the map has learned-start rows; train on the PCA's own decisions")
+    nodes = table[table.status == "ok"].groupby(["amplitude", "grain_mass", "gravity"]).size()
+    if (nodes > 1).any():
+        (a, mu, g), n = next((k, v) for k, v in nodes.items() if v > 1)
+        swept = sorted(k for k in _swept_keys(table) if k not in ("amplitude", "grain_mass", "gravity"))
+        raise ValueError(
+            f"the map has {n} decisions at amplitude={a:g}, grain_mass={mu:g}, gravity={g:g} (it sweeps "
+            f"{', '.join(swept) or 'another key'}); train on a map with one decision per node"
+        )
     return table, atpid.Plant(**{k: float(v) for k, v in config["plant"].items()})
+
+
+def _swept_keys(table: pd.DataFrame) -> set[str]:
+    keys: set[str] = set()
+    for overrides in table.get("overrides", pd.Series([], dtype=object)):
+        keys.update(str(o).lstrip("+~").partition("=")[0] for o in ([] if overrides is None else list(overrides)))
+    return keys
 
 
 def labels(sweep_dir: Path, predictor, plant, count: int, seed: int, n_jobs: int = 2) -> pd.DataFrame:
@@ -67,12 +100,13 @@ def labels(sweep_dir: Path, predictor, plant, count: int, seed: int, n_jobs: int
     from joblib import Parallel, delayed
 
     from atpid.predictor import dense_label, heldout_points
+    from pipelines.execute import kill_workers
     from pipelines.results import source_hash
 
     path = sweep_dir / LABELS
     code = source_hash()
-    if path.is_file():
-        cached = pd.read_parquet(path)
+    cached = _cached(path)
+    if cached is not None:
         if len(cached) == count and cached.attrs.get("seed") == str(seed) and cached.attrs.get("source") == code:
             return cached
     points = heldout_points(predictor.domain, count, seed)
@@ -81,15 +115,32 @@ def labels(sweep_dir: Path, predictor, plant, count: int, seed: int, n_jobs: int
         delayed(dense_label)(plant.replace(grain_mass=m, gravity=g), a)
         for a, m, g in zip(points.amplitude, points.grain_mass, points.gravity, strict=True)
     )
+    from joblib.externals.loky import get_reusable_executor
+
     try:
         frame = pd.DataFrame(Parallel(n_jobs=n_jobs)(jobs))
-    finally:  # joblib keeps its worker processes for the next call: none comes
-        from joblib.externals.loky import get_reusable_executor
-
-        get_reusable_executor().shutdown(wait=True)
+    except BaseException:  # Ctrl-C, SIGTERM: the workers go at once, leaving nothing behind
+        kill_workers(get_reusable_executor())
+        raise
+    get_reusable_executor().shutdown(wait=True)  # joblib keeps its workers for a next call: none comes
     frame.attrs.update(seed=str(seed), source=code)
-    frame.to_parquet(path)
+    from atpid.recording import write_atomically
+
+    buffer = io.BytesIO()
+    frame.to_parquet(buffer)
+    write_atomically(path, buffer.getvalue())
     return frame
+
+
+def _cached(path: Path) -> pd.DataFrame | None:
+    """The cached labels, or None when there are none or they cannot be read (made again)."""
+    if not path.is_file():
+        return None
+    try:
+        return pd.read_parquet(path)
+    except Exception as exc:  # noqa: BLE001 (pyarrow has many ways to say "corrupt")
+        log.warning(f"{path}: unreadable ({type(exc).__name__}), the held-out labels are made again")
+        return None
 
 
 def train(sweep_dir: Path, kind: str, count: int, seed: int, n_jobs: int = 2):
@@ -105,25 +156,45 @@ def train(sweep_dir: Path, kind: str, count: int, seed: int, n_jobs: int = 2):
     return predictor
 
 
+def check_out(out: Path) -> None:
+    """Refuse an ``--out`` that cannot take the file, before any work: a folder or a device
+    (bad input), or a folder that cannot be written (a fault)."""
+    if out.is_dir():
+        raise BadArgument(f"--out={str(out)!r}: a folder; give the predictor file's path (e.g. {out}/predictor.npz)")
+    if out.exists() and not out.is_file():
+        raise BadArgument(f"--out={str(out)!r}: not a regular file")
+    folder = next((p for p in out.absolute().parents if p.exists()), Path("/"))
+    if not folder.is_dir():
+        raise BadArgument(f"--out={str(out)!r}: {folder} is a file, not a folder")
+    if not os.access(folder, os.W_OK):
+        raise OSError(errno.EACCES, "cannot be written", str(folder))
+
+
+@guarded
 def main(argv: list[str] | None = None) -> None:
     from atpid.predictor import KINDS
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("sweep_dir", type=Path, help="the design map's folder, data/sweeps/<map>")
     parser.add_argument("--kind", default="interpolation", choices=KINDS, help="the model (default: interpolation)")
-    parser.add_argument("--heldout", type=int, default=HELDOUT, help=f"held-out points (default {HELDOUT}; 0: none)")
+    parser.add_argument(
+        "--heldout", type=int, default=HELDOUT, help=f"held-out points, 0 to {HELDOUT_MAX:,} (default {HELDOUT})"
+    )
     parser.add_argument("--seed", type=int, default=SEED, help="seed of the held-out points")
     parser.add_argument("--out", type=Path, help="the predictor file (default: <map>/predictor.npz)")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    if args.heldout < 0:
-        parser.error(f"--heldout={args.heldout}: must be >= 0")
-    try:
-        predictor = train(args.sweep_dir, args.kind, args.heldout, args.seed)
-    except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        sys.exit(2)
-    out = predictor.save(args.out or args.sweep_dir / "predictor.npz")
+    if not 0 <= args.heldout <= HELDOUT_MAX:
+        raise BadArgument(f"--heldout={args.heldout}: must be in [0, {HELDOUT_MAX:,}] (each point is a dense scan)")
+    if not args.sweep_dir.is_dir():
+        raise BadArgument(f"sweep_dir={str(args.sweep_dir)!r}: no such folder")
+    out = args.out or args.sweep_dir / "predictor.npz"
+    check_out(out)
+    if args.heldout >= ESTIMATE_FROM:
+        minutes = args.heldout * LABEL_S / 2 / 60
+        log.info(f"{args.heldout:,} held-out points: about {minutes:.0f} min of dense scans on 2 cores")
+    predictor = train(args.sweep_dir, args.kind, args.heldout, args.seed)
+    out = predictor.save(out)
     size = out.stat().st_size / 1024
     log.info(f"predictor ({predictor.kind}) written to {out} ({size:.0f} kB), domain {predictor.domain}")
     if predictor.heldout is not None:

@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..cli import BadArgument, guarded
 from .closed_loops import closed_loop_figures, controller_figure, response_figure
 from .design_map import design_map_figures
 from .load import DECIDING, load, paper_mode, tagged, trace
@@ -38,6 +39,10 @@ __all__ = [
 ]
 
 
+DPI = (30, 1200)  # a png's resolution: below, FreeType cannot draw text; above, one figure takes GBs
+
+
+@guarded
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("sweep_dirs", nargs="+", type=Path, help="sweep folders (or results.parquet files)")
@@ -45,10 +50,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--format", choices=FORMATS, default="png", help="figure format (pdf, svg: vector, text as text)"
     )
-    parser.add_argument("--dpi", type=int, default=130, help="resolution of png figures")
+    parser.add_argument("--dpi", type=int, default=130, help=f"resolution of png figures, {DPI[0]} to {DPI[1]}")
     args = parser.parse_args(argv)
-    if args.dpi <= 0:
-        parser.error(f"--dpi={args.dpi}: must be a positive integer")
+    if not DPI[0] <= args.dpi <= DPI[1]:
+        raise BadArgument(f"--dpi={args.dpi}: must be in [{DPI[0]}, {DPI[1]}] dots per inch")
+    if args.out is not None and args.out.exists() and not args.out.is_dir():
+        raise BadArgument(f"--out={str(args.out)!r}: a file; the report needs a folder")
     OUTPUT.update(format=args.format, dpi=args.dpi)
     data = load(args.sweep_dirs)
     out = args.out or ROOT / "reports" / data.sweep.iloc[0]

@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 from omegaconf import OmegaConf
 
+from ..cli import BadArgument
 from ..config import DEFAULT_FIGURES
 from ..results import MERGED, CorruptFile, read_table
 from ..store import read_trace
@@ -38,13 +39,13 @@ def load(sweep_dirs: list[Path]) -> pd.DataFrame:
     for d in sweep_dirs:
         path = d / MERGED if d.is_dir() else d
         if not d.exists():
-            raise SystemExit(f"error: sweep_dir={str(d)!r}: no such folder (a sweep's is data/sweeps/<name>)")
+            raise BadArgument(f"sweep_dir={str(d)!r}: no such folder (a sweep's is data/sweeps/<name>)")
         if not path.exists():
-            raise SystemExit(f"error: sweep_dir={str(d)!r}: no {MERGED} there (run python -m pipelines.collect {d})")
+            raise BadArgument(f"sweep_dir={str(d)!r}: no {MERGED} there (run python -m pipelines.collect {d})")
         try:
             frame = read_table(path)
         except CorruptFile as exc:
-            raise SystemExit(f"error: cannot read the sweep's table {exc} (re-merge: python -m pipelines.collect {d})")
+            raise CorruptFile(path, f"{exc.reason} (re-merge: python -m pipelines.collect {d})") from None
         frame["sweep"] = path.parent.name
         frame["sweep_dir"] = str(path.parent)
         frame["figures"] = ",".join(figure_tags(path.parent))

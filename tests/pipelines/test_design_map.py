@@ -71,6 +71,6 @@ def test_training_on_what_is_not_a_one_plant_map_is_refused(here, capsys):
         train_predictor.main([str(here.dir("open"))])
     assert exit_.value.code == 2 and "control_mode" in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        train_predictor.main([str(here.dir("nothing"))])
-    assert "no results.parquet" in capsys.readouterr().err
+        train_predictor.main(["nothing"])
+    assert "sweep_dir='nothing': no such folder" in capsys.readouterr().err
     assert np.isfinite(atpid.predict_optimal_height(atpid.Plant(), 0.02))

@@ -307,8 +307,8 @@ def test_report_names_an_unreadable_table(tmp_path, capsys):
     (tmp_path / "results.parquet").write_bytes(b"not parquet")
     with pytest.raises(SystemExit) as info:
         report.main([str(tmp_path), "--out", str(tmp_path / "r")])
-    message = str(info.value.code)
-    assert "\n" not in message and str(tmp_path / "results.parquet") in message
+    message = capsys.readouterr().err
+    assert info.value.code == 3 and message.count("\n") == 1 and str(tmp_path / "results.parquet") in message
 
 
 # --- more faults: lost and garbage files, the live view, the progress channel, the report ----

@@ -161,9 +161,7 @@ def test_collect_merges_by_hand(here):
     assert here("+experiment=smoke") == 0
     out, table = here.dir("smoke"), here.table("smoke")
     (out / "results.parquet").unlink()
-    with pytest.raises(SystemExit) as info:
-        collect.main([str(out)])
-    assert info.value.code == 0
+    collect.main([str(out)])  # complete: returns (exit 0)
     pdt.assert_frame_equal(comparable(table), comparable(pd.read_parquet(out / "results.parquet")))
 
 
@@ -190,9 +188,8 @@ def test_a_folder_of_the_old_layout_is_refused_then_migrated(here, capsys):
     with pytest.raises(SystemExit) as info:
         collect.main([str(out)])
     assert info.value.code == 2
-    with pytest.raises(SystemExit) as info:
-        collect.main(["--migrate", str(out)])
-    assert info.value.code == 0 and not list(out.glob("*/result.parquet"))
+    collect.main(["--migrate", str(out)])  # complete: returns (exit 0)
+    assert not list(out.glob("*/result.parquet"))
     assert here(*args) == 0 and "2 done already" in here.log
     migrated = here.table("old")
     pdt.assert_series_equal(migrated.h_opt, table.h_opt)

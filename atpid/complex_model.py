@@ -458,6 +458,33 @@ def check_base_motion(key: str, amplitude: float, plant: Plant) -> None:
         )
 
 
+def check_steps(solver: SolverSettings, duration: float, key: str) -> None:
+    """Refuse a run that cannot end within the step limit: it takes at least
+    ``duration / max_step`` steps, whatever happens in it."""
+    least = duration / solver.max_step
+    if least > solver.max_steps:
+        raise ValueError(
+            f"sim.max_steps={solver.max_steps} with sim.max_step={solver.max_step:g} s: a {duration:g} s run "
+            f"({key}) takes at least {least:.3g} steps; raise sim.max_steps or sim.max_step"
+        )
+
+
+MIN_CONTACT_STEP = 1e-12  # s: a contact's first step below this cannot advance a run's clock
+
+
+def check_contacts(plant: Plant, speed: float, solver: SolverSettings, key: str) -> None:
+    """Refuse contacts too short to resolve: the first step of a contact at ``speed`` (a
+    fraction of the Hertz contact time) must exceed ``MIN_CONTACT_STEP``."""
+    m_red = plant.beam_mass * plant.grain_kg / (plant.beam_mass + plant.grain_kg)
+    v = max(speed, 1e-3)
+    t_c = 2.868 * math.exp(0.2 * (2 * math.log(m_red) - math.log(plant.grain_radius * plant.effective_youngs**2 * v)))
+    if solver.contact_step_fraction * t_c < MIN_CONTACT_STEP:
+        raise ValueError(
+            f"{key}: the grain's contacts last {t_c:.2g} s, too short for any step to resolve "
+            f"(a first step of {solver.contact_step_fraction * t_c:.2g} s, below {MIN_CONTACT_STEP:g} s)"
+        )
+
+
 def check_samples(key: str, rate: float, duration: float, over: str) -> None:
     """Refuse a sampling rate that would give more than ``MAX_SAMPLES`` over a run."""
     if rate * duration > MAX_SAMPLES:
@@ -550,6 +577,7 @@ def simulate(
     schedule = height if isinstance(height, HeightSchedule) else HeightSchedule.constant(height)
     schedule.validate(plant)
     solver = solver or SolverSettings()
+    check_steps(solver, t_end - t0, "t_end - t0")
     y0 = _as_state(plant, state)
     speed_scale = max(
         abs(y0[1]),

@@ -8,6 +8,7 @@ setting before any work, ``run_point`` runs the mode and returns a ``PointResult
 from __future__ import annotations
 
 import enum
+import functools
 import logging
 import math
 import time
@@ -24,8 +25,10 @@ from .complex_model import (
     SolverSettings,
     Trajectory,
     check_base_motion,
+    check_contacts,
     check_run_memory,
     check_samples,
+    check_steps,
     compile_kernels,
     simulate,
 )
@@ -33,7 +36,7 @@ from .controllers import ClosedController, ControlSettings, ModelBasedController
 from .criteria import check_run
 from .objective import ObjectiveSettings, steady_amplitude
 from .plant import Plant
-from .predictive_control import DecisionSettings, PCASettings, optimise_height
+from .predictive_control import DecisionSettings, PCASettings, check_decision_runs, optimise_height
 from .ranges import check, check_fields
 from .settings import require_bool, require_instance
 from .simplified_model import (
@@ -144,7 +147,7 @@ class OperatingPoint:
         unknown = sorted(set(self.plant) - known)
         if unknown:
             raise ValueError(f"plant.{unknown[0]}: unknown key (known: {', '.join(sorted(known))})")
-        return Plant(grain_mass=self.grain_mass, gravity=self.gravity, **self.plant)
+        return _plant(self.grain_mass, self.gravity, tuple(sorted(self.plant.items())))
 
     @property
     def mode(self) -> ControlMode:
@@ -208,13 +211,24 @@ class OperatingPoint:
                         f"{plant.max_height:g} m; raise plant.max_height (the sensitivity studies use 40)"
                     )
         self._check_size(plant)
+        self._check_resolvable(plant, amplitudes)
         if self.pca.start == "learned" and self.decides:
             from .predictor import shipped_predictor
 
             model = controller_model(plant, self.control)
             f = excitation_frequency(model, self.frequency)
             for key, a in amplitudes:  # the learned start refuses outside its domain, before any work
-                shipped_predictor().predict_for(model, a, key=key, frequency=f)
+                try:
+                    shipped_predictor().predict_for(model, a, key=key, frequency=f)
+                except ValueError as exc:
+                    error = self.control.model_stiffness_error
+                    if error == 0 or "plant.stiffness" not in str(exc):
+                        raise
+                    raise ValueError(
+                        f"control.model_stiffness_error={error!r}: the controller's model (k_s = "
+                        f"{model.stiffness:.4g} N/m) is not the plant the predictor was trained for "
+                        f"(k_s = {plant.stiffness:g} N/m); a learned start needs the model's own predictor"
+                    ) from None
         if mode is ControlMode.FIXED:
             h = self.height
             if h is None or not (math.isfinite(h) and plant.closed_height <= h <= plant.max_height):
@@ -223,6 +237,34 @@ class OperatingPoint:
                     f"[{plant.closed_height:g}, {plant.max_height:g}] m"
                 )
         return plant
+
+    def _check_resolvable(self, plant: Plant, amplitudes: list[tuple[str, float]]) -> None:
+        """What the solver cannot resolve, refused before it fails in a run: a response lost in
+        its absolute tolerance, contacts too short for a step, a run longer than its step
+        limit allows, a run too short for the periods it is measured over."""
+        f = excitation_frequency(plant, self.frequency)
+        for key, a in amplitudes:
+            response = closed_amplitude(plant, a, self.frequency)
+            if response < RESOLVABLE * self.sim.atol:
+                raise ValueError(
+                    f"{key}={a!r}: the beam's response (~{response:.2g} m) is below {RESOLVABLE:g} x sim.atol="
+                    f"{self.sim.atol:g} m, where the solver's tolerance swamps it; lower sim.atol to study it"
+                )
+            speed = 2 * math.pi * f * response_bound(plant, a, self.frequency)  # the fastest impact there can be
+            check_contacts(plant, speed, self.sim, f"grain_mass={plant.grain_mass!r} at {key}={a!r}")
+        run = (
+            ("control.duration", self.control.duration)
+            if self.runs_closed_loop
+            else ("sim.duration", self.run.duration)
+        )
+        check_steps(self.sim, run[1], f"{run[0]}={run[1]:g}")
+        period = 1 / f
+        if self.mode in (ControlMode.CLOSED, ControlMode.FIXED) and not self.control.schedule:
+            if self.run.duration <= STEADY_PERIODS * period:
+                raise ValueError(
+                    f"sim.duration={self.run.duration!r}: the steady amplitude is measured over the run's last "
+                    f"{STEADY_PERIODS:g} periods ({STEADY_PERIODS * period:.3g} s); make the run longer"
+                )
 
     def _check_size(self, plant: Plant) -> None:
         """Memory a run needs, from its length and rates, against what a job may take."""
@@ -233,9 +275,7 @@ class OperatingPoint:
         if self.runs_closed_loop:
             runs.append(("control.duration", control.duration, control.duration))
         if self.decides:  # the decision's runs: the loop's, and each judged height's
-            runs.append(("pca.cm_duration", self.pca.cm_duration, self.pca.cm_duration))
-            judged = (self.objective.transient_periods + self.objective.window_periods) / f
-            runs.append(("objective.window_periods", self.objective.window_periods, judged))
+            check_decision_runs(self.decision, f)
         for key, value, duration in runs:
             check_run_memory(key, value, duration, f, copies=2 if key == "control.duration" else 1)
             if key not in ("sim.duration", "control.duration"):  # the decision's runs are not traced
@@ -291,6 +331,13 @@ class PointResult:
 
     def to_frame(self) -> pd.DataFrame:
         return pd.DataFrame([self.row])
+
+
+@functools.lru_cache(maxsize=1024)
+def _plant(grain_mass, gravity, plant: tuple) -> Plant:
+    """A Plant, once per distinct set of values (a frozen, checked object: a sweep's points
+    share it)."""
+    return Plant(grain_mass=grain_mass, gravity=gravity, **dict(plant))
 
 
 def trajectory_trace(run: Trajectory, rate: float) -> pd.DataFrame:
@@ -439,6 +486,9 @@ def interruption(exc: BaseException) -> BaseException | None:
         link = link.__cause__ or link.__context__
     return None
 
+
+RESOLVABLE = 100.0  # a response must be this many times the solver's absolute tolerance
+STEADY_PERIODS = 2.0  # an open-loop row's steady amplitude: the run's last periods (steady_amplitude)
 
 # the measurements a row's status vouches for, where the mode gives them
 VOUCHED = ("h_opt", "x_ud", "x_od", "efficiency_pct", "steady_amplitude", "closed_amplitude", "reduction_pct")

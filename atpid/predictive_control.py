@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import brentq
 
-from .complex_model import SolverSettings, Trajectory, check_run_memory, compile_kernels, simulate
+from .complex_model import SolverSettings, Trajectory, check_run_memory, check_steps, compile_kernels, simulate
 from .criteria import CriteriaResult, check_run
 from .objective import Objective, ObjectiveSettings, steady_amplitude
 from .plant import Plant
@@ -518,6 +518,29 @@ def search_height(measure: Objective, h_start: float, plant: Plant, settings: De
     return cliff_search(measure, h_start, settings=tuning, bounds=bounds)
 
 
+def check_decision_runs(settings: DecisionSettings, frequency: float) -> None:
+    """The decision's runs, sized up front (``optimise_height`` and ``OperatingPoint.validate``
+    alike): the loop's CM runs and each judged height's run (transient and window periods)
+    against a job's memory and the step limit, and a CM run long enough for the periods it is
+    measured over. The error names the key that made the run what it is."""
+    pca, objective = settings.pca, settings.objective
+    judged = (objective.transient_periods + objective.window_periods) / frequency
+    longer = "transient_periods" if objective.transient_periods > objective.window_periods else "window_periods"
+    runs = [
+        ("pca.cm_duration", pca.cm_duration, pca.cm_duration),
+        (f"objective.{longer}", getattr(objective, longer), judged),
+    ]
+    for key, value, duration in runs:
+        check_run_memory(key, value, duration, frequency)
+        check_steps(settings.solver or SolverSettings(), duration, f"{key}={value:g}")
+    measured = pca.amplitude_periods / frequency
+    if pca.cm_duration <= measured:
+        raise ValueError(
+            f"pca.cm_duration={pca.cm_duration!r}: a CM run is measured over its last pca.amplitude_periods="
+            f"{pca.amplitude_periods:g} periods ({measured:.3g} s); make it longer"
+        )
+
+
 def optimise_height(
     plant: Plant,
     amplitude: float,
@@ -548,12 +571,9 @@ def optimise_height(
     """
     require_instance("plant", plant, Plant)
     require_instance("settings", settings, DecisionSettings)
-    pca, objective = settings.pca, settings.objective
+    pca = settings.pca
     f = excitation_frequency(plant, frequency)
-    # memory up front: the loop's runs, and each judged height's (the robust measure's window)
-    check_run_memory("pca.cm_duration", pca.cm_duration, pca.cm_duration, f)
-    judged = (objective.transient_periods + objective.window_periods) / f
-    check_run_memory("objective.window_periods", objective.window_periods, judged, f)
+    check_decision_runs(settings, f)
     compile_kernels()  # compute_s times the decision, never a one-off compile
     start = time.perf_counter()
     a_pred = simplified_amplitude(plant, amplitude, f)

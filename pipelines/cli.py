@@ -20,6 +20,7 @@ from collections.abc import Callable
 from .lifecycle import INTERRUPTED, TERMINATED, Terminated, terminable
 
 COMPLETE, BAD_INPUT, INCOMPLETE = 0, 2, 3
+FAILED_ROWS = 5  # a sweep's table is whole, but some rows are failed (a re-run gives them again)
 
 
 class BadArgument(ValueError):

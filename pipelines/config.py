@@ -149,10 +149,20 @@ def _build_cached(cls, text: str):
     return cls(**{k: v for k, v in data.items() if k in names})
 
 
+_SEEN: dict[int, tuple[Mapping, object]] = {}  # id(section) -> (the section, its object)
+
+
 def _build(cls, section: Mapping):
     """The settings object of a config section (built once per distinct section: a sweep's
-    points mostly share them)."""
-    return _build_cached(cls, json.dumps(section, sort_keys=True))
+    points mostly share them, the very same dict where a point's values leave it alone)."""
+    seen = _SEEN.get(id(section))
+    if seen is not None and seen[0] is section and type(seen[1]) is cls:
+        return seen[1]
+    built = _build_cached(cls, json.dumps(section, sort_keys=True))
+    if len(_SEEN) > 4096:
+        _SEEN.clear()
+    _SEEN[id(section)] = (section, built)  # the section is held, so its id is not reused
+    return built
 
 
 @functools.cache
@@ -162,6 +172,8 @@ def _hints(schema: type) -> tuple[frozenset, dict]:
 
 def _check_keys(cfg: Mapping, schema: type, prefix: str = "") -> None:
     """Reject keys the schema does not know (``+key=value`` adds them past OmegaConf)."""
+    if _CHECKED.get(id(cfg)) is cfg:
+        return
     known, hints = _hints(schema)
     for key in cfg.keys():
         if key == "hydra" and not prefix:  # present while the sweeper composes a point
@@ -171,6 +183,13 @@ def _check_keys(cfg: Mapping, schema: type, prefix: str = "") -> None:
         sub = hints.get(key)
         if isinstance(sub, type) and hasattr(sub, "__dataclass_fields__"):
             _check_keys(cfg[key], sub, f"{prefix}{key}.")
+    if prefix:  # a section whose keys were checked (the whole config differs from point to point)
+        if len(_CHECKED) > 4096:
+            _CHECKED.clear()
+        _CHECKED[id(cfg)] = cfg
+
+
+_CHECKED: dict[int, Mapping] = {}  # id(section) -> the section, its keys checked
 
 
 def check_name(name: object) -> str:
@@ -222,3 +241,26 @@ def to_point(cfg: Mapping | DictConfig) -> OperatingPoint:
     )
     point.validate()
     return point
+
+
+def unread(point: OperatingPoint, *, single: bool) -> list[str]:
+    """The settings that ``point``'s mode (or a single run) does not read, each said as a
+    warning: a value given there is ignored, and the user should know it."""
+    mode = point.mode
+    said = []
+    if point.height is not None and mode is not ControlMode.FIXED:
+        said.append(f"height={point.height!r}: control_mode={mode.value} does not read it (only control_mode=fixed)")
+    if point.record.rerun and mode is ControlMode.DECISION:
+        said.append("record.rerun=true: control_mode=decision runs no trajectory to record; no recording is written")
+    if point.pca.start == "learned" and not point.decides:
+        said.append(f"pca.start=learned: control_mode={mode.value} makes no model-based decision to start")
+    if point.pca.start == "learned" and point.decides and point.objective.measure == "paper":
+        said.append(
+            "pca.start=learned with objective.measure=paper: the predictor learned the robust measure's optima; "
+            "the search then judges its start by the paper's measure"
+        )
+    if single and point.record.sweep_view:
+        said.append("record.sweep_view=true: a single run has no sweep view (it is a sweep's, with -m)")
+    if point.record.mode == "live" and not point.record.rerun and single:
+        said.append("record.mode=live: record.rerun=false, so nothing is recorded or streamed")
+    return said

@@ -17,10 +17,47 @@ log = logging.getLogger("atpid.sweep")
 SUBMITIT_KEYS = {"timeout_min", "mem_gb", "cpus_per_task", "tasks_per_node", "nodes", "gpus_per_node", "name"}
 
 
+# each kind's keys (beyond these, a key is refused: it would be ignored); SLURM's own are
+# submitit's sbatch parameters, passed on as they are
+OWN_KEYS = {
+    "basic": {"_target_"},
+    "joblib": {"_target_", "kind", "n_jobs", "points_per_chunk", "fan_out"},
+    "submitit_local": {"_target_", "kind", "points_per_task", "submitit_folder", "flush_s"} | SUBMITIT_KEYS,
+}
+# submitit's keys that count something: a whole number >= 1
+COUNTS = ("timeout_min", "cpus_per_task", "tasks_per_node", "nodes", "array_parallelism")
+
+
+def _slurm_keys() -> set[str]:
+    from submitit.slurm.slurm import SlurmExecutor
+
+    return OWN_KEYS["submitit_local"] | set(SlurmExecutor._valid_parameters()) | {"mem_gb", "partition"}
+
+
+def check_keys(launcher, kind: str) -> None:
+    """Refuse a launcher key that this kind of launcher would not read, and a count below 1."""
+    known = _slurm_keys() if kind == "submitit_slurm" else OWN_KEYS.get(kind, set())
+    for key in launcher:
+        if key not in known:
+            raise ValueError(
+                f"hydra.launcher.{key}: not a key of this launcher ({kind}), which would ignore it; "
+                f"its keys: {', '.join(sorted(k for k in known if k != '_target_')) or 'none'}"
+            )
+    for key in COUNTS:
+        value = launcher.get(key)
+        if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value < 1):
+            raise ValueError(f"hydra.launcher.{key}={value!r}: must be a whole number >= 1")
+    mem = launcher.get("mem_gb")
+    if mem is not None and not (is_number(mem) and mem > 0):
+        raise ValueError(f"hydra.launcher.mem_gb={mem!r}: must be a number of GB > 0")
+
+
 def dispatcher(launcher, n_points: int) -> Serial | Pool | Cluster:
     """Where the chunks run, from the ``hydra.launcher`` config (ValueError names a bad key)."""
     target = str(launcher.get("_target_", ""))
     kind = launcher.get("kind", "basic" if "BasicLauncher" in target else None)
+    if kind in OWN_KEYS or kind == "submitit_slurm":
+        check_keys(launcher, kind)
     if kind == "basic":
         return Serial()
     if kind == "joblib":

@@ -23,16 +23,17 @@ import re
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
+from decimal import Decimal
 from pathlib import Path
 
 from hydra.core.config_loader import ConfigLoader
 from hydra.core.override_parser.overrides_parser import OverridesParser
-from hydra.core.override_parser.types import Override, RangeSweep
+from hydra.core.override_parser.types import ChoiceSweep, Override, RangeSweep, ValueType
 from hydra.errors import HydraException
-from omegaconf import DictConfig, ListConfig, OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf, ValueNode
 from omegaconf.errors import OmegaConfBaseException
 
-from .config import to_point
+from .config import to_point, unread
 from .point import Point
 from .results import UNKEYED, config_hash
 
@@ -41,6 +42,7 @@ log = logging.getLogger("atpid.sweep")
 MAX_POINTS = 200_000  # a sweep larger than this is refused before anything is composed
 JOB_NAME_MAX = 120  # characters of a point's name; longer ones are cut and given a hash
 HEARTBEAT_S = 5.0
+CHECKED_PER_S = 1500  # points checked a second here (1,400-1,800 measured on 1-D and 3-D sweeps)
 
 
 class BadInput(ValueError):
@@ -58,13 +60,40 @@ def job_name(overrides: Sequence[str], exclude: Sequence[str]) -> str:
     return name
 
 
+def _float_range(value: RangeSweep) -> tuple[Decimal, Decimal, int]:
+    """A floating range as typed, in decimal: its start, step and count (stop excluded).
+    ``range(0.005,0.1,0.0025)`` is 0.005, 0.0075, ... 0.0975: 38 values, each as typed, where
+    Hydra's binary accumulation names them 0.007500000000000001 and may add one at the stop."""
+    start, stop, step = (Decimal(repr(float(x))) for x in (value.start, value.stop, value.step))
+    if step == 0:
+        raise BadInput("range(...): a step of 0 never ends")
+    return start, step, max(0, math.ceil((stop - start) / step))
+
+
+def _is_float_range(value) -> bool:
+    return isinstance(value, RangeSweep) and not (
+        isinstance(value.start, int) and isinstance(value.stop, int) and isinstance(value.step or 1, int)
+    )
+
+
 def _count(override: Override) -> int:
     if not override.is_sweep_override():
         return 1
     value = override.value()
+    if _is_float_range(value):
+        return _float_range(value)[2]
     if isinstance(value, RangeSweep):
-        return max(0, math.ceil((value.stop - value.start) / value.step))
+        return len(range(int(value.start), int(value.stop), int(value.step or 1)))
     return sum(1 for _ in override.sweep_string_iterator())
+
+
+def _values(override: Override) -> Iterator[str]:
+    """A sweep override's values as text: a floating range's as typed (``_float_range``)."""
+    value = override.value()
+    if _is_float_range(value) and not value.shuffle:
+        start, step, count = _float_range(value)
+        return (repr(float(start + k * step)) for k in range(count))
+    return override.sweep_string_iterator()
 
 
 def expand(parsed: Sequence[Override], given: int) -> tuple[list[list[str]], int]:
@@ -96,9 +125,42 @@ def expand(parsed: Sequence[Override], given: int) -> tuple[list[list[str]], int
     choices = []
     for o in overrides:
         key = o.get_key_element()
-        values = o.sweep_string_iterator() if o.is_sweep_override() else [o.get_value_element_as_str()]
+        values = _values(o) if o.is_sweep_override() else [o.get_value_element_as_str()]
         choices.append([f"{key}={v}" for v in values])
     return choices, count
+
+
+def element_overrides(parsed: Sequence[Override], choices: list[list[str]]) -> dict[str, Override]:
+    """Each swept value's own override, made from its sweep's parse (``key=value`` text ->
+    Override), so that no point's overrides go through the grammar again: Hydra's parser takes
+    ~0.4 ms an override, more than the rest of a point's check."""
+    made: dict[str, Override] = {}
+    sweeps = {o.get_key_element(): o for o in parsed if o.is_sweep_override()}
+    for texts in choices:
+        key = texts[0].split("=", 1)[0]
+        o = sweeps.get(key)
+        if o is None:
+            continue
+        value = o.value()
+        if isinstance(value, ChoiceSweep) and not value.shuffle:
+            elements = value.list
+        elif isinstance(value, RangeSweep) and not value.shuffle:
+            elements = [float(t.split("=", 1)[1]) if _is_float_range(value) else int(t.split("=", 1)[1]) for t in texts]
+        else:
+            continue
+        if len(elements) != len(texts) or any(isinstance(e, (ChoiceSweep, RangeSweep)) for e in elements):
+            continue
+        for text, element in zip(texts, elements, strict=True):
+            made[text] = Override(
+                type=o.type,
+                key_or_group=o.key_or_group,
+                value_type=ValueType.ELEMENT,
+                _value=element,
+                package=o.package,
+                input_line=text,
+                config_loader=o.config_loader,
+            )
+    return made
 
 
 def _interpolations(node) -> Iterator[str]:
@@ -173,7 +235,9 @@ class Planner:
             parsed = self.parser.parse_overrides([*params, *arguments])
         except HydraException as exc:
             raise BadInput(" ".join(str(exc).split())) from None
-        return expand(parsed, len(params))
+        choices, count = expand(parsed, len(params))
+        self.parsed.update(element_overrides(parsed, choices))
+        return choices, count
 
     def points(self, params: Sequence[str], arguments: Sequence[str]) -> list[Point]:
         """Every point, composed and checked; the first bad one stops it (``BadInput``)."""
@@ -181,6 +245,8 @@ class Planner:
         # a point is named by what varies in the sweep (the rest is the same for every point)
         self.varying = {c[0].split("=", 1)[0].lstrip("+~") for c in choices if len(c) > 1}
         start = last = time.perf_counter()
+        if count > 20_000:
+            log.info(f"checking {count:,} points (about {count / CHECKED_PER_S:.0f} s) ...")
         points, seen = [], {}
         for overrides in itertools.product(*choices):
             point = self.point(list(overrides))
@@ -191,6 +257,12 @@ class Planner:
             if time.perf_counter() - last > HEARTBEAT_S:
                 last = time.perf_counter()
                 log.info(f"checked {len(points):,} of {count:,} points")
+        said: dict[str, None] = {}
+        for p in points:  # each distinct warning once (most points share their settings)
+            for warning in unread(p.spec, single=False):
+                said.setdefault(warning)
+        for warning in said:
+            log.warning(warning)
         elapsed = time.perf_counter() - start
         if count > 100:
             log.info(f"{count:,} points checked in {elapsed:.1f} s ({count / max(elapsed, 1e-9):,.0f}/s)")
@@ -249,14 +321,26 @@ class Planner:
         memo = (o.key_or_group, text)
         if memo not in comp.values:
             try:
-                OmegaConf.update(comp.cfg, o.key_or_group, o.value(), merge=True)
+                comp.values[memo] = self._converted(comp, o)
             except OmegaConfBaseException as exc:
                 raise HydraException(f"{o.key_or_group}={text}: {' '.join(str(exc).split())}") from None
-            value = OmegaConf.select(comp.cfg, o.key_or_group)
-            if isinstance(value, (DictConfig, ListConfig)):
-                value = OmegaConf.to_container(value, resolve=True)
-            comp.values[memo] = value
         return comp.values[memo]
+
+    @staticmethod
+    def _converted(comp: _Composition, o: Override):
+        """A scalar leaf by its typed node's own conversion (what ``OmegaConf.update`` runs, at a
+        tenth of its cost); anything else by an update of the composed config."""
+        parent, _, leaf = o.key_or_group.rpartition(".")
+        section = OmegaConf.select(comp.cfg, parent) if parent else comp.cfg
+        node = section._get_node(leaf, throw_on_missing_key=False) if isinstance(section, DictConfig) else None
+        value = o.value()
+        if isinstance(node, ValueNode) and not isinstance(value, (str, list, dict)) and value is not None:
+            return node.validate_and_convert(value)
+        OmegaConf.update(comp.cfg, o.key_or_group, value, merge=True)
+        value = OmegaConf.select(comp.cfg, o.key_or_group)
+        if isinstance(value, (DictConfig, ListConfig)):
+            value = OmegaConf.to_container(value, resolve=True)
+        return value
 
 
 def single_point(cfg: DictConfig, overrides: Sequence[str], exclude: Sequence[str]) -> Point:

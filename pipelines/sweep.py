@@ -7,15 +7,17 @@
 A sweep's points are composed and checked up front (``pipelines.plan``), computed in chunks per
 worker process (``pipelines.execute``) and written as Parquet datasets in batches, then merged
 into ``data/sweeps/<name>/results.parquet`` (``pipelines.store``). A re-run into the same folder
-skips the points done. Exit codes: 0 the table holds every point; 2 bad input (nothing ran);
-3 some point has no row (each is named; a re-run computes them); 4 another live sweep still
-holds some points; 130 interrupted by Ctrl-C, 143 by SIGTERM (what was done is merged; a
-second signal during that clean-up stops it at once, losing nothing written).
+skips the points done. Exit codes: 0 the table holds every point, each ok; 2 bad input
+(nothing ran); 3 some point has no row (each is named; a re-run computes them); 4 another live
+sweep still holds some points; 5 the table is whole but some rows failed (their causes,
+grouped); 130 interrupted by Ctrl-C, 143 by SIGTERM (what was done is merged; a second signal
+during that clean-up stops it at once, losing nothing written).
 """
 
 from __future__ import annotations
 
 import errno
+import functools
 import logging
 import os
 import socket
@@ -29,7 +31,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from .cli import BAD_INPUT, COMPLETE, INCOMPLETE
+from .cli import BAD_INPUT, COMPLETE, FAILED_ROWS, INCOMPLETE
 from .cluster import TasksLost
 from .config import register
 from .execute import SWEEP_PID, Progress, counted, kill_workers, landing, run_chunk
@@ -307,7 +309,30 @@ def _verdict(
             f"they are failed rows in {merged.path}: re-run the sweep to compute them"
         )
         return INCOMPLETE
+    mine = have[have.point.isin({p.key for p in points})]
+    failed = mine[mine.status == "failed"]
+    if len(failed):
+        log.error(
+            f"{len(failed):,} of {counted(len(mine), 'row')} failed (status 'failed', the cause in 'message'): "
+            f"{grouped_causes(failed.message)}"
+        )
+        return FAILED_ROWS
     return COMPLETE
+
+
+def grouped_causes(messages, shown: int = 4) -> str:
+    """The failed rows' causes, grouped (their numbers aside), most frequent first."""
+    import re
+
+    groups: dict[str, list[str]] = {}
+    for message in messages:
+        text = str(message) if isinstance(message, str) else "no message"
+        groups.setdefault(re.sub(r"[-+]?\d[\d.eE+-]*", "#", text), []).append(text)
+    ranked = sorted(groups.values(), key=len, reverse=True)
+    parts = [f"{len(g)} x {g[0][:160]}" for g in ranked[:shown]]
+    if len(ranked) > shown:
+        parts.append(f"{len(ranked) - shown} more causes")
+    return "; ".join(parts)
 
 
 def sweep(overrides: Sequence[str]) -> int:
@@ -342,6 +367,10 @@ def main(cfg: DictConfig) -> None:
     except ValueError as exc:  # bad input: a clear message and a non-zero exit, no traceback
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         sys.exit(BAD_INPUT)
+    from .config import unread
+
+    for warning in unread(point.spec, single=True):
+        log.warning(warning)
     with terminable():
         try:
             _compile()
@@ -377,8 +406,8 @@ def composition_error(argv: list[str]) -> str | None:
     multirun = any(a in ("-m", "--multirun") for a in argv)
     try:
         parsed = OverridesParser.create().parse_overrides([a for a in argv if not a.startswith("-")])
-    except HydraException as exc:
-        return " ".join(str(exc).split())
+    except HydraException:
+        return grammar_error([a for a in argv if not a.startswith("-")])
     first, name, seen = [], None, {}
     for o in parsed:
         key = o.key_or_group
@@ -390,6 +419,13 @@ def composition_error(argv: list[str]) -> str | None:
                 f"{o.input_line}: Hydra's output folders are atpid's to choose (data/sweeps/<name>/, "
                 "data/runs/<name>/ under the current folder); set name= instead"
             )
+        if key == "experiment" and o.is_sweep_override():
+            return (
+                f"{o.input_line}: each experiment is a sweep of its own, with its own points and name; "
+                "run them one at a time (+experiment=NAME -m)"
+            )
+        if o.is_delete() and not o.is_hydra_override() and not _is_group(key):
+            return f"{o.input_line}: atpid reads every key of its config; give {key}=VALUE instead of deleting it"
         if o.key_or_group == "name" and not o.is_sweep_override():
             name = o.value()
         if not o.is_sweep_override():
@@ -412,11 +448,17 @@ def composition_error(argv: list[str]) -> str | None:
             return str(exc)
     try:
         with initialize_config_module("pipelines.conf", version_base="1.3"):
-            cfg = compose("config", overrides=first)
+            cfg = compose("config", overrides=first, return_hydra_config=not multirun)
     except (HydraException, OmegaConfBaseException) as exc:
-        lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
-        keep = [line for line in lines if not line.startswith(("full_key:", "object_type=", "reference_type="))]
-        return " ".join(keep).split(" Config search path:")[0] or type(exc).__name__
+        return hydra_reason(exc, first)
+    if not multirun and cfg.hydra.sweeper.get("params"):
+        swept = ", ".join(cfg.hydra.sweeper.params)
+        return (
+            f"{' '.join(o for o in first if 'experiment' in o)}: the experiment is a sweep (over {swept}); run it "
+            "with -m, or set its keys yourself for a single run"
+        )
+    if not multirun:
+        cfg = OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"])
     if not multirun:  # a single run's values, before Hydra makes its folder (a sweep checks its own)
         from .config import to_point
 
@@ -425,6 +467,86 @@ def composition_error(argv: list[str]) -> str | None:
         except ValueError as exc:
             return " ".join(str(exc).split())
     return None
+
+
+def grammar_error(arguments: list[str]) -> str:
+    """The first override that Hydra's grammar refuses, named, with Hydra's reason."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
+
+    parser = OverridesParser.create()
+    for argument in arguments:
+        try:
+            parser.parse_overrides([argument])
+        except HydraException as exc:
+            reason = " ".join(str(exc).split()).split(" See https://")[0]
+            return f"{argument}: not in Hydra's override grammar ({reason})"
+    return "the overrides are not in Hydra's override grammar"
+
+
+@functools.cache
+def _known_keys() -> tuple[str, ...]:
+    """Every dotted key of the composed default config, Hydra's own included."""
+    from hydra import compose, initialize_config_module
+
+    with initialize_config_module("pipelines.conf", version_base="1.3"):
+        cfg = compose("config", return_hydra_config=True)
+    keys: list[str] = []
+
+    def walk(node, prefix):
+        for k, v in node.items():
+            key = f"{prefix}{k}"
+            keys.append(key)
+            if isinstance(v, dict):
+                walk(v, f"{key}.")
+
+    walk(OmegaConf.to_container(cfg, resolve=False), "")
+    return tuple(keys)
+
+
+def _is_group(key: str) -> bool:
+    return key in ("experiment", "case") or "/" in key or key in ("plant", "pca", "hydra/launcher")
+
+
+def unknown_key(key: str) -> str:
+    """'plant.stifness: no such key (did you mean plant.stiffness?); plant has: ...'."""
+    import difflib
+
+    known = _known_keys()
+    parent = key.rpartition(".")[0]
+    depth = key.count(".")
+    near = difflib.get_close_matches(key, [k for k in known if k.count(".") == depth], n=3, cutoff=0.6)
+    siblings = sorted(
+        k
+        for k in known
+        if k.rpartition(".")[0] == parent
+        and not k.startswith("hydra.")
+        or (parent.startswith("hydra") and k.rpartition(".")[0] == parent)
+    )
+    hint = f" (did you mean {' or '.join(near)}?)" if near else ""
+    where = f"{parent} has" if parent else "the top level has"
+    listed = ", ".join(k.rpartition(".")[2] for k in siblings[:40])
+    return f"{key}: no such key{hint}; {where}: {listed} (python -m pipelines.sweep --help lists every key)"
+
+
+def hydra_reason(exc: BaseException, overrides: list[str]) -> str:
+    """Hydra's refusal of a composition as one line that keeps its reason: the override and
+    the conversion that failed, or for an unknown key the near matches and its section's keys."""
+    cause = exc.__cause__ or exc.__context__
+    text = str(exc)
+    if text.startswith("Could not override '") or text.startswith("Could not append to config."):
+        key = text.split("'")[1] if "'" in text else ""
+        if key:
+            return unknown_key(key)
+    if cause is not None and text.startswith("Error merging override"):
+        given = text.removeprefix("Error merging override").strip()
+        reason = str(cause).splitlines()[0].strip()
+        if "converted to Integer" in reason:
+            reason += " (needs an integer)"
+        return f"{given}: {reason}"
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    keep = [line for line in lines if not line.startswith(("full_key:", "object_type=", "reference_type="))]
+    return " ".join(keep).split(" Config search path:")[0] or type(exc).__name__
 
 
 def cli() -> None:

@@ -161,7 +161,8 @@ def test_resampling_and_frame(paper_plant):
 
 
 def test_step_limit_is_reported_not_raised(paper_plant):
-    tr = atpid.simulate(paper_plant, **CASE_1, t_end=5.0, solver=atpid.SolverSettings(max_steps=100))
+    """600 steps could cover 5 s at the 0.01 s maximum step, but the impacts need ~1900."""
+    tr = atpid.simulate(paper_plant, **CASE_1, t_end=5.0, solver=atpid.SolverSettings(max_steps=600))
     assert tr.status is atpid.Status.STEP_LIMIT
     assert tr.status.value == "step limit reached"
     assert tr.t_end < 5.0
@@ -170,6 +171,10 @@ def test_step_limit_is_reported_not_raised(paper_plant):
 @pytest.mark.parametrize(
     "kwargs, key",
     [
+        (
+            dict(t_end=5.0, solver=atpid.SolverSettings(max_steps=100)),
+            "sim.max_steps=100 with sim.max_step=0.01 s: a 5 s run",
+        ),
         (dict(t_end=0.0), "t_end"),
         (dict(t_end=-1.0), "t_end"),
         (dict(height=0.01), "height"),

@@ -351,7 +351,8 @@ def test_the_first_cycle_ends_after_repeated_ceiling_impacts():
         (0.01, 0.1, {}, LoopOutcome.ITERATION_LIMIT),
         (0.0025, 0.3, {}, LoopOutcome.NO_CYCLE_END),
         (0.005, 0.3, {}, LoopOutcome.CLAMPED_CLOSED),
-        (0.02, 0.1, {"solver": atpid.SolverSettings(max_steps=200)}, LoopOutcome.RUN_FAILED),
+        # enough steps for the runs' length at the maximum step (914), too few for their impacts
+        (0.02, 0.1, {"solver": atpid.SolverSettings(max_steps=1200)}, LoopOutcome.RUN_FAILED),
         (0.02, 0.1, {"pca": PCASettings(start="learned")}, LoopOutcome.LEARNED),
     ],
 )

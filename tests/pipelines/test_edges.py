@@ -47,8 +47,18 @@ def test_a_grammar_error_keeps_hydras_reason():
     assert "mismatched input" in problem or "extraneous input" in problem or "no viable" in problem, problem
 
 
-def test_a_run_too_short_to_measure_is_failed_not_ok():
-    result = run_point(OperatingPoint(control_mode="closed", run=RunSettings(duration=1e-3)))
+def test_a_run_too_short_to_measure_is_refused_before_it_runs():
+    with pytest.raises(ValueError, match=r"sim.duration=0.001: the steady amplitude is measured over the run's last 2"):
+        run_point(OperatingPoint(control_mode="closed", run=RunSettings(duration=1e-3)))
+
+
+def test_a_row_that_is_not_finite_is_failed_not_ok(monkeypatch):
+    from atpid import operating_point
+    from atpid.operating_point import PointResult
+
+    nan = {"status": "ok", "message": None, "steady_amplitude": math.nan}
+    monkeypatch.setattr(operating_point, "_dispatch", lambda *a: PointResult(dict(nan)))
+    result = run_point(OperatingPoint(control_mode="closed"))
     assert result.status == "failed" and "steady_amplitude=nan: not a finite number" in result.row["message"]
 
 
@@ -89,7 +99,10 @@ def test_a_corrupted_compile_cache_is_removed_and_rebuilt(monkeypatch, caplog):
             OperatingPoint(objective=atpid.ObjectiveSettings(window_periods=10**9)),
             "objective.window_periods=1000000000",
         ),
-        (OperatingPoint(objective=atpid.ObjectiveSettings(transient_periods=10**9)), "objective.window_periods"),
+        (  # the key that made the run long is named, not its partner
+            OperatingPoint(objective=atpid.ObjectiveSettings(transient_periods=10**9)),
+            "objective.transient_periods=1000000000",
+        ),
     ],
 )
 def test_the_decisions_runs_are_sized_up_front(point, key):

@@ -120,12 +120,23 @@ def test_the_command_line_says_it_in_one_line_with_exit_2(tmp_path, line):
     assert not (tmp_path / "data").exists()
 
 
-def test_a_failing_point_leaves_a_failed_row_and_the_others(here):
-    assert here("sim.max_steps=30,5000000", *SMALL, "name=fail") == 0
+def test_a_failing_point_leaves_a_failed_row_and_the_others_and_the_sweep_says_so(here):
+    """300 steps could cover a 2 s run, but its impacts need more: a failed row at run time; the
+    table is whole, and the exit code (5) and one line say that a row failed, and why."""
+    assert here("sim.max_steps=300,5000000", "control_mode=fixed", "height=0.39", *SMALL, "name=fail") == 5
     table = here.table("fail").set_index("sim.max_steps")
-    assert len(table) == 2 and list(here.table("fail").job) == ["sim.max_steps=30", "sim.max_steps=5000000"]
-    assert table.loc[30].status == "failed" and "step limit" in table.loc[30].message
+    assert len(table) == 2 and list(here.table("fail").job) == ["sim.max_steps=300", "sim.max_steps=5000000"]
+    assert table.loc[300].status == "failed" and "step limit" in table.loc[300].message
     assert table.loc[5000000].status == "ok"
+    assert "1 of 2 rows failed (status 'failed', the cause in 'message'): 1 x step limit reached" in here.log
+
+
+def test_a_step_limit_that_cannot_cover_the_run_is_refused_up_front(here, capsys):
+    assert here("sim.max_steps=30,5000000", *SMALL, "name=fail") == 2
+    assert (
+        "sim.max_steps=30 with sim.max_step=0.01 s: a 2 s run" in capsys.readouterr().err
+        and not here.dir("fail").exists()
+    )
 
 
 def test_resume_skips_what_is_done_and_gives_the_same_table(here):

@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run demo test test-all slurm-check benchmark lint clean paper design-map predictor wheel-check
+.PHONY: run demo test test-all slurm-check benchmark lint clean paper design-map predictor wheel-check docs
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -45,6 +45,17 @@ slurm-check: $(STAMP)
 
 benchmark: $(STAMP)
 	$(PY) -m pipelines.benchmark
+
+# The documentation site (mkdocs, material theme, the API reference from the docstrings) into
+# build/site/; --strict: a broken link or reference fails the build. Its own extra, installed once.
+DOCS_STAMP := $(VENV)/.docs-installed
+$(DOCS_STAMP): $(STAMP) pyproject.toml
+	$(PY) -m pip install --progress-bar off -q -e '.[docs]'
+	touch $(DOCS_STAMP)
+
+docs: $(DOCS_STAMP)
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet
+	@echo "docs: build/site/index.html"
 
 lint: $(STAMP)
 	$(PY) -m ruff check .

@@ -1,5 +1,7 @@
 """atpid: simulation and predictive control of the Adaptive Tuned Particle Impact Damper."""
 
+from importlib.metadata import PackageNotFoundError, version
+
 from .closed_loop import ClosedLoopRun, SensorSettings, run_closed_loop
 from .complex_model import HeightSchedule, SolverSettings, Status, Trajectory, compile_kernels, simulate
 from .controllers import ControlSettings, make_controller
@@ -12,6 +14,7 @@ from .predictive_control import (
     LoopOutcome,
     OptimisationResult,
     PCASettings,
+    check_height,
     first_cycle,
     general_height,
     optimise_height,
@@ -26,7 +29,14 @@ from .simplified_model import (
 )
 from .tuning import SearchResult, TuningSettings, bounded_minimum, brute_force_scan, cliff_search, precise_tuning
 
+try:
+    __version__ = version("atpid")
+except PackageNotFoundError:  # a checkout on sys.path, not installed
+    __version__ = "0.0.0+unknown"
+
 __all__ = [
+    "__version__",
+    "check_height",
     "PAPER_DEFAULTS",
     "ControlMode",
     "OperatingPoint",

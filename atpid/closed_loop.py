@@ -113,6 +113,30 @@ class ClosedLoopRun:
     sensor_t: np.ndarray = field(repr=False)
     sensor_x: np.ndarray = field(repr=False)
 
+    def __repr__(self) -> str:
+        run = self.trajectory
+        return (
+            f"ClosedLoopRun({self.mode}: {run.t_end - run.t0:g} s, {len(self.commands)} moves, "
+            f"{len(self.segment_bounds())} segments, final amplitude {self.segment_amplitudes()[-1]:.4g} m)"
+        )
+
+    def summary(self, band: float = ControlSettings().settle_band) -> str:
+        """The run in a few lines: per excitation segment its amplitude, the response's steady
+        amplitude, when it settled (within ``band``) and the moves."""
+        run = self.trajectory
+        lines = [f"closed loop under the {self.mode} controller: {run.t_end - run.t0:g} s, {len(self.commands)} moves"]
+        amps, settle = self.segment_amplitudes(), self.settle_times(band)
+        for (a, b), x, s in zip(self.segment_bounds(), amps, settle, strict=True):
+            settled = f"settled after {s:.2f} s" if math.isfinite(s) else "did not settle"
+            lines.append(
+                f"  {a:.3g}-{b:.3g} s: A = {self.excitation.at(a + 1e-9):g} m, response {x:.4g} m, {settled} "
+                f"(within {100 * band:g} %)"
+            )
+        if len(self.commands):
+            last = self.commands.iloc[-1]
+            lines.append(f"  last move: to h = {last.height:.4g} m at t = {last.t_apply:.3g} s ({last.reason})")
+        return "\n".join(lines)
+
     def segment_bounds(self) -> list[tuple[float, float]]:
         edges = [*self.excitation.times, self.trajectory.t_end]
         return [(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True)]
@@ -135,7 +159,7 @@ class ClosedLoopRun:
             out.append((first.t - tc, first.t_reached - tc))
         return out
 
-    def settle_times(self, band: float, smooth_periods: int = 3) -> list[float]:
+    def settle_times(self, band: float = ControlSettings().settle_band, smooth_periods: int = 3) -> list[float]:
         """Per segment: time from its start until the amplitude stays within ``band`` of its
         final value (s). The per-period amplitude is averaged over ``smooth_periods`` periods
         first: with an irregular grain it fluctuates by a few percent around its mean."""
@@ -161,6 +185,12 @@ class ClosedLoopRun:
         frame = pd.DataFrame({"t": tr.t, "x_s": tr.x_s, "x_g": tr.x_g, "h": tr.h})
         frame["excitation_amplitude"] = self.excitation.at_many(frame.t.to_numpy())
         return frame
+
+
+def _largest(values) -> float:
+    """The largest finite value, NaN where there is none (no change detected, never settled)."""
+    finite = [v for v in values if math.isfinite(v)]
+    return max(finite) if finite else math.nan
 
 
 def _move_duration(settings: ControlSettings, dh: float) -> float:
@@ -336,9 +366,9 @@ def closed_loop_metrics(run: ClosedLoopRun, closed: ClosedLoopRun, band: float) 
         "closed_amplitude": ref[-1],
         "reduction_pct": float(segments.reduction_pct.iloc[-1]),
         "min_segment_reduction_pct": float(segments.reduction_pct.min()),
-        "max_delay_s": float(np.nanmax([d for _, d in delays])) if delays else math.nan,
-        "max_detection_s": float(np.nanmax([d for d, _ in delays])) if delays else math.nan,
-        "settle_s": float(np.nanmax(settle)) if np.isfinite(settle).any() else math.nan,
+        "max_delay_s": _largest([d for _, d in delays]),
+        "max_detection_s": _largest([d for d, _ in delays]),
+        "settle_s": _largest(settle),
         "moves": len(commands),
         "final_height": float(run.trajectory.schedule.at(run.trajectory.t_end)),
         "max_compute_s": float(commands.compute_s.max()) if len(commands) else 0.0,

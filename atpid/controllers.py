@@ -290,7 +290,7 @@ def controller_model(plant: Plant, control: ControlSettings) -> Plant:
 def make_controller(
     mode: str,
     plant: Plant,
-    control: ControlSettings,
+    control: ControlSettings = ControlSettings(),
     *,
     height: float | None = None,
     decision: DecisionSettings = DecisionSettings(),

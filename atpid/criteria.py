@@ -10,6 +10,7 @@ A Complex Model run meets them when, in every vibration period after a transient
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -32,6 +33,7 @@ class CriteriaResult:
     """Outcome per checked period; ``met`` when every period passes every criterion."""
 
     periods: pd.DataFrame
+    start: str = "the run given"  # which run was judged, from which start
 
     @property
     def met(self) -> bool:
@@ -45,7 +47,12 @@ class CriteriaResult:
         return [name for name in CRITERIA if not self.periods[name].all()]
 
     def summary(self) -> str:
-        return "met" if self.met else "failed: " + ", ".join(self.failed)
+        """One line: which run, over how many periods, and the verdict."""
+        verdict = "met" if self.met else "failed: " + ", ".join(self.failed)
+        return f"Eqs. (1)-(5) over {len(self.periods)} periods of {self.start}: {verdict}"
+
+    def __repr__(self) -> str:
+        return f"CriteriaResult({self.summary()})"
 
 
 def check_impacts(
@@ -132,11 +139,21 @@ def check_run(
     phase_after: float = 0.25,
     gamma: float = 0.1,
 ) -> CriteriaResult:
-    """Eqs. (1)-(5) on a Complex Model run, over the periods after ``transient_periods``."""
-    from .complex_model import Trajectory  # the run's own module imports this one
+    """Eqs. (1)-(5) on a Complex Model run, over the periods after ``transient_periods``; the
+    result says which run it judged (``start``). ``atpid.check_height`` judges a height in the
+    decision's own run, from the common start, as ``criteria_at_h_opt`` does.
 
+    Parameters
+    ----------
+    run : Trajectory
+        A Complex Model run (``atpid.simulate``).
+    transient_periods : float
+        Periods at the start of the run left unjudged.
+    phase_before, phase_after, gamma : float
+        The criteria's tolerances (``pca.phase_before``, ``pca.phase_after``, ``pca.gamma``).
+    """
     require_instance("run", run, Trajectory)
-    return check_impacts(
+    result = check_impacts(
         run.impacts,
         beam_zero_crossings(run),
         run.period,
@@ -146,3 +163,12 @@ def check_run(
         phase_after=phase_after,
         gamma=gamma,
     )
+    return dataclasses.replace(result, start=_start_of(run))
+
+
+def _start_of(run) -> str:
+    rest = run.plant.rest_state()
+    state = np.array([run.x_s[0], run.v_s[0], run.x_g[0], run.v_g[0]])
+    if np.allclose(state, rest, rtol=0, atol=1e-12):
+        return f"the run from rest at t0 = {run.t0:g} s (to {run.t_end:g} s)"
+    return f"the run from its own state at t0 = {run.t0:.4g} s (to {run.t_end:g} s)"

@@ -37,6 +37,7 @@ from .criteria import check_run
 from .objective import ObjectiveSettings, steady_amplitude
 from .plant import Plant
 from .predictive_control import DecisionSettings, PCASettings, check_decision_runs, optimise_height
+from .predictor import load_predictor
 from .ranges import check, check_fields
 from .settings import require_bool, require_instance
 from .simplified_model import (
@@ -213,13 +214,12 @@ class OperatingPoint:
         self._check_size(plant)
         self._check_resolvable(plant, amplitudes)
         if self.pca.start == "learned" and self.decides:
-            from .predictor import shipped_predictor
-
+            predictor = load_predictor(self.pca.predictor)
             model = controller_model(plant, self.control)
             f = excitation_frequency(model, self.frequency)
             for key, a in amplitudes:  # the learned start refuses outside its domain, before any work
                 try:
-                    shipped_predictor().predict_for(model, a, key=key, frequency=f)
+                    predictor.predict_for(model, a, key=key, frequency=f)
                 except ValueError as exc:
                     error = self.control.model_stiffness_error
                     if error == 0 or "plant.stiffness" not in str(exc):

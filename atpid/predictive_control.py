@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
+import os
 import time
 from dataclasses import asdict, dataclass, field
 
@@ -26,6 +27,7 @@ from .complex_model import SolverSettings, Trajectory, check_run_memory, check_s
 from .criteria import CriteriaResult, check_run
 from .objective import Objective, ObjectiveSettings, steady_amplitude
 from .plant import Plant
+from .predictor import HeightPredictor, load_predictor
 from .ranges import check_fields, warn_ignored
 from .settings import require_instance
 from .simplified_model import (
@@ -56,6 +58,8 @@ class PCASettings:
     learned_step, learned_runs : the learned start's search: it brackets the prediction at
         ``1 +- learned_step`` and closes in by golden sections, ``learned_runs`` CM runs at most
         (the prediction itself is one of them, so the decision is never worse than it).
+    predictor : the predictor file a learned start reads (``python -m pipelines.train_predictor``
+        writes one); None: the one shipped for the paper's plant. Only with ``start="learned"``.
     """
 
     cm_duration: float = 5.0
@@ -69,11 +73,20 @@ class PCASettings:
     start: str = "pca"
     learned_step: float = 0.03
     learned_runs: int = 6
+    predictor: str | None = None
 
     def __post_init__(self) -> None:
         if self.start not in STARTS:
             raise ValueError(f"pca.start={self.start!r}: must be one of {', '.join(STARTS)}")
         check_fields(self, "pca")
+        if self.predictor is not None:
+            if not isinstance(self.predictor, (str, os.PathLike)) or not str(self.predictor):
+                raise ValueError(f"pca.predictor={self.predictor!r}: must be a predictor file's path")
+            if self.start != "learned":
+                raise ValueError(
+                    f"pca.predictor={str(self.predictor)!r}: read only by a learned start; set pca.start=learned too"
+                )
+            object.__setattr__(self, "predictor", str(self.predictor))
         if self.start == "pca":
             warn_ignored(self, "pca", "pca.start=pca", ("learned_step", "learned_runs"))
         else:
@@ -318,6 +331,33 @@ class OptimisationResult:
         """Error of the bare Eq. (15) height, |h_pred - h_opt| / h_opt 100 %."""
         return 100 * abs(self.h_pred - self.h_opt) / self.h_opt
 
+    def __repr__(self) -> str:
+        return (
+            f"OptimisationResult({self.status}: h_opt = {self.h_opt:.4g} m, d = {self.efficiency_pct:.1f} % "
+            f"at A = {self.amplitude:g} m, mu = {self.grain_mass:g}, g = {self.gravity:g} m/s^2; "
+            f"{self.cm_runs} CM runs)"
+        )
+
+    def summary(self) -> str:
+        """The decision in a few lines, with units: what predicted, looped and searched gave."""
+        start = "the PCA loop" if self.start == "pca" else "the height predictor (no loop)"
+        lines = [
+            f"height decision at A = {self.amplitude:g} m, mu = {self.grain_mass:g}, g = {self.gravity:g} m/s^2, "
+            f"f = {self.frequency:.4g} Hz: {self.status}",
+            f"  Simplified Model: A_pred = {self.a_pred:.4g} m, h_pred = {self.h_pred:.4g} m (Eq. 15)"
+            + (" (clamped)" if self.h_pred_clamped else ""),
+            f"  start, from {start}: h = {self.h_pca:.4g} m ({self.loop_outcome})",
+            f"  search ({self.search}): h_opt = {self.h_opt:.4g} m, X_od = {self.x_od:.4g} m "
+            f"against X_ud = {self.x_ud:.4g} m: d = {self.efficiency_pct:.1f} %",
+            f"  measure: {self.measure}",
+            "  criteria (Eqs. 1-5) in h_opt's run from the common start: "
+            + ("met" if self.criteria_at_h_opt else "failed: " + ", ".join(self.failed_at_h_opt)),
+            f"  cost: {self.cm_runs} CM runs, {self.simulated_s:.3g} s simulated, {1e3 * self.compute_s:.0f} ms",
+        ]
+        if self.message:
+            lines.append(f"  note: {self.message}")
+        return "\n".join(lines)
+
     def to_row(self) -> dict[str, object]:
         row = {k: v for k, v in asdict(self).items() if k not in ("iterations", "candidates")}
         row.update(efficiency_pct=self.efficiency_pct, error_pct=self.error_pct, error_pred_pct=self.error_pred_pct)
@@ -490,10 +530,8 @@ def learned_start(plant: Plant, amplitude: float, frequency: float, predictor=No
     """The search's start from the height predictor (``pca.start=learned``): no loop runs.
     ``predictor`` defaults to the one shipped for the paper's plant; a plant or an amplitude
     outside its domain raises ``ValueError`` naming the parameter."""
-    from .predictor import HeightPredictor, shipped_predictor
-
     require_instance("predictor", predictor, HeightPredictor, optional=True)
-    predictor = predictor if predictor is not None else shipped_predictor()
+    predictor = predictor if predictor is not None else load_predictor(None)
     h = predictor.predict_for(plant, amplitude, frequency=frequency)
     message = f"the search starts from the height predictor's {h:.4g} m ({predictor.name}); no PCA loop ran"
     return LoopResult(h, LoopOutcome.LEARNED, [], message, math.nan, [])
@@ -516,6 +554,37 @@ def search_height(measure: Objective, h_start: float, plant: Plant, settings: De
     if tuning.method == "paper":
         return precise_tuning(measure, h_start, settings=tuning, bounds=bounds)
     return cliff_search(measure, h_start, settings=tuning, bounds=bounds)
+
+
+def check_height(
+    plant: Plant,
+    amplitude: float,
+    height: float,
+    settings: DecisionSettings = DecisionSettings(),
+    *,
+    frequency: float | None = None,
+) -> CriteriaResult:
+    """Eqs. (1)-(5) at ``height`` in the run that the decision judges it by: from the common
+    start (the analytic first-cycle state), as ``criteria_at_h_opt`` is judged; a run from rest
+    (``check_run(simulate(...))``) may differ in its first periods.
+
+    Parameters
+    ----------
+    plant : Plant
+    amplitude : float
+        Base excitation amplitude A (m).
+    height : float
+        The container height to judge (m).
+    settings : DecisionSettings
+        The decision's settings (its measure's run length, the criteria's tolerances).
+    frequency : float, optional
+        Excitation frequency (Hz); the closed damper's resonance by default.
+    """
+    require_instance("settings", settings, DecisionSettings)
+    measure = tuning_objective(plant, amplitude, settings, frequency=frequency)
+    result = check_run(measure.run(height), **criteria_settings(settings.pca))
+    start = f"the decision's run at h = {height:.4g} m from the common start (the first-cycle state at t0 = "
+    return dataclasses.replace(result, start=f"{start}{measure.t0:.4g} s)")
 
 
 def check_decision_runs(settings: DecisionSettings, frequency: float) -> None:
@@ -562,16 +631,28 @@ def optimise_height(
     frequency : float, optional
         Excitation frequency in Hz; default the closed-damper resonance, Eq. (19).
     predictor : HeightPredictor, optional
-        With ``settings.pca.start="learned"``, the predictor to start from (default: the one
-        shipped for the paper's plant).
+        With ``settings.pca.start="learned"`` (and only then: without it, it is refused), the
+        predictor to start from; default ``settings.pca.predictor``'s file, else the one
+        shipped for the paper's plant.
 
-    ``status`` is ``ok`` when a height with a finite response was found, ``failed`` otherwise;
-    ``loop_outcome`` says how the loop ended and ``criteria_at_h_opt`` whether Eqs. (1)-(5)
-    hold in h_opt's own run.
+    Returns
+    -------
+    OptimisationResult
+        Its ``status`` is ``ok`` when a height with a finite response was found, ``failed``
+        otherwise; ``loop_outcome`` says how the loop ended and ``criteria_at_h_opt`` whether
+        Eqs. (1)-(5) hold in h_opt's own run. ``summary()`` says it in a few lines.
     """
     require_instance("plant", plant, Plant)
     require_instance("settings", settings, DecisionSettings)
+    require_instance("predictor", predictor, HeightPredictor, optional=True)
     pca = settings.pca
+    if predictor is not None and pca.start != "learned":
+        raise ValueError(
+            "predictor=: read only by a learned start; pass settings=atpid.DecisionSettings("
+            "atpid.PCASettings(start='learned')) too"
+        )
+    if pca.start == "learned" and predictor is None:
+        predictor = load_predictor(pca.predictor)
     f = excitation_frequency(plant, frequency)
     check_decision_runs(settings, f)
     compile_kernels()  # compute_s times the decision, never a one-off compile

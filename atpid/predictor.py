@@ -122,7 +122,9 @@ class HeldOut:
     def response_ratio(self) -> np.ndarray:
         return (self.frame.x_predicted / self.frame.x_dense).to_numpy()
 
-    def summary(self) -> dict[str, float]:
+    def figures(self) -> dict[str, float]:
+        """The record as numbers: points, median, 95th percentile and largest height error (%),
+        and the share of points whose response is within 3 % of the dense scan's best."""
         err, ratio = self.height_error_pct, self.response_ratio
         return {
             "points": int(len(err)),
@@ -131,6 +133,20 @@ class HeldOut:
             "max_error_pct": float(err.max()),
             "within_3pct_response": float(np.mean(ratio <= 1.03)),
         }
+
+    def summary(self) -> str:
+        """The record in a few lines."""
+        f = self.figures()
+        return (
+            f"held-out record: {f['points']} points labelled by dense scans\n"
+            f"  height error: median {f['median_error_pct']:.2f} %, 95th percentile {f['p95_error_pct']:.2f} %, "
+            f"largest {f['max_error_pct']:.2f} %\n"
+            f"  response within 3 % of the best at {100 * f['within_3pct_response']:.0f} % of the points"
+        )
+
+    def __repr__(self) -> str:
+        f = self.figures()
+        return f"HeldOut({f['points']} points, median height error {f['median_error_pct']:.2f} %)"
 
 
 @dataclass
@@ -151,6 +167,25 @@ class HeightPredictor:
     max_height: float = math.inf
     heldout: HeldOut | None = field(default=None, repr=False)
     name: str = "a fitted predictor"
+
+    def __repr__(self) -> str:
+        (a0, a1), (m0, m1), (g0, g1) = (self.domain[k] for k in AXES)
+        return f"HeightPredictor({self.kind}, {self.name}: A {a0:g}-{a1:g} m, mu {m0:g}-{m1:g}, g {g0:g}-{g1:g} m/s^2)"
+
+    def summary(self) -> str:
+        """What the predictor is for and how good it is, in a few lines."""
+        (a0, a1), (m0, m1), (g0, g1) = (self.domain[k] for k in AXES)
+        lines = [
+            f"height predictor ({self.kind}), {self.name}",
+            f"  domain: A {a0:g} to {a1:g} m, mu {m0:g} to {m1:g}, g {g0:g} to {g1:g} m/s^2, at the resonance",
+            f"  plant: k_s {self.plant['stiffness']:g} N/m, c_s {self.plant['damping']:g} N s/m, "
+            f"m_s {self.plant['beam_mass']:g} kg, r {self.plant['grain_radius']:g} m",
+            f"  map's code: {self.source[:16] or 'unknown'}",
+        ]
+        lines += (
+            ["  " + line for line in self.heldout.summary().splitlines()] if self.heldout else ["  no held-out record"]
+        )
+        return "\n".join(lines)
 
     # --- fitting ---------------------------------------------------------------------------
     @classmethod
@@ -295,7 +330,7 @@ class HeightPredictor:
             "domain": self.domain,
             "source": self.source,
             "max_height": self.max_height,
-            "heldout": None if self.heldout is None else self.heldout.summary(),
+            "heldout": None if self.heldout is None else self.heldout.figures(),
         }
         arrays = {f"param_{k}": np.asarray(v) for k, v in self.params.items()}
         if self.heldout is not None:
@@ -382,7 +417,7 @@ class HeightPredictor:
     @property
     def recorded(self) -> dict | None:
         """The held-out summary as the file records it."""
-        return None if self.heldout is None else self.heldout.summary()
+        return None if self.heldout is None else self.heldout.figures()
 
 
 @functools.cache
@@ -393,13 +428,44 @@ def shipped_predictor() -> HeightPredictor:
     return predictor
 
 
-@functools.cache
 def shipped_digest() -> str:
     """The shipped predictor file's SHA-256 (16 hex digits): a learned start's decisions depend
     on it as on the code (a sweep keys such points on it)."""
+    return file_digest(SHIPPED)
+
+
+def file_digest(path: str | Path) -> str:
+    """A predictor file's SHA-256 (16 hex digits), read once per file version."""
+    path = Path(path)
+    stat = path.stat()
+    return _digest(str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+
+
+@functools.lru_cache(maxsize=64)
+def _digest(path: str, mtime_ns: int, size: int) -> str:
     import hashlib
 
-    return hashlib.sha256(SHIPPED.read_bytes()).hexdigest()[:16]
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+
+
+def load_predictor(path: str | Path | None) -> HeightPredictor:
+    """The predictor a decision starts from: the file at ``path`` (``pca.predictor``), loaded
+    once per file version, or the shipped one where ``path`` is None: the one place the
+    default is resolved."""
+    if path is None:
+        return shipped_predictor()
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"pca.predictor={str(path)!r}: no such file (python -m pipelines.train_predictor makes one)")
+    stat = path.stat()
+    return _loaded(str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+
+
+@functools.lru_cache(maxsize=16)
+def _loaded(path: str, mtime_ns: int, size: int) -> HeightPredictor:
+    predictor = HeightPredictor.load(path)
+    predictor.name = f"the predictor in {path}"
+    return predictor
 
 
 def predict_optimal_height(plant: Plant, amplitude: float) -> float:
@@ -413,75 +479,6 @@ def predict_optimal_height(plant: Plant, amplitude: float) -> float:
     if not isinstance(plant, Plant):
         raise TypeError(f"plant={plant!r}: must be an atpid.Plant")
     return shipped_predictor().predict_for(plant, amplitude)
-
-
-# --- held-out labels: dense scans -------------------------------------------------------------
-DENSE_HEIGHTS = 120  # the dense scan's heights, geometric over 0.4-2.5 h_PCA (reports/benchmark.md)
-REFINE_HEIGHTS = 11  # then evenly between the best height's two neighbours
-
-
-def dense_label(plant: Plant, amplitude: float) -> dict[str, float]:
-    """The optimal height at one point by a dense scan: ``DENSE_HEIGHTS`` heights geometric
-    from 0.4 to 2.5 times the default decision's h_PCA (within [2r, max_height]), then
-    ``REFINE_HEIGHTS`` between the best one's neighbours; each judged by the robust measure
-    from the common start. Returns the point, h_dense and x_dense (its response)."""
-    from .predictive_control import optimise_height, tuning_objective
-    from .tuning import brute_force_scan
-
-    h_pca = optimise_height(plant, amplitude).h_pca
-    objective = tuning_objective(plant, amplitude)
-    lo, hi = max(0.4 * h_pca, plant.closed_height), min(2.5 * h_pca, plant.max_height)
-    heights = np.geomspace(lo, hi, DENSE_HEIGHTS)
-    coarse = brute_force_scan(objective, heights)
-    k = int(np.searchsorted(heights, coarse.height))
-    fine = np.linspace(heights[max(k - 1, 0)], heights[min(k + 1, len(heights) - 1)], REFINE_HEIGHTS + 2)[1:-1]
-    refined = brute_force_scan(objective, fine)
-    best = refined if refined.response_amplitude < coarse.response_amplitude else coarse
-    return {
-        "amplitude": float(amplitude),
-        "grain_mass": plant.grain_mass,
-        "gravity": plant.gravity,
-        "h_dense": best.height,
-        "x_dense": best.response_amplitude,
-        "h_pca": h_pca,
-    }
-
-
-def heldout_points(domain: dict[str, tuple[float, float]], count: int, seed: int) -> pd.DataFrame:
-    """``count`` points drawn at random in the domain: A log-uniform, mu and g uniform (so
-    gravities fall between a map's levels), from ``seed``."""
-    rng = np.random.default_rng(seed)
-    (a_lo, a_hi), (m_lo, m_hi), (g_lo, g_hi) = (domain[k] for k in AXES)
-    return pd.DataFrame(
-        {
-            "amplitude": np.exp(rng.uniform(math.log(a_lo), math.log(a_hi), count)),
-            "grain_mass": rng.uniform(m_lo, m_hi, count),
-            "gravity": rng.uniform(g_lo, g_hi, count),
-        }
-    )
-
-
-def response_at(plant: Plant, amplitude: float, height: float) -> float:
-    """The robust response (m) at ``height``, judged as the dense scan judges its heights."""
-    from .predictive_control import tuning_objective
-
-    return tuning_objective(plant, amplitude)(height)
-
-
-def evaluate(predictor: HeightPredictor, labels: pd.DataFrame, plant: Plant, n_jobs: int = 1) -> HeldOut:
-    """The predictor on dense-scan labels (``dense_label`` rows): its heights and the robust
-    response at each; ``plant`` gives the dynamics and max_height (its mu and g are replaced)."""
-    from joblib import Parallel, delayed
-
-    h = predictor.predict(labels.amplitude, labels.grain_mass, labels.gravity)
-    plants = [plant.replace(grain_mass=m, gravity=g) for m, g in zip(labels.grain_mass, labels.gravity, strict=True)]
-    heights = np.clip(h, plant.closed_height, plant.max_height)
-    jobs = (delayed(response_at)(p, a, x) for p, a, x in zip(plants, labels.amplitude, heights, strict=True))
-    x = Parallel(n_jobs=n_jobs, prefer="threads")(jobs)
-    kept = [c for c in ("amplitude", "grain_mass", "gravity", "h_dense", "x_dense", "h_pca") if c in labels]
-    frame = labels[kept].reset_index(drop=True).copy()
-    frame["h_predicted"], frame["x_predicted"] = heights, np.asarray(x, float)
-    return HeldOut(frame)
 
 
 # --- the map as a grid ------------------------------------------------------------------------

@@ -38,6 +38,11 @@ def fault_line(exc: OSError) -> str:
     return f"{' -> '.join(str(n) for n in names)}: {cause}" if names else cause
 
 
+def counted(n: int, noun: str) -> str:
+    """``1 point``, ``3 points``: a count with its noun, singular or plural."""
+    return f"{n:,} {noun}{'' if n == 1 else 's'}"
+
+
 def one_line(text: object) -> str:
     return " ".join(str(text).split())
 

@@ -37,7 +37,8 @@ from pathlib import Path
 import pandas as pd
 import pyarrow.parquet as pq
 
-from .execute import Done, Progress, chunked, counted, fresh_tally, run_chunk
+from .cli import counted
+from .execute import Done, Progress, chunked, fresh_tally, run_chunk
 from .lifecycle import TimeLimit, raise_terminated, raise_time_limit
 from .point import Point
 from .store import ROWS
@@ -129,7 +130,7 @@ class Cluster:
         return f"submitit ({self.kind})"
 
     def task_size(self, n: int) -> int:
-        return self.points_per_task or max(1, math.ceil(n / (os.cpucounted() or 1)))
+        return self.points_per_task or max(1, math.ceil(n / (os.cpu_count() or 1)))
 
     def run(self, root: Path, points: Sequence[Point], progress: Progress) -> Iterator[list[Done]]:
         import submitit

@@ -38,6 +38,7 @@ from joblib.externals.loky.backend import resource_tracker as loky_tracker
 from atpid.complex_model import JOB_MEMORY
 from atpid.operating_point import PointResult, run_point
 
+from .cli import counted
 from .lifecycle import pause
 from .point import Point
 from .results import UNKEYED, pid_alive, summary_line
@@ -559,11 +560,6 @@ class Pool:
             workers.close(killed)
             if not killed and not KEEP_WORKERS:
                 shutdown_workers()
-
-
-def counted(n: int, noun: str) -> str:
-    """``1 point``, ``3 points``."""
-    return f"{n:,} {noun}{'' if n == 1 else 's'}"
 
 
 KEEP_WORKERS = False  # a batch of sweeps in one process (pipelines.paper) keeps its workers between them

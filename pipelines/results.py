@@ -218,10 +218,16 @@ def config_hash(config) -> str:
     data = {k: v for k, v in config.items() if k not in unkeyed}
     if "record" in data:
         data["record"] = {k: v for k, v in data["record"].items() if k not in RECORD_UNKEYED}
-    if data.get("pca", {}).get("start") == "learned":  # the predictor's file decides too
-        from atpid.predictor import shipped_digest
+    pca = data.get("pca", {})
+    if "predictor" in pca:  # the file's contents key the point, not its path (None: keys as before)
+        path = pca["predictor"]
+        data["pca"] = {k: v for k, v in pca.items() if k != "predictor"}
+    else:
+        path = None
+    if pca.get("start") == "learned":  # the predictor's file decides too
+        from atpid.predictor import file_digest, shipped_digest
 
-        data["predictor"] = shipped_digest()
+        data["predictor"] = shipped_digest() if path is None else file_digest(path)
     return hashlib.sha256(dumps(data).encode()).hexdigest()[:16]
 
 

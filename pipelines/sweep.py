@@ -31,10 +31,10 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from .cli import BAD_INPUT, COMPLETE, FAILED_ROWS, INCOMPLETE
+from .cli import BAD_INPUT, COMPLETE, FAILED_ROWS, INCOMPLETE, counted
 from .cluster import TasksLost
 from .config import register
-from .execute import SWEEP_PID, Progress, counted, kill_workers, landing, run_chunk
+from .execute import SWEEP_PID, Progress, kill_workers, landing, run_chunk
 from .launchers import dispatcher
 from .lifecycle import INTERRUPTED, Terminated, cleaning_up, exit_code, pause, terminable
 from .plan import BadInput, Planner, single_point

@@ -3,7 +3,7 @@
 The map is a sweep of decisions over (A, mu, g) for one plant (``+experiment=design_map``,
 or the same over another plant's ``plant.*``). The predictor is fitted on its ``h_opt``, then
 judged on ``--heldout`` points drawn at random in its domain and labelled by dense scans
-(``atpid.predictor.dense_label``; cached in ``<map>/heldout.parquet``, reused while the code,
+(``atpid.labelling.dense_label``; cached in ``<map>/heldout.parquet``, reused while the code,
 the count and the seed are the same). The file records the plant, the domain, the map's code,
 and that held-out error. Use it with ``atpid.HeightPredictor.load(path)``, then
 ``predictor.predict(A, mu, g)`` or ``atpid.optimise_height(plant, A, settings, predictor=...)``
@@ -99,7 +99,7 @@ def labels(sweep_dir: Path, predictor, plant, count: int, seed: int, n_jobs: int
     """The held-out points' dense-scan labels, computed once per code, count and seed."""
     from joblib import Parallel, delayed
 
-    from atpid.predictor import dense_label, heldout_points
+    from atpid.labelling import dense_label, heldout_points
     from pipelines.execute import kill_workers
     from pipelines.results import source_hash
 
@@ -145,7 +145,8 @@ def _cached(path: Path) -> pd.DataFrame | None:
 
 def train(sweep_dir: Path, kind: str, count: int, seed: int, n_jobs: int = 2):
     """Fit, label the held-out points, evaluate: the predictor with its held-out record."""
-    from atpid.predictor import HeightPredictor, evaluate
+    from atpid.labelling import evaluate
+    from atpid.predictor import HeightPredictor
 
     table, plant = read_map(sweep_dir)
     source = str(table.source_hash.iloc[0]) if "source_hash" in table else ""

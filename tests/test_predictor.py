@@ -8,7 +8,8 @@ import pandas as pd
 import pytest
 
 import atpid
-from atpid.predictor import KINDS, HeightPredictor, dense_label, shipped_predictor
+from atpid.labelling import dense_label
+from atpid.predictor import KINDS, HeightPredictor, shipped_predictor
 
 PAPER = atpid.Plant(grain_mass=0.1, max_height=60.0)
 

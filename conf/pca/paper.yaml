@@ -10,3 +10,4 @@ fixed_point_tolerance: 0.01   # stop when Eq. (39) returns the same height withi
 start: pca                   # pca: the search starts from the loop | learned: from the height predictor (no loop)
 learned_step: 0.03           # learned start: bracket the prediction at 1 +- 3 %
 learned_runs: 6              # learned start: CM runs of the search at most (the prediction is one)
+predictor: null              # learned start: a predictor file (train_predictor writes one); null: the shipped one

@@ -82,7 +82,7 @@ def vectorised_per_s(predictor, n: int = 100_000) -> float:
 
 def learned_decision(point) -> dict:
     """One study point: the learned-start decision and the default one, against a dense scan."""
-    from atpid.predictor import dense_label
+    from atpid.labelling import dense_label
 
     amplitude, mu, g, h_max = point
     plant = atpid.Plant(grain_mass=mu, gravity=g, max_height=h_max)
@@ -129,7 +129,8 @@ def schedule_runs(measured_delay: bool) -> dict[str, dict]:
 def bench_predictor(args) -> str:
     from joblib import Parallel, delayed
 
-    from atpid.predictor import KINDS, HeightPredictor, evaluate
+    from atpid.labelling import evaluate
+    from atpid.predictor import KINDS, HeightPredictor
     from pipelines.train_predictor import HELDOUT, SEED, labels, read_map
 
     atpid.compile_kernels()

@@ -16,7 +16,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..cli import BadArgument, guarded
+from ..cli import BadArgument, counted, guarded
 from .closed_loops import closed_loop_figures, controller_figure, response_figure
 from .design_map import design_map_figures
 from .load import DECIDING, load, paper_mode, tagged, trace
@@ -74,4 +74,4 @@ def main(argv: list[str] | None = None) -> None:
     singles = [*out.glob("*.png"), *out.glob(f"*.{args.format}")]
     written += sorted({p for p in singles if p.stem in PAPER_FIGURE and p not in written})
     path = summary(data, written, out)
-    print(f"{len(written)} figures and {path} written to {out}")
+    print(f"{counted(len(written), 'figure')} and {path} written to {out}")

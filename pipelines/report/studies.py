@@ -22,6 +22,8 @@ def sensitivity_figures(model: pd.DataFrame, out: Path, suffix: str = "") -> lis
     several studies share points, e.g. the robustness study's, and agree on them). With
     ``suffix`` (the paper-mode rows) the file names and titles say so."""
     written: list[Path] = []
+    if "h_opt" not in model or model.h_opt.isna().all():  # no decision among the rows (a schedule, closed loops)
+        return written
     tag = " [paper's tuning and measure]" if suffix else ""
     ok = model[model.h_opt.notna()].drop_duplicates(["amplitude", "grain_mass", "gravity"], keep="last")
     outcome = ok.loop_outcome if "loop_outcome" in ok else pd.Series("criteria_met", index=ok.index)

@@ -41,8 +41,10 @@ def reference_values(data: pd.DataFrame) -> dict[str, Ours]:
     points for: the default search and robust measure, and the paper's tuning and measure
     where a sweep ran them; a design map's rows (beyond the paper) are not among them."""
     data = untagged(data, "design_map")
-    model = data[data.control_mode.isin(DECIDING) & ~paper_mode(data)]
-    reproduced = data[data.control_mode.isin(DECIDING) & paper_mode(data)]
+    # rows with a decision of their own (a model-mode closed loop under a schedule has none)
+    decided = data.control_mode.isin(DECIDING) & (data["h_opt"].notna() if "h_opt" in data else False)
+    model = data[decided & ~paper_mode(data)]
+    reproduced = data[decided & paper_mode(data)]
     out: dict[str, Ours] = {}
 
     def at(frame, case):

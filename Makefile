@@ -48,6 +48,7 @@ benchmark: $(STAMP)
 
 # The documentation site (mkdocs, material theme, the API reference from the docstrings) into
 # build/site/; --strict: a broken link or reference fails the build. Its own extra, installed once.
+# Then the docs' code blocks run (tests/test_docs.py, marker docs; about 2 min on two cores).
 DOCS_STAMP := $(VENV)/.docs-installed
 $(DOCS_STAMP): $(STAMP) pyproject.toml
 	$(PY) -m pip install --progress-bar off -q -e '.[docs]'
@@ -55,7 +56,8 @@ $(DOCS_STAMP): $(STAMP) pyproject.toml
 
 docs: $(DOCS_STAMP)
 	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet
-	@echo "docs: build/site/index.html"
+	@echo "docs: build/site/index.html; now every code block of the tutorial and the how-to pages, at small size"
+	$(PY) -m pytest -q -n 2 -m docs tests/test_docs.py
 
 lint: $(STAMP)
 	$(PY) -m ruff check .

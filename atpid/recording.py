@@ -40,6 +40,7 @@ log = logging.getLogger(__name__)
 TIMELINE = "sim_time"
 DEFAULT_URL = "rerun+http://127.0.0.1:9876/proxy"
 CONTAINER_HALF_WIDTH = 0.03  # m, drawn size of the container's plates
+BEAM_DRAWN = 0.15  # m, the beam's drawn length (a schematic: the container is the view's subject)
 
 
 @functools.cache
@@ -52,7 +53,19 @@ def blueprint() -> rrb.Blueprint:
                 rrb.TextLogView(origin="events", name="impacts and commands"),
                 row_shares=[3, 1],
             ),
-            rrb.Spatial3DView(origin="world", name="container"),
+            # framed on the container and following its floor: the beam's arrow would otherwise
+            # set the scale, leaving the plates a few pixels wide on an empty grid
+            rrb.Spatial3DView(
+                origin="world",
+                name="container",
+                line_grid=rrb.LineGrid3D(visible=False),
+                eye_controls=rrb.EyeControls3D(
+                    position=[0.35, -0.55, 0.25],
+                    look_target=[0.0, 0.0, 0.15],
+                    eye_up=[0.0, 0.0, 1.0],
+                    tracking_entity="world/container/floor",
+                ),
+            ),
             column_shares=[3, 2],
         ),
         collapse_panels=True,
@@ -203,7 +216,9 @@ def log_samples(rec: rr.RecordingStream, s: dict[str, np.ndarray], grain_radius:
     rec.send_columns(
         "world/beam",
         indexes=times,
-        columns=rr.Arrows3D.columns(origins=np.c_[zeros - 0.5, zeros, u], vectors=np.c_[zeros + 0.5, zeros, x_s - u]),
+        columns=rr.Arrows3D.columns(
+            origins=np.c_[zeros - BEAM_DRAWN, zeros, u], vectors=np.c_[zeros + BEAM_DRAWN, zeros, x_s - u]
+        ),
     )
     return len(t)
 

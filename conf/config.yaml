@@ -26,6 +26,15 @@ resume: same_code        # re-run into a name: same_code skips points this code 
 figures: [sensitivity, tuning, closed_loops, controllers]   # what the report draws from it (pipelines.config.FIGURES)
 
 hydra:
+  # one voice for a sweep and a single run: the same prefix, the level where it is not INFO's
+  hydra_logging:
+    formatters:
+      simple:
+        format: "[%(asctime)s][atpid] %(message)s"
+  job_logging:
+    formatters:
+      simple:
+        format: "[%(asctime)s][atpid] %(message)s"
   run:
     dir: data/runs/${name}
   sweep:

@@ -107,6 +107,7 @@ CHOICES = {
     "objective.measure": " | ".join(atpid.objective.MEASURES) + " (the measure that judges a height)",
     "pca.start": " | ".join(atpid.predictive_control.STARTS)
     + " (the search starts from the loop, or the learned predictor)",
+    "pca.predictor": "a predictor file for pca.start=learned (null: the shipped one; train_predictor writes one)",
     "tuning.method": " | ".join(atpid.tuning.METHODS) + " (the search after the loop)",
     "control.schedule": "[[t s, A m], ...]: the excitation by time (empty: amplitude throughout)",
     "control.measured_delay": "true: delay each decision by its wall-clock time (not reproducible)",

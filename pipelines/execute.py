@@ -506,7 +506,7 @@ class Pool:
 
     @property
     def name(self) -> str:
-        return f"{self.n_jobs} worker processes"
+        return f"up to {self.n_jobs} worker processes"
 
     def chunks(self, points: Sequence[Point]) -> list[list[Point]]:
         return chunked(points, self.points_per_chunk) if self.points_per_chunk else guided(points, self.n_jobs)
@@ -628,9 +628,18 @@ def worth_workers(n_left: int, seconds_per_point: float, n_jobs: int) -> bool:
 # --- progress ------------------------------------------------------------------------------
 
 
+def _columns(stream) -> int:
+    """The terminal's width, 0 where it cannot be known."""
+    try:
+        return os.get_terminal_size(stream.fileno()).columns
+    except (OSError, ValueError, AttributeError):
+        return 0
+
+
 class Progress:
-    """One bar for the whole sweep on a terminal (k/N, rate, ETA); elsewhere, a line every
-    ``every`` seconds with the same, so that a long point is never silent for longer."""
+    """One bar for the whole sweep on a terminal (k/N, rate, ETA); elsewhere, and on a terminal
+    of unknown size, a line every ``every`` seconds with the same, so that a long point is never
+    silent for longer. Interrupted, the bar goes: the line after it says how many rows were kept."""
 
     def __init__(self, total: int, label: str = "points", every: float = 5.0, stream=None):
         self.total, self.label, self.every = total, label, every
@@ -649,7 +658,7 @@ class Progress:
     def __enter__(self) -> Progress:
         if self.total == 0:
             return self
-        if self.stream.isatty():
+        if self.stream.isatty() and _columns(self.stream) > 0:  # a terminal of unknown size gets the lines
             from tqdm import tqdm
             from tqdm.contrib.logging import logging_redirect_tqdm
 
@@ -661,12 +670,14 @@ class Progress:
             self.thread.start()
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, kind, *exc) -> None:
         self.stop.set()
         if self.thread is not None:
             self.thread.join(timeout=1)
         if self.bar is not None:
             self.redirect.__exit__(None, None, None)
+            if kind is not None and not issubclass(kind, Exception):  # Ctrl-C: the count kept is said below
+                self.bar.leave = False
             self.bar.close()
 
     def advance(self, n: int = 1) -> None:

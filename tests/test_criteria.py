@@ -24,7 +24,7 @@ def optimal_sequence(n=10):
 def test_optimal_motion_meets_every_criterion():
     table, zc = optimal_sequence()
     result = check_impacts(table, zc, T, 0.0, 10 * T)
-    assert result.met and result.failed == [] and result.summary() == "met"
+    assert result.met and result.failed == [] and result.summary().endswith(": met")
     assert len(result.periods) == 10
     assert (result.periods.impacts == 2).all()
 

@@ -1,5 +1,6 @@
 """The documentation's code runs: every ``bash`` and ``python`` block of the tutorial and the
-how-to pages, in order, in an empty folder of its own per page, at small size (each sweep gets
+how-to pages (marker ``docs``: ``make docs`` runs them after building the site, and CI runs
+``make docs``), in order, in an empty folder of its own per page, at small size (each sweep gets
 ``SMALL`` unless the block says otherwise with ``<!-- small: k=v ... -->``). A block that cannot
 run here says why in a ``<!-- not run: ... -->`` comment just above it. And the README stays
 a README: at most 150 lines, nothing linked outside the repository."""
@@ -36,6 +37,7 @@ def small(line: str, overrides: list[str]) -> str:
     return f"{match.group(1)}{match.group(2)} {' '.join(extra)}{match.group(3)}"
 
 
+@pytest.mark.docs
 @pytest.mark.parametrize("page", PAGES, ids=[p.stem for p in PAGES])
 def test_every_block_of_the_page_runs(page, tmp_path):
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}", "HYDRA_FULL_ERROR": "0"}

@@ -375,10 +375,10 @@ def test_every_loop_outcome_is_reached(amplitude, grain_mass, settings, outcome)
 
 
 def test_the_loop_outcomes_are_one_vocabulary():
-    """The README's list and the table's column description are LoopOutcome's values."""
+    """The docs' list and the table's column description are LoopOutcome's values."""
     from pipelines.results import SCHEMA
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    readme = (Path(__file__).resolve().parents[1] / "docs" / "explanation" / "decision.md").read_text()
     listed = readme.split("**Loop outcome** (`loop_outcome`, one definition: `atpid.LoopOutcome`):", 1)[1]
     listed = listed.split("`criteria_at_h_opt`", 1)[0]
     values = {o.value for o in LoopOutcome}

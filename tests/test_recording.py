@@ -321,3 +321,18 @@ def test_a_port_whose_last_connection_just_closed_is_free(tmp_path):
         with pytest.raises(OSError):
             plain.bind(("127.0.0.1", port))
     assert _port_free("127.0.0.1", port)
+
+
+def test_the_3d_view_opens_framed_on_the_container():
+    """The container, not the beam's arrow, sets the 3-D view: the eye follows the floor, looks
+    at the container from a few tens of centimetres, and no empty grid is drawn."""
+    from atpid.recording import BEAM_DRAWN, CONTAINER_HALF_WIDTH, blueprint
+
+    view = blueprint().root_container.contents[1]
+    eye = view.properties["EyeControls3D"]
+    assert eye.tracking_entity.as_arrow_array().to_pylist() == ["world/container/floor"]
+    position = np.array(eye.position.as_arrow_array().to_pylist()[0])
+    target = np.array(eye.look_target.as_arrow_array().to_pylist()[0])
+    assert 5 * CONTAINER_HALF_WIDTH < np.linalg.norm(position - target) < 1.0
+    assert view.properties["LineGrid3D"].visible.as_arrow_array().to_pylist() == [False]
+    assert BEAM_DRAWN < 0.5  # the beam is a schematic, not the scale of the view

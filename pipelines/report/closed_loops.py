@@ -3,6 +3,7 @@ controllers side by side."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -70,41 +71,103 @@ def _response_page(panels: list, out: Path, written: list[Path], name: str, titl
     save(fig, out, name, written, layout=False)
 
 
-def controller_figure(data: pd.DataFrame, out: Path, written: list[Path]) -> None:
-    """For each sweep over two or more controllers: reduction, settling time and moves against
-    the sweep's axis (the parameter that varies most, else its cases), one series per controller."""
+FIGURE_FROM = 5  # points along the axis from which the controllers are drawn; fewer: a table
+
+
+def controller_sweeps(data: pd.DataFrame) -> list[tuple[str, pd.DataFrame, str | None]]:
+    """The sweeps over two or more controllers: (name, their closed-loop rows, the axis that
+    varies most, or None for the paper's cases or nothing but the controller)."""
     if "reduction_pct" not in data:  # no closed loop among the sweeps (decision-only rows, say)
-        return
+        return []
     runs = data[data.control_mode.isin(["measured", "model", "search"]) & data.reduction_pct.notna()]
-    sweeps = [name for name, d in runs.groupby("sweep") if d.control_mode.nunique() >= 2]
-    for sweep in sweeps:
-        d = runs[runs.sweep == sweep]
+    out = []
+    for sweep, d in runs.groupby("sweep"):
+        if d.control_mode.nunique() < 2:
+            continue
         varying = [k for k in ("amplitude", "grain_mass", "gravity") if d[k].nunique() > 1]
         cases = "case" in d and d["case"].notna().all() and d["case"].nunique() > 1
-        axis = max(varying, key=lambda k: d[k].nunique()) if varying and not cases else None
-        if axis is None:  # the paper's cases (each its own A and mu), or nothing but the controller
-            labels = d["case"] if cases else d.control_mode
-            order = sorted(labels.unique())
-            x, ticks = labels.map({lab: i for i, lab in enumerate(order)}), order
-        else:
-            x, ticks = d[axis], None
-        fig, axes = plt.subplots(1, 3, figsize=(11, 3.4))
+        out.append((sweep, d, max(varying, key=lambda k: d[k].nunique()) if varying and not cases else None))
+    return out
+
+
+def case_label(row: pd.Series) -> str:
+    """A point as a reader of the paper names it: its case (if any), A and mu."""
+    case = f"{row['case']}: " if isinstance(row.get("case"), str) else ""
+    return f"{case}A = {row.amplitude:g} m, μ = {row.grain_mass:g}"
+
+
+def settled(row: pd.Series) -> tuple[float, bool]:
+    """The settling time (s) and whether the run settled at all: a run that never settled, or
+    settled only in the last tenth of its segment, is censored at its segment's end."""
+    segments, series = trace(row, "segments"), trace(row, "time_series")
+    value = float(row.settle_s)
+    end = float(series.t.max()) if series is not None and len(series) else math.nan
+    if segments is None or not len(segments) or not math.isfinite(end):
+        return value, math.isfinite(value)
+    starts = segments.t_start.to_numpy(float)
+    lengths = np.diff(np.r_[starts, end])
+    if not math.isfinite(value):
+        return float(lengths.max()), False
+    k = int(np.nanargmax(segments.settle_s.to_numpy(float))) if "settle_s" in segments else len(lengths) - 1
+    return (float(lengths[k]), False) if value >= 0.9 * lengths[k] else (value, True)
+
+
+def controller_table(data: pd.DataFrame) -> str:
+    """The controllers side by side as tables (summary.md): reduction, settling time, moves."""
+    parts = []
+    for sweep, d, _ in controller_sweeps(data):
+        lines = [
+            f"**{sweep}**",
+            "",
+            "| point | controller | reduction (%) | settling time (s) | moves |",
+            "|---|---|---|---|---|",
+        ]
+        for _, row in d.sort_values(["amplitude", "grain_mass", "control_mode"]).iterrows():
+            time, ok = settled(row)
+            when = f"{time:.2f}" if ok else f"did not settle (> {time:.1f})"
+            lines.append(
+                f"| {case_label(row)} | {row.control_mode} | {row.reduction_pct:.1f} | {when} | {int(row.moves)} |"
+            )
+        parts.append("\n".join(lines))
+    return "\n\n".join(parts)
+
+
+def controller_figure(data: pd.DataFrame, out: Path, written: list[Path]) -> None:
+    """For each sweep over two or more controllers with at least ``FIGURE_FROM`` points along
+    its axis: reduction (on 0-100 %), settling time (a run that did not settle drawn open at
+    its segment's end) and moves against the axis, one series per controller. Fewer points are
+    the summary's table (``controller_table``)."""
+    sweeps = controller_sweeps(data)
+    for sweep, d, axis in sweeps:
+        if axis is None or d[axis].nunique() < FIGURE_FROM:
+            continue
+        fig, axes = plt.subplots(1, 3, figsize=(11, 3.6))
+        censored_seen = False
         for (mode, rows), marker in zip(d.groupby("control_mode"), "osd^", strict=False):
-            xs = x.loc[rows.index]
-            order = np.argsort(xs.to_numpy())
-            for ax, column in zip(axes, ("reduction_pct", "settle_s", "moves"), strict=True):
-                style = marker + ("-" if ticks is None else "")  # categories (cases) are not joined by lines
-                ax.plot(xs.to_numpy()[order], rows[column].to_numpy(dtype=float)[order], style, label=mode, ms=7)
+            rows = rows.sort_values(axis)
+            xs = rows[axis].to_numpy(float)
+            line = axes[0].plot(xs, rows.reduction_pct.to_numpy(float), marker + "-", label=mode, ms=6)[0]
+            times = [settled(r) for _, r in rows.iterrows()]
+            t = np.array([v for v, _ in times])
+            ok = np.array([k for _, k in times])
+            axes[1].plot(xs, np.where(ok, t, np.nan), marker + "-", color=line.get_color(), ms=6)
+            if (~ok).any():
+                censored_seen = True
+                axes[1].plot(xs[~ok], t[~ok], marker, mfc="none", color=line.get_color(), ms=8)
+            axes[2].plot(xs, rows.moves.to_numpy(float), marker + "-", color=line.get_color(), ms=6)
+        axes[0].set_ylim(0, 100)
+        axes[2].set_ylim(bottom=0)
+        axes[1].set_ylim(bottom=0)
         for ax, label in zip(
             axes, ("reduction against the closed damper (%)", "settling time (s)", "moves"), strict=True
         ):
             ax.set_ylabel(label)
             ax.grid(True, alpha=0.3)
-            if ticks is not None:
-                ax.set_xticks(range(len(ticks)), ticks, rotation=30, fontsize=8)
-            else:
-                ax.set_xlabel(AXIS_LABEL[axis])
-                log_if_wide(ax, d[axis], axis="x")
+            ax.set_xlabel(AXIS_LABEL[axis])
+            log_if_wide(ax, d[axis], axis="x")
+        if censored_seen:
+            axes[1].plot([], [], "o", mfc="none", color="0.3", label="did not settle (at the segment's end)")
+            axes[1].legend(fontsize=7, loc="upper left")
         axes[0].legend(title="controller", fontsize=8)
         fig.suptitle(f"The controllers side by side: {sweep}")
         name = "controller_comparison" + (f"_{sweep}" if len(sweeps) > 1 else "")

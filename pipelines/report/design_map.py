@@ -1,5 +1,6 @@
-"""The designer's charts, beyond the paper: a design map's decisions as filled contour maps over
-(log A, mu), one panel per gravity, and its predictor's held-out error beside the PCA's."""
+"""The designer's charts, beyond the paper: a design map's decisions as cells over (log A, mu),
+one cell per map node and one panel per gravity (the data as it is: no contour smooths the
+optimum's jumps), and its predictor's held-out error beside the PCA's."""
 
 from __future__ import annotations
 
@@ -21,12 +22,8 @@ BEYOND = "beyond the paper"
 MAPS = (
     ("h_over_a", "optimal height over amplitude h_opt / A", "viridis", None),
     ("efficiency_pct", "damping efficiency d (%)", "magma", "linear"),
-    (
-        "error_pct",
-        "PCA error |h_PCA - h_opt| / h_opt (%)",
-        "cividis",
-        np.array([0, 2, 4, 6, 8, 10, 15, 20, 30, 50, 100]),
-    ),
+    # 1-2-5 steps on a log scale: the errors span three decades
+    ("error_pct", "PCA error |h_PCA - h_opt| / h_opt (%)", "cividis", np.array([0, 0.5, 1, 2, 5, 10, 20, 50, 100])),
 )
 OUTCOMES = [o.value for o in LoopOutcome]
 OUTCOME_COLOURS = ["#1b9e77", "#7570b3", "#e7298a", "#66a61e", "#e6ab02", "#d95f02", "#a6761d"]
@@ -70,7 +67,7 @@ def _panels(gravities, title: str):
 def _maps(d: pd.DataFrame, out: Path, prefix: str, written: list[Path]) -> None:
     d = d.assign(h_over_a=d.h_opt / d.amplitude)
     gravities = sorted(d.gravity.unique())
-    points = f"{len(d)} decisions, {int((d.status == 'ok').sum())} ok; white: failed"
+    points = f"{len(d)} decisions, {int((d.status == 'ok').sum())} ok, one cell each; white: failed"
     for column, what, cmap, levels in MAPS:
         fig, axes = _panels(gravities, what)
         values = d.loc[d.status == "ok", column]
@@ -82,11 +79,12 @@ def _maps(d: pd.DataFrame, out: Path, prefix: str, written: list[Path]) -> None:
         norm = BoundaryNorm(levels, plt.get_cmap(cmap).N, extend=extend)
         for ax, g in zip(axes, gravities, strict=True):
             a, m, v = _grid(d[d.gravity == g], column)
-            filled = ax.contourf(a, m, np.ma.masked_invalid(v), levels=levels, cmap=cmap, norm=norm, extend=extend)
-        bar = fig.colorbar(filled, ax=list(axes), shrink=0.9, pad=0.02)
+            cells = ax.pcolormesh(_edges(a, log=True), _edges(m), np.ma.masked_invalid(v), cmap=cmap, norm=norm)
+        bar = fig.colorbar(cells, ax=list(axes), shrink=0.9, pad=0.02, extend=extend)
         bar.set_label(what)
-        if column == "h_over_a":
-            bar.set_ticks(levels[::2], labels=[f"{x:.2g}" for x in levels[::2]])
+        if column in ("h_over_a", "error_pct"):
+            ticks = levels[::2] if column == "h_over_a" else levels
+            bar.set_ticks(ticks, labels=[f"{x:.2g}" for x in ticks])
         fig.text(0.01, 0.01, points, fontsize=7, color="0.35")
         save(fig, out, f"{prefix}_{column}", written, layout=False)
     fig, axes = _panels(gravities, "how the PCA loop ended")
@@ -132,20 +130,32 @@ def _predictor_error(path: Path, out: Path, prefix: str, written: list[Path]) ->
     f = held.frame
     learned = held.height_error_pct
     pca = 100 * np.abs(f.h_pca - f.h_dense) / f.h_dense
+    floor = 0.01  # %: an error below it is drawn on it (the nodes' own points are exact)
     fig, ax = plt.subplots(figsize=(7.4, 4.6))
-    scatter = ax.scatter(f.amplitude, learned, c=f.gravity, cmap="plasma", s=16, label=f"learned ({predictor.kind})")
-    ax.scatter(f.amplitude, pca, facecolors="none", edgecolors="0.45", s=16, label="h_PCA (the loop)")
+    ax.scatter(f.amplitude, np.maximum(pca, floor), marker="x", color="0.55", s=18, lw=0.8, label="h_PCA (the loop)")
+    scatter = ax.scatter(
+        f.amplitude,
+        np.maximum(learned, floor),
+        c=f.gravity,
+        cmap="plasma",
+        s=20,
+        zorder=3,
+        ec="k",
+        lw=0.3,
+        label=f"learned ({predictor.kind})",
+    )
     ax.set_xscale("log")
-    ax.set_yscale("symlog", linthresh=1.0)
-    ax.set_ylim(0, 1.5 * max(np.max(learned), np.max(pca)))
-    ax.set(xlabel="excitation amplitude A (m)", ylabel="|h - h_dense| / h_dense (%)")
-    s = held.summary()
+    ax.set_yscale("log")
+    ax.set_ylim(0.5 * floor, 2 * max(np.max(learned), np.max(pca), 1.0))
+    ax.axhline(5.0, color="0.3", ls=":", lw=0.9, label="5 %")
+    ax.set(xlabel="excitation amplitude A (m)", ylabel=f"|h - h_dense| / h_dense (%), below {floor:g} % at {floor:g}")
+    s = held.figures()
     ax.set_title(
-        f"Height error on {s['points']} held-out points ({BEYOND}): learned median {s['median_error_pct']:.1f} %, "
+        f"Height error on {s['points']} held-out points ({BEYOND}): learned median {s['median_error_pct']:.2f} %, "
         f"PCA {np.median(pca):.1f} %",
         fontsize=10,
     )
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left")
+    ax.legend(fontsize=8, loc="lower right")
     fig.colorbar(scatter, ax=ax, pad=0.02).set_label("g (m/s²), learned points")
     save(fig, out, f"{prefix}_predictor_error", written)

@@ -8,7 +8,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
-from matplotlib.ticker import MaxNLocator
+from matplotlib.colors import BoundaryNorm
 
 from .load import DECIDING, nearest, paper_mode, tagged, trace
 from .reference import PAPER_AMPLITUDES
@@ -35,8 +35,9 @@ def sensitivity_figures(model: pd.DataFrame, out: Path, suffix: str = "") -> lis
         fig, ax = plt.subplots(figsize=(7.4, 4.8))
         for (mu, g), d in groups:
             d = d.sort_values("amplitude")
-            # without gravity the optimum lies on the g = 9.81 curve's line: dashed and on top, not hidden
-            style = dict(ls="--", lw=1.8, zorder=4) if vary_g and g == 0 else dict(ls="-", zorder=2)
+            # without gravity the optimum lies close to the g = 9.81 curve: drawn wide and light beneath
+            # it, so that both show where they coincide
+            style = dict(ls="-", lw=5.0, alpha=0.35, zorder=1) if vary_g and g == 0 else dict(ls="-", lw=1.4, zorder=3)
             ax.plot(d.amplitude, d.h_opt, color=colours[mu, g], label=series_label(mu, g, vary_g), **style)
             outcome_points(ax, d.amplitude, d.h_opt, d.outcome, colours[mu, g])
         log_if_wide(ax, ok.amplitude, "x")
@@ -115,18 +116,21 @@ def tuning_figure(data: pd.DataFrame, out: Path, written: list[Path]) -> None:
         return
     fig, axes = plt.subplots(1, len(found), figsize=(6.8 * len(found), 4.6), squeeze=False)
     for ax, (label, row, c) in zip(axes[0], found, strict=True):
-        # the order by colour (the searches close in on the edge: numbers there would pile up)
-        order = dict(cmap="viridis", vmin=c.iteration.min(), vmax=c.iteration.max())
+        # the order in discrete steps: one colour per candidate, its number in the colour bar
+        n = int(c.iteration.max() - c.iteration.min() + 1)
+        cmap = plt.get_cmap("viridis", n)
+        bounds = np.arange(c.iteration.min() - 0.5, c.iteration.max() + 1.0)
+        order = dict(cmap=cmap, norm=BoundaryNorm(bounds, cmap.N))
         dots = ax.scatter(c.height, c.response_amplitude, c=c.iteration, s=26, zorder=3, label="candidates", **order)
-        bar = fig.colorbar(dots, ax=ax, label="candidate, in the search's order", pad=0.01)
-        bar.locator = MaxNLocator(integer=True)  # candidates are counted: whole numbers
-        bar.update_ticks()
+        bar = fig.colorbar(dots, ax=ax, label="candidate number, in the search's order", pad=0.01)
+        bar.set_ticks(np.arange(c.iteration.min(), c.iteration.max() + 1, max(1, n // 10)))
         best = c[c.kept]
         ax.plot(
             best.height, best.response_amplitude, "*", ms=14, color="C3", mec="k", label=f"h_opt = {row.h_opt:.4f} m"
         )
         ax.axvline(row.h_pca, color="0.5", ls="--", lw=0.8, label=f"h_PCA = {row.h_pca:.4f} m")
-        ax.set(xlabel="container height h (m)", ylabel="steady response (m)", title=label)
+        measure = "paper's measure: half peak-to-peak, last 2 periods" if "paper" in label else "robust measure"
+        ax.set(xlabel="container height h (m)", ylabel=f"steady response (m), {measure}", title=label)
         ax.grid(True, alpha=0.3)
         near = c[(c.height / row.h_opt - 1).abs() < 0.03]
         ax.legend(fontsize=8, loc="upper left" if len(near) > 3 else "best")  # clear of the inset
@@ -134,10 +138,16 @@ def tuning_figure(data: pd.DataFrame, out: Path, written: list[Path]) -> None:
             inset = ax.inset_axes([0.52, 0.1, 0.45, 0.42])  # lower right: the heights above the edge respond high
             inset.scatter(near.height, near.response_amplitude, c=near.iteration, s=20, zorder=3, **order)
             inset.plot(best.height, best.response_amplitude, "*", ms=11, color="C3", mec="k")
-            # numbers above and below in turn, in the order of height: neighbours at the edge stay apart
+            # numbers at alternating heights, in the order of height, and only where the neighbours
+            # leave room: the colour says the rest (the edge's candidates pile up)
+            span = float(near.height.max() - near.height.min()) or 1.0
+            last = -np.inf
             for k, (h, i, a) in enumerate(sorted(zip(near.height, near.iteration, near.response_amplitude))):
+                if (h - last) / span < 0.06:
+                    continue
+                last = h
                 inset.annotate(
-                    str(i), (h, a), textcoords="offset points", xytext=(3, 4 if k % 2 else -8), fontsize=6, color="0.3"
+                    str(i), (h, a), textcoords="offset points", xytext=(3, 5 if k % 2 else -9), fontsize=6, color="0.3"
                 )
             inset.margins(y=0.3)  # room for the numbers below the lowest candidates
             inset.tick_params(labelsize=6)

@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from ..results import source_hash
+from .closed_loops import controller_table
 from .load import DECIDING, nearest, paper_mode, tagged, untagged
 from .reference import CASES, PAPER_FIGURE, PAPER_NUMBERS
 from .studies import PAPER_MODE_SUFFIX
@@ -240,6 +241,13 @@ def learned_section(data: pd.DataFrame) -> list[str]:
     return ["## Beyond the paper: design maps and the learned height", "", *lines, ""] if lines else []
 
 
+def controllers_section(data: pd.DataFrame) -> list[str]:
+    """The controllers side by side, as tables (a figure too where a sweep has five points or
+    more along its axis)."""
+    table = controller_table(data)
+    return ["## The controllers side by side", "", table, ""] if table else []
+
+
 def summary(data: pd.DataFrame, written: list[Path], out: Path) -> Path:
     """``summary.md`` (and the reference table as ``reference.json``) in ``out``."""
     cols = [c for c in COLUMNS if c in data.columns]
@@ -283,6 +291,7 @@ def summary(data: pd.DataFrame, written: list[Path], out: Path) -> Path:
         *[f"- **{p.stem}** ({counterpart(p.stem)})\n\n  ![{p.stem}]({p.name})\n" for p in written],
         "",
         *closed_loop_section(data),
+        *controllers_section(data),
         *learned_section(data),
         "## All points",
         "",

@@ -95,3 +95,41 @@ def test_the_papers_schedule_experiments_print_no_warning(here, experiment):
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
         assert here(f"+experiment={experiment}", "pca.cm_duration=2.0", "hydra.launcher.n_jobs=1") == 0
+
+
+def test_a_terminal_of_unknown_size_gets_the_progress_lines():
+    """A terminal whose size cannot be read (a bare pseudo-terminal): the 5 s lines, not a bar
+    that draws nothing."""
+    import io
+
+    from pipelines.execute import Progress
+
+    class Unsized(io.StringIO):
+        def isatty(self):
+            return True
+
+    stream = Unsized()
+    with Progress(3, every=0.05, stream=stream) as progress:
+        progress.advance(1)
+        import time
+
+        time.sleep(0.2)
+    assert progress.bar is None and "1/3 points" in stream.getvalue()
+
+
+def test_an_interrupted_bar_leaves_no_count_behind(monkeypatch):
+    """At Ctrl-C the bar goes: the line after it says how many rows were kept."""
+    import io
+
+    from pipelines import execute
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    monkeypatch.setattr(execute, "_columns", lambda stream: 80)
+    progress = execute.Progress(4, stream=Terminal())
+    progress.__enter__()
+    progress.advance(2)
+    progress.__exit__(KeyboardInterrupt, KeyboardInterrupt(), None)
+    assert progress.bar is not None and progress.bar.leave is False

@@ -45,11 +45,14 @@ def listing(root: Path) -> pd.DataFrame:
             .tz_localize("UTC")
             .floor("s"),
         }
+        empty = {"points": None, "done": None, "failed": None, "stale": None}
+        if not (folder / MERGED).is_file():
+            rows.append({**entry, **empty, "code": "no merged table (atpid-collect it)"})
+            continue
         try:
             table = read_table(folder / MERGED)
-        except (CorruptFile, FileNotFoundError) as exc:
-            note = "no merged table (atpid-collect it)" if isinstance(exc, FileNotFoundError) else "unreadable table"
-            rows.append({**entry, "points": None, "done": None, "failed": None, "stale": None, "code": note})
+        except CorruptFile:
+            rows.append({**entry, **empty, "code": "unreadable table (atpid-collect it)"})
             continue
         stale = table["stale"].fillna(False).astype(bool) if "stale" in table else pd.Series(False, index=table.index)
         ok = table.status == "ok"

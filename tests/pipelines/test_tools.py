@@ -250,3 +250,19 @@ def test_a_truncated_npz_is_a_zip_error_underneath(saved):
     saved.write_bytes(saved.read_bytes()[:200])
     with pytest.raises((zipfile.BadZipFile, OSError, ValueError, EOFError)):
         np.load(saved)["meta"]
+
+
+def test_collect_lists_the_sweeps_and_what_they_hold(tmp_path, capsys):
+    """'What have I run?': each sweep folder with its points done of all, failed and stale rows,
+    the code that computed them, size and last change; read-only."""
+    root = tmp_path / "sweeps"
+    write_map(root / "map", status=["ok"] * 10 + ["failed"] * 2)
+    (root / "empty").mkdir()
+    before = sorted(p for p in root.rglob("*"))
+    table = collect.listing(root).set_index("sweep")
+    assert table.loc["map", "points"] == 12 and table.loc["map", "done"] == 10 and table.loc["map", "failed"] == 2
+    assert table.loc["map", "code"] == "abc" and table.loc["map", "size_mb"] > 0
+    assert table.loc["empty", "code"].startswith("no merged table")
+    collect.main(["--list", str(root)])
+    assert "map" in capsys.readouterr().out
+    assert sorted(p for p in root.rglob("*")) == before  # nothing written

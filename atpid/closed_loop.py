@@ -36,6 +36,8 @@ from .simplified_model import clamp_height, excitation_frequency
 class SensorSettings:
     """The laser sensor on the beam tip (the ``sensor`` config group).
 
+    Parameters
+    ----------
     rate : sampling rate, Hz. noise_std : Gaussian noise, m. seed : noise generator seed.
     """
 

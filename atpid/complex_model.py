@@ -43,6 +43,8 @@ class Status(enum.Enum):
 class SolverSettings:
     """Integrator policy (the ``sim`` config group).
 
+    Parameters
+    ----------
     rtol, atol : relative and absolute (m, m/s) error tolerance per step. The default keeps
         the steady amplitude within 2e-4 of a 1e-11 reference on the paper's case 1 (see
         reports/benchmark.md); pass tighter values for trajectory-level comparisons.
@@ -69,6 +71,13 @@ class HeightSchedule:
     Each move ``(t1, h_new, duration)`` ramps the height linearly (psi from 0 at t1 to 1 at
     t1 + duration) from wherever it is at t1 to ``h_new``. Decision: a move takes a
     fixed time, as the paper's motor does, not a fixed speed.
+
+    Parameters
+    ----------
+    initial : float
+        The height at the run's start (m).
+    moves : tuple of (t1, h_new, duration)
+        The ceiling's moves, in time order (``then`` adds one).
     """
 
     initial: float

@@ -25,6 +25,8 @@ from .simplified_model import clamp_height, predict_height
 class ControlSettings:
     """The controllers and the actuator (the ``control`` config group).
 
+    Parameters
+    ----------
     duration : length of a closed-loop run, s.
     schedule : excitation amplitude by time, ``[[t, A], ...]`` (s, m); empty: ``amplitude``
         throughout. Decision: a change takes effect at the next zero crossing of the excitation.
@@ -297,7 +299,23 @@ def make_controller(
     known: OptimisationResult | None = None,
 ) -> Controller:
     """The controller of a control mode; ``model`` gets a model with the configured k_s error
-    (and reuses ``known``, a decision on the true plant, only when that error is zero)."""
+    (and reuses ``known``, a decision on the true plant, only when that error is zero).
+
+    Parameters
+    ----------
+    mode : str
+        ``closed``, ``fixed``, ``measured``, ``model`` or ``search``.
+    plant : Plant
+        The plant the controller knows (``model`` applies ``control.model_stiffness_error``).
+    control : ControlSettings
+        The stand's settings; ``run_closed_loop``'s defaults when not given.
+    height : float, optional
+        The fixed controller's height (m).
+    decision : DecisionSettings
+        The model-based controller's decision settings.
+    known : OptimisationResult, optional
+        A decision already made at the run's first amplitude, taken instead of deciding again.
+    """
     match mode:
         case "closed":
             return ClosedController()

@@ -38,7 +38,15 @@ def amplitude_between(run: Trajectory, t_from: float, t_to: float) -> float:
 
 def steady_amplitude(run: Trajectory, periods: float = 2.0) -> float:
     """Half the peak-to-peak of x_s over the run's last ``periods`` vibration periods (m),
-    Sec. 3.6's measure."""
+    Sec. 3.6's measure.
+
+    Parameters
+    ----------
+    run : Trajectory
+        A Complex Model run (``atpid.simulate``).
+    periods : float
+        Vibration periods at the run's end, > 0 and within the run.
+    """
     if not (is_number(periods) and periods > 0):
         raise ValueError(f"periods={periods!r}: must be a number of periods > 0")
     t_from = run.t_end - periods * run.period
@@ -51,7 +59,15 @@ def mean_amplitude(run: Trajectory, periods: int) -> tuple[float, float]:
     """Mean of the per-period half peak-to-peak amplitudes of x_s over the run's last
     ``periods`` whole periods, and its standard error (m): the robust steady response. The
     standard error is the spread of the per-period values over sqrt(periods), 0 for a
-    periodic motion."""
+    periodic motion.
+
+    Parameters
+    ----------
+    run : Trajectory
+        A Complex Model run (``atpid.simulate``).
+    periods : int
+        Whole vibration periods at the run's end, >= 1 and within the run.
+    """
     if not (isinstance(periods, (int, np.integer)) and not isinstance(periods, bool) and periods >= 1):
         raise ValueError(f"periods={periods!r}: must be a whole number of periods >= 1")
     edges = run.t_end - run.period * np.arange(periods, -1, -1)
@@ -89,6 +105,8 @@ class ObjectiveSettings:
     """How a height is judged: the steady response of a CM run from the common start (the
     ``objective`` config group).
 
+    Parameters
+    ----------
     measure : ``robust`` (default): the mean of the per-period half peak-to-peak amplitudes
         over ``window_periods`` periods after ``transient_periods``; ``paper``: the half
         peak-to-peak over the last ``pca.amplitude_periods`` (2) periods of a

@@ -125,7 +125,24 @@ class RecordSettings:
 class OperatingPoint:
     """Everything one job needs. ``plant`` holds the Plant's fields other than grain_mass and
     gravity; settings are atpid's own dataclasses (``control`` and ``sensor`` for the closed
-    loop, ``record`` for the rerun recording a sweep makes of it)."""
+    loop, ``record`` for the rerun recording a sweep makes of it).
+
+    Parameters
+    ----------
+    amplitude, grain_mass, gravity : float
+        The excitation A (m), the grain's mass fraction mu, gravity (m/s^2).
+    control_mode : ControlMode
+        What runs (closed, fixed, decision, model, measured, search).
+    height : float, optional
+        The ceiling height of ``control_mode=fixed`` (m).
+    frequency : float, optional
+        Excitation frequency (Hz); the closed damper's resonance by default.
+    plant : dict
+        The plant's other fields (``Plant``), e.g. ``{"stiffness": 500.0}``.
+    sim, pca, objective, tuning, run, control, sensor, record
+        The settings of the integrator, the loop, the measure, the search, the open-loop
+        run, the closed loop, the laser and the recording.
+    """
 
     amplitude: float = 0.02
     grain_mass: float = 0.1
@@ -450,7 +467,14 @@ def run_point(point: OperatingPoint, *, plant: Plant | None = None, on_tick: Tic
     """Run one operating point; any failure becomes a row with status 'failed' and the message.
 
     Invalid settings raise ``ValueError`` (call ``validate`` first to fail before any work).
-    ``on_tick`` is called after each tick of a closed loop (progress, live recording).
+
+    Parameters
+    ----------
+    point : OperatingPoint
+    plant : Plant, optional
+        The point's plant, where the caller built it already (``point.validate()`` returns it).
+    on_tick : callable, optional
+        Called after each tick of a closed loop (progress, live recording).
     """
     require_instance("point", point, OperatingPoint)
     plant = plant or point.validate()

@@ -45,6 +45,8 @@ from .tuning import SearchResult, TuningSettings, cliff_search, precise_tuning
 class PCASettings:
     """The model-based loop (the ``pca`` config group).
 
+    Parameters
+    ----------
     cm_duration : length of each Complex Model run, s (paper: 5 s).
     max_iterations : CM_i runs of the loop at most (paper: 2-3 needed).
     transient_periods : periods of each run left out of the criteria check.
@@ -103,7 +105,19 @@ class DecisionSettings:
     """Everything a height decision reads besides the plant and the excitation: the loop
     (``pca``), the search after it (``tuning``), the measure that judges a height
     (``objective``) and the integrator (``solver``). ``DecisionSettings.paper()`` is the
-    paper's precise tuning judged by its two-period measure."""
+    paper's precise tuning judged by its two-period measure.
+
+    Parameters
+    ----------
+    pca : PCASettings
+        The loop (and the learned start).
+    tuning : TuningSettings
+        The search after the loop.
+    objective : ObjectiveSettings
+        The measure that judges a height.
+    solver : SolverSettings, optional
+        The integrator's tolerances and limits (its defaults when None).
+    """
 
     pca: PCASettings = PCASettings()
     tuning: TuningSettings = TuningSettings()

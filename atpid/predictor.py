@@ -151,12 +151,27 @@ class HeldOut:
 
 @dataclass
 class HeightPredictor:
-    """h_opt(A, mu, g) for one plant, fitted on a design map.
+    """h_opt(A, mu, g) for one plant, fitted on a design map (``fit``) or read from its file
+    (``load``).
 
-    kind : one of ``KINDS``. params : the model's arrays. plant : the plant's dynamics
-    parameters (``DYNAMICS``) the map was made for. domain : (low, high) of amplitude (m),
-    grain_mass and gravity (m/s^2). source : the source hash of the code that made the map.
-    max_height : the map's ceiling travel (m). heldout : the held-out record, if evaluated.
+    Parameters
+    ----------
+    kind : str
+        One of ``KINDS``.
+    params : dict of ndarray
+        The model's arrays.
+    plant : dict
+        The plant's dynamics parameters (``DYNAMICS``) the map was made for.
+    domain : dict
+        (low, high) of amplitude (m), grain_mass and gravity (m/s^2).
+    source : str
+        The source hash of the code that made the map.
+    max_height : float
+        The map's ceiling travel (m).
+    heldout : HeldOut, optional
+        The held-out record, if evaluated.
+    name : str
+        How messages name it.
     """
 
     kind: str
@@ -475,6 +490,13 @@ def predict_optimal_height(plant: Plant, amplitude: float) -> float:
     Raises ``ValueError`` naming the parameter outside the predictor's domain (A 0.0025-0.9 m,
     mu 0.05-0.45, g 0-9.81 m/s^2), for a plant whose dynamics differ from the paper's, or when
     the prediction lies above ``plant.max_height``.
+
+    Parameters
+    ----------
+    plant : Plant
+        The paper's plant (any mu and g within the domain).
+    amplitude : float
+        Base excitation amplitude A (m).
     """
     if not isinstance(plant, Plant):
         raise TypeError(f"plant={plant!r}: must be an atpid.Plant")

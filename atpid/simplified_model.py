@@ -53,7 +53,16 @@ def simplified_phase(plant: Plant, frequency: float | None = None) -> float:
 
 
 def closed_amplitude(plant: Plant, amplitude: float, frequency: float | None = None) -> float:
-    """Steady amplitude X_ud (m) of the closed damper: one body of mass m_s + m_g, linear."""
+    """Steady amplitude X_ud (m) of the closed damper: one body of mass m_s + m_g, linear.
+
+    Parameters
+    ----------
+    plant : Plant
+    amplitude : float
+        Base excitation amplitude A (m).
+    frequency : float, optional
+        Excitation frequency (Hz); the closed damper's resonance by default.
+    """
     amplitude = float(require_positive("amplitude", amplitude, unit="m"))
     omega = 2 * math.pi * excitation_frequency(plant, frequency)
     k, c, mass = plant.stiffness, plant.damping, plant.total_mass
@@ -78,6 +87,13 @@ def clamp_height(plant: Plant, height: float) -> tuple[float, bool]:
     """Clamp a commanded height to [2r, max_height]; returns (height, clamped?).
 
     Decision: Eq. (15) goes below 2r at small amplitudes; the ceiling cannot.
+
+    Parameters
+    ----------
+    plant : Plant
+        Its closed height 2r and ``max_height`` bound the travel.
+    height : float
+        The commanded height (m).
     """
     if not is_number(height):
         raise ValueError(f"height={height!r}: must be a finite number (m)")

@@ -27,6 +27,8 @@ IGNORED = {"cliff": ("turn_divisor",), "paper": ("height_tolerance", "probes", "
 class TuningSettings:
     """The height search after the PCA loop (the ``tuning`` config group).
 
+    Parameters
+    ----------
     method : ``cliff`` (default): bracket from h_PCA, locate the cliff edge where the regular
         branch ends, probe the plateau above it (``cliff_search``); ``paper``: the paper's
         precise tuning (Sec. 3.6, ``precise_tuning``), kept to reproduce its numbers.

@@ -85,7 +85,7 @@ def _maps(d: pd.DataFrame, out: Path, prefix: str, written: list[Path]) -> None:
         if column in ("h_over_a", "error_pct"):
             ticks = levels[::2] if column == "h_over_a" else levels
             bar.set_ticks(ticks, labels=[f"{x:.2g}" for x in ticks])
-        fig.text(0.01, 0.01, points, fontsize=7, color="0.35")
+        fig.text(0.01, 0.99, points, fontsize=7, color="0.35", va="top")
         save(fig, out, f"{prefix}_{column}", written, layout=False)
     fig, axes = _panels(gravities, "how the PCA loop ended")
     cmap = ListedColormap(OUTCOME_COLOURS[: len(OUTCOMES)])
@@ -106,7 +106,7 @@ def _maps(d: pd.DataFrame, out: Path, prefix: str, written: list[Path]) -> None:
         title="loop outcome",
         title_fontsize=8,
     )
-    fig.text(0.01, 0.01, points, fontsize=7, color="0.35")
+    fig.text(0.01, 0.99, points, fontsize=7, color="0.35", va="top")
     save(fig, out, f"{prefix}_loop_outcome", written, layout=False)
 
 

@@ -78,8 +78,8 @@ PAPER_FIGURE = {
     "fig20_cm2_at_h_pca": "Fig. 20: grain and walls at the loop's new height",
     "fig21-23_motion_at_h_opt": "Figs. 21-23: grain and walls from the common start (the first cycle's end), cases 1-3",
     "fig09-12_stand_responses": "Figs. 9-12: the stand's beam response, PCA (unknown system) against the closed damper",
-    "fig24_tuning_candidates": "Fig. 24: the search's candidates around h_PCA (the paper's red points), the default "
-    "cliff search beside the paper's precise tuning",
+    "fig24_tuning_candidates": "Fig. 24: the search's candidates around h_PCA (the paper's red points) in the order "
+    "searched: the default cliff search, and the paper's precise tuning beside it where a sweep ran it",
     "fig25_schedule_height": "Fig. 25: excitation amplitude and damper height against time under the schedule",
     "fig26_schedule_response": "Fig. 26: the controlled beam against the closed damper under the schedule",
     "fig27-29a_optimal_height_vs_amplitude": "Figs. 27a-29a: optimal height against amplitude (mu, g)",

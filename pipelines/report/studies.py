@@ -129,8 +129,8 @@ def tuning_figure(data: pd.DataFrame, out: Path, written: list[Path]) -> None:
             best.height, best.response_amplitude, "*", ms=14, color="C3", mec="k", label=f"h_opt = {row.h_opt:.4f} m"
         )
         ax.axvline(row.h_pca, color="0.5", ls="--", lw=0.8, label=f"h_PCA = {row.h_pca:.4f} m")
-        measure = "paper's measure: half peak-to-peak, last 2 periods" if "paper" in label else "robust measure"
-        ax.set(xlabel="container height h (m)", ylabel=f"steady response (m), {measure}", title=label)
+        measure = "the paper's measure" if "paper" in label else "the robust measure"
+        ax.set(xlabel="container height h (m)", ylabel=f"response by {measure} (m)", title=label)
         ax.grid(True, alpha=0.3)
         near = c[(c.height / row.h_opt - 1).abs() < 0.03]
         ax.legend(fontsize=8, loc="upper left" if len(near) > 3 else "best")  # clear of the inset

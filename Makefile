@@ -10,7 +10,9 @@ $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --progress-bar off --upgrade pip
 	@# pip says nothing while it unpacks the wheels (~25 s on a fresh machine): a line every 5 s meanwhile
-	$(PY) -m pip install --progress-bar off -e '.[dev]' & pid=$$!; \
+	@# setuptools' notice on every editable install with a package-dir (conf/ -> pipelines.conf) says
+	@# nothing about this project: silenced by its message
+	PYTHONWARNINGS="ignore:Editable installation" $(PY) -m pip install --progress-bar off -e '.[dev]' & pid=$$!; \
 		while kill -0 $$pid 2>/dev/null; do sleep 5; kill -0 $$pid 2>/dev/null && echo "  ... pip is still installing"; done; \
 		wait $$pid
 	touch $(STAMP)
@@ -51,7 +53,7 @@ benchmark: $(STAMP)
 # Then the docs' code blocks run (tests/test_docs.py, marker docs; about 2 min on two cores).
 DOCS_STAMP := $(VENV)/.docs-installed
 $(DOCS_STAMP): $(STAMP) pyproject.toml
-	$(PY) -m pip install --progress-bar off -q -e '.[docs]'
+	PYTHONWARNINGS="ignore:Editable installation" $(PY) -m pip install --progress-bar off -q -e '.[docs]'
 	touch $(DOCS_STAMP)
 
 docs: $(DOCS_STAMP)

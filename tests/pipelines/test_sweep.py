@@ -12,6 +12,7 @@ import pandas.testing as pdt
 import pyarrow.parquet as pq
 import pytest
 
+from pipelines import execute
 from pipelines.execute import Pool, Progress
 from pipelines.launchers import dispatcher
 from pipelines.store import ROWS, TRACES
@@ -305,6 +306,7 @@ def test_a_log_line_on_a_terminal_goes_above_the_bar(monkeypatch):
 
     terminal = Terminal()
     monkeypatch.setattr(sys, "stderr", terminal)
+    monkeypatch.setattr(execute, "_columns", lambda stream: 80)  # a terminal of known width
     console = logging.StreamHandler(sys.stderr)
     logging.getLogger().addHandler(console)
     try:
@@ -407,9 +409,9 @@ def test_the_paper_studies_run_in_one_process(here):
 
 
 def test_each_closed_loop_panel_names_its_own_controller_and_vector_output_keeps_text(here):
-    """A sweep over three controllers: every panel of the closed-loop figure names its own
-    row's controller, amplitude and mu, the controllers get a figure side by side, and pdf/svg
-    output is vector with text kept as text."""
+    """A sweep over three controllers at one point: every panel of the closed-loop figure names
+    its own row's controller, amplitude and mu, the controllers are compared in a table (three
+    dots a panel read better so), and pdf/svg output is vector with text kept as text."""
     import re
 
     from pipelines import report
@@ -420,15 +422,18 @@ def test_each_closed_loop_panel_names_its_own_controller_and_vector_output_keeps
     svg = (out / "closed_loop_responses.svg").read_text()
     titles = re.findall(r"(measured|model|search) controller, A = (0\.0[12]) m, μ = 0\.2", svg)
     assert sorted(titles) == [("measured", "0.01"), ("model", "0.01"), ("search", "0.01")]
-    assert "controller_comparison.svg" in {p.name for p in out.iterdir()}
-    assert "**controller_comparison** (no counterpart: the controllers side by side" in (out / "summary.md").read_text()
+    assert not [p for p in out.iterdir() if p.name.startswith("controller_comparison")]
+    summary = (out / "summary.md").read_text()
+    assert "## The controllers side by side" in summary
+    for mode in ("measured", "model", "search"):
+        assert re.search(rf"\| A = 0\.01 m, μ = 0\.2 \| {mode} \| \d+\.\d \|", summary), mode
     report.main([str(here.dir("ctl")), "--out", str(out), "--format", "pdf"])
     pdf = (out / "closed_loop_responses.pdf").read_bytes()
     assert pdf.startswith(b"%PDF") and b"/Font" in pdf and b"/Subtype /Image" not in pdf  # text, no raster
     report.main([str(here.dir("ctl")), "--out", str(out), "--dpi", "300"])
     from PIL import Image
 
-    with Image.open(out / "controller_comparison.png") as image:
+    with Image.open(out / "closed_loop_responses.png") as image:
         assert image.info["dpi"][0] == pytest.approx(300, abs=1)
 
 

@@ -13,6 +13,13 @@ MARK = "ATPID_TEST_SESSION"
 
 
 @pytest.fixture(scope="session", autouse=True)
+def compiled_kernels():
+    """numba's compile (or its cache's load) once per session, before any test: its seconds are
+    not billed to whichever test happens to run first."""
+    atpid.compile_kernels()
+
+
+@pytest.fixture(scope="session", autouse=True)
 def no_process_outlives_the_suite():
     os.environ[MARK] = token = uuid.uuid4().hex
     yield

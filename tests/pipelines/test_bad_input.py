@@ -306,14 +306,25 @@ API_TYPES = {
 }
 
 
+# a value of any numeric kind -> (the call, what it must give: the same as with plain floats)
 API_VALID = {
-    "Plant(grain_mass=np.float32(0.1))": lambda: atpid.Plant(grain_mass=np.float32(0.1)),
-    "Plant(stiffness=np.int64(427))": lambda: atpid.Plant(stiffness=np.int64(427)),
-    "simulate(np.float32 amplitude and height, np.int64 t_end)": lambda: atpid.simulate(
-        atpid.Plant(), np.float32(0.02), np.float64(0.39), np.int64(1)
+    "Plant(grain_mass=np.float32(0.1))": (
+        lambda: atpid.Plant(grain_mass=np.float32(0.1)),
+        lambda p: type(p.grain_mass) is float and p.grain_mass == float(np.float32(0.1)),
     ),
-    "SolverSettings(max_steps=np.int64(1000))": lambda: atpid.SolverSettings(max_steps=np.int64(1000)),
-    "SensorSettings(seed=np.int64(3))": lambda: SensorSettings(seed=np.int64(3)),
+    "Plant(stiffness=np.int64(427))": (
+        lambda: atpid.Plant(stiffness=np.int64(427)),
+        lambda p: type(p.stiffness) is float and p.stiffness == 427.0,
+    ),
+    "simulate(np.float32 amplitude and height, np.int64 t_end)": (
+        lambda: atpid.simulate(atpid.Plant(), np.float32(0.02), np.float64(0.39), np.int64(1)),
+        lambda run: run.ok and run.t_end == 1.0 and len(run.impacts) > 0,
+    ),
+    "SolverSettings(max_steps=np.int64(1000))": (
+        lambda: atpid.SolverSettings(max_steps=np.int64(1000)),
+        lambda s: s.max_steps == 1000,
+    ),
+    "SensorSettings(seed=np.int64(3))": (lambda: SensorSettings(seed=np.int64(3)), lambda s: s.seed == 3),
 }
 
 
@@ -334,7 +345,8 @@ def test_bad_api_input_is_a_one_line_error_naming_the_argument(name, call, key, 
 
 @pytest.mark.parametrize("name", API_VALID)
 def test_the_api_takes_numbers_of_any_kind(name):
-    assert API_VALID[name]() is not None
+    call, gives = API_VALID[name]
+    assert gives(call())
 
 
 # --- every declared bound, on the command line and in the API -------------------------------

@@ -23,6 +23,8 @@ import time
 from pathlib import Path
 from urllib.parse import quote
 
+from .cli import INCOMPLETE, BadArgument, guarded
+
 START_S = 20.0  # how long the web viewer may take to answer
 
 
@@ -143,6 +145,7 @@ def _stop(proc: subprocess.Popen) -> None:
             continue
 
 
+@guarded
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("recording", type=Path, help="a .rrd file (a point's recording, or a sweep's sweep.rrd)")
@@ -154,20 +157,22 @@ def main(argv: list[str] | None = None) -> int:
     path = args.recording
     problem = _recording_problem(path)
     if problem is not None:
-        parser.error(f"recording={str(path)!r}: {problem}")
+        raise BadArgument(f"recording={str(path)!r}: {problem}")
     env = {**os.environ, "RERUN_ANALYTICS": "false"}
     if args.web:
         for key, port in (("--port", args.port), ("--web-port", args.web_port)):
             if not 0 < port < 65536:
-                parser.error(f"{key}={port}: not a port number")
+                raise BadArgument(f"{key}={port}: not a port number")
         if args.port == args.web_port:
-            parser.error(f"--port={args.port} and --web-port={args.web_port}: the viewer needs two different ports")
+            raise BadArgument(
+                f"--port={args.port} and --web-port={args.web_port}: the viewer needs two different ports"
+            )
         problem = _bind_problem(args.bind)
         if problem is not None:
-            parser.error(f"--bind={args.bind}: {problem}")
+            raise BadArgument(f"--bind={args.bind}: {problem}")
         for key, port in (("--port", args.port), ("--web-port", args.web_port)):
             if not _port_free(args.bind, port):
-                parser.error(_busy(key, port, args.bind))
+                raise BadArgument(_busy(key, port, args.bind))
         command = [
             str(viewer_binary()),
             "--serve-web",
@@ -181,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
         ]
     else:
         if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY") or sys.platform == "darwin"):
-            parser.error("no display to open the native viewer on: use --web (and open the address it prints)")
+            raise BadArgument("no display to open the native viewer on: use --web (and open the address it prints)")
         command = [str(viewer_binary()), str(path)]
     proc = subprocess.Popen(
         command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, start_new_session=True
@@ -194,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
             while not _answers(args.bind, args.web_port):
                 if proc.poll() is not None or time.monotonic() > deadline:
                     print(f"error: the web viewer did not start (exit {proc.poll()})", file=sys.stderr)
-                    return 1
+                    return INCOMPLETE
                 time.sleep(0.1)
             grpc = f"rerun+http://{args.bind}:{args.port}/proxy"
             print(f"web viewer: http://{args.bind}:{args.web_port}/?url={quote(grpc, safe='')}", flush=True)

@@ -44,9 +44,12 @@ def test_smoke_on_both_cores_gives_the_merged_typed_table(here):
 
 
 def test_a_sweep_writes_batches_not_a_file_per_point(here):
-    """Rows and traces are Parquet datasets keyed by the point; one .hydra/ for the sweep."""
+    """Rows and traces are Parquet datasets keyed by the point; one .hydra/ for the sweep. The
+    chunks are fixed at 12 points (left to the sweep, their number follows how long the first
+    point took on this machine's load, and so does the count of files)."""
     amplitudes = ",".join(f"{a:.3f}" for a in np.linspace(0.01, 0.03, 12))
-    assert here(f"amplitude={amplitudes}", "grain_mass=0.1,0.2", *SMALL, "name=many") == 0
+    chunks = "hydra.launcher.points_per_chunk=12"
+    assert here(f"amplitude={amplitudes}", "grain_mass=0.1,0.2", *SMALL, chunks, "name=many") == 0
     out, table = here.dir("many"), here.table("many")
     assert len(table) == 24 and table.point.is_unique
     assert len(files_under(out)) < 24  # fewer files than points

@@ -413,19 +413,19 @@ class Workers:
     def give(self, chunks: list[list[Point]], limit: int | None = None) -> None:
         """Hand these chunks to the workers, at most ``limit`` at a time (all of them by default)."""
         self.start()
-        with self.lock:
+        with self.lock:  # threads made and started under the lock: close() sees none half-made
             if self.closed:
                 return
             self.chunks.extend(chunks)
             self.limit = self.n_jobs if limit is None else limit
             self.lock.notify_all()
-        if self.tally is None:
-            self.tally = fresh_tally(self.root)
-            self.follow = threading.Thread(target=self.progress.follow, args=(self.tally,), daemon=True)
-            self.follow.start()
-        if self.feeder is None or not self.feeder.is_alive():  # a feeder ends once it has fed all it had
-            self.feeder = threading.Thread(target=self._feed, name="feeder", daemon=True)
-            self.feeder.start()
+            if self.tally is None:
+                self.tally = fresh_tally(self.root)
+                self.follow = threading.Thread(target=self.progress.follow, args=(self.tally,), daemon=True)
+                self.follow.start()
+            if self.feeder is None or not self.feeder.is_alive():  # a feeder ends once it has fed all it had
+                self.feeder = threading.Thread(target=self._feed, name="feeder", daemon=True)
+                self.feeder.start()
 
     def unlimit(self) -> None:
         with self.lock:
@@ -483,7 +483,7 @@ class Workers:
         if killed and self.executor is not None:
             kill_workers()
         self.progress.stop_following()
-        if self.follow is not None:
+        if self.follow is not None and self.follow.ident is not None:  # (a Ctrl-C may land mid-give)
             self.follow.join(timeout=5)
         if self.tally is not None:
             shutil.rmtree(self.tally, ignore_errors=True)

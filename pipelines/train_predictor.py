@@ -58,12 +58,9 @@ def read_map(sweep_dir: Path):
         raise CorruptFile(
             config_path, f"not the sweep's config ({type(exc).__name__}: {' '.join(str(exc).split())[:120]})"
         ) from None
-    values: dict[str, set[str]] = {}  # the plant's keys, the frequency and the start, as the rows set them
-    for overrides in table.get("overrides", pd.Series([], dtype=object)):
-        for o in [] if overrides is None else list(overrides):
-            key, _, value = str(o).lstrip("+").partition("=")
-            if (key.startswith("plant.") and key != "plant.max_height") or key in ("frequency", "pca.start"):
-                values.setdefault(key, set()).add(value)
+    given = _given(table)
+    # the plant's keys, the frequency and the start, as the rows set them
+    values = {k: v for k, v in given.items() if (k.startswith("plant.") and k != "plant.max_height") or k in PLANT_LIKE}
     for key, seen in sorted(values.items()):
         if len(seen) > 1:  # one value for the whole map is that plant's (its config says it)
             raise ValueError(
@@ -80,7 +77,7 @@ def read_map(sweep_dir: Path):
     nodes = table[table.status == "ok"].groupby(["amplitude", "grain_mass", "gravity"]).size()
     if (nodes > 1).any():
         (a, mu, g), n = next((k, v) for k, v in nodes.items() if v > 1)
-        swept = sorted(k for k in _swept_keys(table) if k not in ("amplitude", "grain_mass", "gravity"))
+        swept = sorted(k for k in given if k not in ("amplitude", "grain_mass", "gravity"))
         raise ValueError(
             f"the map has {n} decisions at amplitude={a:g}, grain_mass={mu:g}, gravity={g:g} (it sweeps "
             f"{', '.join(swept) or 'another key'}); train on a map with one decision per node"
@@ -88,11 +85,17 @@ def read_map(sweep_dir: Path):
     return table, atpid.Plant(**{k: float(v) for k, v in config["plant"].items()})
 
 
-def _swept_keys(table: pd.DataFrame) -> set[str]:
-    keys: set[str] = set()
+PLANT_LIKE = ("frequency", "pca.start")  # one value for a whole map, as the plant's keys
+
+
+def _given(table: pd.DataFrame) -> dict[str, set[str]]:
+    """Each key the rows' overrides set, with the values they set it to."""
+    given: dict[str, set[str]] = {}
     for overrides in table.get("overrides", pd.Series([], dtype=object)):
-        keys.update(str(o).lstrip("+~").partition("=")[0] for o in ([] if overrides is None else list(overrides)))
-    return keys
+        for o in [] if overrides is None else list(overrides):
+            key, _, value = str(o).lstrip("+~").partition("=")
+            given.setdefault(key, set()).add(value)
+    return given
 
 
 def labels(sweep_dir: Path, predictor, plant, count: int, seed: int, n_jobs: int = 2) -> pd.DataFrame:

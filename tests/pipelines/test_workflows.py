@@ -85,7 +85,7 @@ def test_a_predictor_without_a_learned_start_is_refused_by_the_api(own_predictor
 
 
 def test_a_floating_range_is_counted_once_and_named_as_typed(here):
-    assert here("'amplitude=range(0.01,0.0175,0.0025)'".strip("'"), "control_mode=closed", *SMALL, "name=r") == 0
+    assert here("amplitude=range(0.01,0.0175,0.0025)", "control_mode=closed", *SMALL, "name=r") == 0
     assert "3 points: 0 done already" in here.log and "3 to compute" in here.log
     assert sorted(here.table("r").job) == ["amplitude=0.01", "amplitude=0.0125", "amplitude=0.015"]
 

@@ -27,7 +27,7 @@ run: $(STAMP)
 	@echo "Figures and summary: reports/quickstart/ (its figures, summary.md)"
 
 demo: $(STAMP)
-	$(PY) -m pipelines.demo
+	$(PY) -m pipelines.tools.demo
 
 # the suite on both cores (pytest-xdist): 5 min 43 s against 12 min 52 s in one process, this machine
 test: $(STAMP)
@@ -69,21 +69,21 @@ clean:
 
 # The paper's studies at full size -> reports/paper/ (one process: every study, the single-run figures, the report).
 paper: $(STAMP)
-	$(PY) -m pipelines.paper --out reports/paper
+	$(PY) -m pipelines.studies.paper --out reports/paper
 
 # Beyond the paper: the design map (2,560 decisions over A, mu, g; ~4 min on two cores), a
 # predictor trained on it (data/sweeps/design_map/predictor.npz: the fit, and 200 held-out points
 # labelled by dense scans, ~5 min), and the paper's report with the map's figures.
 design-map: $(STAMP)
 	$(PY) -m pipelines.sweep +experiment=design_map -m
-	$(PY) -m pipelines.train_predictor data/sweeps/design_map
-	$(PY) -m pipelines.paper --out reports/paper --design-map
+	$(PY) -m pipelines.studies.train_predictor data/sweeps/design_map
+	$(PY) -m pipelines.studies.paper --out reports/paper --design-map
 
-# Ship the map's predictor as atpid's own (atpid/predictors/paper.npz), then the report again:
+# Ship the map's predictor as atpid's own (atpid/learned/predictors/paper.npz), then the report again:
 # the learned-start studies are keyed on the shipped file and rerun.
 predictor: design-map
-	cp data/sweeps/design_map/predictor.npz atpid/predictors/paper.npz
-	$(PY) -m pipelines.paper --out reports/paper --design-map
+	cp data/sweeps/design_map/predictor.npz atpid/learned/predictors/paper.npz
+	$(PY) -m pipelines.studies.paper --out reports/paper --design-map
 
 # The installed package outside the checkout: build the wheel, install it into a fresh venv, run
 # the main sweep and its report from an empty folder (CI runs this after the tests).

@@ -2,32 +2,33 @@
 
 from importlib.metadata import PackageNotFoundError, version
 
-from .closed_loop import ClosedLoopRun, SensorSettings, run_closed_loop
-from .complex_model import HeightSchedule, SolverSettings, Status, Trajectory, compile_kernels, simulate
-from .controllers import ControlSettings, make_controller
-from .criteria import CriteriaResult, check_impacts, check_run
-from .objective import Objective, ObjectiveSettings, mean_amplitude, steady_amplitude
-from .operating_point import ControlMode, OperatingPoint, PointResult, RecordSettings, RunSettings, run_point
-from .plant import PAPER_DEFAULTS, Plant
-from .predictive_control import (
-    DecisionSettings,
-    LoopOutcome,
-    OptimisationResult,
-    PCASettings,
-    check_height,
-    first_cycle,
-    general_height,
-    optimise_height,
+from atpid.control.closed_loop import ClosedLoopRun, SensorSettings, run_closed_loop
+from atpid.control.controllers import ControlSettings, make_controller
+from atpid.decision.criteria import CriteriaResult, check_impacts, check_run
+from atpid.decision.objective import Objective, ObjectiveSettings, mean_amplitude, steady_amplitude
+from atpid.decision.optimise import DecisionSettings, OptimisationResult, check_height, optimise_height
+from atpid.decision.pca import LoopOutcome, PCASettings, first_cycle, general_height
+from atpid.decision.search import (
+    SearchResult,
+    TuningSettings,
+    bounded_minimum,
+    brute_force_scan,
+    cliff_search,
+    precise_tuning,
 )
-from .predictor import HeightPredictor, predict_optimal_height
-from .simplified_model import (
+from atpid.learned.predictor import HeightPredictor, predict_optimal_height
+from atpid.model.complex import SolverSettings, compile_kernels, simulate
+from atpid.model.plant import PAPER_DEFAULTS, Plant
+from atpid.model.schedule import HeightSchedule
+from atpid.model.simplified import (
     clamp_height,
     closed_amplitude,
     predict_height,
     simplified_amplitude,
     simplified_phase,
 )
-from .tuning import SearchResult, TuningSettings, bounded_minimum, brute_force_scan, cliff_search, precise_tuning
+from atpid.model.trajectory import Status, Trajectory
+from atpid.operating_point import ControlMode, OperatingPoint, PointResult, RecordSettings, RunSettings, run_point
 
 try:
     __version__ = version("atpid")

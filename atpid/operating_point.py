@@ -20,10 +20,22 @@ from urllib.parse import urlparse
 import numpy as np
 import pandas as pd
 
-from .closed_loop import SensorSettings, closed_loop_metrics, run_closed_loop
-from .complex_model import (
+from atpid.control.closed_loop import SensorSettings, closed_loop_metrics, run_closed_loop
+from atpid.control.controllers import (
+    ClosedController,
+    ControlSettings,
+    ModelBasedController,
+    controller_model,
+    make_controller,
+)
+from atpid.decision.criteria import check_run
+from atpid.decision.objective import ObjectiveSettings, steady_amplitude
+from atpid.decision.optimise import DecisionSettings, check_decision_runs, optimise_height
+from atpid.decision.pca import PCASettings
+from atpid.decision.search import TuningSettings
+from atpid.learned.predictor import load_predictor
+from atpid.model.complex import (
     SolverSettings,
-    Trajectory,
     check_base_motion,
     check_contacts,
     check_run_memory,
@@ -32,22 +44,17 @@ from .complex_model import (
     compile_kernels,
     simulate,
 )
-from .controllers import ClosedController, ControlSettings, ModelBasedController, controller_model, make_controller
-from .criteria import check_run
-from .objective import ObjectiveSettings, steady_amplitude
-from .plant import Plant
-from .predictive_control import DecisionSettings, PCASettings, check_decision_runs, optimise_height
-from .predictor import load_predictor
-from .ranges import check, check_fields
-from .settings import require_bool, require_instance
-from .simplified_model import (
+from atpid.model.plant import Plant
+from atpid.model.simplified import (
     closed_amplitude,
     excitation_frequency,
     predict_height,
     response_bound,
     simplified_amplitude,
 )
-from .tuning import TuningSettings
+from atpid.model.trajectory import Trajectory
+from atpid.ranges import check, check_fields
+from atpid.settings import require_bool, require_instance
 
 
 class ControlMode(enum.Enum):

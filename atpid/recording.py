@@ -31,9 +31,9 @@ import pandas as pd
 import rerun as rr
 import rerun.blueprint as rrb
 
-from .complex_model import Trajectory
-from .operating_point import RecordSettings  # the job's settings live with the other job settings
-from .plant import Plant
+from atpid.model.plant import Plant
+from atpid.model.trajectory import Trajectory
+from atpid.operating_point import RecordSettings
 
 log = logging.getLogger(__name__)
 

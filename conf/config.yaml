@@ -23,7 +23,7 @@ height: null             # container height for control_mode=fixed (m)
 frequency: null          # excitation frequency (Hz); null: the closed-damper resonance, Eq. (19)
 name: ${now:%Y-%m-%d_%H-%M-%S}   # the sweep's folder: data/sweeps/<name>/
 resume: same_code        # re-run into a name: same_code skips points this code did | reuse_stale | never
-figures: [sensitivity, tuning, closed_loops, controllers]   # what the report draws from it (pipelines.config.FIGURES)
+figures: [sensitivity, tuning, closed_loops, controllers]   # what the report draws from it (pipelines.engine.config.FIGURES)
 
 hydra:
   # one voice for a sweep and a single run: the same prefix, the level where it is not INFO's

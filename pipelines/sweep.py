@@ -4,9 +4,9 @@
     python -m pipelines.sweep +experiment=amplitude_sensitivity -m
     python -m pipelines.sweep control_mode=fixed height=0.39        # a single run
 
-A sweep's points are composed and checked up front (``pipelines.plan``), computed in chunks per
+A sweep's points are composed and checked up front (``pipelines.engine.plan``), computed in chunks per
 worker process (``pipelines.execute``) and written as Parquet datasets in batches, then merged
-into ``data/sweeps/<name>/results.parquet`` (``pipelines.store``). A re-run into the same folder
+into ``data/sweeps/<name>/results.parquet`` (``pipelines.engine.store``). A re-run into the same folder
 skips the points done. Exit codes: 0 the table holds every point, each ok; 2 bad input
 (nothing ran); 3 some point has no row (each is named; a re-run computes them); 4 another live
 sweep still holds some points; 5 the table is whole but some rows failed (their causes,
@@ -31,15 +31,16 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from .cli import BAD_INPUT, COMPLETE, FAILED_ROWS, INCOMPLETE, counted
-from .cluster import TasksLost
-from .config import register
-from .execute import SWEEP_PID, Progress, kill_workers, landing, run_chunk
-from .launchers import dispatcher
-from .lifecycle import INTERRUPTED, Terminated, cleaning_up, exit_code, pause, terminable
-from .plan import BadInput, Planner, single_point
-from .point import Point
-from .store import (
+from pipelines.engine.cluster import TasksLost
+from pipelines.engine.config import register
+from pipelines.engine.executors import kill_workers
+from pipelines.engine.exits import BAD_INPUT, COMPLETE, FAILED_ROWS, INCOMPLETE, counted
+from pipelines.engine.launchers import dispatcher
+from pipelines.engine.lifecycle import INTERRUPTED, Terminated, cleaning_up, exit_code, pause, terminable
+from pipelines.engine.plan import BadInput, Planner, single_point
+from pipelines.engine.point import Point
+from pipelines.engine.progress import Progress
+from pipelines.engine.store import (
     MISSING_JOB,
     claimed,
     done,
@@ -50,13 +51,14 @@ from .store import (
     remove_stale_temporaries,
     up_to_date,
 )
+from pipelines.engine.worker import SWEEP_PID, landing, run_chunk
 
 if TYPE_CHECKING:
-    from .sweep_view import SweepView
+    from pipelines.engine.live_view import SweepView
 
 log = logging.getLogger("atpid.sweep")
 
-HELD = 4  # beside the contract's 0, 2 and 3 (pipelines.cli)
+HELD = 4  # beside the contract's 0, 2 and 3 (pipelines.engine.exits)
 # Hydra's keys that would move what a sweep writes out of data/sweeps/<name>/ (or data/runs/<name>/)
 OUTPUT_KEYS = ("hydra.sweep.", "hydra.run.", "hydra.output_subdir", "hydra.runtime.", "hydra.job.chdir")
 RETRIES = 1  # a worker killed once (the OOM killer, a signal) costs its points one more run, not the sweep
@@ -83,7 +85,7 @@ def _save_configs(root: Path, master: DictConfig, arguments: Sequence[str]) -> N
 
 
 def _compile() -> None:
-    from .warmup import compile_kernels
+    from pipelines.engine.warmup import compile_kernels
 
     compile_kernels()
 
@@ -93,7 +95,7 @@ def multirun(master: DictConfig, loader, params: Sequence[str], arguments: Seque
 
     Ctrl-C or SIGTERM at any moment stops it within seconds: the workers are killed (a
     cluster's tasks cancelled), what is done is merged, and it exits 130 (143 for SIGTERM);
-    a second signal during that clean-up ends it at once (``pipelines.lifecycle``)."""
+    a second signal during that clean-up ends it at once (``pipelines.engine.lifecycle``)."""
     started = time.perf_counter()
     with terminable():
         try:
@@ -105,7 +107,7 @@ def multirun(master: DictConfig, loader, params: Sequence[str], arguments: Seque
 
 def _multirun(master: DictConfig, loader, params: Sequence[str], arguments: Sequence[str], started: float) -> int:
     try:
-        from .config import check_name
+        from pipelines.engine.config import check_name
 
         check_name(master.name)  # before anything is created
         planner = Planner(master, loader)
@@ -157,7 +159,7 @@ class Sweep:
     def run(self) -> int:
         root, points, launcher = self.root, self.points, self.launcher
         _save_configs(root, self.master, self.arguments)
-        # the workers on this machine watch this process (pipelines.execute.watch_sweep); a cluster's do not
+        # the workers on this machine watch this process (pipelines.engine.worker.watch_sweep); a cluster's do not
         os.environ[SWEEP_PID] = f"{os.getpid()}@{socket.gethostname()}"
         pause("compile")
         _compile()
@@ -231,14 +233,13 @@ class Sweep:
 
 
 def open_view(root: Path, points: list[Point], varying: set[str], record) -> SweepView | None:
-    """The sweep's live view (``pipelines.sweep_view``) where ``record.sweep_view`` or
+    """The sweep's live view (``pipelines.engine.live_view``) where ``record.sweep_view`` or
     ``record.mode=live`` asks for it; None otherwise, or when it cannot be opened (said once:
     the sweep goes on without it)."""
     if not (record.sweep_view or record.mode == "live"):
         return None
     from atpid.operating_point import RecordSettings
-
-    from .sweep_view import SweepView
+    from pipelines.engine.live_view import SweepView
 
     try:
         return SweepView(root, points, varying, RecordSettings(**OmegaConf.to_container(record, resolve=True)))
@@ -289,7 +290,7 @@ def _verdict(
     if held:
         log.error(
             f"{len(held)} points are still being computed by another sweep into this folder "
-            f"(pid {', '.join(map(str, sorted(set(held.values()))))}); run pipelines.collect {root} when it ends"
+            f"(pid {', '.join(map(str, sorted(set(held.values()))))}); run pipelines.tools.collect {root} when it ends"
         )
         return HELD
     lacking = []
@@ -339,7 +340,7 @@ def sweep(overrides: Sequence[str]) -> int:
     """A sweep from Python, in this process, as ``python -m pipelines.sweep OVERRIDES -m``
     would run it; returns its exit code. (It initialises Hydra's global state itself, so it is
     not called from inside another ``hydra.initialize``.)"""
-    from .plan import multirun_config
+    from pipelines.engine.plan import multirun_config
 
     problem = composition_error([*overrides, "-m"])
     if problem is not None:
@@ -367,7 +368,7 @@ def main(cfg: DictConfig) -> None:
     except ValueError as exc:  # bad input: a clear message and a non-zero exit, no traceback
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         sys.exit(BAD_INPUT)
-    from .config import unread
+    from pipelines.engine.config import unread
 
     for warning in unread(point.spec, single=True):
         log.warning(warning)
@@ -440,7 +441,7 @@ def composition_error(argv: list[str]) -> str | None:
         prefix = "~" if o.is_delete() else "++" if o.is_force_add() else "+" if o.is_add() else ""
         first.append(f"{prefix}{o.key_or_group}={value}")
     if name is not None:
-        from .config import check_name
+        from pipelines.engine.config import check_name
 
         try:
             check_name(name)  # before Hydra creates any folder
@@ -460,7 +461,7 @@ def composition_error(argv: list[str]) -> str | None:
     if not multirun:
         cfg = OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"])
     if not multirun:  # a single run's values, before Hydra makes its folder (a sweep checks its own)
-        from .config import to_point
+        from pipelines.engine.config import to_point
 
         try:
             to_point(cfg)

@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 
 import atpid
-from atpid.objective import mean_amplitude, steady_amplitude
+from atpid.decision.objective import mean_amplitude, steady_amplitude
 
 
 @pytest.fixture(scope="module")

@@ -13,8 +13,8 @@ import pytest
 import rerun.chunk as rrc
 
 import atpid
-from atpid.closed_loop import run_closed_loop
-from atpid.controllers import ControlSettings, MeasuredResponseController
+from atpid.control.closed_loop import run_closed_loop
+from atpid.control.controllers import ControlSettings, MeasuredResponseController
 from atpid.recording import LiveRecorder, RecordSettings, record
 
 RERUN = str(Path(sys.executable).parent / "rerun")  # installed with rerun-sdk, beside the interpreter
@@ -209,7 +209,7 @@ def test_atpid_view_serves_the_web_viewer_and_stops_all_of_it_on_ctrl_c(tmp_path
     path = record(run, tmp_path / "run.rrd")
     web, grpc = _free_port(), _free_port()
     proc = subprocess.Popen(
-        [sys.executable, "-m", "pipelines.view", str(path), "--web", "--port", str(grpc), "--web-port", str(web)],
+        [sys.executable, "-m", "pipelines.tools.view", str(path), "--web", "--port", str(grpc), "--web-port", str(web)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -245,12 +245,14 @@ def test_atpid_view_serves_the_web_viewer_and_stops_all_of_it_on_ctrl_c(tmp_path
 def test_atpid_view_refuses_bad_input_in_one_line(tmp_path, args, message):
     (tmp_path / "run.txt").write_text("x")
     (tmp_path / "run.rrd").write_bytes(b"RRF2" + bytes(12))
-    proc = subprocess.run([sys.executable, "-m", "pipelines.view", *args], cwd=tmp_path, capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "pipelines.tools.view", *args], cwd=tmp_path, capture_output=True, text=True
+    )
     assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr
 
 
 def _refusal(capsys, args) -> str:
-    from pipelines import view
+    from pipelines.tools import view
 
     with pytest.raises(SystemExit) as stop:
         view.main(args)
@@ -306,7 +308,7 @@ def test_atpid_view_names_a_stale_viewer_on_its_port(tmp_path, monkeypatch, caps
 def test_a_port_whose_last_connection_just_closed_is_free(tmp_path):
     """Sockets in TIME_WAIT (a browser tab that was connected) do not make the viewer's own
     ports look busy: it restarts on them at once."""
-    from pipelines.view import _port_free
+    from pipelines.tools.view import _port_free
 
     with socket.socket() as server:
         server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)

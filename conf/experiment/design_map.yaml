@@ -1,6 +1,6 @@
 # @package _global_
 # Beyond the paper: the designer's map over (A, mu, g) and the height predictor's training set
-# (pipelines.train_predictor). Decision-only rows (control_mode=decision: SM, loop, search and
+# (pipelines.studies.train_predictor). Decision-only rows (control_mode=decision: SM, loop, search and
 # efficiency, no closed loop): 32 log-spaced A x 20 mu x 4 g = 2,560 points.
 name: design_map
 figures: [design_map]

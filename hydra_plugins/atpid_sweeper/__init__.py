@@ -7,7 +7,7 @@ which costs more than most points' physics; this sweeper composes once per disti
 combination of config groups, checks every point before any work, and runs the points in
 chunks itself (``pipelines.sweep.multirun``). What Hydra's public interface cannot do, and so
 what this sweeper does not use: a ``Launcher`` plugin runs one composed job per override list,
-so the chunks run on atpid's own executors (``pipelines.execute``), configured by the same
+so the chunks run on atpid's own executors (``pipelines.engine.executors``), configured by the same
 ``hydra/launcher`` group (``cores``, ``local``, ``slurm``; Hydra's ``basic`` runs them in the
 sweep's own process). Hydra's task function is then only the single run's.
 """

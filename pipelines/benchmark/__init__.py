@@ -70,7 +70,7 @@ def write_section(name: str, body: str) -> None:
     REPORT.parent.mkdir(parents=True, exist_ok=True)
     text = REPORT.read_text() if REPORT.exists() else "# Benchmarks\n\nWritten by `python -m pipelines.benchmark`.\n"
     begin, end = f"<!-- section: {name} -->", f"<!-- end: {name} -->"
-    from pipelines.results import code_revision, source_hash
+    from pipelines.engine.provenance import code_revision, source_hash
 
     code = f"code {source_hash()} (git {code_revision()})"
     block = f"{begin}\n_Measured {machine()}; {code}._\n\n{body.strip()}\n{end}"

@@ -4,18 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from . import (  # noqa: F401 (each registers its section)
+from pipelines.benchmark import (
     REPORT,
     SECTIONS,
-    closed_loop,
-    compile,
-    integrator,
-    lifecycle,
-    pca,
-    predictor,
-    scale,
-    search,
-    workers,
     write_section,
 )
 

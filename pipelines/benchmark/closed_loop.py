@@ -7,16 +7,15 @@ from pathlib import Path
 import numpy as np
 
 import atpid
-
-from . import median_time, section, table
+from pipelines.benchmark import median_time, section, table
 
 # --- closed loop and recording --------------------------------------------------------------
 
 
 @section("closed_loop")
 def bench_closed_loop(args) -> str:
-    from atpid.closed_loop import SensorSettings, run_closed_loop
-    from atpid.controllers import ControlSettings, make_controller
+    from atpid.control.closed_loop import SensorSettings, run_closed_loop
+    from atpid.control.controllers import ControlSettings, make_controller
     from atpid.recording import record, write_recording
 
     rows = []

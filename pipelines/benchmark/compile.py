@@ -7,7 +7,7 @@ import statistics
 import subprocess
 import sys
 
-from . import section, table
+from pipelines.benchmark import section, table
 
 
 @section("compile")

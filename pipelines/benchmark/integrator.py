@@ -8,10 +8,9 @@ import sys
 import numpy as np
 
 import atpid
-from atpid import reference
-from atpid.objective import steady_amplitude
-
-from . import median_time, section, table
+from atpid.decision.objective import steady_amplitude
+from atpid.model import reference
+from pipelines.benchmark import median_time, section, table
 
 # --- integrator ---------------------------------------------------------------------------
 

@@ -18,8 +18,8 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from . import REPORT, section, table
-from .scale import MAP, Run, say
+from pipelines.benchmark import REPORT, section, table
+from pipelines.benchmark.scale import MAP, Run, say
 
 # timing, and the git revision (provenance: "-dirty" while the working tree has edits)
 TIMING = ["finished", "wall_s", "compute_s", "loop_compute_s", "max_compute_s", "revision"]

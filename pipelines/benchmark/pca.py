@@ -5,9 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 import atpid
-from atpid.objective import mean_amplitude
-
-from . import median_time, section, table
+from atpid.decision.objective import mean_amplitude
+from pipelines.benchmark import median_time, section, table
 
 # --- predictive control -------------------------------------------------------------------
 
@@ -35,7 +34,7 @@ def bench_pca(args) -> str:
         plant = atpid.Plant(grain_mass=mu)
         atpid.optimise_height(plant, amplitude)  # warm-up
         secs, result = median_time(lambda p=plant, a=amplitude: atpid.optimise_height(p, a), max(3, args.repeats // 3))
-        objective = atpid.predictive_control.tuning_objective(plant, amplitude)
+        objective = atpid.decision.optimise.tuning_objective(plant, amplitude)
         grid = np.linspace(0.3, 1.5, 60) * result.h_pred
         scan_s, scan = median_time(lambda o=objective, g=grid: atpid.brute_force_scan(o, g, n_jobs=2), 3)
         serial_s, _ = median_time(lambda o=objective, g=grid: atpid.brute_force_scan(o, g, n_jobs=1), 3)

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 
 import atpid
-from atpid.controllers import ControlSettings, make_controller
-
-from . import median_time, section, table
-from .search import study_points
+from atpid.control.controllers import ControlSettings, make_controller
+from atpid.learned.predictor import SHIPPED
+from pipelines.benchmark import median_time, section, table
+from pipelines.benchmark.search import study_points
 
 MAP = Path("data/sweeps/design_map")
 DEPENDENCY = {
@@ -33,7 +33,7 @@ class SmoothGrid:
     def __init__(self, frame, method: str):
         from scipy.interpolate import RegularGridInterpolator
 
-        from atpid.predictor import _grid
+        from atpid.learned.predictor import _grid
 
         g = _grid(frame[frame.status == "ok"])
         self.kind = f"smooth interpolation ({method})"
@@ -82,7 +82,7 @@ def vectorised_per_s(predictor, n: int = 100_000) -> float:
 
 def learned_decision(point) -> dict:
     """One study point: the learned-start decision and the default one, against a dense scan."""
-    from atpid.labelling import dense_label
+    from atpid.learned.labels import dense_label
 
     amplitude, mu, g, h_max = point
     plant = atpid.Plant(grain_mass=mu, gravity=g, max_height=h_max)
@@ -129,9 +129,9 @@ def schedule_runs(measured_delay: bool) -> dict[str, dict]:
 def bench_predictor(args) -> str:
     from joblib import Parallel, delayed
 
-    from atpid.labelling import evaluate
-    from atpid.predictor import KINDS, HeightPredictor
-    from pipelines.train_predictor import HELDOUT, SEED, labels, read_map
+    from atpid.learned.labels import evaluate
+    from atpid.learned.predictor import KINDS, HeightPredictor
+    from pipelines.studies.train_predictor import HELDOUT, SEED, labels, read_map
 
     atpid.compile_kernels()
     wall, points = run_map()
@@ -256,7 +256,7 @@ def bench_predictor(args) -> str:
                     ", ".join(f"{c:.1f}" for c in r["compute_ms"]),
                 ]
             )
-    shipped = atpid.predictor.shipped_predictor()
+    shipped = atpid.learned.predictor.shipped_predictor()
     return (
         "## The design map and the height predictor (issue: design maps and the learned predictor)\n\n"
         f"**The design map** (`+experiment=design_map`: 32 log-spaced A 0.0025-0.9 m x 20 μ 0.05-0.45 x g = 0, "
@@ -284,7 +284,7 @@ def bench_predictor(args) -> str:
             rows,
         )
         + "\n\n"
-        f"The shipped predictor (`atpid/predictors/paper.npz`, {atpid.predictor.SHIPPED.stat().st_size / 1024:.0f} "
+        f"The shipped predictor (`atpid/learned/predictors/paper.npz`, {SHIPPED.stat().st_size / 1024:.0f} "
         f"kB) is the `{shipped.kind}` kind; its file records: {shipped.recorded}.\n\n"
         f"By amplitude: the shipped kind {split(ship_ratio, ship_err)}. The default decision (the map's "
         f"labels) {split(own_ratio.to_numpy(), own_err.to_numpy())}: a predictor of the map's decisions "

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import REPORT, section, table
+from pipelines.benchmark import REPORT, section, table
 
 REPLACED = "767a4f0"  # the revision before the batched sweeper (a Hydra job and 11 files per point)
 MAP = [
@@ -179,7 +179,7 @@ def bench_scale(args) -> str:
 
         say(f"submitit local: {local.wall:.1f} s, same table: {same_local}")
         # make paper's studies, from scratch (the single-run figures and the report included)
-        paper = Run(["--out", str(tmp / "reports" / "paper")], tmp, module="pipelines.paper")
+        paper = Run(["--out", str(tmp / "reports" / "paper")], tmp, module="pipelines.studies.paper")
 
         say(f"make paper: {paper.wall:.1f} s")
         # the sweeper this one replaced, on 200 of the map's points
@@ -216,7 +216,8 @@ def bench_scale(args) -> str:
         f"**{local.wall / run.wall:.2f}x** joblib's; the same table but for the timing columns: {same_local}."
     )
     lines.append(
-        f"\n**`make paper`** (`python -m pipelines.paper`, every study from scratch, warm cache): {paper.wall:.1f} s."
+        f"\n**`make paper`** (`python -m pipelines.studies.paper`, every study from scratch, warm cache): "
+        f"{paper.wall:.1f} s."
     )
     if before is not None:
         lines.append(

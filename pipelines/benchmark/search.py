@@ -7,8 +7,7 @@ import collections
 import numpy as np
 
 import atpid
-
-from . import median_time, section, table
+from pipelines.benchmark import median_time, section, table
 
 # --- the height decision on every study point (issue: a height decision users can trust) ----
 
@@ -19,8 +18,8 @@ DENSE, COARSE = 120, 60  # heights of the reference scan and of the 60-point bas
 
 def study_points() -> list[tuple[float, float, float, float]]:
     """The distinct (A, mu, g, max_height) of the paper's studies, as the sweeper composes them
-    through Hydra (``pipelines.plan``)."""
-    from pipelines.plan import compose_points
+    through Hydra (``pipelines.engine.plan``)."""
+    from pipelines.engine.plan import compose_points
 
     points = set()
     for name in STUDIES:
@@ -41,7 +40,7 @@ def judge_point(point: tuple[float, float, float, float]) -> dict:
     plant = atpid.Plant(grain_mass=mu, gravity=g, max_height=h_max)
     ours = atpid.optimise_height(plant, amplitude)
     paper = atpid.optimise_height(plant, amplitude, PAPER_MODE)
-    objective = atpid.predictive_control.tuning_objective(plant, amplitude)
+    objective = atpid.decision.optimise.tuning_objective(plant, amplitude)
     lo, hi = max(0.4 * ours.h_pca, plant.closed_height), min(2.5 * ours.h_pca, h_max)
     dense = atpid.brute_force_scan(objective, np.geomspace(lo, hi, DENSE))
     coarse = atpid.brute_force_scan(objective, np.geomspace(lo, hi, COARSE))

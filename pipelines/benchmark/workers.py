@@ -9,8 +9,7 @@ import time
 from pathlib import Path
 
 import atpid
-
-from . import section, table
+from pipelines.benchmark import section, table
 
 # --- sweeps on two cores -----------------------------------------------------------------
 

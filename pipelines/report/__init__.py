@@ -4,7 +4,7 @@
     python -m pipelines.report data/sweeps/A data/sweeps/B --out reports/paper
 
 Each figure is drawn when its axes vary in the data, from the sweeps that feed it: a sweep's
-config says which in ``figures`` (an experiment's YAML sets it; see ``pipelines.config``).
+config says which in ``figures`` (an experiment's YAML sets it; see ``pipelines.engine.config``).
 ``summary.md`` holds the tables and the paper's numbers beside ours (``reference.json`` the
 same as data). The modules: ``load`` (tables, traces, tags), ``style`` (output and markers),
 ``studies`` and ``closed_loops`` (the figures), ``tables``, and ``reference`` (the paper's
@@ -16,14 +16,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..cli import BadArgument, counted, guarded
-from .closed_loops import closed_loop_figures, controller_figure, response_figure
-from .design_map import design_map_figures
-from .load import DECIDING, load, paper_mode, tagged, trace
-from .reference import PAPER_FIGURE, PAPER_NUMBERS
-from .studies import PAPER_MODE_SUFFIX, schedule_figures, sensitivity_figures, tuning_figure
-from .style import FORMATS, OUTPUT
-from .tables import ROOT, reference_table, reference_values, summary
+from pipelines.engine.exits import BadArgument, counted, guarded
+from pipelines.report.closed_loops import closed_loop_figures, controller_figure, response_figure
+from pipelines.report.design_map import design_map_figures
+from pipelines.report.load import DECIDING, load, paper_mode, tagged, trace
+from pipelines.report.reference import PAPER_FIGURE, PAPER_NUMBERS
+from pipelines.report.studies import PAPER_MODE_SUFFIX, schedule_figures, sensitivity_figures, tuning_figure
+from pipelines.report.style import FORMATS, OUTPUT
+from pipelines.report.tables import ROOT, reference_table, reference_values, summary
 
 __all__ = [
     "PAPER_FIGURE",
@@ -70,7 +70,7 @@ def main(argv: list[str] | None = None) -> None:
     schedule_figures(data, out, written)
     closed_loop_figures(data, out, written)
     design_map_figures(data, out, written)
-    # figures of single runs, made beforehand by pipelines.motion_figures and pipelines.impact_phase
+    # figures of single runs, made beforehand by pipelines.studies.motion_figures and pipelines.studies.impact_phase
     singles = [*out.glob("*.png"), *out.glob(f"*.{args.format}")]
     written += sorted({p for p in singles if p.stem in PAPER_FIGURE and p not in written})
     path = summary(data, written, out)

@@ -1,3 +1,3 @@
-from . import main
+from pipelines.report import main
 
 main()

@@ -10,8 +10,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from .load import nearest, tagged, trace
-from .style import AXIS_LABEL, log_if_wide, save
+from pipelines.report.load import nearest, tagged, trace
+from pipelines.report.style import AXIS_LABEL, log_if_wide, save
 
 PANELS_PER_PAGE = 6
 

@@ -12,10 +12,9 @@ import pandas as pd
 from matplotlib.colors import BoundaryNorm, ListedColormap
 from matplotlib.patches import Patch
 
-from atpid.predictive_control import LoopOutcome
-
-from .load import DECIDING, tagged
-from .style import save
+from atpid.decision.pca import LoopOutcome
+from pipelines.report.load import DECIDING, tagged
+from pipelines.report.style import save
 
 BEYOND = "beyond the paper"
 # (column, what it is, colour map, levels) of each map
@@ -121,7 +120,7 @@ def _edges(levels: np.ndarray, log: bool = False) -> np.ndarray:
 def _predictor_error(path: Path, out: Path, prefix: str, written: list[Path]) -> None:
     """The predictor's and the PCA's height error on the held-out points, over A (in the style
     of Figs. 27b-29b), against the dense scans' optimum."""
-    from atpid.predictor import HeightPredictor
+    from atpid.learned.predictor import HeightPredictor
 
     predictor = HeightPredictor.load(path)
     held = predictor.heldout

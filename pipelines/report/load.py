@@ -10,10 +10,9 @@ import numpy as np
 import pandas as pd
 from omegaconf import OmegaConf
 
-from ..cli import BadArgument
-from ..config import DEFAULT_FIGURES
-from ..results import MERGED, CorruptFile, read_table
-from ..store import read_trace
+from pipelines.engine.config import DEFAULT_FIGURES
+from pipelines.engine.exits import BadArgument
+from pipelines.engine.store import MERGED, CorruptFile, read_table, read_trace
 
 # the control modes whose rows hold a model-based decision (h_opt, efficiency, the loop's outcome)
 DECIDING = ("model", "decision")
@@ -41,11 +40,11 @@ def load(sweep_dirs: list[Path]) -> pd.DataFrame:
         if not d.exists():
             raise BadArgument(f"sweep_dir={str(d)!r}: no such folder (a sweep's is data/sweeps/<name>)")
         if not path.exists():
-            raise BadArgument(f"sweep_dir={str(d)!r}: no {MERGED} there (run python -m pipelines.collect {d})")
+            raise BadArgument(f"sweep_dir={str(d)!r}: no {MERGED} there (run python -m pipelines.tools.collect {d})")
         try:
             frame = read_table(path)
         except CorruptFile as exc:
-            raise CorruptFile(path, f"{exc.reason} (re-merge: python -m pipelines.collect {d})") from None
+            raise CorruptFile(path, f"{exc.reason} (re-merge: python -m pipelines.tools.collect {d})") from None
         frame["sweep"] = path.parent.name
         frame["sweep_dir"] = str(path.parent)
         frame["figures"] = ",".join(figure_tags(path.parent))

@@ -1,5 +1,5 @@
 """The paper's numbers and figures, as data: what the report sets beside ours, and what
-``tests/pipelines/test_report_matches_code.py`` checks against."""
+``tests/pipelines/report/test_report_matches_code.py`` checks against."""
 
 from __future__ import annotations
 
@@ -88,7 +88,9 @@ PAPER_FIGURE = {
     "fig31_efficiency_vs_grain_mass": "Fig. 31: damping efficiency against grain mass",
     "closed_loop_responses": "no counterpart: this sweep's closed loops, beam and height against time",
     "controller_comparison": "no counterpart: the controllers side by side, reduction, settling time and moves",
-    "impact_phase_vs_height": "no counterpart: why h_PCA lies below the optimum (python -m pipelines.impact_phase)",
+    "impact_phase_vs_height": (
+        "no counterpart: why h_PCA lies below the optimum (python -m pipelines.studies.impact_phase)"
+    ),
     "design_map_h_over_a": "beyond the paper, next to Figs. 27a-29a: h_opt / A over (A, mu), one panel per g",
     "design_map_efficiency_pct": "beyond the paper, next to Fig. 31: the damping efficiency over (A, mu) per g",
     "design_map_error_pct": "beyond the paper, next to Figs. 27b-29b: the PCA error over (A, mu) per g",

@@ -10,9 +10,9 @@ import numpy as np
 import pandas as pd
 from matplotlib.colors import BoundaryNorm
 
-from .load import DECIDING, nearest, paper_mode, tagged, trace
-from .reference import PAPER_AMPLITUDES
-from .style import log_if_wide, outcome_legend, outcome_points, save, series_label
+from pipelines.report.load import DECIDING, nearest, paper_mode, tagged, trace
+from pipelines.report.reference import PAPER_AMPLITUDES
+from pipelines.report.style import log_if_wide, outcome_legend, outcome_points, save, series_label
 
 PAPER_MODE_SUFFIX = "_paper_mode"  # the same figures from rows of the paper's tuning and measure
 

@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from atpid.predictive_control import LoopOutcome  # noqa: E402
+from atpid.decision.pca import LoopOutcome
 
 # How figures are written: ``--format`` (png, pdf, svg) and ``--dpi`` (raster output).
 OUTPUT = {"format": "png", "dpi": 130}

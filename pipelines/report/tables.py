@@ -12,11 +12,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..results import source_hash
-from .closed_loops import controller_table
-from .load import DECIDING, nearest, paper_mode, tagged, untagged
-from .reference import CASES, PAPER_FIGURE, PAPER_NUMBERS
-from .studies import PAPER_MODE_SUFFIX
+from pipelines.engine.provenance import source_hash
+from pipelines.report.closed_loops import controller_table
+from pipelines.report.load import DECIDING, nearest, paper_mode, tagged, untagged
+from pipelines.report.reference import CASES, PAPER_FIGURE, PAPER_NUMBERS
+from pipelines.report.studies import PAPER_MODE_SUFFIX
 
 ROOT = Path.cwd()  # outputs go under the folder the command runs in, never into the installed package
 REFERENCE = "reference.json"  # the reference table as data, beside summary.md
@@ -195,7 +195,7 @@ COLUMNS = [
 
 
 def provenance(data: pd.DataFrame) -> str:
-    """Which code computed the rows (source hash and git revision of each, see pipelines.results)."""
+    """Which code computed the rows (source hash and git revision of each, see pipelines.engine.provenance)."""
     if "source_hash" not in data:
         return "Rows from code of unknown source (tables written before rows recorded their source hash)."
     codes = data.groupby(["source_hash", "revision"], dropna=False).size()

@@ -12,12 +12,12 @@ import pandas.testing as pdt
 import pyarrow.parquet as pq
 import pytest
 
-from pipelines import execute
-from pipelines.execute import Pool, Progress
-from pipelines.launchers import dispatcher
-from pipelines.store import ROWS, TRACES
-
-from .conftest import SMALL, comparable, run_sweep
+from pipelines.engine import progress as progress_module
+from pipelines.engine.executors import Pool
+from pipelines.engine.launchers import dispatcher
+from pipelines.engine.progress import Progress
+from pipelines.engine.store import ROWS, TRACES
+from tests.pipelines.conftest import SMALL, comparable, run_sweep
 
 SMOKE_POINTS = 8  # grain_mass x amplitude x gravity, 2 each
 
@@ -102,7 +102,7 @@ def test_the_users_command(tmp_path):
     ],
 )
 def test_a_bad_point_stops_the_sweep_before_anything_is_written(here, capsys, monkeypatch, override, shown):
-    monkeypatch.setattr("pipelines.launchers.shutil.which", lambda name: None)  # a machine without SLURM
+    monkeypatch.setattr("pipelines.engine.launchers.shutil.which", lambda name: None)  # a machine without SLURM
     code = here(override, "amplitude=0.01,0.02", *SMALL)
     err = capsys.readouterr().err
     assert code == 2 and shown in err
@@ -171,7 +171,7 @@ def test_recomputed_points_leave_their_traces_once(here):
 
 
 def test_collect_merges_by_hand(here):
-    from pipelines import collect
+    from pipelines.tools import collect
 
     assert here("+experiment=smoke") == 0
     out, table = here.dir("smoke"), here.table("smoke")
@@ -184,8 +184,8 @@ def test_a_folder_of_the_old_layout_is_refused_then_migrated(here, capsys):
     """A sweep folder from before batches (a folder per point) is not mixed with the new
     layout: the sweep refuses it in one line; collect --migrate converts it, keeping the
     points' keys, so that a re-run skips them."""
-    from pipelines import collect
-    from pipelines.results import write_table
+    from pipelines.engine.store import write_table
+    from pipelines.tools import collect
 
     args = ["amplitude=0.01,0.02", *SMALL, "name=old"]
     assert here(*args) == 0
@@ -309,13 +309,13 @@ def test_a_log_line_on_a_terminal_goes_above_the_bar(monkeypatch):
 
     terminal = Terminal()
     monkeypatch.setattr(sys, "stderr", terminal)
-    monkeypatch.setattr(execute, "_columns", lambda stream: 80)  # a terminal of known width
+    monkeypatch.setattr(progress_module, "_columns", lambda stream: 80)  # a terminal of known width
     console = logging.StreamHandler(sys.stderr)
     logging.getLogger().addHandler(console)
     try:
         with Progress(4, stream=terminal) as progress:
             progress.advance(1)
-            logging.getLogger("pipelines.execute").warning("a point failed")
+            logging.getLogger("pipelines.engine.worker").warning("a point failed")
             progress.advance(1)
     finally:
         logging.getLogger().removeHandler(console)
@@ -391,10 +391,10 @@ def test_a_single_run_says_where_its_output_went(tmp_path):
 
 
 def test_the_single_run_figures_are_the_papers(tmp_path):
-    """pipelines.motion_figures draws Figs. 16-23 of the worked example, each under a name the
+    """pipelines.studies.motion_figures draws Figs. 16-23 of the worked example, each under a name the
     report knows with its paper counterpart."""
-    from pipelines import motion_figures
     from pipelines.report import PAPER_FIGURE
+    from pipelines.studies import motion_figures
 
     motion_figures.main(["--out", str(tmp_path)])
     names = {p.stem for p in tmp_path.glob("*.png")}
@@ -403,7 +403,7 @@ def test_the_single_run_figures_are_the_papers(tmp_path):
 
 def test_the_paper_studies_run_in_one_process(here):
     """make paper's batch: every study through the same sweeper, in this process."""
-    from pipelines import paper
+    from pipelines.studies import paper
 
     studies = [("smoke", ["+experiment=smoke"]), ("smoke_paper_mode", ["+experiment=smoke", "tuning=paper"])]
     assert paper.run_studies(studies) == 0
@@ -490,7 +490,7 @@ def test_a_live_sweep_view_without_a_viewer_still_writes_sweep_rrd(here):
 def test_a_sweep_view_has_a_panel_only_for_the_measures_that_land(here):
     """Closed dampers decide nothing: their view has the reduction panel and no empty h_opt or
     efficiency panel; a log-spaced axis is drawn with its decades."""
-    from pipelines.sweep_view import Axis
+    from pipelines.engine.live_view import Axis
 
     assert here("amplitude=0.001,0.01,0.1", "control_mode=closed", "record.sweep_view=true", *SMALL, "name=v") == 0
     entries = view_entries(here.dir("v") / "sweep.rrd")

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import atpid
-from pipelines import report, train_predictor
-
-from .conftest import SMALL
-from .test_tools import write_map
+from pipelines import report
+from pipelines.studies import train_predictor
+from tests.pipelines.conftest import SMALL
+from tests.pipelines.tools.test_tools import write_map
 
 
 @pytest.mark.parametrize(
@@ -102,7 +102,7 @@ def test_a_terminal_of_unknown_size_gets_the_progress_lines():
     that draws nothing."""
     import io
 
-    from pipelines.execute import Progress
+    from pipelines.engine.progress import Progress
 
     class Unsized(io.StringIO):
         def isatty(self):
@@ -121,14 +121,14 @@ def test_an_interrupted_bar_leaves_no_count_behind(monkeypatch):
     """At Ctrl-C the bar goes: the line after it says how many rows were kept."""
     import io
 
-    from pipelines import execute
+    from pipelines.engine import progress as progress_module
 
     class Terminal(io.StringIO):
         def isatty(self):
             return True
 
-    monkeypatch.setattr(execute, "_columns", lambda stream: 80)
-    progress = execute.Progress(4, stream=Terminal())
+    monkeypatch.setattr(progress_module, "_columns", lambda stream: 80)
+    progress = progress_module.Progress(4, stream=Terminal())
     progress.__enter__()
     progress.advance(2)
     progress.__exit__(KeyboardInterrupt, KeyboardInterrupt(), None)

@@ -195,7 +195,9 @@ def test_e_tasks_outlive_a_killed_sweep_and_collect_merges_them(folder):
     sweep.communicate(timeout=30)
     wait_for(lambda: not squeue(), 180, every=1.0)
     out = folder / "data" / "sweeps" / "orphans"
-    collect = subprocess.run([sys.executable, "-m", "pipelines.collect", str(out)], capture_output=True, text=True)
+    collect = subprocess.run(
+        [sys.executable, "-m", "pipelines.tools.collect", str(out)], capture_output=True, text=True
+    )
     assert collect.returncode == 0, collect.stderr[-3000:]
     merged = table(folder, "orphans")
     assert len(merged) == 4 and (merged.status == "ok").all()

@@ -1,0 +1,518 @@
+"""The event-driven adaptive integrator of the Complex Model (private, jitted).
+
+One Dormand-Prince 5(4) stepper with step-size control, reused by every caller. Contacts are
+discrete modes: a step is taken with the contact forces of the walls in contact at its start;
+a wall's gap changing sign inside a step is located on the step's cubic Hermite interpolant
+and the step is re-taken up to that instant, so no impact is stepped over and small steps are
+taken only while in contact. The public wrapper is ``atpid.simulate``.
+
+The state is a 10-tuple (tuples stay in registers; small arrays cost ten times more here):
+x_s, v_s, x_g, v_g; four quadratures integrated with the same steps for the energy balance
+(base work, beam damping loss, contact loss, motor work); and sin, cos of the excitation
+phase, carried as an oscillator so that the stages need no trigonometry (reset to the exact
+values after every step). No float ``**`` appears in the hot path: numba emits pow() for it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+# Mode bits.
+FLOOR = 1
+CEILING = 2
+LOCKED = 4
+
+# Kernel status codes (see atpid.model.trajectory.Status).
+OK = 0
+STEP_LIMIT = 1
+NON_FINITE = 2
+STEP_TOO_SMALL = 3
+
+# Parameter vector layout.
+(
+    P_MS,
+    P_MG,
+    P_KS,
+    P_CS,
+    P_G,
+    P_2R,
+    P_KC,
+    P_CC,
+    P_A,
+    P_W,
+    P_RTOL,
+    P_ATOL,
+    P_CONTACT_FRAC,
+    P_HMAX,
+    P_EEFF,
+    P_R,
+    P_ESCALE,
+    P_INV_MS,
+    P_INV_MG,
+    P_XREF,
+    P_VREF,
+) = range(21)
+N_PARAMS = 21
+
+# Impact record layout.
+I_T, I_WALL, I_VIN, I_VS, I_VG, I_DUR, I_VOUT = range(7)
+N_IMPACT = 7
+
+# Dormand-Prince 5(4) tableau.
+_C2, _C3, _C4, _C5 = 0.2, 0.3, 0.8, 8.0 / 9.0
+_A21 = 0.2
+_A31, _A32 = 3.0 / 40.0, 9.0 / 40.0
+_A41, _A42, _A43 = 44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0
+_A51, _A52, _A53, _A54 = 19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0
+_A61, _A62, _A63, _A64, _A65 = (
+    9017.0 / 3168.0,
+    -355.0 / 33.0,
+    46732.0 / 5247.0,
+    49.0 / 176.0,
+    -5103.0 / 18656.0,
+)
+_B1, _B3, _B4, _B5, _B6 = 35.0 / 384.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0
+_E1, _E3, _E4, _E5, _E6, _E7 = (
+    71.0 / 57600.0,
+    -71.0 / 16695.0,
+    71.0 / 1920.0,
+    -17253.0 / 339200.0,
+    22.0 / 525.0,
+    -1.0 / 40.0,
+)
+
+
+@nb.njit(cache=True, inline="always")
+def _madd(a, c, b):
+    """a + c * b for 10-tuples."""
+    return (
+        a[0] + c * b[0],
+        a[1] + c * b[1],
+        a[2] + c * b[2],
+        a[3] + c * b[3],
+        a[4] + c * b[4],
+        a[5] + c * b[5],
+        a[6] + c * b[6],
+        a[7] + c * b[7],
+        a[8] + c * b[8],
+        a[9] + c * b[9],
+    )
+
+
+@nb.njit(cache=True, inline="always")
+def _force(xi, rate, kc, cc):
+    """Hertz contact force with nonlinear damping, Eqs. (28)-(29); returns (F, elastic part)."""
+    root = math.sqrt(xi)
+    elastic = kc * xi * root
+    force = elastic + cc * rate * math.sqrt(root)
+    return max(force, 0.0), elastic  # Decision: a contact never pulls.
+
+
+@nb.njit(cache=True, inline="always")
+def _rhs(t, y, mode, p, h0, hdot, t0):
+    """Right-hand side, Eqs. (24)-(35), with the contact forces of the active walls only."""
+    g, cs, w = p[P_G], p[P_CS], p[P_W]
+    sin_wt, cos_wt = y[8], y[9]
+    u = p[P_A] * sin_wt
+    ud = p[P_A] * w * cos_wt
+    slip = y[1] - ud
+    f_sd = p[P_KS] * (u - y[0]) - cs * slip
+    base_power = f_sd * ud
+    beam_loss = cs * slip * slip
+    if mode & LOCKED:
+        a = (f_sd - (p[P_MS] + p[P_MG]) * g) / (p[P_MS] + p[P_MG])
+        return (y[1], a, y[1], a, base_power, beam_loss, 0.0, 0.0, w * cos_wt, -w * sin_wt)
+    f1 = 0.0
+    f2 = 0.0
+    loss = 0.0
+    motor = 0.0
+    # max(): the branches may be evaluated speculatively; keep sqrt away from negatives.
+    if mode & FLOOR:
+        xi = max(y[0] - y[2], 0.0)
+        if xi > 0.0:
+            rate = y[1] - y[3]
+            f1, elastic = _force(xi, rate, p[P_KC], p[P_CC])
+            loss += (f1 - elastic) * rate
+    if mode & CEILING:
+        xi = max(y[2] + p[P_2R] - y[0] - h0 - hdot * (t - t0), 0.0)
+        if xi > 0.0:
+            rate = y[3] - y[1] - hdot  # Eq. (35): the moving ceiling enters the overlap rate.
+            f2, elastic = _force(xi, rate, p[P_KC], p[P_CC])
+            loss += (f2 - elastic) * rate
+            motor = -f2 * hdot
+    return (
+        y[1],
+        (f_sd - f1 + f2) * p[P_INV_MS] - g,
+        y[3],
+        (f1 - f2) * p[P_INV_MG] - g,
+        base_power,
+        beam_loss,
+        loss,
+        motor,
+        w * cos_wt,
+        -w * sin_wt,
+    )
+
+
+@nb.njit(cache=True)
+def _energy(t, y, mode, p, h):
+    """Mechanical energy: kinetic, spring, gravity and elastic contact potential (J)."""
+    ms, mg, g, kc = p[P_MS], p[P_MG], p[P_G], p[P_KC]
+    stretch = y[0] - p[P_A] * math.sin(p[P_W] * t)
+    e = 0.5 * (ms * y[1] * y[1] + mg * y[3] * y[3] + p[P_KS] * stretch * stretch) + g * (ms * y[0] + mg * y[2])
+    if not (mode & LOCKED):
+        xi1 = y[0] - y[2]
+        if mode & FLOOR and xi1 > 0.0:
+            e += 0.4 * kc * xi1 * xi1 * math.sqrt(xi1)
+        xi2 = y[2] + p[P_2R] - y[0] - h
+        if mode & CEILING and xi2 > 0.0:
+            e += 0.4 * kc * xi2 * xi2 * math.sqrt(xi2)
+    return e
+
+
+@nb.njit(cache=True)
+def _step(t, y, f0, hs, mode, p, h0, hdot, t0):
+    """One Dormand-Prince step of size hs: (y_new, f_new, scaled error norm; <= 1 accepts)."""
+    k2 = _rhs(t + _C2 * hs, _madd(y, hs * _A21, f0), mode, p, h0, hdot, t0)
+    s = _madd(_madd(y, hs * _A31, f0), hs * _A32, k2)
+    k3 = _rhs(t + _C3 * hs, s, mode, p, h0, hdot, t0)
+    s = _madd(_madd(_madd(y, hs * _A41, f0), hs * _A42, k2), hs * _A43, k3)
+    k4 = _rhs(t + _C4 * hs, s, mode, p, h0, hdot, t0)
+    s = _madd(_madd(_madd(_madd(y, hs * _A51, f0), hs * _A52, k2), hs * _A53, k3), hs * _A54, k4)
+    k5 = _rhs(t + _C5 * hs, s, mode, p, h0, hdot, t0)
+    s = _madd(
+        _madd(_madd(_madd(_madd(y, hs * _A61, f0), hs * _A62, k2), hs * _A63, k3), hs * _A64, k4),
+        hs * _A65,
+        k5,
+    )
+    k6 = _rhs(t + hs, s, mode, p, h0, hdot, t0)
+    y1 = _madd(_madd(_madd(_madd(_madd(y, hs * _B1, f0), hs * _B3, k3), hs * _B4, k4), hs * _B5, k5), hs * _B6, k6)
+    f1 = _rhs(t + hs, y1, mode, p, h0, hdot, t0)
+    e = _madd(_madd(_madd((0.0,) * 10, hs * _E1, f0), hs * _E3, k3), hs * _E4, k4)
+    e = _madd(_madd(_madd(e, hs * _E5, k5), hs * _E6, k6), hs * _E7, f1)
+    rtol, atol = p[P_RTOL], p[P_ATOL]
+    in_contact = mode & (FLOOR | CEILING)
+    if in_contact:  # overlaps are small differences of positions: resolve them
+        x_ref = 0.0
+        v_ref = 0.0
+    else:  # an oscillation's own size, so that its zero crossings do not shrink the step
+        x_ref = p[P_XREF]
+        v_ref = p[P_VREF]
+    err = max(
+        abs(e[0]) / (atol + rtol * max(abs(y[0]), abs(y1[0]), x_ref)),
+        abs(e[1]) / (atol + rtol * max(abs(y[1]), abs(y1[1]), v_ref)),
+        abs(e[2]) / (atol + rtol * max(abs(y[2]), abs(y1[2]), x_ref)),
+        abs(e[3]) / (atol + rtol * max(abs(y[3]), abs(y1[3]), v_ref)),
+    )
+    if in_contact:
+        # The energy quadratures steer contact steps too: after a contact's force has vanished
+        # the motion is free, but the elastic energy it released still has to be resolved.
+        e_tol = rtol * p[P_ESCALE]
+        err = max(err, abs(e[4]) / e_tol, abs(e[5]) / e_tol, abs(e[6]) / e_tol, abs(e[7]) / e_tol)
+    return y1, f1, err
+
+
+@nb.njit(cache=True, inline="always")
+def _phase(p, t, y):
+    """y with its carried sin/cos reset to the exact excitation phase at t."""
+    return (y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], math.sin(p[P_W] * t), math.cos(p[P_W] * t))
+
+
+@nb.njit(cache=True, inline="always")
+def _hermite(a, da, b, db, hs, s):
+    """Cubic Hermite interpolant on [0, hs] at fraction s."""
+    s2 = s * s
+    s3 = s2 * s
+    return (2 * s3 - 3 * s2 + 1) * a + (s3 - 2 * s2 + s) * hs * da + (-2 * s3 + 3 * s2) * b + (s3 - s2) * hs * db
+
+
+@nb.njit(cache=True)
+def _gap(wall, y0, f0, y1, f1, hs, s, h_start, hdot, two_r):
+    """Gap of a wall (> 0 apart) at fraction s of a step, from the Hermite interpolant."""
+    xs = _hermite(y0[0], f0[0], y1[0], f1[0], hs, s)
+    xg = _hermite(y0[2], f0[2], y1[2], f1[2], hs, s)
+    if wall == 0:
+        return xg - xs
+    return xs + h_start + hdot * hs * s - xg - two_r
+
+
+@nb.njit(cache=True)
+def _locate(wall, y0, f0, y1, f1, hs, lo, hi, h_start, hdot, two_r):
+    """Bisection for the gap's root in [lo, hi] (sign change assumed); returns the far side."""
+    g_lo = _gap(wall, y0, f0, y1, f1, hs, lo, h_start, hdot, two_r)
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        g_mid = _gap(wall, y0, f0, y1, f1, hs, mid, h_start, hdot, two_r)
+        if (g_mid > 0.0) == (g_lo > 0.0):
+            lo = mid
+            g_lo = g_mid
+        else:
+            hi = mid
+        if (hi - lo) * hs < 1e-15:
+            break
+    return hi
+
+
+@nb.njit(cache=True)
+def _find_event(y, f0, y1, f1, hs, mode, h_start, hdot, two_r):
+    """Earliest contact onset or release inside a step: (wall or -1, fraction of the step)."""
+    event_wall = -1
+    event_s = 2.0
+    for wall in range(2):
+        bit = FLOOR if wall == 0 else CEILING
+        if mode & bit:  # release: the gap opens again by the step's end
+            if _gap(wall, y, f0, y1, f1, hs, 1.0, h_start, hdot, two_r) > 0.0:
+                s = _locate(wall, y, f0, y1, f1, hs, 0.0, 1.0, h_start, hdot, two_r)
+                if s < event_s:
+                    event_wall, event_s = wall, s
+        else:  # onset: also look inside the step, for a grazing contact
+            lo = 0.0
+            for j in range(1, 5):
+                s_j = 0.25 * j
+                if _gap(wall, y, f0, y1, f1, hs, s_j, h_start, hdot, two_r) < 0.0:
+                    s = _locate(wall, y, f0, y1, f1, hs, lo, s_j, h_start, hdot, two_r)
+                    if s < event_s:
+                        event_wall, event_s = wall, s
+                    break
+                lo = s_j
+    return event_wall, event_s
+
+
+@nb.njit(cache=True)
+def _height(bt, bh, t):
+    """Ceiling height of the piecewise-linear schedule at t and its right-hand slope."""
+    n = bt.shape[0]
+    if t < bt[0] or n == 1:
+        return bh[0], 0.0
+    for k in range(n - 1):
+        if t < bt[k + 1]:
+            slope = (bh[k + 1] - bh[k]) / (bt[k + 1] - bt[k])
+            return bh[k] + slope * (t - bt[k]), slope
+    return bh[n - 1], 0.0
+
+
+@nb.njit(cache=True)
+def _next_break(bt, t):
+    for k in range(bt.shape[0]):
+        if bt[k] > t:
+            return bt[k]
+    return np.inf
+
+
+@nb.njit(cache=True)
+def _contact_step(p, speed):
+    """First step of a contact: a fraction of the Hertz contact time at this speed (s)."""
+    m_red = p[P_MS] * p[P_MG] / (p[P_MS] + p[P_MG])
+    v = max(speed, 1e-3)
+    t_c = 2.868 * math.exp(0.2 * math.log(m_red * m_red / (p[P_R] * p[P_EEFF] * p[P_EEFF] * v)))
+    return p[P_CONTACT_FRAC] * t_c
+
+
+@nb.njit(cache=True)
+def _store(kt, ky, kf, km, n, t, y, f, mode):
+    """Append a knot (growing the buffers when full); returns the buffers."""
+    if n == kt.shape[0]:
+        cap = 2 * n
+        kt2, ky2, kf2, km2 = np.empty(cap), np.empty((cap, 4)), np.empty((cap, 4)), np.empty(cap, np.int64)
+        kt2[:n] = kt
+        ky2[:n] = ky
+        kf2[:n] = kf
+        km2[:n] = km
+        kt, ky, kf, km = kt2, ky2, kf2, km2
+    kt[n] = t
+    for i in range(4):
+        ky[n, i] = y[i]
+        kf[n, i] = f[i]
+    km[n] = mode
+    return kt, ky, kf, km
+
+
+@nb.njit(cache=True)
+def _with(y, x_g, v_s, v_g, contact_loss):
+    """y with the grain's position, both velocities and the contact-loss quadrature replaced."""
+    return (y[0], v_s, x_g, v_g, y[4], y[5], contact_loss, y[7], y[8], y[9])
+
+
+@nb.njit(cache=True, nogil=True)
+def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, capacity):
+    """Integrate from t_start to t_end.
+
+    Returns (status, t, y, mode, h, knots_t, knots_y, knots_f, knots_mode, impacts, attempts):
+    knots are the accepted step ends (duplicated where the derivative jumps), with state and
+    derivative for Hermite dense output; impacts one row per contact onset.
+    """
+    t = t_start
+    y = _phase(
+        p,
+        t,
+        (y_init[0], y_init[1], y_init[2], y_init[3], y_init[4], y_init[5], y_init[6], y_init[7], 0.0, 0.0),
+    )
+    mode = mode_init
+    hs = h_init
+    two_r = p[P_2R]
+    kt = np.empty(capacity)
+    ky = np.empty((capacity, 4))
+    kf = np.empty((capacity, 4))
+    km = np.empty(capacity, np.int64)
+    imp = np.full((64, N_IMPACT), np.nan)
+    n_imp = 0
+    open_imp = np.array([-1, -1])
+    n = 0
+    steps = 0
+    status = OK
+
+    while True:
+        h_now, hdot = _height(bt, bh, t)
+        # Closed damper: the grain is locked when the ceiling sits at 2r and does not rise.
+        want_lock = h_now <= two_r * (1.0 + 1e-12) and hdot <= 0.0
+        if want_lock and not (mode & LOCKED):
+            e_before = _energy(t, y, mode, p, h_now)
+            v = (p[P_MS] * y[1] + p[P_MG] * y[3]) / (p[P_MS] + p[P_MG])  # inelastic capture
+            y = _with(y, y[0], v, v, y[6])
+            mode = LOCKED
+            y = _with(y, y[2], y[1], y[3], y[6] + e_before - _energy(t, y, mode, p, h_now))
+        elif (mode & LOCKED) and not want_lock:
+            mode = FLOOR  # released resting on the floor
+            y = _with(y, y[0], y[1], y[1], y[6])
+            hs = min(hs, _contact_step(p, 0.0))
+        t_piece = t  # the height is h_now + hdot (t - t_piece) until the next knot
+        f0 = _rhs(t, y, mode, p, h_now, hdot, t_piece)
+        kt, ky, kf, km = _store(kt, ky, kf, km, n, t, y, f0, mode)
+        n += 1
+        if t >= t_end:
+            break
+        t_stop = min(t_end, _next_break(bt, t))
+        # Step until the next knot that must be stored twice (an event or a break).
+        while True:
+            steps += 1
+            if steps > max_steps:
+                status = STEP_LIMIT
+                break
+            hs = min(hs, p[P_HMAX])
+            last = t + hs >= t_stop - 1e-12 * max(1.0, abs(t_stop))
+            if last:
+                hs = t_stop - t
+            y1, f1, err = _step(t, y, f0, hs, mode, p, h_now, hdot, t_piece)
+            h_start = h_now + hdot * (t - t_piece)
+            finite = math.isfinite(y1[0]) and math.isfinite(y1[1]) and math.isfinite(y1[2]) and math.isfinite(y1[3])
+            if not finite or err > 1.0:
+                if not finite and hs < 1e-12:
+                    status = NON_FINITE
+                    break
+                hs *= max(0.2, 0.9 * math.exp(-0.2 * math.log(err))) if finite else 0.1
+                if hs < 1e-14 * max(1.0, abs(t)):
+                    status = STEP_TOO_SMALL
+                    break
+                continue
+            event_wall, event_s = -1, 2.0
+            if not (mode & LOCKED):
+                event_wall, event_s = _find_event(y, f0, y1, f1, hs, mode, h_start, hdot, two_r)
+            if event_wall < 0:
+                fac = 5.0 if err < 1e-10 else min(5.0, max(0.2, 0.9 * math.exp(-0.2 * math.log(err))))
+                t = t_stop if last else t + hs
+                y = _phase(p, t, y1)
+                f0 = f1
+                hs *= fac
+                if last:
+                    break
+                kt, ky, kf, km = _store(kt, ky, kf, km, n, t, y, f0, mode)
+                n += 1
+                continue
+            # Re-take the step up to the event and switch the wall's contact state.
+            h_event = hs * event_s
+            y1, f1, _ = _step(t, y, f0, h_event, mode, p, h_now, hdot, t_piece)
+            t_ev = t + h_event
+            y1 = _phase(p, t_ev, y1)
+            kt, ky, kf, km = _store(kt, ky, kf, km, n, t_ev, y1, f1, mode)
+            n += 1
+            h_ev = h_start + hdot * h_event
+            e_before = _energy(t_ev, y1, mode, p, h_ev)
+            bit = FLOOR if event_wall == 0 else CEILING
+            if event_wall == 0:  # snap the located root to an exact zero gap
+                y1 = _with(y1, y1[0], y1[1], y1[3], y1[6])
+                rate = y1[1] - y1[3]
+            else:
+                y1 = _with(y1, y1[0] + h_ev - two_r, y1[1], y1[3], y1[6])
+                rate = y1[3] - y1[1] - hdot
+            if mode & bit:  # release
+                mode &= ~bit
+                j = open_imp[event_wall]
+                if j >= 0:
+                    imp[j, I_DUR] = t_ev - imp[j, I_T]
+                    imp[j, I_VOUT] = -rate
+                open_imp[event_wall] = -1
+            else:  # onset
+                mode |= bit
+                if n_imp == imp.shape[0]:
+                    grown = np.full((2 * n_imp, N_IMPACT), np.nan)
+                    grown[:n_imp] = imp[:n_imp]
+                    imp = grown
+                imp[n_imp, I_T] = t_ev
+                imp[n_imp, I_WALL] = event_wall
+                imp[n_imp, I_VIN] = rate
+                imp[n_imp, I_VS] = y1[1]
+                imp[n_imp, I_VG] = y1[3]
+                open_imp[event_wall] = n_imp
+                n_imp += 1
+                hs = min(hs, _contact_step(p, abs(rate)))
+            # The snap moved the grain by the root's tolerance: book its energy as contact loss.
+            y = _with(y1, y1[2], y1[1], y1[3], y1[6] + e_before - _energy(t_ev, y1, mode, p, h_ev))
+            t = t_ev
+            break
+        if status != OK:
+            break
+    y_out = np.empty(10)
+    for i in range(10):
+        y_out[i] = y[i]
+    # Copies, not views: a view would keep the whole buffer alive, and a closed loop keeps
+    # tens of thousands of short runs (a 30 min loop held 1.2 GB of mostly empty buffers).
+    return (
+        status,
+        t,
+        y_out,
+        mode,
+        hs,
+        kt[:n].copy(),
+        ky[:n].copy(),
+        kf[:n].copy(),
+        km[:n].copy(),
+        imp[:n_imp].copy(),
+        steps,
+    )
+
+
+@nb.njit(cache=True, nogil=True)
+def beam_extrema(kt, ky, kf, t_from, t_to):
+    """Turning points of x_s (v_s = 0) on the Hermite dense output within [t_from, t_to].
+
+    Returns (times, values). A root of v_s is bracketed between knots and refined by
+    bisection on v_s's cubic (with a_s as its derivative); x_s there from its own cubic.
+    """
+    n = kt.shape[0]
+    times = np.empty(n)
+    values = np.empty(n)
+    m = 0
+    for i in range(n - 1):
+        t0, t1 = kt[i], kt[i + 1]
+        if t1 <= t0 or t0 < t_from or t1 > t_to:
+            continue
+        v0, v1 = ky[i, 1], ky[i + 1, 1]
+        if (v0 > 0.0) == (v1 > 0.0):
+            continue
+        hs = t1 - t0
+        lo, hi = 0.0, 1.0
+        for _ in range(50):
+            mid = 0.5 * (lo + hi)
+            vm = _hermite(v0, kf[i, 1], v1, kf[i + 1, 1], hs, mid)
+            if (vm > 0.0) == (v0 > 0.0):
+                lo = mid
+            else:
+                hi = mid
+        s = 0.5 * (lo + hi)
+        times[m] = t0 + s * hs
+        values[m] = _hermite(ky[i, 0], ky[i, 1], ky[i + 1, 0], ky[i + 1, 1], hs, s)
+        m += 1
+    return times[:m], values[:m]

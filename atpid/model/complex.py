@@ -1,0 +1,304 @@
+"""The Complex Model (CM): beam and grain with soft Hertz contacts, Eqs. (24)-(38).
+
+``simulate`` is the one entry point: it validates, packs the parameters for the jitted
+integrator (``atpid.model._kernel``) and wraps what comes back in a ``Trajectory``
+(``atpid.model.trajectory``).
+
+Coordinates (Decision): absolute, with ``x_s`` the beam tip (the container floor) and
+``x_g`` the grain's lowest point; the ceiling sits at ``x_s + h``. Gravity's static deflection
+is part of ``x_s``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from atpid.model import _kernel as K
+from atpid.model.plant import Plant
+from atpid.model.schedule import HeightSchedule
+from atpid.model.simplified import closed_amplitude, excitation_frequency
+from atpid.model.trajectory import Status, Trajectory
+from atpid.ranges import check_fields
+from atpid.settings import is_number, require_instance
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """Integrator policy (the ``sim`` config group).
+
+    Parameters
+    ----------
+    rtol, atol : relative and absolute (m, m/s) error tolerance per step. The default keeps
+        the steady amplitude within 2e-4 of a 1e-11 reference on the paper's case 1 (see
+        reports/benchmark.md); pass tighter values for trajectory-level comparisons.
+    max_step : largest step in s (free flight is limited by accuracy, not by this).
+    contact_step_fraction : first step after a contact onset, as a fraction of the Hertz
+        contact time at the approach speed.
+    max_steps : attempted steps before the run stops with ``Status.STEP_LIMIT``.
+    """
+
+    rtol: float = 1e-5
+    atol: float = 1e-8
+    max_step: float = 0.01
+    contact_step_fraction: float = 0.02
+    max_steps: int = 5_000_000
+
+    def __post_init__(self) -> None:
+        check_fields(self, "sim")  # looser tolerances break the physics: see atpid.ranges
+
+
+def _as_state(plant: Plant, state) -> np.ndarray:
+    if state is None:
+        return plant.rest_state()
+    y = np.asarray(state, dtype=float)
+    if y.shape != (4,):
+        raise ValueError(f"state={state!r}: must be (x_s, v_s, x_g, v_g)")
+    if not np.all(np.isfinite(y)):
+        raise ValueError(f"state={tuple(y)!r}: must be finite")
+    return y
+
+
+def contact_mode(plant: Plant, state: np.ndarray, height: float, height_rate: float = 0.0) -> int:
+    """Which walls a state touches: overlap, or zero overlap while approaching."""
+    x_s, v_s, x_g, v_g = state
+    mode = 0
+    xi1 = x_s - x_g
+    if xi1 > 0 or (xi1 == 0 and v_s - v_g > 0):
+        mode |= K.FLOOR
+    xi2 = x_g + plant.closed_height - x_s - height
+    if xi2 > 0 or (xi2 == 0 and v_g - v_s - height_rate > 0):
+        mode |= K.CEILING
+    return mode
+
+
+def pack_parameters(
+    plant: Plant, amplitude: float, frequency: float, solver: SolverSettings, speed_scale: float
+) -> np.ndarray:
+    """Flat parameter vector of the kernel; ``speed_scale`` (m/s) sets the energy error scale."""
+    p = np.empty(K.N_PARAMS)
+    p[K.P_MS] = plant.beam_mass
+    p[K.P_MG] = plant.grain_kg
+    p[K.P_KS] = plant.stiffness
+    p[K.P_CS] = plant.damping
+    p[K.P_G] = plant.gravity
+    p[K.P_2R] = plant.closed_height
+    p[K.P_KC] = plant.contact_stiffness
+    p[K.P_CC] = plant.contact_damping
+    p[K.P_A] = amplitude
+    p[K.P_W] = 2 * math.pi * frequency
+    p[K.P_RTOL] = solver.rtol
+    p[K.P_ATOL] = solver.atol
+    p[K.P_CONTACT_FRAC] = solver.contact_step_fraction
+    p[K.P_HMAX] = solver.max_step
+    p[K.P_EEFF] = plant.effective_youngs
+    p[K.P_R] = plant.grain_radius
+    p[K.P_ESCALE] = 0.5 * plant.grain_kg * speed_scale**2
+    p[K.P_INV_MS] = 1.0 / plant.beam_mass
+    p[K.P_INV_MG] = 1.0 / plant.grain_kg
+    p[K.P_VREF] = speed_scale
+    p[K.P_XREF] = speed_scale / (2 * math.pi * frequency)
+    return p
+
+
+# Memory a run may take: what one Complex Model period keeps at most (knots, impacts, and in a
+# closed loop the chained runs and sensor samples: a 30 min loop holds 0.5 GB), and a job's share
+# of the 24 GiB machine (two workers and the main process).
+BYTES_PER_PERIOD = 50e3
+JOB_MEMORY = 8 * 2**30
+MAX_SAMPLES = 2e7  # samples of a trace, the laser or a recording in one run
+
+
+def check_run_memory(key: str, value, duration: float, frequency: float, copies: int = 1) -> None:
+    """Refuse, before any work, a run whose solver output would not fit a job's memory (the
+    error names the key that made it long, and its value)."""
+    needed = BYTES_PER_PERIOD * duration * frequency * copies
+    if needed > JOB_MEMORY:
+        raise ValueError(
+            f"{key}={value!r}: a run that long needs about {needed / 2**30:.0f} GiB of solver output "
+            f"(~{BYTES_PER_PERIOD / 1e3:.0f} kB per period), more than a job may take ({JOB_MEMORY / 2**30:.0f} GiB)"
+        )
+
+
+def check_base_motion(key: str, amplitude: float, plant: Plant) -> None:
+    """Refuse a base motion larger than the ceiling's travel: outside the model (the command
+    line, the closed loop and ``simulate`` say it alike)."""
+    if amplitude > plant.max_height:
+        raise ValueError(
+            f"{key}={amplitude!r}: a base motion larger than the ceiling's travel "
+            f"plant.max_height={plant.max_height:g} m is outside the model"
+        )
+
+
+def check_steps(solver: SolverSettings, duration: float, key: str) -> None:
+    """Refuse a run that cannot end within the step limit: it takes at least
+    ``duration / max_step`` steps, whatever happens in it."""
+    least = duration / solver.max_step
+    if least > solver.max_steps:
+        raise ValueError(
+            f"sim.max_steps={solver.max_steps} with sim.max_step={solver.max_step:g} s: a {duration:g} s run "
+            f"({key}) takes at least {least:.3g} steps; raise sim.max_steps or sim.max_step"
+        )
+
+
+MIN_CONTACT_STEP = 1e-12  # s: a contact's first step below this cannot advance a run's clock
+
+
+def check_contacts(plant: Plant, speed: float, solver: SolverSettings, key: str) -> None:
+    """Refuse contacts too short to resolve: the first step of a contact at ``speed`` (a
+    fraction of the Hertz contact time) must exceed ``MIN_CONTACT_STEP``."""
+    m_red = plant.beam_mass * plant.grain_kg / (plant.beam_mass + plant.grain_kg)
+    v = max(speed, 1e-3)
+    t_c = 2.868 * math.exp(0.2 * (2 * math.log(m_red) - math.log(plant.grain_radius * plant.effective_youngs**2 * v)))
+    if solver.contact_step_fraction * t_c < MIN_CONTACT_STEP:
+        raise ValueError(
+            f"{key}: the grain's contacts last {t_c:.2g} s, too short for any step to resolve "
+            f"(a first step of {solver.contact_step_fraction * t_c:.2g} s, below {MIN_CONTACT_STEP:g} s)"
+        )
+
+
+def check_samples(key: str, rate: float, duration: float, over: str) -> None:
+    """Refuse a sampling rate that would give more than ``MAX_SAMPLES`` over a run."""
+    if rate * duration > MAX_SAMPLES:
+        raise ValueError(
+            f"{key}={rate!r}: {rate * duration:.3g} samples over {over}={duration!r} s, more than "
+            f"{MAX_SAMPLES:.0e} (a few GiB); lower the rate"
+        )
+
+
+_compiled = False
+
+
+def compile_kernels() -> bool:
+    """Compile the integrator's jitted kernels, or load them from numba's on-disk cache.
+
+    Call it before timing anything: the first call in a process takes ~15 s on a fresh install
+    (a compile) or ~0.3 s (a cache load); later calls return at once. Returns whether this
+    call did the work. A tiny real run, so that the signatures are exactly those used later.
+    """
+    global _compiled
+    if _compiled:
+        return False
+    plant = Plant()
+    run = simulate(plant, 0.02, 0.3, 2.0 / plant.resonance_hz)
+    run.beam_extrema(run.t_end - run.period, run.t_end)  # the response measures' kernel
+    _compiled = True
+    return True
+
+
+def simulate(
+    plant: Plant,
+    amplitude: float,
+    height: float | HeightSchedule,
+    t_end: float,
+    *,
+    frequency: float | None = None,
+    state: Sequence[float] | np.ndarray | None = None,
+    t0: float = 0.0,
+    solver: SolverSettings | None = None,
+    sample_rate: float | None = None,
+) -> Trajectory:
+    """Run the Complex Model from ``t0`` to ``t_end``.
+
+    Parameters
+    ----------
+    plant : Plant
+    amplitude : float
+        Base excitation amplitude A in m, u_s = A sin(2 pi f t) (>= 0).
+    height : float or HeightSchedule
+        Container height h in m (>= 2r), or a schedule of ceiling moves, Eqs. (36)-(38).
+        At h = 2r the grain is locked to the container (the closed damper).
+    t_end : float
+        End time in s (> t0). Times are absolute: the excitation phase is 2 pi f t.
+    frequency : float, optional
+        Excitation frequency in Hz; default the closed-damper resonance, Eq. (19).
+    state : (x_s, v_s, x_g, v_g), optional
+        Start state; default ``plant.rest_state()``.
+    t0 : float
+        Start time in s; with ``state=previous.final_state`` a run continues another exactly.
+    solver : SolverSettings, optional
+        Tolerances and limits of the adaptive integrator.
+    sample_rate : float, optional
+        Sample the returned arrays uniformly at this rate (Hz) instead of at the step ends.
+    """
+    require_instance("plant", plant, Plant)
+    require_instance("solver", solver, SolverSettings, optional=True)
+    if not (is_number(amplitude) and amplitude >= 0):
+        raise ValueError(f"amplitude={amplitude!r}: must be a finite number >= 0 (m)")
+    check_base_motion("amplitude", amplitude, plant)
+    if not is_number(t0):
+        raise ValueError(f"t0={t0!r}: must be a finite number (s)")
+    if not (is_number(t_end) and t_end > t0):
+        raise ValueError(f"t_end={t_end!r}: must be a finite number > t0 = {t0!r} (s)")
+    f = excitation_frequency(plant, frequency)
+    if sample_rate is not None:
+        if not (is_number(sample_rate) and sample_rate > 0):
+            raise ValueError(f"sample_rate={sample_rate!r}: must be a finite number > 0 (Hz)")
+        check_samples("sample_rate", sample_rate, t_end - t0, "t_end - t0")
+    needed = BYTES_PER_PERIOD * (t_end - t0) * f
+    if needed > JOB_MEMORY:
+        raise ValueError(
+            f"t_end={t_end!r}: a run of {t_end - t0:.3g} s needs about {needed / 2**30:.0f} GiB of solver output "
+            f"(~{BYTES_PER_PERIOD / 1e3:.0f} kB per period), more than {JOB_MEMORY / 2**30:.0f} GiB; chain shorter "
+            "runs with state=run.final_state, t0=run.t_end"
+        )
+    if not (isinstance(height, HeightSchedule) or is_number(height)):
+        raise ValueError(f"height={height!r}: must be a number (m) or an atpid.HeightSchedule")
+    schedule = height if isinstance(height, HeightSchedule) else HeightSchedule.constant(height)
+    schedule.validate(plant)
+    solver = solver or SolverSettings()
+    check_steps(solver, t_end - t0, "t_end - t0")
+    y0 = _as_state(plant, state)
+    speed_scale = max(
+        abs(y0[1]),
+        abs(y0[3]),
+        2 * math.pi * f * closed_amplitude(plant, amplitude, f) if amplitude > 0 else 0.0,
+        1e-3,
+    )
+    p = pack_parameters(plant, amplitude, f, solver, speed_scale)
+    bt, bh = schedule.breakpoints()
+    h_start = float(schedule.at(t0))
+    mode = contact_mode(plant, y0, h_start, float(schedule.rate(t0)))
+    y = np.zeros(8)
+    y[:4] = y0
+    h_init = min(solver.max_step, 1e-4)
+    # knots: sized from an estimate (~180 a second), never above a million at first (80 MB);
+    # the kernel doubles the buffers when a run needs more
+    capacity = int(min(max(256, (t_end - t0) * 1000), 1_000_000))
+    code, t, y_end, mode_end, _, kt, ky, kf, km, imp, attempts = K.integrate(
+        p, y, mode, float(t0), float(t_end), h_init, bt, bh, solver.max_steps, capacity
+    )
+    e0 = K._energy(float(t0), y, mode, p, h_start)
+    e1 = K._energy(t, y_end, mode_end, p, float(schedule.at(t)))
+    work, beam_loss, contact_loss, motor = (float(v) for v in y_end[4:8])
+    residual = work + motor - beam_loss - contact_loss - (e1 - e0)
+    scale = max(abs(work), abs(e1 - e0), 1e-300)
+    energy = {
+        "base_work": work,
+        "beam_loss": beam_loss,
+        "contact_loss": contact_loss,
+        "motor_work": motor,
+        "energy_change": e1 - e0,
+        "residual_abs": residual,
+        "residual": residual / scale,
+    }
+    traj = Trajectory(
+        plant=plant,
+        amplitude=float(amplitude),
+        frequency=f,
+        schedule=schedule,
+        status=Status.from_code(code),
+        knots_t=kt,
+        knots_y=ky,
+        knots_f=kf,
+        knots_mode=km,
+        impact_records=imp,
+        final_state=y_end[:4].copy(),
+        final_mode=int(mode_end),
+        energy=energy,
+        n_steps=int(attempts),
+    )
+    return traj.resample(sample_rate) if sample_rate is not None else traj

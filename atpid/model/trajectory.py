@@ -1,0 +1,261 @@
+"""A Complex Model run as it came back from the integrator: its status, its knots with dense
+output between them (cubic Hermite on the integrator's own derivatives), its impacts and its
+energy balance.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from atpid.model import _kernel as K
+from atpid.model.plant import Plant
+from atpid.model.schedule import HeightSchedule
+
+
+class Status(enum.Enum):
+    """Outcome of a run; the value is the message a user reads."""
+
+    OK = "ok"
+    STEP_LIMIT = "step limit reached"
+    NON_FINITE = "non-finite state"
+    STEP_TOO_SMALL = "step size underflow"
+
+    @classmethod
+    def from_code(cls, code: int) -> Status:
+        return {K.OK: cls.OK, K.STEP_LIMIT: cls.STEP_LIMIT, K.NON_FINITE: cls.NON_FINITE}.get(code, cls.STEP_TOO_SMALL)
+
+
+_WALLS = np.array(["floor", "ceiling"])
+
+
+def _impacts_frame(raw: np.ndarray) -> pd.DataFrame:
+    vin = raw[:, K.I_VIN]
+    vout = raw[:, K.I_VOUT]
+    floor = raw[:, K.I_WALL] == 0
+    # the ceiling moves at v_s + dh/dt; the approach speed there is v_g - v_s - dh/dt
+    wall_velocity = np.where(floor, raw[:, K.I_VS], raw[:, K.I_VG] - vin)
+    return pd.DataFrame(
+        {
+            "t": raw[:, K.I_T],
+            "wall": pd.Categorical.from_codes(raw[:, K.I_WALL].astype(int), categories=list(_WALLS)),
+            "approach_speed": vin,
+            "beam_velocity": raw[:, K.I_VS],
+            "grain_velocity": raw[:, K.I_VG],
+            "wall_velocity": wall_velocity,
+            "duration": raw[:, K.I_DUR],
+            "separation_speed": vout,
+            "restitution": vout / vin,
+        }
+    )
+
+
+def hermite(t0, y0, d0, t1, y1, d1, t):
+    """Cubic Hermite interpolation between knots (vectorised)."""
+    dt = t1 - t0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.where(dt > 0, (t - t0) / dt, 0.0)
+    s2, s3 = s * s, s * s * s
+    return (2 * s3 - 3 * s2 + 1) * y0 + (s3 - 2 * s2 + s) * dt * d0 + (-2 * s3 + 3 * s2) * y1 + (s3 - s2) * dt * d1
+
+
+def step_values(starts: np.ndarray, values: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """A step function: ``values[k]`` from ``starts[k]`` on (the first value before ``starts[0]``)."""
+    i = np.maximum(np.searchsorted(starts, times, side="right") - 1, 0)
+    return np.asarray(values)[i]
+
+
+@dataclass
+class Trajectory:
+    """A Complex Model run: knots of the adaptive solution with dense output.
+
+    Attributes
+    ----------
+    t, x_s, v_s, x_g, v_g, h : ndarray
+        Time (s), beam tip position (m) and velocity (m/s), grain lowest point and velocity,
+        container height (m). These are the solver's step ends, or a uniform sampling when
+        ``simulate(..., sample_rate=...)`` asked for one; ``at(times)`` evaluates anywhere.
+    impacts : DataFrame
+        One row per contact: onset time, wall, approach speed, beam, grain and wall velocity
+        at onset, contact duration, separation speed, restitution (built on first access from
+        ``impact_records``, the raw array in the kernel's layout).
+    final_state : ndarray
+        ``(x_s, v_s, x_g, v_g)`` at ``t_end``, to continue with ``simulate(..., state=, t0=)``.
+    energy : dict
+        Base work, beam damping loss, contact loss, motor work, change of mechanical energy
+        (J) and the relative residual of the balance.
+    amplitude_steps : (times, amplitudes), optional
+        For runs chained across changes of the excitation (a closed loop under a schedule):
+        the base amplitude from each time on; ``amplitude`` is then the last one.
+    """
+
+    plant: Plant = field(repr=False)
+    amplitude: float
+    frequency: float
+    schedule: HeightSchedule = field(repr=False)
+    status: Status
+    knots_t: np.ndarray = field(repr=False)
+    knots_y: np.ndarray = field(repr=False)
+    knots_f: np.ndarray = field(repr=False)
+    knots_mode: np.ndarray = field(repr=False)
+    impact_records: np.ndarray = field(repr=False)
+    final_state: np.ndarray
+    final_mode: int = field(repr=False)
+    energy: dict[str, float] = field(repr=False)
+    n_steps: int  # attempted steps, rejected ones included
+    amplitude_steps: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+    sample_times: np.ndarray | None = field(default=None, repr=False)
+    _sampled: np.ndarray | None = field(default=None, repr=False)
+    _impacts: pd.DataFrame | None = field(default=None, repr=False)
+
+    @property
+    def impacts(self) -> pd.DataFrame:
+        if self._impacts is None:
+            self._impacts = _impacts_frame(self.impact_records)
+        return self._impacts
+
+    @property
+    def impact_times(self) -> np.ndarray:
+        return self.impact_records[:, K.I_T]
+
+    @property
+    def impact_walls(self) -> np.ndarray:
+        """0 for the floor, 1 for the ceiling."""
+        return self.impact_records[:, K.I_WALL].astype(int)
+
+    # --- arrays -------------------------------------------------------------------------
+    @property
+    def t(self) -> np.ndarray:
+        return self.knots_t if self.sample_times is None else self.sample_times
+
+    def _column(self, i: int) -> np.ndarray:
+        if self.sample_times is None:
+            return self.knots_y[:, i]
+        if self._sampled is None:
+            self._sampled = self.at(self.sample_times)
+        return self._sampled[:, i]
+
+    @property
+    def x_s(self) -> np.ndarray:
+        return self._column(0)
+
+    @property
+    def v_s(self) -> np.ndarray:
+        return self._column(1)
+
+    @property
+    def x_g(self) -> np.ndarray:
+        return self._column(2)
+
+    @property
+    def v_g(self) -> np.ndarray:
+        return self._column(3)
+
+    @property
+    def h(self) -> np.ndarray:
+        return self.schedule.at(self.t)
+
+    def base_amplitude(self, times: np.ndarray) -> np.ndarray:
+        """Excitation amplitude A (m) in force at the given times."""
+        times = np.asarray(times, dtype=float)
+        if self.amplitude_steps is None:
+            return np.full(times.shape, self.amplitude)
+        return step_values(*self.amplitude_steps, times)
+
+    def base_motion(self, times: np.ndarray) -> np.ndarray:
+        """Base displacement u = A sin(2 pi f t) (m) at the given times."""
+        times = np.asarray(times, dtype=float)
+        return self.base_amplitude(times) * np.sin(2 * np.pi * self.frequency * times)
+
+    @property
+    def t0(self) -> float:
+        return float(self.knots_t[0])
+
+    @property
+    def t_end(self) -> float:
+        return float(self.knots_t[-1])
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.frequency
+
+    @property
+    def ok(self) -> bool:
+        return self.status is Status.OK
+
+    @property
+    def energy_residual(self) -> float:
+        return self.energy["residual"]
+
+    # --- dense output -------------------------------------------------------------------
+    def _intervals(self, times: np.ndarray) -> np.ndarray:
+        tk = self.knots_t
+        idx = np.searchsorted(tk, times, side="right") - 1
+        return np.clip(idx, 0, len(tk) - 2)
+
+    def at(self, times: np.ndarray | Sequence[float], extrapolate: bool = False) -> np.ndarray:
+        """State ``(x_s, v_s, x_g, v_g)`` at the given times (rows), from the dense output.
+
+        A time outside the run ``[t0, t_end]`` raises ``ValueError``: the dense output says
+        nothing there (a cubic continued past its knots grows without bound). ``extrapolate=True``
+        continues the first or last step's cubic anyway."""
+        times = np.asarray(times, dtype=float)
+        slack = 1e-9 * max(1.0, abs(self.t_end))  # a sample time rounded onto the run's ends
+        outside = (times < self.t0 - slack) | (times > self.t_end + slack) | ~np.isfinite(times)
+        if not extrapolate and outside.any():
+            bad = times[outside].flat[0]
+            raise ValueError(
+                f"t={bad!r}: outside the run [{self.t0:g}, {self.t_end:g}] s (extrapolate=True to continue it)"
+            )
+        if len(self.knots_t) < 2:
+            return np.repeat(self.knots_y[:1], len(times), axis=0)
+        i = self._intervals(times)
+        t0, t1 = self.knots_t[i], self.knots_t[i + 1]
+        y0, y1 = self.knots_y[i], self.knots_y[i + 1]
+        f0, f1 = self.knots_f[i], self.knots_f[i + 1]
+        return hermite(t0[:, None], y0, f0, t1[:, None], y1, f1, times[:, None])
+
+    def resample(self, rate: float) -> Trajectory:
+        """The same run with uniformly sampled arrays at ``rate`` Hz."""
+        if not (math.isfinite(rate) and rate > 0):
+            raise ValueError(f"sample_rate={rate!r}: must be a finite number > 0")
+        n = int(math.floor((self.t_end - self.t0) * rate + 1e-9)) + 1
+        times = self.t0 + np.arange(n) / rate
+        return Trajectory(**{**self.__dict__, "sample_times": times, "_sampled": None})
+
+    def releases(self, wall: int) -> np.ndarray:
+        """Times at which the grain leaves a wall (0 floor, 1 ceiling), from the contact modes.
+
+        Unlike ``impacts`` this includes the release of a contact already under way at t0.
+        """
+        bit = K.FLOOR if wall == 0 else K.CEILING
+        touching = (self.knots_mode & bit) > 0
+        leaving = touching[:-1] & ~touching[1:] & (self.knots_t[1:] == self.knots_t[:-1])
+        return self.knots_t[1:][leaving]
+
+    def beam_extrema(self, t_from: float = -np.inf, t_to: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+        """Times and values of the beam's turning points (v_s = 0) on the continuous solution."""
+        return K.beam_extrema(self.knots_t, self.knots_y, self.knots_f, float(t_from), float(t_to))
+
+    def to_frame(self) -> pd.DataFrame:
+        """The arrays as a pandas DataFrame (one row per sample), with h, floor and ceiling."""
+        r = self.plant.grain_radius
+        h = self.h
+        return pd.DataFrame(
+            {
+                "t": self.t,
+                "x_s": self.x_s,
+                "v_s": self.v_s,
+                "x_g": self.x_g,
+                "v_g": self.v_g,
+                "grain_centre": self.x_g + r,
+                "ceiling": self.x_s + h,
+                "h": h,
+                "excitation": self.base_motion(self.t),
+            }
+        )

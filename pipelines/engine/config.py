@@ -1,0 +1,267 @@
+"""Structured-config schema of ``conf/`` and its translation into atpid objects.
+
+The schema classes are derived from atpid's own settings dataclasses (one source of truth for
+names, types and defaults); OmegaConf then rejects unknown keys and wrong types at composition,
+and ``to_point`` runs atpid's range checks, so a bad value fails before any simulation.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import typing
+from collections.abc import Mapping
+from dataclasses import MISSING, dataclass, field, fields, make_dataclass
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig, OmegaConf
+
+import atpid
+from atpid.control.closed_loop import SensorSettings
+from atpid.control.controllers import ControlSettings
+from atpid.decision import objective, pca, search
+from atpid.operating_point import ControlMode, OperatingPoint, RecordSettings, RunSettings
+
+
+def schema_of(name: str, *classes: type) -> type:
+    """A mutable dataclass with the fields (types, defaults) of the given frozen ones."""
+    specs = []
+    for cls in classes:
+        hints = typing.get_type_hints(cls)
+        for f in fields(cls):
+            default = (
+                field(default_factory=f.default_factory)
+                if f.default_factory is not MISSING
+                else field(default=f.default)
+            )
+            specs.append((f.name, hints[f.name], default))
+    return make_dataclass(name, specs)
+
+
+PlantSchema = make_dataclass("PlantSchema", [(k, float, field(default=v)) for k, v in atpid.PAPER_DEFAULTS.items()])
+SimSchema = schema_of("SimSchema", atpid.SolverSettings, RunSettings)
+PCASchema = schema_of("PCASchema", atpid.PCASettings)
+ObjectiveSchema = schema_of("ObjectiveSchema", atpid.ObjectiveSettings)
+TuningSchema = schema_of("TuningSchema", atpid.TuningSettings)
+ControlSchema = schema_of("ControlSchema", ControlSettings)
+SensorSchema = schema_of("SensorSchema", SensorSettings)
+RecordSchema = schema_of("RecordSchema", RecordSettings)
+
+# same_code: skip points done with this config by this code; reuse_stale: by any code (marked
+# stale in the table); never: recompute every point.
+RESUME_POLICIES = ("same_code", "reuse_stale", "never")
+
+# The figures a sweep feeds (``figures: [...]`` in an experiment's YAML; pipelines.report):
+# sensitivity: Figs. 27-31 from its model-based rows; tuning: Fig. 24 (case 1's candidates);
+# schedule: Figs. 25-26; stand_responses: Figs. 9-12; closed_loops: each closed loop's response;
+# controllers: the controllers side by side; design_map: the designer's maps over (log A, mu) per
+# g (beyond the paper); schedule_learned: the schedule in learned mode beside the PCA's (a table).
+# A sweep feeds the tables whatever its figures.
+FIGURES = (
+    "sensitivity",
+    "tuning",
+    "schedule",
+    "schedule_learned",
+    "stand_responses",
+    "closed_loops",
+    "controllers",
+    "design_map",
+)
+DEFAULT_FIGURES = ("sensitivity", "tuning", "closed_loops", "controllers")
+
+
+@dataclass
+class Config:
+    amplitude: float = 0.02
+    grain_mass: float = 0.1
+    gravity: float = 9.81
+    control_mode: str = "model"  # a str, not an enum: shell completion then offers valid input
+    height: typing.Optional[float] = None  # noqa: UP045 (OmegaConf reads typing.Optional)
+    frequency: typing.Optional[float] = None  # noqa: UP045
+    name: str = "adhoc"
+    resume: str = "same_code"
+    figures: list[str] = field(default_factory=lambda: list(DEFAULT_FIGURES))
+    plant: PlantSchema = field(default_factory=PlantSchema)
+    sim: SimSchema = field(default_factory=SimSchema)
+    pca: PCASchema = field(default_factory=PCASchema)
+    objective: ObjectiveSchema = field(default_factory=ObjectiveSchema)
+    tuning: TuningSchema = field(default_factory=TuningSchema)
+    control: ControlSchema = field(default_factory=ControlSchema)
+    sensor: SensorSchema = field(default_factory=SensorSchema)
+    record: RecordSchema = field(default_factory=RecordSchema)
+
+
+def register() -> None:
+    store = ConfigStore.instance()
+    store.store(name="config_schema", node=Config)
+    # --help's list of keys, made from the declarations (conf/hydra/help/atpid.yaml: ${atpid_keys:})
+    if not OmegaConf.has_resolver("atpid_keys"):
+        OmegaConf.register_new_resolver("atpid_keys", help_keys)
+
+
+# The keys that are not numbers (the numbers' ranges are atpid.ranges.RANGES): what they take.
+CHOICES = {
+    "control_mode": " | ".join(m.value for m in ControlMode),
+    "name": "the sweep's folder data/sweeps/<name>/ (one plain folder name)",
+    "resume": " | ".join(RESUME_POLICIES) + " (re-running into a name)",
+    "figures": "what the report draws from the sweep: " + ", ".join(FIGURES),
+    "objective.measure": " | ".join(objective.MEASURES) + " (the measure that judges a height)",
+    "pca.start": " | ".join(pca.STARTS) + " (the search starts from the loop, or the learned predictor)",
+    "pca.predictor": "a predictor file for pca.start=learned (null: the shipped one; train_predictor writes one)",
+    "tuning.method": " | ".join(search.METHODS) + " (the search after the loop)",
+    "control.schedule": "[[t s, A m], ...]: the excitation by time (empty: amplitude throughout)",
+    "control.measured_delay": "true: delay each decision by its wall-clock time (not reproducible)",
+    "record.rerun": "true: a rerun recording of each point",
+    "record.mode": "file | live (stream to a viewer as well)",
+    "record.connect_url": "the viewer to stream to in live mode (empty: spawn one)",
+    "record.sweep_view": "true: the sweep's live view, sweep.rrd beside its table",
+}
+
+
+def help_keys() -> str:
+    """Every key of the config with its default and its range or choices, one line each, from
+    the declarations: ``RANGES`` for numbers, ``CHOICES`` for the rest."""
+    from atpid.ranges import RANGES
+
+    lines = []
+
+    def line(key: str, default) -> None:
+        text = RANGES[key].meaning + "; " + RANGES[key].describe() if key in RANGES else CHOICES[key]
+        shown = "<timestamp>" if key == "name" else ("null" if default is None else default)
+        shown = "[" + ",".join(map(str, shown)) + "]" if isinstance(shown, list) else shown
+        lines.append(f"  {key}={shown}".ljust(36) + " " + text)
+
+    config = Config()
+    for f in fields(Config):
+        value = getattr(config, f.name)
+        if hasattr(value, "__dataclass_fields__"):
+            lines.append(f"  {f.name} (choose its options with {f.name}=OPTION, set a key with {f.name}.KEY=VALUE):")
+            for g in fields(value):
+                line(f"{f.name}.{g.name}", getattr(value, g.name))
+        else:
+            line(f.name, value)
+    return "\n".join(lines)
+
+
+@functools.lru_cache(maxsize=4096)
+def _build_cached(cls, text: str):
+    data = json.loads(text)
+    names = {f.name for f in fields(cls)}
+    return cls(**{k: v for k, v in data.items() if k in names})
+
+
+_SEEN: dict[int, tuple[Mapping, object]] = {}  # id(section) -> (the section, its object)
+
+
+def _build(cls, section: Mapping):
+    """The settings object of a config section (built once per distinct section: a sweep's
+    points mostly share them, the very same dict where a point's values leave it alone)."""
+    seen = _SEEN.get(id(section))
+    if seen is not None and seen[0] is section and type(seen[1]) is cls:
+        return seen[1]
+    built = _build_cached(cls, json.dumps(section, sort_keys=True))
+    if len(_SEEN) > 4096:
+        _SEEN.clear()
+    _SEEN[id(section)] = (section, built)  # the section is held, so its id is not reused
+    return built
+
+
+@functools.cache
+def _hints(schema: type) -> tuple[frozenset, dict]:
+    return frozenset(f.name for f in fields(schema)), typing.get_type_hints(schema)
+
+
+def _check_keys(cfg: Mapping, schema: type, prefix: str = "") -> None:
+    """Reject keys the schema does not know (``+key=value`` adds them past OmegaConf)."""
+    if _CHECKED.get(id(cfg)) is cfg:
+        return
+    known, hints = _hints(schema)
+    for key in cfg.keys():
+        if key == "hydra" and not prefix:  # present while the sweeper composes a point
+            continue
+        if key not in known:
+            raise ValueError(f"{prefix}{key}: unknown key (known: {', '.join(sorted(known))})")
+        sub = hints.get(key)
+        if isinstance(sub, type) and hasattr(sub, "__dataclass_fields__"):
+            _check_keys(cfg[key], sub, f"{prefix}{key}.")
+    if prefix:  # a section whose keys were checked (the whole config differs from point to point)
+        if len(_CHECKED) > 4096:
+            _CHECKED.clear()
+        _CHECKED[id(cfg)] = cfg
+
+
+_CHECKED: dict[int, Mapping] = {}  # id(section) -> the section, its keys checked
+
+
+def check_name(name: object) -> str:
+    """``name=`` is one plain folder name: no separators, not '.' or '..', bounded, so that
+    nothing a sweep writes lands outside ``data/sweeps/<name>/``."""
+    text = str(name)
+    bad = not text.strip() or text in (".", "..") or text.startswith("-") or len(text) > NAME_MAX
+    if bad or any(c in text for c in "/\\\0"):
+        raise ValueError(
+            f"name={text!r}: must be one plain folder name (no '/', not '.' or '..', at most {NAME_MAX} characters)"
+        )
+    return text
+
+
+NAME_MAX = 100  # characters of a sweep's name
+
+
+def to_point(cfg: Mapping | DictConfig) -> OperatingPoint:
+    """The job's OperatingPoint from its resolved config, validated (ValueError names the
+    offending key and value)."""
+    if isinstance(cfg, DictConfig):
+        cfg = OmegaConf.to_container(cfg, resolve=True)
+    _check_keys(cfg, Config)
+    check_name(cfg["name"])
+    if cfg["resume"] not in RESUME_POLICIES:
+        raise ValueError(f"resume={cfg['resume']!r}: must be one of {', '.join(RESUME_POLICIES)}")
+    unknown = [tag for tag in cfg["figures"] if tag not in FIGURES]
+    if unknown:
+        raise ValueError(f"figures={cfg['figures']!r}: {unknown[0]!r} is none of {', '.join(FIGURES)}")
+    mode = cfg["control_mode"]
+    if mode not in {m.value for m in ControlMode}:
+        raise ValueError(f"control_mode={mode!r}: must be one of {', '.join(m.value for m in ControlMode)}")
+    point = OperatingPoint(
+        amplitude=cfg["amplitude"],
+        grain_mass=cfg["grain_mass"],
+        gravity=cfg["gravity"],
+        control_mode=ControlMode(mode),
+        height=cfg["height"],
+        frequency=cfg["frequency"],
+        plant=dict(cfg["plant"]),
+        sim=_build(atpid.SolverSettings, cfg["sim"]),
+        pca=_build(atpid.PCASettings, cfg["pca"]),
+        objective=_build(atpid.ObjectiveSettings, cfg["objective"]),
+        tuning=_build(atpid.TuningSettings, cfg["tuning"]),
+        run=_build(RunSettings, cfg["sim"]),
+        control=_build(ControlSettings, cfg["control"]),
+        sensor=_build(SensorSettings, cfg["sensor"]),
+        record=_build(RecordSettings, cfg["record"]),
+    )
+    point.validate()
+    return point
+
+
+def unread(point: OperatingPoint, *, single: bool) -> list[str]:
+    """The settings that ``point``'s mode (or a single run) does not read, each said as a
+    warning: a value given there is ignored, and the user should know it."""
+    mode = point.mode
+    said = []
+    if point.height is not None and mode is not ControlMode.FIXED:
+        said.append(f"height={point.height!r}: control_mode={mode.value} does not read it (only control_mode=fixed)")
+    if point.record.rerun and mode is ControlMode.DECISION:
+        said.append("record.rerun=true: control_mode=decision runs no trajectory to record; no recording is written")
+    if point.pca.start == "learned" and not point.decides:
+        said.append(f"pca.start=learned: control_mode={mode.value} makes no model-based decision to start")
+    if point.pca.start == "learned" and point.decides and point.objective.measure == "paper":
+        said.append(
+            "pca.start=learned with objective.measure=paper: the predictor learned the robust measure's optima; "
+            "the search then judges its start by the paper's measure"
+        )
+    if single and point.record.sweep_view:
+        said.append("record.sweep_view=true: a single run has no sweep view (it is a sweep's, with -m)")
+    if point.record.mode == "live" and not point.record.rerun and single:
+        said.append("record.mode=live: record.rerun=false, so nothing is recorded or streamed")
+    return said

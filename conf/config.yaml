@@ -26,6 +26,10 @@ resume: same_code        # re-run into a name: same_code skips points this code 
 figures: [sensitivity, tuning, closed_loops, controllers]   # what the report draws from it (pipelines.engine.config.FIGURES)
 
 hydra:
+  # a single run's point is checked before Hydra makes its folder (bad input leaves nothing)
+  callbacks:
+    check_run:
+      _target_: pipelines.sweep.CheckRun
   # one voice for a sweep and a single run: the same prefix, the level where it is not INFO's
   hydra_logging:
     formatters:

@@ -5,7 +5,7 @@ the ``ConfigLoader`` that ``HydraContext`` hands a sweeper. Hydra's own sweep pa
 every point from scratch and launches each as its own job with its own ``.hydra/`` folder,
 which costs more than most points' physics; this sweeper composes once per distinct
 combination of config groups, checks every point before any work, and runs the points in
-chunks itself (``pipelines.sweep.multirun``). What Hydra's public interface cannot do, and so
+chunks itself (the engine's ``pipelines.engine.run.multirun``). What Hydra's public interface cannot do, and so
 what this sweeper does not use: a ``Launcher`` plugin runs one composed job per override list,
 so the chunks run on atpid's own executors (``pipelines.engine.executors``), configured by the same
 ``hydra/launcher`` group (``cores``, ``local``, ``slurm``; Hydra's ``basic`` runs them in the
@@ -21,10 +21,12 @@ from hydra.plugins.sweeper import Sweeper
 from hydra.types import HydraContext, TaskFunction
 from omegaconf import DictConfig
 
+from pipelines.engine.run import multirun
+
 
 class AtpidSweeper(Sweeper):
     """Checks every point, computes those not done in chunks, merges, and exits with a code
-    that says whether the table is complete (``pipelines.sweep``)."""
+    that says whether the table is complete (``pipelines.engine.run``)."""
 
     def __init__(self, params: dict[str, str] | None = None):
         self.params = dict(params or {})
@@ -35,8 +37,6 @@ class AtpidSweeper(Sweeper):
         self.hydra_context, self.config = hydra_context, config
 
     def sweep(self, arguments: list[str]) -> Any:
-        from pipelines.sweep import multirun
-
         params = [f"{key}={value}" for key, value in self.params.items()]
         code = multirun(self.config, self.hydra_context.config_loader, params, arguments)
         if code:

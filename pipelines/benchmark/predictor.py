@@ -46,7 +46,7 @@ class SmoothGrid:
 
 def run_map() -> tuple[float, int]:
     """The design map from scratch (``resume=never``), timed: wall seconds and points."""
-    from pipelines.sweep import sweep
+    from pipelines.engine.run import sweep
 
     start = time.perf_counter()
     code = sweep(["+experiment=design_map", "resume=never"])

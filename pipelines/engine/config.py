@@ -20,6 +20,7 @@ import atpid
 from atpid.control.closed_loop import SensorSettings
 from atpid.control.controllers import ControlSettings
 from atpid.decision import objective, pca, search
+from atpid.model.plant import Plant
 from atpid.operating_point import ControlMode, OperatingPoint, RecordSettings, RunSettings
 
 
@@ -211,6 +212,12 @@ NAME_MAX = 100  # characters of a sweep's name
 def to_point(cfg: Mapping | DictConfig) -> OperatingPoint:
     """The job's OperatingPoint from its resolved config, validated (ValueError names the
     offending key and value)."""
+    return checked_point(cfg)[0]
+
+
+def checked_point(cfg: Mapping | DictConfig) -> tuple[OperatingPoint, Plant]:
+    """The job's OperatingPoint from its resolved config and the plant its check built: the
+    one validation a point gets (``OperatingPoint.validate``; ValueError names the key)."""
     if isinstance(cfg, DictConfig):
         cfg = OmegaConf.to_container(cfg, resolve=True)
     _check_keys(cfg, Config)
@@ -240,8 +247,7 @@ def to_point(cfg: Mapping | DictConfig) -> OperatingPoint:
         sensor=_build(SensorSettings, cfg["sensor"]),
         record=_build(RecordSettings, cfg["record"]),
     )
-    point.validate()
-    return point
+    return point, point.validate()
 
 
 def unread(point: OperatingPoint, *, single: bool) -> list[str]:

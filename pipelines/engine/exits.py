@@ -19,7 +19,12 @@ from collections.abc import Callable
 
 from pipelines.engine.lifecycle import INTERRUPTED, TERMINATED, Terminated, terminable
 
-COMPLETE, BAD_INPUT, INCOMPLETE = 0, 2, 3
+# Every exit code of the project's commands (README, "Exit codes"; INTERRUPTED and TERMINATED,
+# 130 and 143, are pipelines.engine.lifecycle's: 128 + the signal's number).
+COMPLETE = 0  # the work is whole (a sweep: its table holds every point, each ok)
+BAD_INPUT = 2  # refused before any work; nothing was written
+INCOMPLETE = 3  # a fault of the environment, or some point has no row (each named; a re-run resumes)
+HELD = 4  # another live sweep still holds some of the points
 FAILED_ROWS = 5  # a sweep's table is whole, but some rows are failed (a re-run gives them again)
 
 

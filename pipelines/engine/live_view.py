@@ -99,7 +99,7 @@ class SweepView:
             Axis("landing order", 1, max(len(points), 2), False)
         ]
         self.rest = [k for k in values if k not in numeric[:2]]  # one series (or map) per their values
-        plant = points[0].spec.build_plant() if points else None
+        plant = points[0].plant if points else None
         h_range = (plant.closed_height, plant.max_height) if plant else (1e-3, 1.0)
         self.scales = {
             m: Axis(label, *(span or h_range), logarithmic) for m, (label, span, logarithmic) in MEASURES.items()

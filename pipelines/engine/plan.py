@@ -33,7 +33,7 @@ from hydra.errors import HydraException
 from omegaconf import DictConfig, ListConfig, OmegaConf, ValueNode
 from omegaconf.errors import OmegaConfBaseException
 
-from pipelines.engine.config import to_point, unread
+from pipelines.engine.config import checked_point, unread
 from pipelines.engine.point import Point
 from pipelines.engine.provenance import UNKEYED, config_hash
 
@@ -291,8 +291,8 @@ class Planner:
         except (HydraException, OmegaConfBaseException) as exc:
             raise BadInput(f"{where}: {' '.join(str(exc).split())}") from None
         try:
-            point = to_point(config)
-            parameters = point.parameters(point.build_plant())
+            point, plant = checked_point(config)
+            parameters = point.parameters(plant)
         except ValueError as exc:
             raise BadInput(f"{where}: {exc}") from None
         return Point(
@@ -302,6 +302,7 @@ class Planner:
             config=config,
             parameters={**swept_columns(config, overrides), **parameters},
             spec=point,
+            plant=plant,
         )
 
     def _compose(self, overrides: list[str], leaves: list[Override]) -> _Composition:
@@ -344,16 +345,18 @@ class Planner:
 
 
 def single_point(cfg: DictConfig, overrides: Sequence[str], exclude: Sequence[str]) -> Point:
-    """The one point of a single run (no ``-m``), from Hydra's composed config."""
-    config = OmegaConf.to_container(cfg, resolve=True)
-    point = to_point(config)
+    """The one point of a single run (no ``-m``), from Hydra's composed config (its ``hydra``
+    node left out)."""
+    config = job_config(cfg)
+    point, plant = checked_point(config)
     return Point(
         key=config_hash(config),
         job=job_name(list(overrides), exclude),
         overrides=tuple(overrides),
         config=config,
-        parameters={**swept_columns(config, list(overrides)), **point.parameters(point.build_plant())},
+        parameters={**swept_columns(config, list(overrides)), **point.parameters(plant)},
         spec=point,
+        plant=plant,
     )
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from atpid.model.plant import Plant
 from atpid.operating_point import OperatingPoint
 
 
@@ -17,7 +18,8 @@ class Point:
     overrides : the overrides that made it.
     config : its resolved job config as plain data.
     parameters : the columns a row of it has (for a failed row if its job leaves none).
-    spec : the validated operating point its worker runs.
+    spec : the validated operating point its worker runs (as it is: validated once, here).
+    plant : the plant its validation built, which the worker runs.
     """
 
     key: str
@@ -26,3 +28,4 @@ class Point:
     config: dict = field(repr=False)
     parameters: dict = field(repr=False)
     spec: OperatingPoint = field(repr=False)
+    plant: Plant = field(repr=False)

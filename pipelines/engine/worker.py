@@ -45,7 +45,7 @@ class Recording:
     that cannot be written is reported in the row's ``recording_error`` beside the kept result.
     """
 
-    def __init__(self, point, path: Path):
+    def __init__(self, point, plant, path: Path):
         self.settings = point.record
         self.path = path
         self.live = None
@@ -55,7 +55,7 @@ class Recording:
                 from atpid.recording import LiveRecorder
 
                 path.parent.mkdir(parents=True, exist_ok=True)
-                self.live = LiveRecorder(point.build_plant(), self.path, self.settings)
+                self.live = LiveRecorder(plant, self.path, self.settings)
             except Exception as exc:  # noqa: BLE001 (whatever the viewer or the sink raised)
                 self.fail("live streaming", exc)
 
@@ -98,14 +98,14 @@ def compute(point: Point, root: Path, on_tick: Tick | None = None) -> PointResul
     """One point: its run (and recording), its row with the point's key, name and overrides."""
     spec = point.spec
     path = root / RECORDINGS / f"{point.job}_{point.key[:8]}.rrd"  # the key: one file per point, whatever the sweep
-    recording = Recording(spec, path) if spec.record.rerun else None
+    recording = Recording(spec, point.plant, path) if spec.record.rerun else None
     hooks = [h for h in (on_tick, recording.on_tick if recording and recording.live else None) if h]
 
     def tick(t, segment, commands):
         for hook in hooks:
             hook(t, segment, commands)
 
-    result = run_point(spec, on_tick=tick if hooks else None)
+    result = run_point(spec, plant=point.plant, on_tick=tick if hooks else None)
     if recording is not None:
         recording.finish(result)
     result.row = {

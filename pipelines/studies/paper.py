@@ -1,7 +1,7 @@
 """The paper's studies at full size, their single-run figures and the report, in one process:
 ``python -m pipelines.studies.paper`` (``make paper``) -> ``reports/paper/``.
 
-One process runs every study through the same sweeper (``pipelines.sweep.sweep``), so that the
+One process runs every study through the same sweeper (``pipelines.engine.run.sweep``), so that the
 start-up (imports, the kernels' cache, Hydra) is paid once and the worker processes are kept
 from one study to the next, instead of twelve commands paying it twelve times.
 """
@@ -15,8 +15,8 @@ from pathlib import Path
 
 from pipelines import report
 from pipelines.engine import executors
+from pipelines.engine.run import sweep
 from pipelines.studies import impact_phase, motion_figures
-from pipelines.sweep import sweep
 
 EXPERIMENTS = [
     "paper_cases",

@@ -19,6 +19,20 @@ SMALL = [
 ]
 
 
+@pytest.fixture(scope="module")
+def hydra_loader():
+    """Hydra's config loader on atpid's own configs, initialised for a module's tests: the one
+    composed-config fixture (``compose("config", ...)`` works inside it too)."""
+    from hydra import initialize_config_module
+    from hydra.core.global_hydra import GlobalHydra
+
+    from pipelines.engine.config import register
+
+    register()
+    with initialize_config_module("pipelines.conf", version_base="1.3"):
+        yield GlobalHydra.instance().config_loader()
+
+
 def small(*overrides: str) -> list[str]:
     """SMALL with some of its values replaced (a key is given once on a command line)."""
     keys = {o.split("=", 1)[0] for o in overrides}
@@ -43,6 +57,38 @@ def run_sweep(
     )
 
 
+def command(*argv: str) -> tuple[int, str]:
+    """``python -m pipelines.sweep ARGV`` in this process (where the behaviour is the command
+    line's: its checks, Hydra's composition, the single run's check before its folder): the
+    exit code and what it printed on stderr. The logging Hydra configures is undone after."""
+    import contextlib
+    import io
+    from unittest import mock
+
+    from hydra.core.global_hydra import GlobalHydra
+
+    from pipelines.sweep import cli
+
+    root = logging.getLogger()
+    handlers, level = root.handlers[:], root.level
+    err = io.StringIO()
+    GlobalHydra.instance().clear()
+    try:
+        with (
+            mock.patch.object(sys, "argv", ["pipelines.sweep", *argv]),
+            mock.patch.dict(os.environ),
+            contextlib.redirect_stderr(err),
+        ):
+            cli()
+        code = 0
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else 1
+    finally:
+        GlobalHydra.instance().clear()
+        root.handlers[:], root.level = handlers, level
+    return code, err.getvalue()
+
+
 def comparable(frame: pd.DataFrame) -> pd.DataFrame:
     """A results table without its timing columns, in a fixed order."""
     keep = [c for c in frame.columns if c not in TIMING]
@@ -56,7 +102,7 @@ class Here:
         self.root, self.caplog = root, caplog
 
     def __call__(self, *args: str) -> int:
-        from pipelines.sweep import sweep
+        from pipelines.engine.run import sweep
 
         self.caplog.clear()
         with self.caplog.at_level(logging.INFO, logger="atpid"):

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from hydra import compose, initialize_config_module
+from hydra import compose
 from hydra.errors import HydraException
 from omegaconf.errors import OmegaConfBaseException
 
@@ -16,7 +16,7 @@ from atpid.control.closed_loop import SensorSettings, run_closed_loop
 from atpid.control.controllers import ControlSettings, MeasuredResponseController, make_controller
 from atpid.operating_point import OperatingPoint, RecordSettings, RunSettings, run_point
 from atpid.ranges import RANGES
-from pipelines.engine.config import register, to_point
+from pipelines.engine.config import to_point
 from tests.pipelines.conftest import SMALL, run_sweep
 
 # override -> the key its message must name
@@ -145,10 +145,8 @@ VALID = [
 
 
 @pytest.fixture(scope="module")
-def composer():
-    register()
-    with initialize_config_module("pipelines.conf", version_base="1.3"):
-        yield lambda line: to_point(compose("config", overrides=line.split()))
+def composer(hydra_loader):
+    return lambda line: to_point(compose("config", overrides=line.split()))
 
 
 @pytest.mark.parametrize("line, key", COMMAND_LINE.items())

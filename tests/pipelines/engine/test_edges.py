@@ -9,7 +9,7 @@ import pytest
 import atpid
 from atpid.control.controllers import ControlSettings
 from atpid.operating_point import OperatingPoint, RunSettings, run_point
-from pipelines.sweep import composition_error
+from tests.pipelines.conftest import command
 
 
 @pytest.mark.parametrize(
@@ -37,13 +37,13 @@ from pipelines.sweep import composition_error
 )
 def test_refused_before_anything_is_written(tmp_path, monkeypatch, argv, shown):
     monkeypatch.chdir(tmp_path)
-    problem = composition_error(argv)
-    assert problem is not None and shown in problem and "\n" not in problem, problem
+    code, said = command(*argv)
+    assert code == 2 and shown in said and said.count("\n") == 1, said
     assert not (tmp_path / "data").exists()
 
 
 def test_a_grammar_error_keeps_hydras_reason():
-    problem = composition_error(["grain_mass=0.1,,0.2", "-m"])
+    _, problem = command("grain_mass=0.1,,0.2", "-m")
     assert "mismatched input" in problem or "extraneous input" in problem or "no viable" in problem, problem
 
 

@@ -129,7 +129,7 @@ def test_a_live_viewer_that_drops_out_costs_only_the_stream(tmp_path, monkeypatc
         sensor=atpid.SensorSettings(),
         record=record,
     )
-    recording = Recording(point, tmp_path / "recording.rrd")
+    recording = Recording(point, point.build_plant(), tmp_path / "recording.rrd")
     ticks = []
 
     def dropped(t, segment, commands):
@@ -269,7 +269,7 @@ def test_two_sweeps_into_one_name_compute_each_point_once(tmp_path, reference):
 
 
 def store_held():
-    from pipelines.sweep import HELD
+    from pipelines.engine.exits import HELD
 
     return HELD
 

@@ -106,7 +106,7 @@ def left_behind(family: list[psutil.Process], within: float = 5.0) -> list[str]:
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     """The same sweep, uninterrupted, in this process."""
-    from pipelines.sweep import sweep
+    from pipelines.engine.run import sweep
 
     folder = tmp_path_factory.mktemp("reference")
     cwd = os.getcwd()
@@ -125,7 +125,7 @@ def resumed(folder: Path) -> tuple[int, object]:
     no point's key): the rows the interrupted run kept are kept as they were, not recomputed."""
     import pandas as pd
 
-    from pipelines.sweep import sweep
+    from pipelines.engine.run import sweep
 
     merged = folder / "data" / "sweeps" / "life" / "results.parquet"
     kept = pd.read_parquet(merged).set_index("point").finished if merged.exists() else pd.Series(dtype=object)

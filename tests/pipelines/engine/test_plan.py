@@ -2,19 +2,9 @@
 named within a file name's length, and counted before anything is composed."""
 
 import pytest
-from hydra import initialize_config_module
-from hydra.core.global_hydra import GlobalHydra
 from hydra.types import RunMode
 
-from pipelines.engine.config import register
 from pipelines.engine.plan import MAX_POINTS, BadInput, Planner, job_config, job_name
-
-
-@pytest.fixture(scope="module")
-def hydra_loader():
-    register()
-    with initialize_config_module("pipelines.conf", version_base="1.3"):
-        yield GlobalHydra.instance().config_loader()
 
 
 def planner(loader, overrides):

@@ -1,14 +1,14 @@
 """Round 4 of the bad-input corpus: Hydra's messages made whole (the reason of a type error,
 near matches for an unknown key, the override a grammar error is in), settings that the mode
 would ignore, sizes and resolution checked up front, and sweeps counted as they enumerate.
-In this process (``composition_error``, the sweep's planner), where the behaviour is the
-command line's."""
+In this process (``command``: the command line run here), where the behaviour is the command
+line's."""
 
 import pytest
 
-from tests.pipelines.conftest import SMALL
+from tests.pipelines.conftest import SMALL, command
 
-# the command line -> what its one line says (composition_error: before Hydra starts)
+# the command line -> what its one line says (exit 2, nothing written)
 ROUND_4 = {
     # Hydra's reason kept on a type error
     ("amplitude=abc",): "amplitude=abc: Value 'abc' of type 'str' could not be converted to Float",
@@ -53,17 +53,11 @@ ROUND_4 = {
 
 @pytest.mark.parametrize("argv", ROUND_4, ids=[" ".join(a) for a in ROUND_4])
 def test_round_4_input_gets_one_line_that_says_what_is_wrong(tmp_path, monkeypatch, argv):
-    from pipelines.sweep import composition_error, sweep
-
     monkeypatch.chdir(tmp_path)
-    problem = composition_error(list(argv))
-    if problem is None:  # a sweep's values are checked by its planner, before any work
-        assert "-m" in argv
-        assert sweep([a for a in argv if a != "-m"]) == 2
-        return
-    assert ROUND_4[argv] in problem and "\n" not in problem, problem
+    code, problem = command(*argv)
+    assert code == 2 and ROUND_4[argv] in problem and problem.count("\n") == 1, problem
     assert "To append" not in problem and "https://" not in problem
-    assert not (tmp_path / "data").exists()
+    assert not (tmp_path / "data" / "runs").exists()
 
 
 @pytest.mark.parametrize(

@@ -50,7 +50,6 @@ log = logging.getLogger("atpid.sweep")
 POLL_S = 1.0
 CANCEL_WAIT_S = 15.0  # how long a Ctrl-C'd sweep waits for its cancelled tasks to write what they computed
 RESULT_WAIT_S = 5.0  # a result file on a shared folder may show a moment after its task left the queue
-SUBMITIT_KEYS = {"timeout_min", "mem_gb", "cpus_per_task", "tasks_per_node", "nodes", "gpus_per_node", "name"}
 # what SLURM writes in a task's error stream when it ends one, and what the sweep then says
 SLURM_CAUSES = {"DUE TO TIME LIMIT": "past its time limit", "DUE TO PREEMPTION": "pre-empted", "CANCELLED": "cancelled"}
 

@@ -22,6 +22,7 @@ from atpid.control.controllers import ControlSettings
 from atpid.decision import objective, pca, search
 from atpid.model.plant import Plant
 from atpid.operating_point import ControlMode, OperatingPoint, RecordSettings, RunSettings
+from pipelines.engine.launchers import LAUNCHERS
 
 
 def schema_of(name: str, *classes: type) -> type:
@@ -95,6 +96,8 @@ class Config:
 def register() -> None:
     store = ConfigStore.instance()
     store.store(name="config_schema", node=Config)
+    for name, launcher in LAUNCHERS.items():  # hydra/launcher=cores|local|slurm, typed
+        store.store(group="hydra/launcher", name=name, node=launcher, provider="atpid")
     # --help's list of keys, made from the declarations (conf/hydra/help/atpid.yaml: ${atpid_keys:})
     if not OmegaConf.has_resolver("atpid_keys"):
         OmegaConf.register_new_resolver("atpid_keys", help_keys)

@@ -1,47 +1,90 @@
 """Where a sweep's chunks run, from its ``hydra.launcher`` config: this process (``basic``, or
-``joblib`` with one job), joblib's workers (``cores``) or submitit (``local``, ``slurm``)."""
+``cores`` with one job), joblib's workers (``cores``) or submitit (``local``, ``slurm``).
+Each launcher is a typed config, registered in Hydra's ConfigStore."""
 
 from __future__ import annotations
 
 import logging
 import os
 import shutil
+from dataclasses import dataclass, field, fields
+from typing import Any, Optional
+
+from omegaconf import DictConfig, OmegaConf
 
 from atpid.settings import is_number
 from pipelines.engine.cluster import Cluster
 from pipelines.engine.executors import Pool, Serial
-from pipelines.engine.worker import FLUSH_S
 
 log = logging.getLogger("atpid.sweep")
 
-SUBMITIT_KEYS = {"timeout_min", "mem_gb", "cpus_per_task", "tasks_per_node", "nodes", "gpus_per_node", "name"}
+
+# The launchers, typed (Hydra's ConfigStore, group hydra/launcher; registered by
+# pipelines.engine.config.register): OmegaConf refuses a wrong type or an unknown key at
+# composition, and ``dispatcher`` picks the executor by the config's class.
 
 
-# each kind's keys (beyond these, a key is refused: it would be ignored); SLURM's own are
-# submitit's sbatch parameters, passed on as they are
-OWN_KEYS = {
-    "basic": {"_target_"},
-    "joblib": {"_target_", "kind", "n_jobs", "points_per_chunk", "fan_out"},
-    "submitit_local": {"_target_", "kind", "points_per_task", "submitit_folder", "flush_s"} | SUBMITIT_KEYS,
-}
+@dataclass
+class CoresLauncher:
+    """``hydra/launcher=cores``, the default: joblib's worker processes on this machine, each
+    taking a chunk of points at a time (``hydra/launcher=basic`` runs in one process)."""
+
+    n_jobs: int = 2  # worker processes; -1: every core
+    points_per_chunk: Optional[int] = None  # noqa: UP045 (null: ~16 chunks per worker, at most 256)
+    fan_out: str = "auto"  # auto: workers only where the work outweighs their start-up; always
+
+
+@dataclass
+class LocalLauncher:
+    """``hydra/launcher=local``: submitit's local executor, the cluster path without a cluster."""
+
+    points_per_task: Optional[int] = None  # noqa: UP045 (null: the points split over the cores)
+    timeout_min: int = 30
+    cpus_per_task: int = 1
+    mem_gb: Optional[float] = None  # noqa: UP045
+    tasks_per_node: Optional[int] = None  # noqa: UP045
+    nodes: Optional[int] = None  # noqa: UP045
+    gpus_per_node: Optional[int] = None  # noqa: UP045
+    name: Optional[str] = None  # noqa: UP045
+    flush_s: float = 60.0  # a task writes its rows at least this often (s): what a killed task can lose
+    submitit_folder: str = "${hydra.sweep.dir}/.submitit/%j"
+
+
+@dataclass
+class SlurmLauncher(LocalLauncher):
+    """``hydra/launcher=slurm``: the same sweep on a SLURM cluster, one array task per
+    ``points_per_task`` points (a model-mode point takes ~0.15 s: 2000 are ~5 min of work).
+    sbatch's other parameters go in ``additional_parameters`` (submitit's names)."""
+
+    points_per_task: Optional[int] = 2000  # noqa: UP045
+    timeout_min: int = 60
+    mem_gb: Optional[float] = 2.0  # noqa: UP045
+    tasks_per_node: Optional[int] = 1  # noqa: UP045
+    array_parallelism: int = 64
+    partition: Optional[str] = None  # noqa: UP045 (set to your cluster's partition)
+    qos: Optional[str] = None  # noqa: UP045
+    account: Optional[str] = None  # noqa: UP045
+    constraint: Optional[str] = None  # noqa: UP045
+    exclude: Optional[str] = None  # noqa: UP045
+    additional_parameters: dict[str, Any] = field(default_factory=dict)
+
+
+LAUNCHERS = {"cores": CoresLauncher, "local": LocalLauncher, "slurm": SlurmLauncher}
 # submitit's keys that count something: a whole number >= 1
 COUNTS = ("timeout_min", "cpus_per_task", "tasks_per_node", "nodes", "array_parallelism")
-
-
-def _slurm_keys() -> set[str]:
-    from submitit.slurm.slurm import SlurmExecutor
-
-    return OWN_KEYS["submitit_local"] | set(SlurmExecutor._valid_parameters()) | {"mem_gb", "partition"}
+# the keys atpid reads itself; every other one goes to submitit as it is
+OWN = ("points_per_task", "flush_s", "submitit_folder", "additional_parameters")
 
 
 def check_keys(launcher, kind: str) -> None:
-    """Refuse a launcher key that this kind of launcher would not read, and a count below 1."""
-    known = _slurm_keys() if kind == "submitit_slurm" else OWN_KEYS.get(kind, set())
+    """Refuse a launcher key that this kind of launcher would not read (an addition past its
+    typed config: ``+hydra.launcher.KEY=``), and a count below 1."""
+    known = {f.name for f in fields(LAUNCHERS[kind])}
     for key in launcher:
         if key not in known:
             raise ValueError(
                 f"hydra.launcher.{key}: not a key of this launcher ({kind}), which would ignore it; "
-                f"its keys: {', '.join(sorted(k for k in known if k != '_target_')) or 'none'}"
+                f"its keys: {', '.join(sorted(known))}"
             )
     for key in COUNTS:
         value = launcher.get(key)
@@ -52,55 +95,66 @@ def check_keys(launcher, kind: str) -> None:
         raise ValueError(f"hydra.launcher.mem_gb={mem!r}: must be a number of GB > 0")
 
 
-def dispatcher(launcher, n_points: int) -> Serial | Pool | Cluster:
+def kind_of(launcher) -> str | None:
+    """Which launcher a ``hydra.launcher`` config is: its typed config's name, ``basic`` for
+    Hydra's own, None for any other."""
+    typed = OmegaConf.get_type(launcher) if isinstance(launcher, DictConfig) else None
+    for kind, cls in LAUNCHERS.items():
+        if typed is cls:
+            return kind
+    return "basic" if "BasicLauncher" in str(launcher.get("_target_", "")) else None
+
+
+def dispatcher(launcher) -> Serial | Pool | Cluster:
     """Where the chunks run, from the ``hydra.launcher`` config (ValueError names a bad key)."""
-    target = str(launcher.get("_target_", ""))
-    kind = launcher.get("kind", "basic" if "BasicLauncher" in target else None)
-    if kind in OWN_KEYS or kind == "submitit_slurm":
-        check_keys(launcher, kind)
+    kind = kind_of(launcher)
+    if kind is None:
+        target = launcher.get("_target_", "")
+        raise ValueError(
+            f"hydra.launcher: {target!r} is not a launcher atpid's sweeper runs ({', '.join(LAUNCHERS)}, basic)"
+        )
     if kind == "basic":
         return Serial()
-    if kind == "joblib":
-        n_jobs = launcher.get("n_jobs")
-        if not isinstance(n_jobs, int) or isinstance(n_jobs, bool) or n_jobs == 0 or n_jobs < -1:
-            raise ValueError(f"hydra.launcher.n_jobs={n_jobs!r}: must be a positive integer (or -1: every core)")
-        cores = os.cpu_count() or 1
-        if n_jobs == -1:
-            n_jobs = cores
-        elif n_jobs > cores:
-            log.warning(f"hydra.launcher.n_jobs={n_jobs}: this machine has {cores} cores; using {cores}")
-            n_jobs = cores
-        per_chunk = launcher.get("points_per_chunk")
-        _check_count("hydra.launcher.points_per_chunk", per_chunk)
-        if n_jobs == 1:
-            return Serial(per_chunk)
-        fan_out = launcher.get("fan_out", "auto")
-        if fan_out not in ("auto", "always"):
-            raise ValueError(f"hydra.launcher.fan_out={fan_out!r}: must be auto or always")
-        return Pool(n_jobs, per_chunk, fan_out == "always")
-    if kind in ("submitit_local", "submitit_slurm"):
-        cluster = kind.removeprefix("submitit_")
-        if cluster == "slurm" and shutil.which("sbatch") is None:
-            raise ValueError(
-                "hydra/launcher=slurm: no SLURM on this machine (sbatch not found); run from a cluster's "
-                "login node, or use hydra/launcher=local (the same path on this machine)"
-            )
-        per_task = launcher.get("points_per_task")
-        _check_count("hydra.launcher.points_per_task", per_task)
-        flush_s = launcher.get("flush_s", FLUSH_S)
-        if not is_number(flush_s) or not flush_s > 0:
-            raise ValueError(f"hydra.launcher.flush_s={flush_s!r}: must be a positive number of seconds")
-        params = {}
-        for key, value in launcher.items():
-            if key in ("_target_", "kind", "points_per_task", "submitit_folder", "flush_s") or value is None:
-                continue
-            params[key if key in SUBMITIT_KEYS or cluster == "local" else f"slurm_{key}"] = value
-        if cluster == "local":
-            params = {k: v for k, v in params.items() if k in SUBMITIT_KEYS}
-        return Cluster(cluster, str(launcher.submitit_folder), per_task, params, float(flush_s))
-    raise ValueError(
-        f"hydra.launcher: {target or kind!r} is not a launcher atpid's sweeper runs (cores, local, slurm, basic)"
-    )
+    check_keys(launcher, kind)
+    if kind == "cores":
+        return _pool(launcher)
+    if kind == "slurm" and shutil.which("sbatch") is None:
+        raise ValueError(
+            "hydra/launcher=slurm: no SLURM on this machine (sbatch not found); run from a cluster's "
+            "login node, or use hydra/launcher=local (the same path on this machine)"
+        )
+    per_task = launcher.get("points_per_task")
+    _check_count("hydra.launcher.points_per_task", per_task)
+    flush_s = launcher.get("flush_s")
+    if not is_number(flush_s) or not flush_s > 0:
+        raise ValueError(f"hydra.launcher.flush_s={flush_s!r}: must be a positive number of seconds")
+    given = {k: v for k, v in launcher.items() if k not in OWN and v is not None}
+    if kind == "slurm":  # submitit's own names stay; SLURM's take its slurm_ prefix
+        local = {f.name for f in fields(LocalLauncher)}
+        extra = OmegaConf.to_container(launcher.additional_parameters, resolve=True)
+        params = {k if k in local else f"slurm_{k}": v for k, v in {**given, **extra}.items()}
+    else:
+        params = given
+    return Cluster(kind, str(launcher.submitit_folder), per_task, params, float(flush_s))
+
+
+def _pool(launcher) -> Serial | Pool:
+    n_jobs = launcher.n_jobs
+    if n_jobs == 0 or n_jobs < -1:
+        raise ValueError(f"hydra.launcher.n_jobs={n_jobs!r}: must be a positive integer (or -1: every core)")
+    cores = os.cpu_count() or 1
+    if n_jobs == -1:
+        n_jobs = cores
+    elif n_jobs > cores:
+        log.warning(f"hydra.launcher.n_jobs={n_jobs}: this machine has {cores} cores; using {cores}")
+        n_jobs = cores
+    per_chunk = launcher.points_per_chunk
+    _check_count("hydra.launcher.points_per_chunk", per_chunk)
+    if n_jobs == 1:
+        return Serial(per_chunk)
+    if launcher.fan_out not in ("auto", "always"):
+        raise ValueError(f"hydra.launcher.fan_out={launcher.fan_out!r}: must be auto or always")
+    return Pool(n_jobs, per_chunk, launcher.fan_out == "always")
 
 
 def _check_count(key: str, value) -> None:

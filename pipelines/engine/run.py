@@ -91,7 +91,7 @@ def _multirun(master: DictConfig, loader, params: Sequence[str], arguments: Sequ
         check_name(master.name)  # before anything is created
         planner = Planner(master, loader)
         points = planner.points(params, arguments)
-        launcher = dispatcher(master.hydra.launcher, len(points))
+        launcher = dispatcher(master.hydra.launcher)
         root = planner.dir
         if old_layout(root):
             raise BadInput(old_layout(root))

@@ -14,7 +14,7 @@ import pytest
 
 from pipelines.engine import progress as progress_module
 from pipelines.engine.executors import Pool
-from pipelines.engine.launchers import dispatcher
+from pipelines.engine.launchers import CoresLauncher, dispatcher
 from pipelines.engine.progress import Progress
 from pipelines.engine.store import ROWS, TRACES
 from tests.pipelines.conftest import SMALL, comparable, run_sweep
@@ -341,7 +341,7 @@ def test_the_suite_reaches_no_real_scheduler(here, capsys):
 def test_workers_are_bounded_by_the_machine(caplog):
     from omegaconf import OmegaConf
 
-    launcher = dispatcher(OmegaConf.create({"kind": "joblib", "n_jobs": 1000}), 10)
+    launcher = dispatcher(OmegaConf.merge(OmegaConf.structured(CoresLauncher), {"n_jobs": 1000}))
     assert isinstance(launcher, Pool) and launcher.n_jobs == os.cpu_count()
     assert "n_jobs=1000" in caplog.text
 

@@ -67,7 +67,7 @@ def test_round_4_input_gets_one_line_that_says_what_is_wrong(tmp_path, monkeypat
         (["amplitude=1e-300,0.02"], "amplitude=1e-300: the beam's response"),
         (["hydra/launcher=local", "hydra.launcher.cpus_per_task=0"], "hydra.launcher.cpus_per_task=0: must be a whole"),
         (["hydra/launcher=local", "hydra.launcher.timeout_min=0"], "hydra.launcher.timeout_min=0: must be a whole"),
-        (["+hydra.launcher.foo=1"], "hydra.launcher.foo: not a key of this launcher (joblib), which would ignore it"),
+        (["+hydra.launcher.foo=1"], "hydra.launcher.foo: not a key of this launcher (cores), which would ignore it"),
     ],
 )
 def test_a_sweeps_bad_values_are_refused_by_its_planner(here, capsys, argv, said):

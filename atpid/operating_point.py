@@ -20,7 +20,7 @@ from urllib.parse import urlparse
 import numpy as np
 import pandas as pd
 
-from atpid.control.closed_loop import SensorSettings, closed_loop_metrics, run_closed_loop
+from atpid.control.closed_loop import SensorSettings, check_closed_loop, closed_loop_metrics, run_closed_loop
 from atpid.control.controllers import (
     ClosedController,
     ControlSettings,
@@ -293,29 +293,19 @@ class OperatingPoint:
     def _check_size(self, plant: Plant) -> None:
         """Memory a run needs, from its length and rates, against what a job may take."""
         f = excitation_frequency(plant, self.frequency)
-        control, sensor, record = self.control, self.sensor, self.record
-        closed_loop = self.mode in (ControlMode.MEASURED, ControlMode.SEARCH, ControlMode.MODEL)
-        runs = [("sim.duration", self.run.duration, self.run.duration)]  # key, its value, the run (s)
-        if self.runs_closed_loop:
-            runs.append(("control.duration", control.duration, control.duration))
+        sensor = self.sensor
+        runs = [("sim.duration", self.run.duration)]  # the key that sets a traced run's length (s)
         if self.decides:  # the decision's runs: the loop's, and each judged height's
             check_decision_runs(self.decision, f)
-        for key, value, duration in runs:
-            check_run_memory(key, value, duration, f, copies=2 if key == "control.duration" else 1)
-            if key not in ("sim.duration", "control.duration"):  # the decision's runs are not traced
-                continue
-            rates = [("sim.trace_rate", self.run.trace_rate)]
-            if key == "control.duration":
-                rates.append(("sensor.rate", sensor.rate))
-            if record.rerun:
-                rates.append(("record.rate", record.rate))
-            for rate_key, rate in rates:
-                check_samples(rate_key, rate, duration, key)
-        if closed_loop and sensor.rate < 2 * f:
-            raise ValueError(
-                f"sensor.rate={sensor.rate!r}: below twice the vibration frequency ({2 * f:.3g} Hz), the laser cannot "
-                "see the vibration at all"
-            )
+        check_run_memory("sim.duration", self.run.duration, self.run.duration, f)
+        if self.runs_closed_loop:  # the closed loop's own checks, as the API's run makes them
+            check_closed_loop(self.control, sensor, f)
+            runs.append(("control.duration", self.control.duration))
+        for key, duration in runs:  # the traces' and the recording's samples
+            check_samples("sim.trace_rate", self.run.trace_rate, duration, key)
+            if self.record.rerun:
+                check_samples("record.rate", self.record.rate, duration, key)
+        closed_loop = self.mode in (ControlMode.MEASURED, ControlMode.SEARCH, ControlMode.MODEL)
         if closed_loop and sensor.noise_std > 0:
             response = NOISE_WARNING * closed_amplitude(plant, self.amplitude, self.frequency)
             if sensor.noise_std > response:

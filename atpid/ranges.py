@@ -84,7 +84,6 @@ def _warn_unusual(key: str, value, usual: tuple[float, float], unit: str) -> Non
     log.warning(f"{key}={value!r}: accepted, but unusual (usually in [{usual[0]:g}, {usual[1]:g}]{units})")
 
 
-TIGHTER = "tighter than double precision can hold over a run"
 LOOSER = "looser tolerances break the energy balance (residual 0.8 % at rtol 1e-3, 44 % at 1e-2)"
 
 RANGES: dict[str, Range] = {

@@ -31,6 +31,7 @@ import pandas as pd
 import rerun as rr
 import rerun.blueprint as rrb
 
+from atpid.files import write_atomically
 from atpid.model.plant import Plant
 from atpid.model.trajectory import Trajectory
 from atpid.operating_point import RecordSettings
@@ -296,21 +297,6 @@ def _log_run(rec: rr.RecordingStream, run: Trajectory, rate: float, commands: pd
 
 
 FLUSH_TIMEOUT_S = 60.0  # encoding a recording in memory takes well under a second
-
-
-def write_atomically(path: Path, data: bytes) -> None:
-    """Write a file under a temporary name, then rename it: a full disk or a read-only folder
-    raises ``OSError`` and leaves no part of a file (rerun's own file sink would wait forever on
-    a full disk)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 class LiveRecorder:

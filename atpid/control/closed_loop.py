@@ -195,6 +195,62 @@ def _move_duration(settings: ControlSettings, dh: float) -> float:
     return duration
 
 
+def check_closed_loop(control: ControlSettings, sensor, frequency: float) -> None:
+    """A closed loop's checks before any work, the API's run and a sweep's point alike: the
+    memory of the run and of its closed-damper twin, and the laser's samples and rate (for the
+    laser's settings; a sensor object of one's own is the caller's to size)."""
+    check_run_memory("control.duration", control.duration, control.duration, frequency, copies=2)
+    if not isinstance(sensor, SensorSettings):
+        return
+    check_samples("sensor.rate", sensor.rate, control.duration, "control.duration")
+    if sensor.rate < 2 * frequency:
+        raise ValueError(
+            f"sensor.rate={sensor.rate!r}: below twice the vibration frequency ({2 * frequency:.3g} Hz), the laser "
+            "cannot see the vibration at all"
+        )
+
+
+def _sample(
+    probe, run: Trajectory, excitation, f: float, times: np.ndarray, into: tuple[np.ndarray, np.ndarray], at: slice
+) -> None:
+    """The laser's samples ``times[at]`` of a tick's run, and the base motion then, written into
+    ``into`` (beam tip, base motion); a non-finite sample is refused."""
+    times = times[at]
+    if not len(times):
+        return
+    values = probe.sample(run, times)
+    if not np.all(np.isfinite(values)):
+        raise ValueError(f"sensor returned a non-finite sample at t={times[~np.isfinite(values)][0]:.4f} s")
+    into[0][at] = values
+    into[1][at] = excitation.at_many(times) * np.sin(2 * np.pi * f * times)
+
+
+def _start_move(
+    plant: Plant, control: ControlSettings, schedule: HeightSchedule, t_apply: float, cmd: Command, t_decided: float
+) -> tuple[HeightSchedule, dict]:
+    """The ceiling's schedule with a commanded move starting at ``t_apply`` (a move under way
+    stops where it is), and the command's row."""
+    h_now = float(schedule.at(t_apply))
+    target = clamp_height(plant, cmd.height)[0]
+    moves = list(schedule.moves)
+    if moves and moves[-1][0] + moves[-1][2] > t_apply:
+        t1, _, _ = moves.pop()
+        if t_apply > t1:
+            moves.append((t1, h_now, t_apply - t1))
+    duration = _move_duration(control, target - h_now)
+    schedule = HeightSchedule(schedule.initial, tuple(moves)).then(t_apply, target, duration)
+    command = dict(
+        t=t_decided,
+        t_apply=t_apply,
+        height=target,
+        reason=cmd.reason,
+        compute_s=cmd.compute_s,
+        delay_s=t_apply - t_decided,
+        t_reached=t_apply + duration,
+    )
+    return schedule, command
+
+
 def run_closed_loop(
     plant: Plant,
     controller: Controller,
@@ -225,19 +281,10 @@ def run_closed_loop(
     require_instance("control", control, ControlSettings)
     f = excitation_frequency(plant, frequency)
     T = 1 / f
-    # memory up front: the run and its closed-damper twin, and the laser's samples
-    check_run_memory("control.duration", control.duration, control.duration, f, copies=2)
-    if isinstance(sensor, SensorSettings):
-        check_samples("sensor.rate", sensor.rate, control.duration, "control.duration")
+    check_closed_loop(control, sensor, f)
     excitation = Excitation.build(amplitude, control.schedule, f)
-    # the command line's checks, for a caller of the API too
-    for a in excitation.amplitudes:
+    for a in excitation.amplitudes:  # the command line's check, for a caller of the API too
         check_base_motion("amplitude", a, plant)
-    if isinstance(sensor, SensorSettings) and sensor.rate < 2 * f:
-        raise ValueError(
-            f"sensor.rate={sensor.rate!r}: below twice the vibration frequency ({2 * f:.3g} Hz), the laser cannot "
-            "see the vibration at all"
-        )
     probe = sensor if isinstance(sensor, Sensor) else Sensor(sensor)
     controller.reset(plant, f)
     h0 = clamp_height(plant, controller.initial_height())[0]
@@ -256,27 +303,8 @@ def run_closed_loop(
         # commands whose computation ends within this tick start their move then
         while pending and pending[0][0] < t_next:
             t_apply, cmd, t_decided = pending.pop(0)
-            t_apply = max(t_apply, t)
-            h_now = float(schedule.at(t_apply))
-            target = clamp_height(plant, cmd.height)[0]
-            moves = list(schedule.moves)
-            if moves and moves[-1][0] + moves[-1][2] > t_apply:  # a move under way stops where it is
-                t1, _, _ = moves.pop()
-                if t_apply > t1:
-                    moves.append((t1, h_now, t_apply - t1))
-            duration = _move_duration(control, target - h_now)
-            schedule = HeightSchedule(schedule.initial, tuple(moves)).then(t_apply, target, duration)
-            commands.append(
-                dict(
-                    t=t_decided,
-                    t_apply=t_apply,
-                    height=target,
-                    reason=cmd.reason,
-                    compute_s=cmd.compute_s,
-                    delay_s=t_apply - t_decided,
-                    t_reached=t_apply + duration,
-                )
-            )
+            schedule, command = _start_move(plant, control, schedule, max(t_apply, t), cmd, t_decided)
+            commands.append(command)
         a = excitation.at(t)
         # each tick simulates with only the moves still to come: the kernel scans them every step
         run = simulate(plant, a, schedule.window(t), t_next, frequency=f, state=state, t0=t, solver=solver)
@@ -285,15 +313,8 @@ def run_closed_loop(
         runs.append(run)
         state, t = run.final_state, t_next
         new = taken + int(np.searchsorted(sample_t[taken:], t + 1e-12, side="right"))
-        if new > taken:
-            times = sample_t[taken:new]
-            values = probe.sample(run, times)
-            if not np.all(np.isfinite(values)):
-                bad = times[~np.isfinite(values)][0]
-                raise ValueError(f"sensor returned a non-finite sample at t={bad:.4f} s")
-            sample_x[taken:new] = values
-            sample_u[taken:new] = excitation.at_many(times) * np.sin(2 * np.pi * f * times)
-            taken = new
+        _sample(probe, run, excitation, f, sample_t, (sample_x, sample_u), slice(taken, new))
+        taken = new
         if taken > 2:
             obs = Observations(sample_t[:taken], sample_x[:taken], sample_u[:taken], f)
             cmd = controller.decide(t, obs)

@@ -31,7 +31,6 @@ import itertools
 import json
 import math
 import numbers
-import os
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
@@ -40,6 +39,7 @@ import pandas as pd
 from scipy.ndimage import map_coordinates
 from scipy.optimize import minimize
 
+from atpid.files import write_atomically
 from atpid.model.plant import Plant
 
 FORMAT = 1  # the file's version; a file of another version is refused
@@ -355,13 +355,7 @@ class HeightPredictor:
             raise ValueError(f"path={str(path)!r}: exists and is not a regular file")
         buffer = io.BytesIO()
         np.savez_compressed(buffer, meta=np.array(json.dumps(meta, sort_keys=True)), **arrays)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        try:  # under a temporary name, then renamed: a full disk leaves the old file whole
-            tmp.write_bytes(buffer.getvalue())
-            os.replace(tmp, path)
-        finally:
-            tmp.unlink(missing_ok=True)
+        write_atomically(path, buffer.getvalue())  # a full disk leaves the old file whole
         return path
 
     @classmethod

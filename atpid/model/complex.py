@@ -112,14 +112,17 @@ JOB_MEMORY = 8 * 2**30
 MAX_SAMPLES = 2e7  # samples of a trace, the laser or a recording in one run
 
 
-def check_run_memory(key: str, value, duration: float, frequency: float, copies: int = 1) -> None:
+def check_run_memory(
+    key: str, value, duration: float, frequency: float, copies: int = 1, advice: str | None = None
+) -> None:
     """Refuse, before any work, a run whose solver output would not fit a job's memory (the
-    error names the key that made it long, and its value)."""
+    error names the key that made it long, and its value; ``advice``: what to do instead)."""
     needed = BYTES_PER_PERIOD * duration * frequency * copies
     if needed > JOB_MEMORY:
         raise ValueError(
             f"{key}={value!r}: a run that long needs about {needed / 2**30:.0f} GiB of solver output "
             f"(~{BYTES_PER_PERIOD / 1e3:.0f} kB per period), more than a job may take ({JOB_MEMORY / 2**30:.0f} GiB)"
+            + (f"; {advice}" if advice else "")
         )
 
 
@@ -189,6 +192,62 @@ def compile_kernels() -> bool:
     return True
 
 
+def _checked_run(
+    plant: Plant,
+    amplitude: float,
+    height: float | HeightSchedule,
+    t0: float,
+    t_end: float,
+    frequency: float | None,
+    solver: SolverSettings | None,
+    sample_rate: float | None,
+) -> tuple[float, HeightSchedule, SolverSettings]:
+    """``simulate``'s arguments checked before any work: the drive (Hz), the ceiling's schedule
+    and the solver's settings it runs with."""
+    require_instance("plant", plant, Plant)
+    require_instance("solver", solver, SolverSettings, optional=True)
+    if not (is_number(amplitude) and amplitude >= 0):
+        raise ValueError(f"amplitude={amplitude!r}: must be a finite number >= 0 (m)")
+    check_base_motion("amplitude", amplitude, plant)
+    if not is_number(t0):
+        raise ValueError(f"t0={t0!r}: must be a finite number (s)")
+    if not (is_number(t_end) and t_end > t0):
+        raise ValueError(f"t_end={t_end!r}: must be a finite number > t0 = {t0!r} (s)")
+    f = excitation_frequency(plant, frequency)
+    if sample_rate is not None:
+        if not (is_number(sample_rate) and sample_rate > 0):
+            raise ValueError(f"sample_rate={sample_rate!r}: must be a finite number > 0 (Hz)")
+        check_samples("sample_rate", sample_rate, t_end - t0, "t_end - t0")
+    check_run_memory(
+        "t_end", t_end, t_end - t0, f, advice="chain shorter runs with state=run.final_state, t0=run.t_end"
+    )
+    if not (isinstance(height, HeightSchedule) or is_number(height)):
+        raise ValueError(f"height={height!r}: must be a number (m) or an atpid.HeightSchedule")
+    schedule = height if isinstance(height, HeightSchedule) else HeightSchedule.constant(height)
+    schedule.validate(plant)
+    solver = solver or SolverSettings()
+    check_steps(solver, t_end - t0, "t_end - t0")
+    return f, schedule, solver
+
+
+def energy_balance(y_end: np.ndarray, energy_change: float) -> dict[str, float]:
+    """A run's energy balance (J) from the work and losses its integrator carried (``y[4:8]``)
+    and the change of its mechanical energy: base work + motor work = beam loss + contact loss
+    + change, up to ``residual`` (relative to the larger of the base work and the change)."""
+    work, beam_loss, contact_loss, motor = (float(v) for v in y_end[4:8])
+    residual = work + motor - beam_loss - contact_loss - energy_change
+    scale = max(abs(work), abs(energy_change), 1e-300)
+    return {
+        "base_work": work,
+        "beam_loss": beam_loss,
+        "contact_loss": contact_loss,
+        "motor_work": motor,
+        "energy_change": energy_change,
+        "residual_abs": residual,
+        "residual": residual / scale,
+    }
+
+
 def simulate(
     plant: Plant,
     amplitude: float,
@@ -224,33 +283,7 @@ def simulate(
     sample_rate : float, optional
         Sample the returned arrays uniformly at this rate (Hz) instead of at the step ends.
     """
-    require_instance("plant", plant, Plant)
-    require_instance("solver", solver, SolverSettings, optional=True)
-    if not (is_number(amplitude) and amplitude >= 0):
-        raise ValueError(f"amplitude={amplitude!r}: must be a finite number >= 0 (m)")
-    check_base_motion("amplitude", amplitude, plant)
-    if not is_number(t0):
-        raise ValueError(f"t0={t0!r}: must be a finite number (s)")
-    if not (is_number(t_end) and t_end > t0):
-        raise ValueError(f"t_end={t_end!r}: must be a finite number > t0 = {t0!r} (s)")
-    f = excitation_frequency(plant, frequency)
-    if sample_rate is not None:
-        if not (is_number(sample_rate) and sample_rate > 0):
-            raise ValueError(f"sample_rate={sample_rate!r}: must be a finite number > 0 (Hz)")
-        check_samples("sample_rate", sample_rate, t_end - t0, "t_end - t0")
-    needed = BYTES_PER_PERIOD * (t_end - t0) * f
-    if needed > JOB_MEMORY:
-        raise ValueError(
-            f"t_end={t_end!r}: a run of {t_end - t0:.3g} s needs about {needed / 2**30:.0f} GiB of solver output "
-            f"(~{BYTES_PER_PERIOD / 1e3:.0f} kB per period), more than {JOB_MEMORY / 2**30:.0f} GiB; chain shorter "
-            "runs with state=run.final_state, t0=run.t_end"
-        )
-    if not (isinstance(height, HeightSchedule) or is_number(height)):
-        raise ValueError(f"height={height!r}: must be a number (m) or an atpid.HeightSchedule")
-    schedule = height if isinstance(height, HeightSchedule) else HeightSchedule.constant(height)
-    schedule.validate(plant)
-    solver = solver or SolverSettings()
-    check_steps(solver, t_end - t0, "t_end - t0")
+    f, schedule, solver = _checked_run(plant, amplitude, height, t0, t_end, frequency, solver, sample_rate)
     y0 = _as_state(plant, state)
     speed_scale = max(
         abs(y0[1]),
@@ -273,18 +306,7 @@ def simulate(
     )
     e0 = K._energy(float(t0), y, mode, p, h_start)
     e1 = K._energy(t, y_end, mode_end, p, float(schedule.at(t)))
-    work, beam_loss, contact_loss, motor = (float(v) for v in y_end[4:8])
-    residual = work + motor - beam_loss - contact_loss - (e1 - e0)
-    scale = max(abs(work), abs(e1 - e0), 1e-300)
-    energy = {
-        "base_work": work,
-        "beam_loss": beam_loss,
-        "contact_loss": contact_loss,
-        "motor_work": motor,
-        "energy_change": e1 - e0,
-        "residual_abs": residual,
-        "residual": residual / scale,
-    }
+    energy = energy_balance(y_end, e1 - e0)
     traj = Trajectory(
         plant=plant,
         amplitude=float(amplitude),

@@ -21,7 +21,11 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numba
 import numpy as np
+import scipy
+
+from pipelines.engine.provenance import code_revision, source_hash
 
 REPORT = Path(__file__).resolve().parents[2] / "reports" / "benchmark.md"
 SECTIONS: dict[str, Callable[[argparse.Namespace], str]] = {}
@@ -51,8 +55,6 @@ def table(header: list[str], rows: list[list[object]]) -> str:
 
 
 def machine() -> str:
-    import numba
-    import scipy
 
     cpu = platform.processor() or platform.machine()
     try:
@@ -70,7 +72,6 @@ def write_section(name: str, body: str) -> None:
     REPORT.parent.mkdir(parents=True, exist_ok=True)
     text = REPORT.read_text() if REPORT.exists() else "# Benchmarks\n\nWritten by `python -m pipelines.benchmark`.\n"
     begin, end = f"<!-- section: {name} -->", f"<!-- end: {name} -->"
-    from pipelines.engine.provenance import code_revision, source_hash
 
     code = f"code {source_hash()} (git {code_revision()})"
     block = f"{begin}\n_Measured {machine()}; {code}._\n\n{body.strip()}\n{end}"

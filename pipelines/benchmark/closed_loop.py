@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
 import atpid
+from atpid.control.closed_loop import SensorSettings, run_closed_loop
+from atpid.control.controllers import ControlSettings, make_controller
 from pipelines.benchmark import median_time, section, table
 
 # --- closed loop and recording --------------------------------------------------------------
@@ -14,8 +17,6 @@ from pipelines.benchmark import median_time, section, table
 
 @section("closed_loop")
 def bench_closed_loop(args) -> str:
-    from atpid.control.closed_loop import SensorSettings, run_closed_loop
-    from atpid.control.controllers import ControlSettings, make_controller
     from atpid.recording import record, write_recording
 
     rows = []
@@ -48,7 +49,6 @@ def bench_closed_loop(args) -> str:
     red = 100 * (1 - np.array(model.segment_amplitudes()) / np.array(ref.segment_amplitudes()))
     delays = [d for _, d in model.delays()]
     # recording overhead: a 15 s closed-loop run and a 60 s one, and the floor of an empty file
-    import tempfile
 
     overhead = {}
     with tempfile.TemporaryDirectory() as tmp:

@@ -6,6 +6,7 @@ import os
 import statistics
 import subprocess
 import sys
+import tempfile
 
 from pipelines.benchmark import section, table
 
@@ -13,7 +14,6 @@ from pipelines.benchmark import section, table
 @section("compile")
 def bench_compile(args) -> str:
     """The one-off compile, from an empty numba cache, against a cache load (fresh processes)."""
-    import tempfile
 
     code = "import time, atpid; t = time.perf_counter(); atpid.compile_kernels(); print(time.perf_counter() - t)"
     cold, warm = [], []

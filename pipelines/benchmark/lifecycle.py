@@ -18,6 +18,8 @@ import subprocess
 import tempfile
 from pathlib import Path
 
+import pandas as pd
+
 from pipelines.benchmark import REPORT, section, table
 from pipelines.benchmark.scale import MAP, Run, say
 
@@ -57,7 +59,6 @@ def start_cluster(folder: Path) -> tuple[dict | None, str]:
 
 @section("lifecycle")
 def bench_lifecycle(args) -> str:
-    import pandas as pd
 
     repeats = 1
     lines = []

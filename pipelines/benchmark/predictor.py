@@ -8,12 +8,18 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
+from joblib import Parallel, delayed
+from scipy.interpolate import RegularGridInterpolator
 
 import atpid
 from atpid.control.controllers import ControlSettings, make_controller
-from atpid.learned.predictor import SHIPPED
+from atpid.learned.labels import dense_label, evaluate
+from atpid.learned.predictor import KINDS, SHIPPED, HeightPredictor, _grid
 from pipelines.benchmark import median_time, section, table
 from pipelines.benchmark.search import study_points
+from pipelines.engine.run import sweep
+from pipelines.studies.train_predictor import HELDOUT, SEED, labels, read_map
 
 MAP = Path("data/sweeps/design_map")
 DEPENDENCY = {
@@ -31,9 +37,6 @@ class SmoothGrid:
     ``cubic``: cubic splines). Not shipped: measured against the kinds atpid ships."""
 
     def __init__(self, frame, method: str):
-        from scipy.interpolate import RegularGridInterpolator
-
-        from atpid.learned.predictor import _grid
 
         g = _grid(frame[frame.status == "ok"])
         self.kind = f"smooth interpolation ({method})"
@@ -46,14 +49,12 @@ class SmoothGrid:
 
 def run_map() -> tuple[float, int]:
     """The design map from scratch (``resume=never``), timed: wall seconds and points."""
-    from pipelines.engine.run import sweep
 
     start = time.perf_counter()
     code = sweep(["+experiment=design_map", "resume=never"])
     if code != 0:
         raise SystemExit(f"the design map sweep ended with exit code {code}")
     wall = time.perf_counter() - start
-    import pandas as pd
 
     return wall, len(pd.read_parquet(MAP / "results.parquet"))
 
@@ -82,7 +83,6 @@ def vectorised_per_s(predictor, n: int = 100_000) -> float:
 
 def learned_decision(point) -> dict:
     """One study point: the learned-start decision and the default one, against a dense scan."""
-    from atpid.learned.labels import dense_label
 
     amplitude, mu, g, h_max = point
     plant = atpid.Plant(grain_mass=mu, gravity=g, max_height=h_max)
@@ -127,11 +127,6 @@ def schedule_runs(measured_delay: bool) -> dict[str, dict]:
 
 @section("predictor")
 def bench_predictor(args) -> str:
-    from joblib import Parallel, delayed
-
-    from atpid.learned.labels import evaluate
-    from atpid.learned.predictor import KINDS, HeightPredictor
-    from pipelines.studies.train_predictor import HELDOUT, SEED, labels, read_map
 
     atpid.compile_kernels()
     wall, points = run_map()

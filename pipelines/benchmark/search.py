@@ -5,9 +5,11 @@ from __future__ import annotations
 import collections
 
 import numpy as np
+from joblib import Parallel, delayed
 
 import atpid
 from pipelines.benchmark import median_time, section, table
+from pipelines.engine.plan import compose_points
 
 # --- the height decision on every study point (issue: a height decision users can trust) ----
 
@@ -19,7 +21,6 @@ DENSE, COARSE = 120, 60  # heights of the reference scan and of the 60-point bas
 def study_points() -> list[tuple[float, float, float, float]]:
     """The distinct (A, mu, g, max_height) of the paper's studies, as the sweeper composes them
     through Hydra (``pipelines.engine.plan``)."""
-    from pipelines.engine.plan import compose_points
 
     points = set()
     for name in STUDIES:
@@ -74,7 +75,6 @@ def judge_point(point: tuple[float, float, float, float]) -> dict:
 
 @section("search")
 def bench_search(args) -> str:
-    from joblib import Parallel, delayed
 
     points = study_points()
     atpid.compile_kernels()

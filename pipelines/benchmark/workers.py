@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import multiprocessing
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
+
+import pandas as pd
 
 import atpid
 from pipelines.benchmark import section, table
@@ -41,7 +45,6 @@ def _sweep(n_jobs: int, out: Path, extra: list[str]) -> tuple[float, float, floa
         capture_output=True,
     )
     wall = time.perf_counter() - start
-    import pandas as pd
 
     rows = pd.read_parquet(out.parent / "data" / "sweeps" / out.name / "results.parquet")
     end = pd.to_datetime(rows.finished)
@@ -60,7 +63,6 @@ def _busy(_=None) -> float:
 def machine_ceiling() -> float:
     """Speed-up of two identical CPU-bound processes over running them one after the other:
     what two cores give on this machine at this moment."""
-    import multiprocessing
 
     _busy()
     with multiprocessing.get_context("fork").Pool(2) as pool:
@@ -78,7 +80,6 @@ def machine_ceiling() -> float:
 
 @section("sweep")
 def bench_sweep(args) -> str:
-    import tempfile
 
     ceiling_before = machine_ceiling()
     rows, speedups = [], []

@@ -2,7 +2,7 @@
 
 The schema classes are derived from atpid's own settings dataclasses (one source of truth for
 names, types and defaults); OmegaConf then rejects unknown keys and wrong types at composition,
-and ``to_point`` runs atpid's range checks, so a bad value fails before any simulation.
+and ``checked_point`` runs atpid's range checks, so a bad value fails before any simulation.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from atpid.control.controllers import ControlSettings
 from atpid.decision import objective, pca, search
 from atpid.model.plant import Plant
 from atpid.operating_point import ControlMode, OperatingPoint, RecordSettings, RunSettings
+from atpid.ranges import RANGES
 from pipelines.engine.launchers import LAUNCHERS
 
 
@@ -125,7 +126,6 @@ CHOICES = {
 def help_keys() -> str:
     """Every key of the config with its default and its range or choices, one line each, from
     the declarations: ``RANGES`` for numbers, ``CHOICES`` for the rest."""
-    from atpid.ranges import RANGES
 
     lines = []
 
@@ -210,12 +210,6 @@ def check_name(name: object) -> str:
 
 
 NAME_MAX = 100  # characters of a sweep's name
-
-
-def to_point(cfg: Mapping | DictConfig) -> OperatingPoint:
-    """The job's OperatingPoint from its resolved config, validated (ValueError names the
-    offending key and value)."""
-    return checked_point(cfg)[0]
 
 
 def checked_point(cfg: Mapping | DictConfig) -> tuple[OperatingPoint, Plant]:

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from multiprocessing import resource_tracker as stdlib_tracker
 from pathlib import Path
 
-from joblib.externals.loky import process_executor
+from joblib.externals.loky import get_reusable_executor, process_executor
 from joblib.externals.loky.backend import resource_tracker as loky_tracker
 
 from atpid.model.complex import JOB_MEMORY
@@ -31,6 +31,7 @@ from pipelines.engine.exits import counted
 from pipelines.engine.lifecycle import pause
 from pipelines.engine.point import Point
 from pipelines.engine.progress import Progress
+from pipelines.engine.warmup import compile_kernels
 from pipelines.engine.worker import FLUSH_POINTS, Done, fresh_tally, run_chunk, watch_sweep
 
 log = logging.getLogger("atpid.sweep")
@@ -71,7 +72,6 @@ def guided(points: Sequence[Point], workers: int) -> list[list[Point]]:
 def _warm() -> int:
     """A worker made ready: atpid imported, the kernels loaded from the cache, and watching the
     sweep's process."""
-    from pipelines.engine.warmup import compile_kernels
 
     watch_sweep()
     compile_kernels()
@@ -294,7 +294,6 @@ _executor = None
 
 def _pool(n_jobs: int):
     """joblib's reusable loky executor with ``n_jobs`` workers (started on first use)."""
-    from joblib.externals.loky import get_reusable_executor
 
     global _executor
     # each worker watches the sweep from its start, before any task reaches it: killed while

@@ -18,6 +18,7 @@ import sys
 from collections.abc import Callable
 
 from pipelines.engine.lifecycle import INTERRUPTED, TERMINATED, Terminated, terminable
+from pipelines.engine.store import CorruptFile
 
 # Every exit code of the project's commands (README, "Exit codes"; INTERRUPTED and TERMINATED,
 # 130 and 143, are pipelines.engine.lifecycle's: 128 + the signal's number).
@@ -59,7 +60,6 @@ def guarded(main: Callable[..., int | None]) -> Callable[..., None]:
 
     @functools.wraps(main)
     def run(*args, **kwargs) -> None:
-        from pipelines.engine.store import CorruptFile
 
         try:
             with terminable():

@@ -26,14 +26,17 @@ from dataclasses import dataclass, field
 from decimal import Decimal
 from pathlib import Path
 
+from hydra import initialize_config_module
 from hydra.core.config_loader import ConfigLoader
+from hydra.core.global_hydra import GlobalHydra
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.core.override_parser.types import ChoiceSweep, Override, RangeSweep, ValueType
 from hydra.errors import HydraException
+from hydra.types import RunMode
 from omegaconf import DictConfig, ListConfig, OmegaConf, ValueNode
 from omegaconf.errors import OmegaConfBaseException
 
-from pipelines.engine.config import checked_point, unread
+from pipelines.engine.config import checked_point, register, unread
 from pipelines.engine.point import Point
 from pipelines.engine.provenance import UNKEYED, config_hash
 
@@ -389,11 +392,6 @@ def multirun_config(overrides: Sequence[str]) -> Iterator[tuple[DictConfig, Conf
     """Hydra's sweep config for ``overrides`` (as with ``-m``), its config loader, the sweeper's
     ``params`` and the task's overrides, for Python callers; Hydra's global state is set up
     while the context lasts (so it is not entered inside another ``hydra.initialize``)."""
-    from hydra import initialize_config_module
-    from hydra.core.global_hydra import GlobalHydra
-    from hydra.types import RunMode
-
-    from pipelines.engine.config import register
 
     register()
     with initialize_config_module("pipelines.conf", version_base="1.3"):

@@ -11,6 +11,9 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from tqdm import tqdm
+from tqdm.contrib.logging import logging_redirect_tqdm
+
 # --- progress ------------------------------------------------------------------------------
 
 
@@ -45,9 +48,6 @@ class Progress:
         if self.total == 0:
             return self
         if self.stream.isatty() and _columns(self.stream) > 0:  # a terminal of unknown size gets the lines
-            from tqdm import tqdm
-            from tqdm.contrib.logging import logging_redirect_tqdm
-
             self.bar = tqdm(total=self.total, unit="pt", desc="sweep", file=self.stream, dynamic_ncols=True)
             self.redirect = logging_redirect_tqdm()  # a log line goes above the bar, not through it
             self.redirect.__enter__()

@@ -12,6 +12,10 @@ import json
 import subprocess
 from pathlib import Path
 
+from omegaconf import OmegaConf
+
+from atpid.learned.predictor import file_digest, shipped_digest
+
 
 @functools.cache
 def code_revision() -> str:
@@ -78,8 +82,6 @@ def config_hash(config) -> str:
     """Hash of the resolved job config (plain data or a DictConfig), less what does not change
     the result: the point's key."""
     if not isinstance(config, dict):
-        from omegaconf import OmegaConf
-
         config = OmegaConf.to_container(config, resolve=True)
     unkeyed = {"hydra", *(k for k in UNKEYED if "." not in k)}
     data = {k: v for k, v in config.items() if k not in unkeyed}
@@ -92,8 +94,6 @@ def config_hash(config) -> str:
     else:
         path = None
     if pca.get("start") == "learned":  # the predictor's file decides too
-        from atpid.learned.predictor import file_digest, shipped_digest
-
         data["predictor"] = shipped_digest() if path is None else file_digest(path)
     return hashlib.sha256(dumps(data).encode()).hexdigest()[:16]
 

@@ -24,6 +24,7 @@ import dataclasses
 import json
 import logging
 import os
+import shutil
 import socket
 import time
 from collections.abc import Iterable, Mapping
@@ -34,9 +35,10 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from atpid.files import atomic
 from pipelines.engine.lifecycle import pause, pid_alive
 from pipelines.engine.provenance import code_revision, package_version, source_hash
-from pipelines.engine.schema import column_metadata, column_units, typed
+from pipelines.engine.schema import SCHEMA, column_metadata, column_units, typed
 
 log = logging.getLogger("atpid.sweep")
 
@@ -189,7 +191,6 @@ PROVENANCE = ["stale", "source_hash", "revision", "atpid_version", "finished"]
 def _ordered(frame: pd.DataFrame) -> pd.DataFrame:
     """A stable column order, whatever the sweep: known leading columns, then the swept ones,
     status and message, the measurements in the schema's order, then provenance."""
-    from pipelines.engine.schema import SCHEMA
 
     cols = list(frame.columns)
     lead = [c for c in LEADING if c in cols] + sorted(c for c in cols if "." in c)
@@ -314,7 +315,6 @@ def migrate(root: Path) -> tuple[int, list[str]]:
     trace that is corrupt, a row without its key) is moved to ``corrupt/`` as it is, with
     what could be read: never deleted, and its point is recomputed. Returns the points
     migrated and, for each folder moved aside, why."""
-    import shutil
 
     rows, traces, folders, aside = [], {}, [], []
     for path in sorted(Path(root).glob(f"*/{OLD_ROW}")):
@@ -472,10 +472,8 @@ def write_table(
         for f in table.schema
     ]
     table = pa.Table.from_arrays(table.columns, schema=pa.schema(fields, metadata=meta))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    pq.write_table(table, tmp)
-    os.replace(tmp, path)
+    with atomic(path) as tmp:
+        pq.write_table(table, tmp)
 
 
 def read_metadata(path: Path) -> dict[str, str]:

@@ -15,6 +15,8 @@ import threading
 import time
 from pathlib import Path
 
+import numba
+
 import atpid
 
 # what numba raises on a cache file that is cut short or garbage (it does not check them itself)
@@ -60,7 +62,6 @@ def compile_kernels() -> float:
 
 def clear_cache() -> int:
     """Remove numba's cache files of atpid's kernels (``NUMBA_CACHE_DIR`` or ``__pycache__``)."""
-    import numba
 
     folders = [Path(atpid.__file__).parent / "__pycache__"]
     if numba.config.CACHE_DIR:

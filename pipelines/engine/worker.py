@@ -28,6 +28,7 @@ from pipelines.engine.lifecycle import pid_alive
 from pipelines.engine.point import Point
 from pipelines.engine.provenance import UNKEYED
 from pipelines.engine.store import CLAIM_REFRESH_S, RECORDINGS, Claim, write_batch
+from pipelines.engine.warmup import compile_kernels
 
 log = logging.getLogger("atpid.sweep")
 
@@ -202,6 +203,59 @@ class Done:
     line: str
 
 
+class Batch:
+    """The rows and traces of a chunk's points done since its last write, and the claims on the
+    points it computes (refreshed in a thread of its own while it lives, so that a claim from a
+    cluster node counts as live)."""
+
+    def __init__(self, root: Path):
+        self.root = root
+        self.held: list[Claim] = []
+        self.rows: list[dict] = []
+        self.traces: dict[str, list] = {}
+        self.since = time.perf_counter()
+        self.stop = threading.Event()
+        threading.Thread(target=self._refresh, name="claims", daemon=True).start()
+
+    def _refresh(self) -> None:
+        while not self.stop.wait(CLAIM_REFRESH_S):
+            for claim in list(self.held):
+                claim.refresh()
+
+    def claim(self, key: str) -> int | None:
+        """Take the point's claim; the pid of the live process that holds it instead, if any."""
+        claim = Claim(self.root, key)
+        holder = claim.take()
+        if holder is None:
+            self.held.append(claim)
+        return holder
+
+    def add(self, key: str, result: PointResult) -> dict:
+        self.rows.append(result.row)
+        for kind, frame in result.traces.items():
+            self.traces.setdefault(kind, []).append((key, frame))
+        return result.row
+
+    def age(self) -> float:
+        return time.perf_counter() - self.since
+
+    def flush(self) -> None:
+        """Write the rows and traces held as one batch, and release their claims."""
+        if self.rows:
+            write_batch(self.root, _tag(), self.rows, self.traces)
+        self.close_claims()
+        self.rows, self.traces, self.since = [], {}, time.perf_counter()
+
+    def close_claims(self) -> None:
+        for claim in self.held:
+            claim.release()
+        self.held.clear()
+
+    def close(self) -> None:
+        self.stop.set()
+        self.close_claims()
+
+
 def run_chunk(
     root: Path,
     points: Sequence[Point],
@@ -221,33 +275,12 @@ def run_chunk(
     ``flush_s``: the longest time between two batches.
     However the chunk ends, the rows computed are written first: a Ctrl-C, a SIGTERM or a
     task's time limit costs only the point it was computing."""
-    from pipelines.engine.warmup import compile_kernels
 
     if watch:
         watch_sweep()
     compile_kernels()  # a cache load: the sweep compiled before fanning out
     report = Tally(progress) if isinstance(progress, Path) else progress
-    held: list[Claim] = []
-    rows, traces, reports = [], {}, []
-    since = time.perf_counter()
-    stop = threading.Event()
-
-    def refresh() -> None:  # a claim from a cluster node counts as live while it is refreshed
-        while not stop.wait(CLAIM_REFRESH_S):
-            for claim in list(held):
-                claim.refresh()
-
-    threading.Thread(target=refresh, name="claims", daemon=True).start()
-
-    def flush() -> None:
-        nonlocal rows, traces, since
-        if rows:
-            write_batch(root, _tag(), rows, traces)
-        for claim in held:
-            claim.release()
-        held.clear()
-        rows, traces, since = [], {}, time.perf_counter()
-
+    batch, reports = Batch(root), []
     try:
         for point in points:
             if until is not None and reports and until():
@@ -255,33 +288,26 @@ def run_chunk(
             if point.key in skip:
                 reports.append(Done(point.key, point.job, "written", "its row was written before, kept"))
                 continue
-            claim = Claim(root, point.key)
-            holder = claim.take()
+            holder = batch.claim(point.key)
             if holder is not None:
                 reports.append(Done(point.key, point.job, "claimed", f"being computed by pid {holder}, left to it"))
                 continue
-            held.append(claim)
             result = compute(point, root, on_tick)
-            row = result.row
-            rows.append(row)
-            for kind, frame in result.traces.items():
-                traces.setdefault(kind, []).append((point.key, frame))
+            row = batch.add(point.key, result)
             line = f"{row['status']} {summary_line(row)} ({row['wall_s']:.2f} s) {row.get('message') or ''}".strip()
             reports.append(Done(point.key, point.job, str(row["status"]), line))
             if row["status"] != "ok":
                 log.warning(f"{point.job}: {line}")
             if report:
                 report([landing(point, row)])
-            if len(rows) >= FLUSH_POINTS or time.perf_counter() - since > flush_s:
-                flush()
-        flush()
+            if len(batch.rows) >= FLUSH_POINTS or batch.age() > flush_s:
+                batch.flush()
+        batch.flush()
     except BaseException:  # Ctrl-C, SIGTERM, a time limit: the points computed are kept, then it stops
-        flush()
+        batch.flush()
         raise
     finally:
-        stop.set()
-        for claim in held:  # a chunk that raised: its points are not done, and not held either
-            claim.release()
+        batch.close()  # a chunk that raised: its points are not done, and not held either
         trim_memory()
     return reports
 

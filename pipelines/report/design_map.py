@@ -13,6 +13,7 @@ from matplotlib.colors import BoundaryNorm, ListedColormap
 from matplotlib.patches import Patch
 
 from atpid.decision.pca import LoopOutcome
+from atpid.learned.predictor import HeightPredictor
 from pipelines.report.load import DECIDING, tagged
 from pipelines.report.style import save
 
@@ -120,7 +121,6 @@ def _edges(levels: np.ndarray, log: bool = False) -> np.ndarray:
 def _predictor_error(path: Path, out: Path, prefix: str, written: list[Path]) -> None:
     """The predictor's and the PCA's height error on the held-out points, over A (in the style
     of Figs. 27b-29b), against the dense scans' optimum."""
-    from atpid.learned.predictor import HeightPredictor
 
     predictor = HeightPredictor.load(path)
     held = predictor.heldout

@@ -28,76 +28,92 @@ def sensitivity_figures(model: pd.DataFrame, out: Path, suffix: str = "") -> lis
     ok = model[model.h_opt.notna()].drop_duplicates(["amplitude", "grain_mass", "gravity"], keep="last")
     outcome = ok.loop_outcome if "loop_outcome" in ok else pd.Series("criteria_met", index=ok.index)
     ok = ok.assign(outcome=outcome.fillna("run_failed"))
+    if ok.amplitude.nunique() > 1:
+        written += amplitude_figures(ok, out, suffix, tag)
+    if ok.grain_mass.nunique() > 1:
+        written += mass_figures(ok, out, suffix, tag)
+    return written
+
+
+def amplitude_figures(ok: pd.DataFrame, out: Path, suffix: str, tag: str) -> list[Path]:
+    """Figs. 27a-29a (h_opt against A) and 27b-29b (the PCA's and Eq. (15)'s errors), one
+    series per (mu, g)."""
+    written: list[Path] = []
     vary_g = ok.gravity.nunique() > 1
     groups = list(ok.groupby(["grain_mass", "gravity"]))
     colours = {key: f"C{i}" for i, (key, _) in enumerate(groups)}
-    if ok.amplitude.nunique() > 1:
-        fig, ax = plt.subplots(figsize=(7.4, 4.8))
-        for (mu, g), d in groups:
-            d = d.sort_values("amplitude")
-            # without gravity the optimum lies close to the g = 9.81 curve: drawn wide and light beneath
-            # it, so that both show where they coincide
-            style = dict(ls="-", lw=5.0, alpha=0.35, zorder=1) if vary_g and g == 0 else dict(ls="-", lw=1.4, zorder=3)
-            ax.plot(d.amplitude, d.h_opt, color=colours[mu, g], label=series_label(mu, g, vary_g), **style)
-            outcome_points(ax, d.amplitude, d.h_opt, d.outcome, colours[mu, g])
-        log_if_wide(ax, ok.amplitude, "x")
-        log_if_wide(ax, ok.h_opt)
-        ax.set(xlabel="excitation amplitude A (m)", ylabel="optimal height h_opt (m)")
-        ax.set_title("Optimal ATPID height against amplitude (Figs. 27a-29a)" + tag, fontsize=10 if tag else None)
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8, loc="upper left")
-        outcome_legend(ax, ok.outcome)
-        save(fig, out, "fig27-29a_optimal_height_vs_amplitude" + suffix, written)
+    fig, ax = plt.subplots(figsize=(7.4, 4.8))
+    for (mu, g), d in groups:
+        d = d.sort_values("amplitude")
+        # without gravity the optimum lies close to the g = 9.81 curve: drawn wide and light beneath
+        # it, so that both show where they coincide
+        style = dict(ls="-", lw=5.0, alpha=0.35, zorder=1) if vary_g and g == 0 else dict(ls="-", lw=1.4, zorder=3)
+        ax.plot(d.amplitude, d.h_opt, color=colours[mu, g], label=series_label(mu, g, vary_g), **style)
+        outcome_points(ax, d.amplitude, d.h_opt, d.outcome, colours[mu, g])
+    log_if_wide(ax, ok.amplitude, "x")
+    log_if_wide(ax, ok.h_opt)
+    ax.set(xlabel="excitation amplitude A (m)", ylabel="optimal height h_opt (m)")
+    ax.set_title("Optimal ATPID height against amplitude (Figs. 27a-29a)" + tag, fontsize=10 if tag else None)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left")
+    outcome_legend(ax, ok.outcome)
+    save(fig, out, "fig27-29a_optimal_height_vs_amplitude" + suffix, written)
 
-        # small multiples: one panel per (mu, g), both errors in it (six series in one panel zig-zag)
-        columns = min(3, len(groups))
-        rows_n = -(-len(groups) // columns)
-        fig, axes = plt.subplots(
-            rows_n, columns, figsize=(4.3 * columns, 3.0 * rows_n + 0.8), sharex=True, sharey=True, squeeze=False
-        )
-        for ax, ((mu, g), d) in zip(axes.flat, groups, strict=False):
-            d = d.sort_values("amplitude")
-            ax.plot(d.amplitude, d.error_pct, "-", color=colours[mu, g], label="h_PCA (the loop)")
-            outcome_points(ax, d.amplitude, d.error_pct, d.outcome, colours[mu, g])
-            ax.plot(d.amplitude, d.error_pred_pct, ":", color="0.45", marker=".", label="h_pred (Eq. 15)")
-            ax.set_title(series_label(mu, g, vary_g), fontsize=9)
-            log_if_wide(ax, ok.amplitude, "x")
-            ax.grid(True, which="both", alpha=0.3)
-        for ax in axes.flat[len(groups) :]:
-            ax.set_visible(False)
-        for ax in axes[-1]:
-            ax.set_xlabel("excitation amplitude A (m)")
-        for ax in axes[:, 0]:
-            ax.set_ylabel("|h - h_opt| / h_opt (%)")
-        axes.flat[0].legend(fontsize=7, loc="upper right")
-        outcome_legend(axes.flat[columns - 1], ok.outcome, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-        fig.suptitle("PCA error against amplitude (Figs. 27b-29b)" + tag)
-        save(fig, out, "fig27-29b_pca_error_vs_amplitude" + suffix, written)
-    if ok.grain_mass.nunique() > 1:
-        lines = [(key, d.sort_values("grain_mass")) for key, d in ok.groupby(["amplitude", "gravity"]) if len(d) > 1]
-        chosen = [x for x in lines if any(np.isclose(x[0][0], a) for a in PAPER_AMPLITUDES)]
-        swept = len(lines)
-        lines = chosen or lines  # the paper's four amplitudes where the study has them
-        subset = f" ({len(lines)} of the {swept} amplitudes swept: the paper's)" if len(lines) < swept else ""
-        several_g = len({g for (_, g), _ in lines}) > 1
-        line_colours = plt.cm.viridis(np.linspace(0, 0.9, len(lines)))  # ordered by amplitude
-        for col, ylabel, name, title in (
-            ("h_opt", "optimal height h_opt (m)", "fig30_optimal_height_vs_grain_mass", "against μ (Fig. 30)"),
-            ("efficiency_pct", "efficiency d (%)", "fig31_efficiency_vs_grain_mass", "against μ (Fig. 31)"),
-        ):
-            fig, ax = plt.subplots(figsize=(7.8, 4.8))
-            for ((a, g), d), colour in zip(lines, line_colours, strict=True):
-                label = f"A = {a:g} m" + (f", g = {g:g}" if several_g else "")
-                ax.plot(d.grain_mass, d[col], "-", color=colour, label=label)
-                outcome_points(ax, d.grain_mass, d[col], d.outcome, colour)
-            ax.set(xlabel="grain mass μ (fraction of the whole mass)", ylabel=ylabel)
-            ax.set_title(("Optimal height " if col == "h_opt" else "Damping efficiency ") + title + tag + subset)
-            if col == "h_opt":
-                log_if_wide(ax, pd.concat([d[col] for _, d in lines]))
-            ax.grid(True, alpha=0.3)
-            ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-            outcome_legend(ax, pd.concat([d.outcome for _, d in lines]), loc="lower left", bbox_to_anchor=(1.01, 0.0))
-            save(fig, out, name + suffix, written)
+    # small multiples: one panel per (mu, g), both errors in it (six series in one panel zig-zag)
+    columns = min(3, len(groups))
+    rows_n = -(-len(groups) // columns)
+    fig, axes = plt.subplots(
+        rows_n, columns, figsize=(4.3 * columns, 3.0 * rows_n + 0.8), sharex=True, sharey=True, squeeze=False
+    )
+    for ax, ((mu, g), d) in zip(axes.flat, groups, strict=False):
+        d = d.sort_values("amplitude")
+        ax.plot(d.amplitude, d.error_pct, "-", color=colours[mu, g], label="h_PCA (the loop)")
+        outcome_points(ax, d.amplitude, d.error_pct, d.outcome, colours[mu, g])
+        ax.plot(d.amplitude, d.error_pred_pct, ":", color="0.45", marker=".", label="h_pred (Eq. 15)")
+        ax.set_title(series_label(mu, g, vary_g), fontsize=9)
+        log_if_wide(ax, ok.amplitude, "x")
+        ax.grid(True, which="both", alpha=0.3)
+    for ax in axes.flat[len(groups) :]:
+        ax.set_visible(False)
+    for ax in axes[-1]:
+        ax.set_xlabel("excitation amplitude A (m)")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("|h - h_opt| / h_opt (%)")
+    axes.flat[0].legend(fontsize=7, loc="upper right")
+    outcome_legend(axes.flat[columns - 1], ok.outcome, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.suptitle("PCA error against amplitude (Figs. 27b-29b)" + tag)
+    save(fig, out, "fig27-29b_pca_error_vs_amplitude" + suffix, written)
+    return written
+
+
+def mass_figures(ok: pd.DataFrame, out: Path, suffix: str, tag: str) -> list[Path]:
+    """Figs. 30 (h_opt against mu) and 31 (the efficiency), one line per amplitude (the paper's
+    four where the study has them)."""
+    written: list[Path] = []
+    lines = [(key, d.sort_values("grain_mass")) for key, d in ok.groupby(["amplitude", "gravity"]) if len(d) > 1]
+    chosen = [x for x in lines if any(np.isclose(x[0][0], a) for a in PAPER_AMPLITUDES)]
+    swept = len(lines)
+    lines = chosen or lines  # the paper's four amplitudes where the study has them
+    subset = f" ({len(lines)} of the {swept} amplitudes swept: the paper's)" if len(lines) < swept else ""
+    several_g = len({g for (_, g), _ in lines}) > 1
+    line_colours = plt.cm.viridis(np.linspace(0, 0.9, len(lines)))  # ordered by amplitude
+    for col, ylabel, name, title in (
+        ("h_opt", "optimal height h_opt (m)", "fig30_optimal_height_vs_grain_mass", "against μ (Fig. 30)"),
+        ("efficiency_pct", "efficiency d (%)", "fig31_efficiency_vs_grain_mass", "against μ (Fig. 31)"),
+    ):
+        fig, ax = plt.subplots(figsize=(7.8, 4.8))
+        for ((a, g), d), colour in zip(lines, line_colours, strict=True):
+            label = f"A = {a:g} m" + (f", g = {g:g}" if several_g else "")
+            ax.plot(d.grain_mass, d[col], "-", color=colour, label=label)
+            outcome_points(ax, d.grain_mass, d[col], d.outcome, colour)
+        ax.set(xlabel="grain mass μ (fraction of the whole mass)", ylabel=ylabel)
+        ax.set_title(("Optimal height " if col == "h_opt" else "Damping efficiency ") + title + tag + subset)
+        if col == "h_opt":
+            log_if_wide(ax, pd.concat([d[col] for _, d in lines]))
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+        outcome_legend(ax, pd.concat([d.outcome for _, d in lines]), loc="lower left", bbox_to_anchor=(1.01, 0.0))
+        save(fig, out, name + suffix, written)
     return written
 
 

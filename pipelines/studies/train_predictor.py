@@ -25,10 +25,18 @@ import os
 from pathlib import Path
 
 import pandas as pd
+from joblib import Parallel, delayed
+from joblib.externals.loky import get_reusable_executor
 from omegaconf import OmegaConf
 
+import atpid
+from atpid.files import write_atomically
+from atpid.learned.labels import dense_label, evaluate, heldout_points
+from atpid.learned.predictor import KINDS, HeightPredictor
+from pipelines.engine.executors import kill_workers
 from pipelines.engine.exits import BadArgument, guarded
-from pipelines.engine.store import CorruptFile
+from pipelines.engine.provenance import source_hash
+from pipelines.engine.store import MERGED, CorruptFile, read_table
 
 log = logging.getLogger("atpid.train_predictor")
 
@@ -43,8 +51,6 @@ LABELS = "heldout.parquet"
 def read_map(sweep_dir: Path):
     """The map's table and its plant; ``ValueError`` when the folder is not a one-plant map
     of decisions at the resonance."""
-    import atpid
-    from pipelines.engine.store import MERGED, read_table
 
     table_path, config_path = sweep_dir / MERGED, sweep_dir / ".hydra" / "config.yaml"
     if not table_path.is_file() or not config_path.is_file():
@@ -100,11 +106,6 @@ def _given(table: pd.DataFrame) -> dict[str, set[str]]:
 
 def labels(sweep_dir: Path, predictor, plant, count: int, seed: int, n_jobs: int = 2) -> pd.DataFrame:
     """The held-out points' dense-scan labels, computed once per code, count and seed."""
-    from joblib import Parallel, delayed
-
-    from atpid.learned.labels import dense_label, heldout_points
-    from pipelines.engine.executors import kill_workers
-    from pipelines.engine.provenance import source_hash
 
     path = sweep_dir / LABELS
     code = source_hash()
@@ -118,7 +119,6 @@ def labels(sweep_dir: Path, predictor, plant, count: int, seed: int, n_jobs: int
         delayed(dense_label)(plant.replace(grain_mass=m, gravity=g), a)
         for a, m, g in zip(points.amplitude, points.grain_mass, points.gravity, strict=True)
     )
-    from joblib.externals.loky import get_reusable_executor
 
     try:
         frame = pd.DataFrame(Parallel(n_jobs=n_jobs)(jobs))
@@ -127,8 +127,6 @@ def labels(sweep_dir: Path, predictor, plant, count: int, seed: int, n_jobs: int
         raise
     get_reusable_executor().shutdown(wait=True)  # joblib keeps its workers for a next call: none comes
     frame.attrs.update(seed=str(seed), source=code)
-    from atpid.recording import write_atomically
-
     buffer = io.BytesIO()
     frame.to_parquet(buffer)
     write_atomically(path, buffer.getvalue())
@@ -148,8 +146,6 @@ def _cached(path: Path) -> pd.DataFrame | None:
 
 def train(sweep_dir: Path, kind: str, count: int, seed: int, n_jobs: int = 2):
     """Fit, label the held-out points, evaluate: the predictor with its held-out record."""
-    from atpid.learned.labels import evaluate
-    from atpid.learned.predictor import HeightPredictor
 
     table, plant = read_map(sweep_dir)
     source = str(table.source_hash.iloc[0]) if "source_hash" in table else ""
@@ -176,7 +172,6 @@ def check_out(out: Path) -> None:
 
 @guarded
 def main(argv: list[str] | None = None) -> None:
-    from atpid.learned.predictor import KINDS
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("sweep_dir", type=Path, help="the design map's folder, data/sweeps/<map>")

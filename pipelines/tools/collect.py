@@ -20,7 +20,8 @@ from pathlib import Path
 import pandas as pd
 
 from pipelines.engine.exits import COMPLETE, INCOMPLETE, BadArgument, guarded
-from pipelines.engine.store import merge, migrate, old_layout
+from pipelines.engine.provenance import source_hash
+from pipelines.engine.store import MERGED, CorruptFile, merge, migrate, old_layout, read_table
 
 log = logging.getLogger("atpid.collect")
 
@@ -32,8 +33,6 @@ def listing(root: Path) -> pd.DataFrame:
     """One row per sweep folder under ``root``: points, done, failed, stale, the code that
     computed them (``source_hash``, '(this code)' where it is the installed code's), size and
     last change. Read-only: a folder without a merged table says so."""
-    from pipelines.engine.provenance import source_hash
-    from pipelines.engine.store import MERGED, CorruptFile, read_table
 
     here = source_hash()
     rows = []

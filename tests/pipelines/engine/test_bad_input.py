@@ -16,7 +16,7 @@ from atpid.control.closed_loop import SensorSettings, run_closed_loop
 from atpid.control.controllers import ControlSettings, MeasuredResponseController, make_controller
 from atpid.operating_point import OperatingPoint, RecordSettings, RunSettings, run_point
 from atpid.ranges import RANGES
-from pipelines.engine.config import to_point
+from pipelines.engine.config import checked_point
 from tests.pipelines.conftest import SMALL, run_sweep
 
 # override -> the key its message must name
@@ -146,7 +146,7 @@ VALID = [
 
 @pytest.fixture(scope="module")
 def composer(hydra_loader):
-    return lambda line: to_point(compose("config", overrides=line.split()))
+    return lambda line: checked_point(compose("config", overrides=line.split()))[0]
 
 
 @pytest.mark.parametrize("line, key", COMMAND_LINE.items())

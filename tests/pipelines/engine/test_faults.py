@@ -96,7 +96,7 @@ def test_a_full_disk_while_recording_ends_the_point_with_its_cause_and_the_sweep
     point keeps its result with recording_error, no partial file is left, the sweep exits 3."""
     import errno
 
-    import atpid.recording
+    import atpid.files
 
     real_open = open
 
@@ -105,7 +105,7 @@ def test_a_full_disk_while_recording_ends_the_point_with_its_cause_and_the_sweep
             raise OSError(errno.ENOSPC, "No space left on device", str(path))
         return real_open(path, mode, *a, **k)
 
-    monkeypatch.setattr(atpid.recording, "open", full, raising=False)
+    monkeypatch.setattr(atpid.files, "open", full, raising=False)
     args = ["amplitude=0.01,0.02", "control_mode=measured", "grain_mass=0.2", "record=rerun", *SMALL, "name=full"]
     assert here(*args, *IN_THIS_PROCESS) == INCOMPLETE
     table = here.table("full")
@@ -390,7 +390,7 @@ def test_a_full_disk_for_the_sweep_view_is_said_once_and_costs_no_point(here, mo
     one line within the sweep (rerun's file sink hung at close), and leaves no part of a file."""
     import errno
 
-    import atpid.recording
+    import atpid.files
 
     real_open = open
 
@@ -399,7 +399,7 @@ def test_a_full_disk_for_the_sweep_view_is_said_once_and_costs_no_point(here, mo
             raise OSError(errno.ENOSPC, "No space left on device", str(path))
         return real_open(path, mode, *a, **k)
 
-    monkeypatch.setattr(atpid.recording, "open", full, raising=False)
+    monkeypatch.setattr(atpid.files, "open", full, raising=False)
     assert sweep_into(here, "record.sweep_view=true") == 0
     assert here.log.count("sweep view: stopped (OSError: [Errno 28] No space left on device") == 1
     assert not list(here.dir("sweep").glob("*sweep.rrd*"))

@@ -65,6 +65,17 @@ class ControlMode(enum.Enum):
     DECISION = "decision"  # the model-based decision alone: SM, loop, search, efficiency; no closed loop
     SEARCH = "search"  # closed loop, model-free hill climbing (baseline)
 
+    @property
+    def decides(self) -> bool:
+        """Its points make the model-based decision (their rows hold h_opt, the efficiency and
+        the loop's outcome): the one place that says which modes do."""
+        return self in (ControlMode.MODEL, ControlMode.DECISION)
+
+    @property
+    def controlled(self) -> bool:
+        """Its points run a closed loop under a controller (the laser, the controller's moves)."""
+        return self in (ControlMode.MEASURED, ControlMode.SEARCH, ControlMode.MODEL)
+
 
 log = logging.getLogger(__name__)
 
@@ -186,12 +197,12 @@ class OperatingPoint:
     @property
     def decides(self) -> bool:
         """The point makes the model-based decision itself (its row has h_opt)."""
-        return self.mode in (ControlMode.MODEL, ControlMode.DECISION)
+        return self.mode.decides
 
     @property
     def runs_closed_loop(self) -> bool:
         """The point runs the closed-loop simulator: a controller's mode, or any under a schedule."""
-        return self.mode in (ControlMode.MEASURED, ControlMode.SEARCH, ControlMode.MODEL) or bool(self.control.schedule)
+        return self.mode.controlled or bool(self.control.schedule)
 
     def validate(self) -> Plant:
         """Check every value before any simulation; the error names the key and the value."""
@@ -305,8 +316,7 @@ class OperatingPoint:
             check_samples("sim.trace_rate", self.run.trace_rate, duration, key)
             if self.record.rerun:
                 check_samples("record.rate", self.record.rate, duration, key)
-        closed_loop = self.mode in (ControlMode.MEASURED, ControlMode.SEARCH, ControlMode.MODEL)
-        if closed_loop and sensor.noise_std > 0:
+        if self.mode.controlled and sensor.noise_std > 0:
             response = NOISE_WARNING * closed_amplitude(plant, self.amplitude, self.frequency)
             if sensor.noise_std > response:
                 log.warning(

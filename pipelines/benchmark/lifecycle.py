@@ -22,9 +22,10 @@ import pandas as pd
 
 from pipelines.benchmark import REPORT, section, table
 from pipelines.benchmark.scale import MAP, Run, say
+from pipelines.engine import schema
 
 # timing, and the git revision (provenance: "-dirty" while the working tree has edits)
-TIMING = ["finished", "wall_s", "compute_s", "loop_compute_s", "max_compute_s", "revision"]
+TIMING = [*schema.TIMING, "revision"]
 CLUSTER = REPORT.parents[1] / "tests" / "slurm" / "cluster.sh"
 LONG = ["grain_mass=0.1,0.15,0.2,0.25", "control.duration=3000", "control.compute_delay=0.02"]
 REPLACED = "A worker stopped while some jobs were given"

@@ -5,113 +5,180 @@ Parquet file's metadata, and one dtype per kind of column (``typed``).
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
 from atpid.decision.pca import LoopOutcome
 
-# Every column of the tables a sweep writes: its unit ("" for none) and meaning. Written into each
-# Parquet file's metadata (key atpid.columns, JSON) for the columns it has; README, "Tables".
-SCHEMA: dict[str, tuple[str, str]] = {
-    # parameters and bookkeeping
-    "amplitude": ("m", "base excitation amplitude A"),
-    "grain_mass": ("", "grain mass as a fraction mu of the whole mass"),
-    "gravity": ("m/s^2", "gravitational acceleration g"),
-    "control_mode": ("", "closed | fixed | measured | model | search"),
-    "height": ("m", "container height of a fixed run (null in other modes)"),
-    "frequency": ("Hz", "excitation frequency used (the closed-damper resonance unless set)"),
-    "at_resonance": (
+ROLES = ("parameter", "outcome", "measure", "record", "provenance", "trace")
+
+
+@dataclass(frozen=True)
+class Column:
+    """One column of the tables: its unit ("" for none) and meaning; its role, which places it
+    in a row (``ROLES``); ``timing``: measured on the wall clock, so it varies run to run;
+    ``shown``: in the report's table of rows."""
+
+    unit: str
+    meaning: str
+    role: str
+    timing: bool = False
+    shown: bool = False
+
+
+# Every column of the tables a sweep writes, once: its unit ("" for none), its meaning, its role
+# and whether it is measured on the wall clock. SCHEMA (each Parquet file's metadata, key
+# atpid.columns, and each Arrow field's), the merged table's column order, the timing columns
+# that differ run to run, and the report's table of rows all derive from it; README, "Tables".
+COLUMNS: dict[str, Column] = {
+    # the point: what identifies it, leading every row in this order (the swept overrides follow)
+    "job": Column("", "the point's name, from its overrides (its recording is recordings/<job>.rrd)", "parameter"),
+    "point": Column(
+        "", "the point's key: a hash of its resolved config (the resume key; the traces' key column)", "parameter"
+    ),
+    "amplitude": Column("m", "base excitation amplitude A", "parameter", shown=True),
+    "grain_mass": Column("", "grain mass as a fraction mu of the whole mass", "parameter", shown=True),
+    "gravity": Column("m/s^2", "gravitational acceleration g", "parameter", shown=True),
+    "control_mode": Column("", "closed | fixed | measured | model | search", "parameter", shown=True),
+    "height": Column("m", "container height of a fixed run (null in other modes)", "parameter"),
+    "frequency": Column("Hz", "excitation frequency used (the closed-damper resonance unless set)", "parameter"),
+    "at_resonance": Column(
         "",
         "frequency within 2 % of the closed-damper resonance; away from it the efficiency and reduction "
         "compare with an off-resonance closed damper and say little",
+        "parameter",
     ),
-    "case": ("", "the paper's case the point comes from (+case=...)"),
-    "status": (
+    "case": Column("", "the paper's case the point comes from (+case=...)", "parameter"),
+    # its outcome
+    "status": Column(
         "",
         "ok: the run finished and its measurements are finite and physical (whether the optimality "
         "criteria held is criteria_met's and criteria_at_h_opt's to say); failed: not, and message says why",
+        "outcome",
+        shown=True,
     ),
-    "message": ("", "why a row failed, or why its criteria were not met; null on a row whose criteria were met"),
-    "job": ("", "the point's name, from its overrides (its recording is recordings/<job>.rrd)"),
-    "point": ("", "the point's key: a hash of its resolved config (the resume key; the traces' key column)"),
-    "overrides": ("", "the overrides that made the point"),
-    "traces": ("", "the trace kinds the point has (traces/<kind>/, rows with its point key)"),
-    "source_hash": ("", "hash of the code that computed the row (resume key; see pipelines.engine.provenance)"),
-    "revision": ("", "git revision of that code, -dirty with uncommitted edits; unknown without git"),
-    "atpid_version": ("", "installed atpid version"),
-    "finished": ("UTC", "when the job wrote its row"),
-    "stale": ("", "row computed by other code than the merging one (kept by resume=reuse_stale)"),
-    "recording": ("", "path of the job's rerun recording"),
-    "wall_s": ("s", "wall-clock time of the job (measured; varies run to run)"),
-    "recording_error": ("", "why the job's recording could not be made (the result is kept); null when it was"),
-    "trace_error": ("", "traces that could not be written (the row is kept); null when all were"),
-    # model-based PCA (atpid.optimise_height)
-    "a_pred": ("m", "Simplified Model amplitude, Eq. (23)"),
-    "h_pred": ("m", "Eq. (15) height, clamped to [2r, max_height]"),
-    "h_pred_clamped": ("", "whether the clamp changed h_pred"),
-    "start": ("", "pca.start: where the search started, pca (the loop) | learned (the height predictor)"),
-    "h_pca": ("m", "height the search starts from: the PCA loop's, or the predictor's (start = learned)"),
-    "h_opt": ("m", "height chosen by the search"),
-    "x_ud": ("m", "closed-damper steady amplitude"),
-    "x_od": ("m", "steady response at h_opt, by the row's measure"),
-    "x_od_error": ("m", "standard error of x_od (robust measure; null for the paper's)"),
-    "x_pca": ("m", "two-period amplitude of the loop run that met the criteria"),
-    "measure": ("", "the measure that judged every height of the row"),
-    "search": ("", "tuning.method: cliff | paper; cliff (learned start) after the predictor"),
-    "loop_outcome": ("", "how the model-based loop ended: " + " | ".join(o.value for o in LoopOutcome)),
-    "criteria_met": ("", "the optimality criteria Eqs. (1)-(5) held (loop run, or an open-loop run)"),
-    "failed_criteria": ("", "criteria failed in the loop's last run (an open loop's: in its run)"),
-    "criteria_at_h_opt": ("", "Eqs. (1)-(5) hold in h_opt's own run from the common start"),
-    "failed_at_h_opt": ("", "criteria failed there"),
-    "pca_iterations": ("", "CM runs of the loop"),
-    "tuning_iterations": ("", "search steps after h_PCA"),
-    "cm_runs": ("", "Complex Model runs of the decision, loop and search"),
-    "simulated_s": ("s", "simulated time of those runs"),
-    "compute_s": ("s", "wall-clock time of the decision or run (measured; varies run to run)"),
-    "efficiency_pct": ("%", "damping efficiency (x_ud - x_od) / x_ud"),
-    "error_pct": ("%", "PCA error |h_pca - h_opt| / h_opt (the predictor's error with start = learned)"),
-    "error_pred_pct": ("%", "error of Eq. (15), |h_pred - h_opt| / h_opt"),
-    # open and closed loops
-    "steady_amplitude": ("m", "last two periods' half peak-to-peak of the run (last segment)"),
-    "closed_amplitude": ("m", "the same for the closed damper under the same excitation"),
-    "reduction_pct": ("%", "1 - steady_amplitude / closed-damper amplitude"),
-    "min_segment_reduction_pct": ("%", "worst reduction over the excitation segments"),
-    "impacts": ("", "impacts in an open-loop run"),
-    "energy_residual": ("", "relative residual of the energy balance"),
-    "max_delay_s": ("s", "longest adaptation delay: excitation change to ceiling in place"),
-    "max_detection_s": ("s", "longest detection delay of an excitation change"),
-    "settle_s": ("s", "longest time to settle within control.settle_band of the final amplitude"),
-    "moves": ("", "ceiling moves commanded"),
-    "final_height": ("m", "container height at the end"),
-    "max_compute_s": ("s", "longest measured compute time of a decision (wall clock)"),
-    "max_decision_delay_s": ("s", "longest simulated delay of a decision (control.compute_delay)"),
-    "loop_compute_s": ("s", "wall-clock time of the closed-loop simulation"),
-    # traces
-    "t": ("s", "time"),
-    "t0": ("s", "start time of a loop run"),
-    "t_apply": ("s", "when a commanded move starts"),
-    "t_reached": ("s", "when it ends"),
-    "t_start": ("s", "start of an excitation segment"),
-    "delay_s": ("s", "simulated delay between decision and move"),
-    "reason": ("", "why a command was given"),
-    "iteration": ("", "loop iteration or search candidate number"),
-    "stage": ("", "cliff search stage: bracket | edge | plateau"),
-    "kept": ("", "the candidate the search chose"),
-    "step": ("m", "paper tuning step"),
-    "failed": ("", "criteria failed in that loop run"),
-    "x_s": ("m", "beam tip (container floor), absolute"),
-    "v_s": ("m/s", "beam tip velocity"),
-    "x_g": ("m", "grain's lowest point, absolute"),
-    "v_g": ("m/s", "grain velocity"),
-    "grain_centre": ("m", "grain centre"),
-    "ceiling": ("m", "ceiling x_s + h"),
-    "h": ("m", "container height"),
-    "excitation": ("m", "base motion u"),
-    "excitation_amplitude": ("m", "excitation amplitude in force"),
-    "detection_delay_s": ("s", "time from an excitation change to its detection"),
-    "adaptation_delay_s": ("s", "time from an excitation change to the ceiling in place"),
+    "message": Column(
+        "", "why a row failed, or why its criteria were not met; null on a row whose criteria were met", "outcome"
+    ),
+    # measurements, in this order: the model-based decision (atpid.optimise_height), then open and
+    # closed loops
+    "a_pred": Column("m", "Simplified Model amplitude, Eq. (23)", "measure"),
+    "h_pred": Column("m", "Eq. (15) height, clamped to [2r, max_height]", "measure", shown=True),
+    "h_pred_clamped": Column("", "whether the clamp changed h_pred", "measure"),
+    "start": Column(
+        "", "pca.start: where the search started, pca (the loop) | learned (the height predictor)", "measure"
+    ),
+    "h_pca": Column(
+        "m",
+        "height the search starts from: the PCA loop's, or the predictor's (start = learned)",
+        "measure",
+        shown=True,
+    ),
+    "h_opt": Column("m", "height chosen by the search", "measure", shown=True),
+    "x_ud": Column("m", "closed-damper steady amplitude", "measure", shown=True),
+    "x_od": Column("m", "steady response at h_opt, by the row's measure", "measure", shown=True),
+    "x_od_error": Column("m", "standard error of x_od (robust measure; null for the paper's)", "measure"),
+    "x_pca": Column("m", "two-period amplitude of the loop run that met the criteria", "measure"),
+    "measure": Column("", "the measure that judged every height of the row", "measure"),
+    "search": Column("", "tuning.method: cliff | paper; cliff (learned start) after the predictor", "measure"),
+    "loop_outcome": Column(
+        "", "how the model-based loop ended: " + " | ".join(o.value for o in LoopOutcome), "measure", shown=True
+    ),
+    "criteria_met": Column("", "the optimality criteria Eqs. (1)-(5) held (loop run, or an open-loop run)", "measure"),
+    "failed_criteria": Column("", "criteria failed in the loop's last run (an open loop's: in its run)", "measure"),
+    "criteria_at_h_opt": Column(
+        "", "Eqs. (1)-(5) hold in h_opt's own run from the common start", "measure", shown=True
+    ),
+    "failed_at_h_opt": Column("", "criteria failed there", "measure"),
+    "pca_iterations": Column("", "CM runs of the loop", "measure"),
+    "tuning_iterations": Column("", "search steps after h_PCA", "measure"),
+    "cm_runs": Column("", "Complex Model runs of the decision, loop and search", "measure", shown=True),
+    "simulated_s": Column("s", "simulated time of those runs", "measure"),
+    "efficiency_pct": Column("%", "damping efficiency (x_ud - x_od) / x_ud", "measure", shown=True),
+    "error_pct": Column(
+        "%", "PCA error |h_pca - h_opt| / h_opt (the predictor's error with start = learned)", "measure", shown=True
+    ),
+    "error_pred_pct": Column("%", "error of Eq. (15), |h_pred - h_opt| / h_opt", "measure", shown=True),
+    "steady_amplitude": Column(
+        "m", "last two periods' half peak-to-peak of the run (last segment)", "measure", shown=True
+    ),
+    "closed_amplitude": Column("m", "the same for the closed damper under the same excitation", "measure"),
+    "reduction_pct": Column("%", "1 - steady_amplitude / closed-damper amplitude", "measure", shown=True),
+    "min_segment_reduction_pct": Column("%", "worst reduction over the excitation segments", "measure"),
+    "impacts": Column("", "impacts in an open-loop run", "measure"),
+    "energy_residual": Column("", "relative residual of the energy balance", "measure"),
+    "max_delay_s": Column(
+        "s", "longest adaptation delay: excitation change to ceiling in place", "measure", shown=True
+    ),
+    "max_detection_s": Column("s", "longest detection delay of an excitation change", "measure"),
+    "settle_s": Column(
+        "s", "longest time to settle within control.settle_band of the final amplitude", "measure", shown=True
+    ),
+    "moves": Column("", "ceiling moves commanded", "measure"),
+    "final_height": Column("m", "container height at the end", "measure"),
+    "max_compute_s": Column("s", "longest measured compute time of a decision (wall clock)", "measure", timing=True),
+    "max_decision_delay_s": Column("s", "longest simulated delay of a decision (control.compute_delay)", "measure"),
+    "loop_compute_s": Column("s", "wall-clock time of the closed-loop simulation", "measure", timing=True),
+    # how the row was made, after the measurements in this order
+    "overrides": Column("", "the overrides that made the point", "record"),
+    "traces": Column("", "the trace kinds the point has (traces/<kind>/, rows with its point key)", "record"),
+    "recording": Column("", "path of the job's rerun recording", "record"),
+    "recording_error": Column(
+        "", "why the job's recording could not be made (the result is kept); null when it was", "record"
+    ),
+    "trace_error": Column("", "traces that could not be written (the row is kept); null when all were", "record"),
+    "wall_s": Column("s", "wall-clock time of the job (measured; varies run to run)", "record", timing=True),
+    "compute_s": Column(
+        "s", "wall-clock time of the decision or run (measured; varies run to run)", "record", timing=True
+    ),
+    # provenance, last
+    "stale": Column("", "row computed by other code than the merging one (kept by resume=reuse_stale)", "provenance"),
+    "source_hash": Column(
+        "", "hash of the code that computed the row (resume key; see pipelines.engine.provenance)", "provenance"
+    ),
+    "revision": Column(
+        "", "git revision of that code, -dirty with uncommitted edits; unknown without git", "provenance"
+    ),
+    "atpid_version": Column("", "installed atpid version", "provenance"),
+    "finished": Column("UTC", "when the job wrote its row", "provenance", timing=True),
+    # the traces' own columns
+    "t": Column("s", "time", "trace"),
+    "t0": Column("s", "start time of a loop run", "trace"),
+    "t_apply": Column("s", "when a commanded move starts", "trace"),
+    "t_reached": Column("s", "when it ends", "trace"),
+    "t_start": Column("s", "start of an excitation segment", "trace"),
+    "delay_s": Column("s", "simulated delay between decision and move", "trace"),
+    "reason": Column("", "why a command was given", "trace"),
+    "iteration": Column("", "loop iteration or search candidate number", "trace"),
+    "stage": Column("", "cliff search stage: bracket | edge | plateau", "trace"),
+    "kept": Column("", "the candidate the search chose", "trace"),
+    "step": Column("m", "paper tuning step", "trace"),
+    "failed": Column("", "criteria failed in that loop run", "trace"),
+    "x_s": Column("m", "beam tip (container floor), absolute", "trace"),
+    "v_s": Column("m/s", "beam tip velocity", "trace"),
+    "x_g": Column("m", "grain's lowest point, absolute", "trace"),
+    "v_g": Column("m/s", "grain velocity", "trace"),
+    "grain_centre": Column("m", "grain centre", "trace"),
+    "ceiling": Column("m", "ceiling x_s + h", "trace"),
+    "h": Column("m", "container height", "trace"),
+    "excitation": Column("m", "base motion u", "trace"),
+    "excitation_amplitude": Column("m", "excitation amplitude in force", "trace"),
+    "detection_delay_s": Column("s", "time from an excitation change to its detection", "trace"),
+    "adaptation_delay_s": Column("s", "time from an excitation change to the ceiling in place", "trace"),
 }
+SCHEMA: dict[str, tuple[str, str]] = {name: (c.unit, c.meaning) for name, c in COLUMNS.items()}
+TIMING = [name for name, c in COLUMNS.items() if c.timing]  # what two runs of a sweep differ in
+SHOWN = [name for name, c in COLUMNS.items() if c.shown]  # the report's table of rows
+
+
+def columns(role: str) -> list[str]:
+    """The columns of a role, in their declared order."""
+    assert role in ROLES, role
+    return [name for name, c in COLUMNS.items() if c.role == role]
+
+
 # Where a trace uses a name for something else than the row does.
 TRACE_SCHEMA: dict[str, dict[str, tuple[str, str]]] = {
     "tuning_candidates": {"response_amplitude": ("m", "steady response at the candidate height, by the row's measure")},

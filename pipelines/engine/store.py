@@ -38,7 +38,7 @@ import pyarrow.parquet as pq
 from atpid.files import atomic
 from pipelines.engine.lifecycle import pause, pid_alive
 from pipelines.engine.provenance import code_revision, package_version, source_hash
-from pipelines.engine.schema import SCHEMA, column_metadata, column_units, typed
+from pipelines.engine.schema import SCHEMA, column_metadata, column_units, columns, typed
 
 log = logging.getLogger("atpid.sweep")
 
@@ -182,10 +182,8 @@ def done(row: Mapping, policy: str) -> bool:
 
 
 # Column order of the merged table: identity, parameters, outcome, measurements, provenance.
-LEADING = ["job", "point", "amplitude", "grain_mass", "gravity", "control_mode", "height", "frequency", "at_resonance"]
-LEADING += ["case"]
-TRAILING = ["overrides", "traces", "recording", "recording_error", "trace_error", "wall_s", "compute_s"]
-PROVENANCE = ["stale", "source_hash", "revision", "atpid_version", "finished"]
+LEADING, OUTCOME = columns("parameter"), columns("outcome")
+TRAILING, PROVENANCE = columns("record"), columns("provenance")
 
 
 def _ordered(frame: pd.DataFrame) -> pd.DataFrame:
@@ -194,7 +192,7 @@ def _ordered(frame: pd.DataFrame) -> pd.DataFrame:
 
     cols = list(frame.columns)
     lead = [c for c in LEADING if c in cols] + sorted(c for c in cols if "." in c)
-    lead += [c for c in ("status", "message") if c in cols]
+    lead += [c for c in OUTCOME if c in cols]
     tail = [c for c in TRAILING + PROVENANCE if c in cols]
     order = {name: i for i, name in enumerate(SCHEMA)}
     middle = sorted((c for c in cols if c not in lead and c not in tail), key=lambda c: (order.get(c, len(order)), c))

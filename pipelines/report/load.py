@@ -10,12 +10,13 @@ import numpy as np
 import pandas as pd
 from omegaconf import OmegaConf
 
+from atpid.operating_point import ControlMode
 from pipelines.engine.config import DEFAULT_FIGURES
 from pipelines.engine.exits import BadArgument
 from pipelines.engine.store import MERGED, CorruptFile, read_table, read_trace
 
 # the control modes whose rows hold a model-based decision (h_opt, efficiency, the loop's outcome)
-DECIDING = ("model", "decision")
+DECIDING = tuple(mode.value for mode in ControlMode if mode.decides)
 
 
 def figure_tags(sweep_dir: Path) -> tuple[str, ...]:

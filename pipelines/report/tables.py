@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from pipelines.engine.provenance import source_hash
+from pipelines.engine.schema import SHOWN
 from pipelines.report.closed_loops import controller_table
 from pipelines.report.load import DECIDING, nearest, paper_mode, tagged, untagged
 from pipelines.report.reference import CASES, PAPER_FIGURE, PAPER_NUMBERS
@@ -169,29 +170,9 @@ def closed_loop_section(data: pd.DataFrame) -> list[str]:
     return ["## Closed-loop runs", "", intro, "", *tables]
 
 
-COLUMNS = [
-    "sweep",
-    "amplitude",
-    "grain_mass",
-    "gravity",
-    "control_mode",
-    "status",
-    "loop_outcome",
-    "criteria_at_h_opt",
-    "h_pred",
-    "h_pca",
-    "h_opt",
-    "x_ud",
-    "x_od",
-    "efficiency_pct",
-    "error_pct",
-    "error_pred_pct",
-    "cm_runs",  # deterministic; wall-clock costs are in reports/benchmark.md
-    "reduction_pct",
-    "steady_amplitude",
-    "max_delay_s",
-    "settle_s",
-]
+# the report's table of rows: the schema's shown columns (cm_runs, not wall-clock costs: those are in
+# reports/benchmark.md)
+COLUMNS = ["sweep", *SHOWN]
 
 
 def provenance(data: pd.DataFrame) -> str:

@@ -7,6 +7,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from pipelines.engine.schema import TIMING
+
 ROOT = Path(__file__).resolve().parents[2]
 # Small settings: every path, little simulated time.
 SMALL = [
@@ -37,9 +39,6 @@ def small(*overrides: str) -> list[str]:
     """SMALL with some of its values replaced (a key is given once on a command line)."""
     keys = {o.split("=", 1)[0] for o in overrides}
     return [o for o in SMALL if o.split("=", 1)[0] not in keys] + list(overrides)
-
-
-TIMING = ["wall_s", "compute_s", "loop_compute_s", "max_compute_s", "finished"]
 
 
 def run_sweep(

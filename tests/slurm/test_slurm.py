@@ -19,10 +19,12 @@ import pandas as pd
 import pandas.testing as pdt
 import pytest
 
+from pipelines.engine import schema
+
 pytestmark = pytest.mark.slurm
 
 # timing, and the git revision (a provenance column: "-dirty" while the working tree has edits)
-TIMING = ["wall_s", "compute_s", "loop_compute_s", "max_compute_s", "finished", "revision"]
+TIMING = [*schema.TIMING, "revision"]  # and the git revision, which turns -dirty when a file is edited meanwhile
 # the 1000-point map (40 amplitudes x 25 masses) of height decisions at the suite's small
 # settings, ~0.06 s a point (the benchmark times the same map at the defaults, closed loops too)
 SMALL = ["control_mode=decision", "pca.cm_duration=2.0", "pca.max_iterations=2", "tuning.max_iterations=2"]

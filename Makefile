@@ -29,9 +29,12 @@ run: $(STAMP)
 demo: $(STAMP)
 	$(PY) -m pipelines.tools.demo
 
-# the suite on both cores (pytest-xdist): 5 min 43 s against 12 min 52 s in one process, this machine
+# the suite on both cores (pytest-xdist): 5 min 43 s against 12 min 52 s in one process, this machine;
+# the fault tier (marker faults: full disks, signals, corrupt files, killed workers) after the rest
 test: $(STAMP)
-	$(PY) -m pytest -q -n 2
+	$(PY) -m pytest -q -n 2 -m 'not slow and not slurm and not docs and not faults'
+	@echo "the fault tier:"
+	$(PY) -m pytest -q -n 2 -m faults
 
 test-all: $(STAMP)
 	$(PY) -m pytest -q -n 2 -m 'not slurm'

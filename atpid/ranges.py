@@ -98,7 +98,7 @@ RANGES: dict[str, Range] = {
     "gravity": Range("gravitational acceleration g (0: none; Jupiter's is 24.8)", "m/s^2", low_open=False, high=100.0),
     "height": Range("container height for control_mode=fixed, in [2r, plant.max_height]", "m"),
     "frequency": Range("excitation frequency (null: the closed-damper resonance, Eq. 19)", "Hz", high=1e4),
-    # the plant (conf/plant/)
+    # the plant (the group plant)
     "plant.beam_mass": Range("beam's modal mass", "kg", high=1e8, usual=(1e-3, 1e4)),
     "plant.stiffness": Range("beam's stiffness k_s", "N/m", high=1e10),
     "plant.damping": Range("beam's damping c_s (0: undamped)", "N s/m", low_open=False, high=1e6),
@@ -109,7 +109,7 @@ RANGES: dict[str, Range] = {
     "plant.wall_youngs": Range("walls' Young's modulus", "Pa", high=1e13, usual=(1e6, 1e12)),
     "plant.wall_poisson": Range("walls' Poisson ratio", low=-1.0, high=0.5, high_open=True),
     "plant.contact_damping_factor": Range("c_c = factor sqrt(k_c m_g) (paper: 2)", low_open=False, high=100.0),
-    # the integrator (conf/sim/)
+    # the integrator (the group sim)
     "sim.rtol": Range("relative error per step", low=1e-13, low_open=False, high=1e-3, usual=(1e-10, 1e-4), why=LOOSER),
     "sim.atol": Range("absolute error per step", "m, m/s", low=1e-18, low_open=False, high=1e-5, why=LOOSER),
     "sim.max_step": Range("largest step", "s", high=1.0, usual=(1e-5, 1.0)),
@@ -117,7 +117,7 @@ RANGES: dict[str, Range] = {
     "sim.max_steps": Range("attempted steps before a run stops", low=1, low_open=False, high=1e10, integer=True),
     "sim.duration": Range("length of a closed or fixed run", "s", usual=(0.5, 600.0)),
     "sim.trace_rate": Range("samples per second of the stored traces", "Hz", high=1e6, usual=(20.0, 1e5)),
-    # the model-based loop (conf/pca/)
+    # the model-based loop (the group pca)
     "pca.cm_duration": Range("length of each Complex Model run of the loop", "s", usual=(1.0, 120.0)),
     "pca.max_iterations": Range("CM runs of the loop at most", low=1, low_open=False, high=1000, integer=True),
     "pca.transient_periods": Range("periods left out of the criteria check", low_open=False, high=1e4),
@@ -130,7 +130,7 @@ RANGES: dict[str, Range] = {
     "pca.learned_runs": Range(
         "learned start: CM runs of the search at most", low=1, low_open=False, high=1000, integer=True
     ),
-    # the measure that judges a height (conf/objective/)
+    # the measure that judges a height (the group objective)
     "objective.transient_periods": Range(
         "periods left out before the robust measure (the run's length is checked against memory)",
         low_open=False,
@@ -142,7 +142,7 @@ RANGES: dict[str, Range] = {
         low_open=False,
         integer=True,
     ),
-    # the search after the loop (conf/tuning/)
+    # the search after the loop (the group tuning)
     "tuning.step_fraction": Range("first step, of h_PCA (paper's tuning; the cliff's bracket ratio - 1)", high=1.0),
     "tuning.turn_divisor": Range("paper's tuning: step after the n-th turn is step / (divisor n)", high=100.0),
     "tuning.tolerance": Range("paper: stop below this change; cliff: a plateau must beat the edge by it", high=1.0),
@@ -154,7 +154,7 @@ RANGES: dict[str, Range] = {
     "tuning.max_iterations": Range(
         "candidate heights at most (a CM run each)", low=1, low_open=False, high=1e4, integer=True
     ),
-    # the closed loop (conf/control/)
+    # the closed loop (the group control)
     "control.duration": Range("length of a closed-loop run", "s", usual=(1.0, 600.0)),
     "control.actuator_time": Range(
         "duration of a ceiling move (paper: 0.3)",
@@ -182,11 +182,11 @@ RANGES: dict[str, Range] = {
     "control.compute_delay": Range(
         "a model-based decision's delay in simulated time (< control.duration)", "s", low_open=False, high=3600.0
     ),
-    # the laser (conf/sensor/)
+    # the laser (the group sensor)
     "sensor.rate": Range("samples per second (>= twice the vibration's)", "Hz", high=1e6),
     "sensor.noise_std": Range("Gaussian noise", "m", low_open=False, high=1.0),
     "sensor.seed": Range("noise generator seed", low_open=False, integer=True, high=2**32 - 1),
-    # recordings (conf/record/)
+    # recordings (the group record)
     "record.rate": Range(
         "recorded samples per second",
         "Hz",

@@ -60,7 +60,7 @@ class TuningSettings:
 
     @classmethod
     def paper(cls, **kw) -> TuningSettings:
-        """The paper's precise tuning with its own limits (``conf/tuning/paper.yaml``)."""
+        """The paper's precise tuning with its own limits (``tuning=paper`` on the command line)."""
         return cls(**{"method": "paper", "max_iterations": 12, **kw})
 
 

@@ -11,6 +11,7 @@ import functools
 import importlib.resources
 
 from hydra import compose, initialize_config_module
+from hydra.core.config_store import ConfigStore
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.errors import HydraException
 from omegaconf import OmegaConf
@@ -93,9 +94,16 @@ def _known_keys() -> tuple[str, ...]:
 
 
 def is_group(key: str) -> bool:
-    """Whether ``key`` names one of atpid's config groups (a folder of ``conf/``: ``plant``,
-    ``experiment``, ``hydra/launcher``, ...)."""
-    return importlib.resources.files("pipelines.conf").joinpath(key.lstrip("+~")).is_dir()
+    """Whether ``key`` names one of atpid's config groups: a folder of ``conf/`` (``case``,
+    ``experiment``) or a group of Hydra's ConfigStore (``plant``, ``tuning``, ``hydra/launcher``:
+    ``pipelines.engine.config.register``)."""
+    name = key.lstrip("+~")
+    if importlib.resources.files("pipelines.conf").joinpath(name).is_dir():
+        return True
+    try:
+        return isinstance(ConfigStore.instance().list(name), list)
+    except OSError:  # ConfigStore's "not found"
+        return False
 
 
 def unknown_key(key: str) -> str:

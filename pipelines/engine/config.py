@@ -50,6 +50,29 @@ ControlSchema = schema_of("ControlSchema", ControlSettings)
 SensorSchema = schema_of("SensorSchema", SensorSettings)
 RecordSchema = schema_of("RecordSchema", RecordSettings)
 
+
+def _option(schema: type, settings) -> object:
+    """A config group's option: the schema filled with a settings object's values."""
+    return schema(**{f.name: getattr(settings, f.name) for f in fields(schema)})
+
+
+# The config groups' options, from the settings dataclasses themselves (their defaults, and the
+# paper's variants they declare): the one declaration of every default. conf/ holds what is
+# data beyond them (the paper's cases, the experiments, Hydra's help and sweeper).
+GROUPS: dict[str, dict[str, object]] = {
+    "plant": {"paper": PlantSchema()},
+    "sim": {"default": SimSchema()},
+    "pca": {"paper": PCASchema()},
+    "tuning": {"cliff": TuningSchema(), "paper": _option(TuningSchema, atpid.TuningSettings.paper())},
+    "objective": {
+        "robust": ObjectiveSchema(),
+        "paper": _option(ObjectiveSchema, atpid.DecisionSettings.paper().objective),
+    },
+    "control": {"paper": ControlSchema()},
+    "sensor": {"laser": SensorSchema()},
+    "record": {"default": RecordSchema(), "rerun": RecordSchema(rerun=True)},
+}
+
 # same_code: skip points done with this config by this code; reuse_stale: by any code (marked
 # stale in the table); never: recompute every point.
 RESUME_POLICIES = ("same_code", "reuse_stale", "never")
@@ -97,6 +120,9 @@ class Config:
 def register() -> None:
     store = ConfigStore.instance()
     store.store(name="config_schema", node=Config)
+    for group, options in GROUPS.items():
+        for name, node in options.items():
+            store.store(group=group, name=name, node=node, provider="atpid")
     for name, launcher in LAUNCHERS.items():  # hydra/launcher=cores|local|slurm, typed
         store.store(group="hydra/launcher", name=name, node=launcher, provider="atpid")
     # --help's list of keys, made from the declarations (conf/hydra/help/atpid.yaml: ${atpid_keys:})

@@ -19,6 +19,9 @@ from pipelines.tools import collect
 from pipelines.tools.collect import INCOMPLETE
 from tests.pipelines.conftest import SMALL, comparable, run_sweep, small
 
+# the fault tier: make test runs it after the rest (pytest -m faults)
+pytestmark = pytest.mark.faults
+
 POINTS = ["amplitude=0.01,0.02,0.03"]
 EACH_ITS_OWN_BATCH = ["hydra.launcher.points_per_chunk=1", "hydra.launcher.fan_out=always"]
 IN_THIS_PROCESS = ["hydra.launcher.points_per_chunk=1", "hydra.launcher.n_jobs=1"]  # a batch per point

@@ -20,6 +20,9 @@ import pytest
 from pipelines.engine.lifecycle import INTERRUPTED, MOMENTS, TERMINATED
 from tests.pipelines.conftest import comparable, small
 
+# the fault tier: make test runs it after the rest (pytest -m faults)
+pytestmark = pytest.mark.faults
+
 # three points; the workers start at once and take a point each while this process computes
 # the first (fan_out=always), so that every moment below is met
 POINTS = ["grain_mass=0.1,0.2,0.3", *small()]

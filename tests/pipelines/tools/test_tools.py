@@ -12,6 +12,7 @@ import pytest
 import yaml
 
 import atpid
+import atpid.files
 from atpid.learned.predictor import HeightPredictor
 from pipelines import report
 from pipelines.engine.store import write_table
@@ -104,10 +105,10 @@ def test_a_full_disk_at_the_predictor_file_keeps_the_old_one(tmp_path, capsys, m
     train_predictor.main([str(folder), "--heldout", "0"])
     before = (folder / "predictor.npz").read_bytes()
 
-    def full(self, data):
-        raise OSError(errno.ENOSPC, "No space left on device", str(self))
+    def full(path, mode="r", *args, **kwargs):  # the predictor file is written through atpid.files
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
 
-    monkeypatch.setattr(type(folder), "write_bytes", full)
+    monkeypatch.setattr(atpid.files, "open", full, raising=False)
     code, err = refused(capsys, train_predictor.main, folder, "--heldout", "0")
     assert code == 3 and "No space left on device" in err
     assert (folder / "predictor.npz").read_bytes() == before and not list(folder.glob(".*.tmp"))

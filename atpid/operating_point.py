@@ -29,7 +29,7 @@ from atpid.control.controllers import (
     make_controller,
 )
 from atpid.decision.criteria import check_run
-from atpid.decision.objective import ObjectiveSettings, steady_amplitude
+from atpid.decision.objective import STEADY_PERIODS, ObjectiveSettings, steady_amplitude
 from atpid.decision.optimise import DecisionSettings, check_decision_runs, optimise_height
 from atpid.decision.pca import PCASettings
 from atpid.decision.search import TuningSettings
@@ -519,7 +519,6 @@ def interruption(exc: BaseException) -> BaseException | None:
 
 
 RESOLVABLE = 100.0  # a response must be this many times the solver's absolute tolerance
-STEADY_PERIODS = 2.0  # an open-loop row's steady amplitude: the run's last periods (steady_amplitude)
 
 # the measurements a row's status vouches for, where the mode gives them
 VOUCHED = ("h_opt", "x_ud", "x_od", "efficiency_pct", "steady_amplitude", "closed_amplitude", "reduction_pct")

@@ -35,7 +35,7 @@ from pipelines.engine.config import register, unread
 from pipelines.engine.exits import BAD_INPUT, one_line
 from pipelines.engine.lifecycle import Terminated, exit_code, terminable
 from pipelines.engine.plan import single_point
-from pipelines.engine.point import Point
+from pipelines.engine.point import PlannedPoint
 from pipelines.engine.progress import Progress
 from pipelines.engine.run import signal_name, verdict
 from pipelines.engine.store import done, load, merge
@@ -46,7 +46,7 @@ log = logging.getLogger("atpid.sweep")
 
 register()
 
-_checked: list[Point] = []  # the single run's point, as CheckRun checked it
+_checked: list[PlannedPoint] = []  # the single run's point, as CheckRun checked it
 
 
 class CheckRun(Callback):
@@ -63,7 +63,7 @@ class CheckRun(Callback):
             sys.exit(BAD_INPUT)
 
 
-def checked_run(config: DictConfig) -> Point:
+def checked_run(config: DictConfig) -> PlannedPoint:
     """A single run's point from Hydra's composed config (``hydra`` node included), checked."""
     params = config.hydra.sweeper.get("params")
     if params:

@@ -37,7 +37,10 @@ def amplitude_between(run: Trajectory, t_from: float, t_to: float) -> float:
     return 0.5 * float(values.max() - values.min())
 
 
-def steady_amplitude(run: Trajectory, periods: float = 2.0) -> float:
+STEADY_PERIODS = 2.0  # the periods a steady amplitude is measured over, by default (Sec. 3.6)
+
+
+def steady_amplitude(run: Trajectory, periods: float = STEADY_PERIODS) -> float:
     """Half the peak-to-peak of x_s over the run's last ``periods`` vibration periods (m),
     Sec. 3.6's measure.
 

@@ -40,7 +40,7 @@ import pyarrow.parquet as pq
 from pipelines.engine.executors import chunked
 from pipelines.engine.exits import counted
 from pipelines.engine.lifecycle import TimeLimit, raise_terminated, raise_time_limit
-from pipelines.engine.point import Point
+from pipelines.engine.point import PlannedPoint
 from pipelines.engine.progress import Progress
 from pipelines.engine.store import ROWS
 from pipelines.engine.worker import Done, fresh_tally, run_chunk
@@ -78,7 +78,7 @@ class TaskStopped(RuntimeError):
     """A task stopped at its time limit, after writing the rows it had computed."""
 
 
-def run_task(root: Path, points: list[Point], tally: Path, submitted: float, flush_s: float) -> list[Done]:
+def run_task(root: Path, points: list[PlannedPoint], tally: Path, submitted: float, flush_s: float) -> list[Done]:
     """One task: its points, less those a previous run of the same task wrote (a requeue).
 
     SIGTERM (what SLURM sends at a cancel, a requeue, a pre-emption or the time limit,
@@ -107,7 +107,7 @@ class TaskState:
     """What the sweep knows of one task: its last state in the queue, and how it ended."""
 
     job: object
-    points: list[Point]
+    points: list[PlannedPoint]
     state: str = "PENDING"
     ended: bool = False
     cause: str | None = None  # why it ended without its result, else None
@@ -133,7 +133,7 @@ class Cluster:
     def task_size(self, n: int) -> int:
         return self.points_per_task or max(1, math.ceil(n / (os.cpu_count() or 1)))
 
-    def run(self, root: Path, points: Sequence[Point], progress: Progress) -> Iterator[list[Done]]:
+    def run(self, root: Path, points: Sequence[PlannedPoint], progress: Progress) -> Iterator[list[Done]]:
         import submitit
 
         executor = submitit.AutoExecutor(folder=self.folder, cluster=self.kind)

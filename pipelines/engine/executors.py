@@ -29,7 +29,7 @@ from joblib.externals.loky.backend import resource_tracker as loky_tracker
 from atpid.model.complex import JOB_MEMORY
 from pipelines.engine.exits import counted
 from pipelines.engine.lifecycle import pause
-from pipelines.engine.point import Point
+from pipelines.engine.point import PlannedPoint
 from pipelines.engine.progress import Progress
 from pipelines.engine.warmup import compile_kernels
 from pipelines.engine.worker import FLUSH_POINTS, Done, fresh_tally, run_chunk, watch_sweep
@@ -41,7 +41,7 @@ WORKER_START_S = 3.0  # measured start-up of a worker process (imports, the kern
 # --- where the chunks run ------------------------------------------------------------------
 
 
-def chunked(points: Sequence[Point], size: int) -> list[list[Point]]:
+def chunked(points: Sequence[PlannedPoint], size: int) -> list[list[PlannedPoint]]:
     return [list(points[i : i + size]) for i in range(0, len(points), size)]
 
 
@@ -52,12 +52,12 @@ class Serial:
     points_per_chunk: int | None = None
     name = "this process"
 
-    def run(self, root: Path, points: Sequence[Point], progress: Progress) -> Iterator[list[Done]]:
+    def run(self, root: Path, points: Sequence[PlannedPoint], progress: Progress) -> Iterator[list[Done]]:
         for chunk in chunked(points, self.points_per_chunk or FLUSH_POINTS):
             yield run_chunk(root, chunk, progress.landed, progress.tick)
 
 
-def guided(points: Sequence[Point], workers: int) -> list[list[Point]]:
+def guided(points: Sequence[PlannedPoint], workers: int) -> list[list[PlannedPoint]]:
     """Chunks that shrink as the sweep nears its end (a quarter of the rest per worker, at
     most ``FLUSH_POINTS``), so that the workers finish together without a file per point."""
     out, i, n = [], 0, len(points)
@@ -95,7 +95,7 @@ def children_ignore_sigint() -> Iterator[None]:
         signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
-def _work(root: Path, chunk: list[Point], tally: Path) -> list[Done]:
+def _work(root: Path, chunk: list[PlannedPoint], tally: Path) -> list[Done]:
     """A worker's chunk."""
     pause("workers_compute")
     return run_chunk(root, chunk, tally)
@@ -113,7 +113,7 @@ class Workers:
         self.warm: list = []
         self.started = threading.Event()
         self.lock = threading.Condition()
-        self.chunks: list[list[Point]] = []
+        self.chunks: list[list[PlannedPoint]] = []
         self.submitted = 0
         self.running = 0
         self.limit = n_jobs
@@ -136,7 +136,7 @@ class Workers:
     def ready(self) -> bool:
         return self.executor is not None and all(f.done() for f in self.warm)
 
-    def give(self, chunks: list[list[Point]], limit: int | None = None) -> None:
+    def give(self, chunks: list[list[PlannedPoint]], limit: int | None = None) -> None:
         """Hand these chunks to the workers, at most ``limit`` at a time (all of them by default)."""
         self.start()
         with self.lock:  # threads made and started under the lock: close() sees none half-made
@@ -234,10 +234,10 @@ class Pool:
     def name(self) -> str:
         return f"up to {self.n_jobs} worker processes"
 
-    def chunks(self, points: Sequence[Point]) -> list[list[Point]]:
+    def chunks(self, points: Sequence[PlannedPoint]) -> list[list[PlannedPoint]]:
         return chunked(points, self.points_per_chunk) if self.points_per_chunk else guided(points, self.n_jobs)
 
-    def run(self, root: Path, points: Sequence[Point], progress: Progress) -> Iterator[list[Done]]:
+    def run(self, root: Path, points: Sequence[PlannedPoint], progress: Progress) -> Iterator[list[Done]]:
         first, rest = list(points[:1]), list(points[1:])
         if not first:
             return

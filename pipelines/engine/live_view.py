@@ -28,7 +28,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from atpid.operating_point import RecordSettings
-from pipelines.engine.point import Point
+from pipelines.engine.point import PlannedPoint
 
 log = logging.getLogger("atpid.sweep_view")
 
@@ -36,7 +36,7 @@ VIEW = "sweep.rrd"
 TIMELINE = "points"
 # measure -> (label, the colour scale's range, log scale): fixed ranges, so that a point's
 # colour never changes as others land
-MEASURES = {
+PANELS = {
     "h_opt": ("optimal height h_opt (m)", None, True),
     "efficiency_pct": ("damping efficiency d (%)", (0.0, 100.0), False),
     "reduction_pct": ("reduction against the closed damper (%)", (0.0, 100.0), False),
@@ -85,7 +85,7 @@ class Axis:
 class SweepView:
     """The view of one sweep; call it with the points that land (``execute.landing``s)."""
 
-    def __init__(self, root: Path, points: Sequence[Point], varying: set[str], settings: RecordSettings):
+    def __init__(self, root: Path, points: Sequence[PlannedPoint], varying: set[str], settings: RecordSettings):
         import rerun as rr
         import rerun.blueprint as rrb
 
@@ -102,7 +102,7 @@ class SweepView:
         plant = points[0].plant if points else None
         h_range = (plant.closed_height, plant.max_height) if plant else (1e-3, 1.0)
         self.scales = {
-            m: Axis(label, *(span or h_range), logarithmic) for m, (label, span, logarithmic) in MEASURES.items()
+            m: Axis(label, *(span or h_range), logarithmic) for m, (label, span, logarithmic) in PANELS.items()
         }
         self.path = root / VIEW
         self.name = f"sweep-{root.name}"
@@ -142,7 +142,7 @@ class SweepView:
         return rrb.Blueprint(body, collapse_panels=True)
 
     def _title(self, measure: str) -> str:
-        label = MEASURES[measure][0]
+        label = PANELS[measure][0]
         return f"{label} over {' × '.join(a.name for a in self.axes)}" if len(self.axes) == 2 else label
 
     def _frame(self, rec, measure: str) -> None:
@@ -173,7 +173,7 @@ class SweepView:
         if self.failed:
             return
         try:
-            new = [m for p in landed for m in MEASURES if isinstance(p.get(m), float) and m not in self.shown]
+            new = [m for p in landed for m in PANELS if isinstance(p.get(m), float) and m not in self.shown]
             for m in dict.fromkeys(new):
                 self.shown.append(m)
                 if self.live is not None:
@@ -181,7 +181,7 @@ class SweepView:
             if new and self.live is not None:
                 self.live.send_blueprint(self._layout())
             for point in landed:
-                kept = {k: point.get(k) for k in ("job", "status", *MEASURES, *(a.name for a in self.axes), *self.rest)}
+                kept = {k: point.get(k) for k in ("job", "status", *PANELS, *(a.name for a in self.axes), *self.rest)}
                 self.landed.append(kept)
                 if self.live is not None:
                     self._add(self.live, len(self.landed), kept, self.live_lines)

@@ -37,7 +37,7 @@ from omegaconf import DictConfig, ListConfig, OmegaConf, ValueNode
 from omegaconf.errors import OmegaConfBaseException
 
 from pipelines.engine.config import checked_point, register, unread
-from pipelines.engine.point import Point
+from pipelines.engine.point import PlannedPoint
 from pipelines.engine.provenance import UNKEYED, config_hash
 
 log = logging.getLogger("atpid.sweep")
@@ -242,7 +242,7 @@ class Planner:
         self.parsed.update(element_overrides(parsed, choices))
         return choices, count
 
-    def points(self, params: Sequence[str], arguments: Sequence[str]) -> list[Point]:
+    def points(self, params: Sequence[str], arguments: Sequence[str]) -> list[PlannedPoint]:
         """Every point, composed and checked; the first bad one stops it (``BadInput``)."""
         choices, count = self.parse(params, arguments)
         # a point is named by what varies in the sweep (the rest is the same for every point)
@@ -261,9 +261,14 @@ class Planner:
                 last = time.perf_counter()
                 log.info(f"checked {len(points):,} of {count:,} points")
         said: dict[str, None] = {}
-        for p in points:  # each distinct warning once (most points share their settings)
-            for warning in unread(p.spec, single=False):
-                said.setdefault(warning)
+        asked: set[tuple] = set()
+        for p in points:  # each distinct warning once, asked once per distinct set of what it reads
+            spec = p.spec
+            reads = (spec.control_mode, spec.height, spec.record, spec.pca.start, spec.objective.measure)
+            if reads not in asked:
+                asked.add(reads)
+                for warning in unread(spec, single=False):
+                    said.setdefault(warning)
         for warning in said:
             log.warning(warning)
         elapsed = time.perf_counter() - start
@@ -271,7 +276,7 @@ class Planner:
             log.info(f"{count:,} points checked in {elapsed:.1f} s ({count / max(elapsed, 1e-9):,.0f}/s)")
         return points
 
-    def point(self, overrides: list[str]) -> Point:
+    def point(self, overrides: list[str]) -> PlannedPoint:
         where = f"invalid sweep point [{' '.join(overrides)}]"
         try:
             parsed = self._parse(overrides)
@@ -298,7 +303,7 @@ class Planner:
             parameters = point.parameters(plant)
         except ValueError as exc:
             raise BadInput(f"{where}: {exc}") from None
-        return Point(
+        return PlannedPoint(
             key=config_hash(config),
             job=job_name([o for o in overrides if o.split("=", 1)[0].lstrip("+~") in self.varying], self.exclude),
             overrides=tuple(overrides),
@@ -347,12 +352,12 @@ class Planner:
         return value
 
 
-def single_point(cfg: DictConfig, overrides: Sequence[str], exclude: Sequence[str]) -> Point:
+def single_point(cfg: DictConfig, overrides: Sequence[str], exclude: Sequence[str]) -> PlannedPoint:
     """The one point of a single run (no ``-m``), from Hydra's composed config (its ``hydra``
     node left out)."""
     config = job_config(cfg)
     point, plant = checked_point(config)
-    return Point(
+    return PlannedPoint(
         key=config_hash(config),
         job=job_name(list(overrides), exclude),
         overrides=tuple(overrides),
@@ -401,7 +406,7 @@ def multirun_config(overrides: Sequence[str]) -> Iterator[tuple[DictConfig, Conf
         yield master, loader, params, list(master.hydra.overrides.task)
 
 
-def compose_points(overrides: Sequence[str]) -> list[Point]:
+def compose_points(overrides: Sequence[str]) -> list[PlannedPoint]:
     """Every point of the sweep that ``overrides`` (with ``-m``) would run, composed through
     Hydra as the sweeper does (for Python callers: benchmarks, studies)."""
     with multirun_config(overrides) as (master, loader, params, task):

@@ -10,8 +10,10 @@ from atpid.operating_point import OperatingPoint
 
 
 @dataclass(frozen=True)
-class Point:
-    """One point of a sweep.
+class PlannedPoint:
+    """One point of a sweep, as its planner made it: the words of this project keep "point" for
+    the operating point itself (``atpid.OperatingPoint``, ``spec`` here), "key" for its hash
+    (the tables' ``point`` column) and "planned point" for this, the unit of work of a sweep.
 
     key : hash of its resolved config: the resume key and the ``point`` column of every table.
     job : its name, from its overrides (bounded), as the ``job`` column and its recording's name.

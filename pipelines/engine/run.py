@@ -32,7 +32,7 @@ from pipelines.engine.launchers import dispatcher
 from pipelines.engine.lifecycle import INTERRUPTED, Terminated, cleaning_up, exit_code, pause, terminable
 from pipelines.engine.live_view import SweepView
 from pipelines.engine.plan import BadInput, Planner, multirun_config
-from pipelines.engine.point import Point
+from pipelines.engine.point import PlannedPoint
 from pipelines.engine.progress import Progress
 from pipelines.engine.store import (
     MISSING_JOB,
@@ -129,7 +129,9 @@ def signal_name(exc: BaseException) -> str:
 class Sweep:
     """One sweep's run into its folder: its points not done computed, merged, judged."""
 
-    def __init__(self, root, master, points: list[Point], arguments, launcher, started: float, varying: set[str]):
+    def __init__(
+        self, root, master, points: list[PlannedPoint], arguments, launcher, started: float, varying: set[str]
+    ):
         self.root, self.master, self.points, self.arguments = root, master, points, arguments
         self.launcher, self.started, self.varying = launcher, started, varying
         self.view: SweepView | None = None
@@ -211,7 +213,7 @@ class Sweep:
             return verdict(self.root, merged, self.points, True, None, signal_name(exc), code)
 
 
-def open_view(root: Path, points: list[Point], varying: set[str], record) -> SweepView | None:
+def open_view(root: Path, points: list[PlannedPoint], varying: set[str], record) -> SweepView | None:
     """The sweep's live view (``pipelines.engine.live_view``) where ``record.sweep_view`` or
     ``record.mode=live`` asks for it; None otherwise, or when it cannot be opened (said once:
     the sweep goes on without it)."""
@@ -224,7 +226,7 @@ def open_view(root: Path, points: list[Point], varying: set[str], record) -> Swe
         return None
 
 
-def _compute(root: Path, todo: list[Point], launcher, progress: Progress) -> None:
+def _compute(root: Path, todo: list[PlannedPoint], launcher, progress: Progress) -> None:
     for reports in launcher.run(root, todo, progress):
         _say(reports)
 
@@ -237,7 +239,7 @@ def _say(reports) -> None:
 def verdict(
     root: Path,
     merged,
-    points: list[Point],
+    points: list[PlannedPoint],
     interrupted: bool,
     failure: str | None,
     signal_name: str = "Ctrl-C",

@@ -25,7 +25,7 @@ import numpy as np
 
 from atpid.operating_point import PointResult, run_point
 from pipelines.engine.lifecycle import pid_alive
-from pipelines.engine.point import Point
+from pipelines.engine.point import PlannedPoint
 from pipelines.engine.provenance import UNKEYED
 from pipelines.engine.store import CLAIM_REFRESH_S, RECORDINGS, Claim, write_batch
 from pipelines.engine.warmup import compile_kernels
@@ -95,7 +95,7 @@ class Recording:
 Tick = Callable[[float, object, list], None]
 
 
-def compute(point: Point, root: Path, on_tick: Tick | None = None) -> PointResult:
+def compute(point: PlannedPoint, root: Path, on_tick: Tick | None = None) -> PointResult:
     """One point: its run (and recording), its row with the point's key, name and overrides."""
     spec = point.spec
     path = root / RECORDINGS / f"{point.job}_{point.key[:8]}.rrd"  # the key: one file per point, whatever the sweep
@@ -159,7 +159,7 @@ TALLY = ".progress"  # <sweep>/.progress/<sweep pid>/<host>-<worker pid>: a JSON
 LANDED = ("h_opt", "efficiency_pct", "error_pct", "reduction_pct", "steady_amplitude")
 
 
-def landing(point: Point, row: dict) -> dict:
+def landing(point: PlannedPoint, row: dict) -> dict:
     """A point done, as plain JSON data: key, name, status, its parameters and ``LANDED``."""
     out: dict[str, object] = {"point": point.key, "job": point.job, "status": str(row["status"])}
     for key, value in {**point.parameters, **{m: row.get(m) for m in LANDED}}.items():
@@ -258,7 +258,7 @@ class Batch:
 
 def run_chunk(
     root: Path,
-    points: Sequence[Point],
+    points: Sequence[PlannedPoint],
     progress=None,
     on_tick: Tick | None = None,
     until: Callable[[], bool] | None = None,

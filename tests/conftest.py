@@ -34,7 +34,7 @@ def no_process_outlives_the_suite():
                 tracker = proc.ppid() == me and "resource_tracker" in " ".join(proc.cmdline())
                 if proc.pid != me and proc.environ().get(MARK) == token and not tracker:
                     found.append(proc)
-            except (psutil.NoSuchProcess, psutil.AccessDenied, psutil.ZombieProcess):
+            except (psutil.NoSuchProcess, psutil.AccessDenied, psutil.ZombieProcess, FileNotFoundError):
                 continue
         return found
 
@@ -46,7 +46,7 @@ def no_process_outlives_the_suite():
         try:
             described.append(f"{proc.pid} {' '.join(proc.cmdline()[:3])}")
             proc.kill()  # leave nothing behind, then say so
-        except psutil.Error:
+        except (psutil.Error, FileNotFoundError):  # ended meanwhile
             continue
     assert not described, "processes outlived the test suite: " + "; ".join(described)
 

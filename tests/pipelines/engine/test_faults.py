@@ -205,12 +205,17 @@ def wait_for(condition, timeout=120):
     return condition()
 
 
+def command_line(process) -> str:
+    """A process's command line; empty for one that ended meanwhile (a killed worker's pid can
+    vanish between the listing and the read: /proc/PID/cmdline is gone)."""
+    try:
+        return " ".join(process.cmdline())
+    except (psutil.NoSuchProcess, psutil.ZombieProcess, FileNotFoundError, ProcessLookupError):
+        return ""
+
+
 def busy_workers(pid):
-    return [
-        p
-        for p in children_of(pid)
-        if "loky" in " ".join(p.cmdline()) and "resource_tracker" not in " ".join(p.cmdline())
-    ]
+    return [p for p in children_of(pid) if "loky" in command_line(p) and "resource_tracker" not in command_line(p)]
 
 
 SIX = ["amplitude=0.01,0.015,0.02,0.025,0.03,0.035"]

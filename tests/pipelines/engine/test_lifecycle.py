@@ -101,7 +101,7 @@ def left_behind(family: list[psutil.Process], within: float = 5.0) -> list[str]:
         try:
             named.append(f"{p.pid} {' '.join(p.cmdline()[:3])}")
             p.kill()
-        except psutil.Error:
+        except (psutil.Error, FileNotFoundError):  # ended meanwhile
             continue
     return named
 

@@ -79,6 +79,12 @@ class ControlMode(enum.Enum):
 
 log = logging.getLogger(__name__)
 
+# Settings that ``OperatingPoint.validate`` reads in no check of its own (section -> keys):
+# each value is checked alone when its settings are built (the dataclass's field checks), so a
+# sweep over them is validated once for the rest, not once per point (tested: validate raises
+# nothing it reads from them).
+CHECKED_ALONE = {"sensor": ("seed",)}
+
 RESONANCE_BAND = 0.02  # within 2 % of the closed-damper resonance counts as at resonance
 FREQUENCY_BAND = (0.1, 10.0)  # allowed excitation frequencies, in closed-damper resonances
 NOISE_WARNING = 0.2  # noise above this fraction of the closed-damper amplitude drowns the damped response

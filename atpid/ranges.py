@@ -63,7 +63,8 @@ class Range:
         unusual); ``ValueError("key=value: must be ...")`` otherwise. Bools and strings are
         not numbers here, whatever Python thinks of ``True``."""
         kinds = numbers.Integral if self.integer else numbers.Real  # numpy scalars are numbers too
-        if not isinstance(value, kinds) or isinstance(value, bool):
+        plain = type(value) is int or (type(value) is float and not self.integer)  # no ABC to ask
+        if not plain and (not isinstance(value, kinds) or isinstance(value, bool)):
             kind = "an integer" if self.integer else "a number"
             raise ValueError(f"{key}={value!r}: must be {kind} ({self.describe()})")
         try:
@@ -208,11 +209,16 @@ def check(key: str, value):
 def check_fields(settings, prefix: str) -> None:
     """Check every field of a settings dataclass that ``RANGES`` declares as ``prefix.field``
     (None passes where the field may be None)."""
-    for f in fields(settings):
-        key = f"{prefix}.{f.name}"
-        value = getattr(settings, f.name)
-        if key in RANGES and value is not None:
+    for name, key in _ranged(type(settings), prefix):
+        value = getattr(settings, name)
+        if value is not None:
             RANGES[key].check(key, value)
+
+
+@functools.cache
+def _ranged(kind: type, prefix: str) -> tuple[tuple[str, str], ...]:
+    """The fields of a settings class that ``RANGES`` declares, with their keys."""
+    return tuple((f.name, f"{prefix}.{f.name}") for f in fields(kind) if f"{prefix}.{f.name}" in RANGES)
 
 
 def warn_ignored(settings, prefix: str, chosen: str, ignored: tuple[str, ...]) -> None:

@@ -4,9 +4,19 @@ from __future__ import annotations
 
 import argparse
 
-from pipelines.benchmark import (
+from pipelines.benchmark import (  # noqa: F401 (each section module registers its section)
     REPORT,
     SECTIONS,
+    checking,
+    closed_loop,
+    compile,
+    integrator,
+    lifecycle,
+    pca,
+    predictor,
+    scale,
+    search,
+    workers,
     write_section,
 )
 

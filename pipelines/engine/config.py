@@ -7,10 +7,11 @@ and ``checked_point`` runs atpid's range checks, so a bad value fails before any
 
 from __future__ import annotations
 
+import copy
 import functools
 import json
 import typing
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import MISSING, dataclass, field, fields, make_dataclass
 
 from hydra.core.config_store import ConfigStore
@@ -21,9 +22,10 @@ from atpid.control.closed_loop import SensorSettings
 from atpid.control.controllers import ControlSettings
 from atpid.decision import objective, pca, search
 from atpid.model.plant import Plant
-from atpid.operating_point import ControlMode, OperatingPoint, RecordSettings, RunSettings
+from atpid.operating_point import CHECKED_ALONE, SETTINGS, ControlMode, OperatingPoint, RecordSettings, RunSettings
 from atpid.ranges import RANGES
 from pipelines.engine.launchers import LAUNCHERS
+from pipelines.engine.provenance import ByIdentity, section_text
 
 
 def schema_of(name: str, *classes: type) -> type:
@@ -175,52 +177,51 @@ def help_keys() -> str:
 
 @functools.lru_cache(maxsize=4096)
 def _build_cached(cls, text: str):
+    """The settings object of a section's text (parsed afresh: no object shares the config's lists)."""
     data = json.loads(text)
     names = {f.name for f in fields(cls)}
     return cls(**{k: v for k, v in data.items() if k in names})
 
 
-_SEEN: dict[int, tuple[Mapping, object]] = {}  # id(section) -> (the section, its object)
-
-
 def _build(cls, section: Mapping):
-    """The settings object of a config section (built once per distinct section: a sweep's
-    points mostly share them, the very same dict where a point's values leave it alone)."""
-    seen = _SEEN.get(id(section))
-    if seen is not None and seen[0] is section and type(seen[1]) is cls:
-        return seen[1]
-    built = _build_cached(cls, json.dumps(section, sort_keys=True))
-    if len(_SEEN) > 4096:
-        _SEEN.clear()
-    _SEEN[id(section)] = (section, built)  # the section is held, so its id is not reused
-    return built
+    """The settings object of a config section, built once per distinct section (a sweep's
+    points mostly share them: the very same dict where a point's values leave it alone)."""
+    if cls not in _BUILT:
+        _BUILT[cls] = ByIdentity(lambda s: _build_cached(cls, section_text(s)))
+    return _BUILT[cls](section)
+
+
+_BUILT: dict[type, ByIdentity] = {}  # settings class -> its objects by section
+_MODES = frozenset(m.value for m in ControlMode)
 
 
 @functools.cache
-def _hints(schema: type) -> tuple[frozenset, dict]:
-    return frozenset(f.name for f in fields(schema)), typing.get_type_hints(schema)
+def _schema(schema: type) -> tuple[frozenset, dict[str, type]]:
+    """A schema's keys, and the schemas of its sections."""
+    known, hints = frozenset(f.name for f in fields(schema)), typing.get_type_hints(schema)
+    sections = {
+        k: t for k, t in hints.items() if k in known and isinstance(t, type) and hasattr(t, "__dataclass_fields__")
+    }
+    return known, sections
 
 
 def _check_keys(cfg: Mapping, schema: type, prefix: str = "") -> None:
-    """Reject keys the schema does not know (``+key=value`` adds them past OmegaConf)."""
-    if _CHECKED.get(id(cfg)) is cfg:
-        return
-    known, hints = _hints(schema)
-    for key in cfg.keys():
-        if key == "hydra" and not prefix:  # present while the sweeper composes a point
-            continue
-        if key not in known:
-            raise ValueError(f"{prefix}{key}: unknown key (known: {', '.join(sorted(known))})")
-        sub = hints.get(key)
-        if isinstance(sub, type) and hasattr(sub, "__dataclass_fields__"):
-            _check_keys(cfg[key], sub, f"{prefix}{key}.")
-    if prefix:  # a section whose keys were checked (the whole config differs from point to point)
-        if len(_CHECKED) > 4096:
-            _CHECKED.clear()
-        _CHECKED[id(cfg)] = cfg
+    """Reject keys the schema does not know (``+key=value`` adds them past OmegaConf); each
+    section checked once per distinct section object."""
+    known, sections = _schema(schema)
+    unknown = cfg.keys() - known - ({"hydra"} if not prefix else set())  # hydra: while the sweeper composes
+    if unknown:
+        key = next(k for k in cfg if k in unknown)
+        raise ValueError(f"{prefix}{key}: unknown key (known: {', '.join(sorted(known))})")
+    for key, sub in sections.items():
+        if key in cfg:
+            name = f"{prefix}{key}."
+            if name not in _CHECKED:
+                _CHECKED[name] = ByIdentity(functools.partial(_check_keys, schema=sub, prefix=name))
+            _CHECKED[name](cfg[key])
 
 
-_CHECKED: dict[int, Mapping] = {}  # id(section) -> the section, its keys checked
+_CHECKED: dict[str, ByIdentity] = {}  # a section's dotted prefix -> its sections, their keys checked
 
 
 def check_name(name: object) -> str:
@@ -238,9 +239,23 @@ def check_name(name: object) -> str:
 NAME_MAX = 100  # characters of a sweep's name
 
 
-def checked_point(cfg: Mapping | DictConfig) -> tuple[OperatingPoint, Plant]:
+# OperatingPoint's settings: its field -> (the config section it is built from, its class)
+SECTIONS = {name: ("sim" if name == "run" else name, kind) for name, kind in SETTINGS.items()}
+_BUILT_FROM = {  # a config section -> (field, class, its keys) of each setting built from it
+    section: [(name, kind, [f.name for f in fields(kind)]) for name, (of, kind) in SECTIONS.items() if of == section]
+    for section in {of for of, _ in SECTIONS.values()}
+}
+
+
+def checked_point(cfg: Mapping | DictConfig, validated: dict | None = None) -> tuple[OperatingPoint, Plant]:
     """The job's OperatingPoint from its resolved config and the plant its check built: the
-    one validation a point gets (``OperatingPoint.validate``; ValueError names the key)."""
+    one validation a point gets (``OperatingPoint.validate``; ValueError names the key).
+
+    ``validated`` (a sweep's planner holds one) keeps the plant of every distinct set of what
+    ``validate`` reads (``_reads``): a point that differs from a checked one only in settings
+    checked alone (``CHECKED_ALONE``: the sensor's seed) is not validated again; its own
+    values are still checked, when its settings are built.
+    """
     if isinstance(cfg, DictConfig):
         cfg = OmegaConf.to_container(cfg, resolve=True)
     _check_keys(cfg, Config)
@@ -251,7 +266,7 @@ def checked_point(cfg: Mapping | DictConfig) -> tuple[OperatingPoint, Plant]:
     if unknown:
         raise ValueError(f"figures={cfg['figures']!r}: {unknown[0]!r} is none of {', '.join(FIGURES)}")
     mode = cfg["control_mode"]
-    if mode not in {m.value for m in ControlMode}:
+    if mode not in _MODES:
         raise ValueError(f"control_mode={mode!r}: must be one of {', '.join(m.value for m in ControlMode)}")
     point = OperatingPoint(
         amplitude=cfg["amplitude"],
@@ -261,16 +276,59 @@ def checked_point(cfg: Mapping | DictConfig) -> tuple[OperatingPoint, Plant]:
         height=cfg["height"],
         frequency=cfg["frequency"],
         plant=dict(cfg["plant"]),
-        sim=_build(atpid.SolverSettings, cfg["sim"]),
-        pca=_build(atpid.PCASettings, cfg["pca"]),
-        objective=_build(atpid.ObjectiveSettings, cfg["objective"]),
-        tuning=_build(atpid.TuningSettings, cfg["tuning"]),
-        run=_build(RunSettings, cfg["sim"]),
-        control=_build(ControlSettings, cfg["control"]),
-        sensor=_build(SensorSettings, cfg["sensor"]),
-        record=_build(RecordSettings, cfg["record"]),
+        **{name: _build(kind, cfg[section]) for name, (section, kind) in SECTIONS.items()},
     )
-    return point, point.validate()
+    if validated is None:
+        return point, point.validate()
+    memo = _reads(point)
+    if memo not in validated:
+        validated[memo] = (point, point.validate())  # the point held: the ids in its memo stay its own
+    return point, validated[memo][1]
+
+
+def derived_point(cfg: Mapping, checked: Mapping, point: OperatingPoint) -> OperatingPoint | None:
+    """``cfg``'s OperatingPoint when it differs from ``checked``, whose point ``point`` is,
+    only in keys checked alone (``CHECKED_ALONE``): ``point`` with those settings built anew
+    (their own checks run), and no other check, as ``validate`` reads nothing of them. None
+    when anything else differs (the sections compared by identity first: a sweep's points
+    share the sections their values leave alone)."""
+    changed = [k for k, v in cfg.items() if v is not checked.get(k)]
+    if not changed or len(cfg) != len(checked) or any(k not in CHECKED_ALONE for k in changed):
+        return None
+    derived = copy.copy(point)
+    for section in changed:
+        new, old, alone = cfg[section], checked[section], CHECKED_ALONE[section]
+        if new.keys() != old.keys() or any(new[k] != old[k] for k in new if k not in alone):
+            return None
+        for name, kind, keys in _BUILT_FROM[section]:  # frozen: set as its __init__ would
+            object.__setattr__(derived, name, kind(**{k: new[k] for k in keys if k in new}))
+    return derived
+
+
+def _reads(point: OperatingPoint) -> tuple:
+    """What ``validate`` reads of a point, as a memo key: its values, its settings objects (one
+    per distinct section, so their identities) and, of a section with keys checked alone, the
+    other keys' values."""
+    memo = []
+    for name, read in _READS:
+        value = getattr(point, name)
+        memo.append(id(value) if read is None else read(value))
+    return tuple(memo)
+
+
+def _read_of(name: str, kind) -> Callable | None:
+    """How ``_reads`` keys one field of OperatingPoint (None: by the object's identity)."""
+    if name in CHECKED_ALONE:
+        kept = [g.name for g in fields(kind) if g.name not in CHECKED_ALONE[name]]
+        return lambda value: tuple(getattr(value, k) for k in kept)
+    if name == "plant":
+        return lambda value: tuple(sorted(value.items()))
+    if isinstance(kind, type) and hasattr(kind, "__dataclass_fields__"):
+        return None
+    return lambda value: value
+
+
+_READS = [(name, _read_of(name, kind)) for name, kind in typing.get_type_hints(OperatingPoint).items()]
 
 
 def unread(point: OperatingPoint, *, single: bool) -> list[str]:

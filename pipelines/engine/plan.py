@@ -15,6 +15,7 @@ with Hydra instead: the fast path is taken only where it gives Hydra's own confi
 from __future__ import annotations
 
 import contextlib
+import gc
 import hashlib
 import itertools
 import logging
@@ -36,9 +37,9 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, ListConfig, OmegaConf, ValueNode
 from omegaconf.errors import OmegaConfBaseException
 
-from pipelines.engine.config import checked_point, register, unread
+from pipelines.engine.config import checked_point, derived_point, register, unread
 from pipelines.engine.point import PlannedPoint
-from pipelines.engine.provenance import UNKEYED, config_hash
+from pipelines.engine.provenance import UNKEYED, config_hash, key_of, key_texts
 
 log = logging.getLogger("atpid.sweep")
 
@@ -199,7 +200,9 @@ class _Composition:
     cfg: DictConfig
     resolved: dict
     fast: bool
-    values: dict = field(default_factory=dict)  # (key, value text) -> converted value
+    values: dict = field(default_factory=dict)  # a leaf override's text -> its converted value
+    nodes: dict = field(default_factory=dict)  # key -> its typed node (None: not a scalar node)
+    last: tuple | None = None  # (the last point planned of it, its parameters, its key's texts)
 
 
 class Planner:
@@ -217,7 +220,9 @@ class Planner:
         self.composed_by_hydra = 0
         self.parsed: dict[str, Override] = {}  # an override's text -> parsed, once
         self.groups: dict[str, bool] = {}  # a key -> whether it names a config group
+        self.structural: dict[str, bool] = {}  # an override's text -> whether it changes the composition
         self.varying: set[str] = set()  # the keys that take more than one value
+        self.validated: dict[tuple, tuple] = {}  # what validate reads -> (a point it read, its plant)
 
     def _parse(self, overrides: list[str]) -> list[Override]:
         new = [o for o in overrides if o not in self.parsed]
@@ -226,12 +231,15 @@ class Planner:
         return [self.parsed[o] for o in overrides]
 
     def _structural(self, o: Override) -> bool:
-        """A config-group choice, an addition or deletion: changes the composition, not a value."""
-        if o.is_add() or o.is_delete() or o.is_force_add() or o.is_hydra_override() or o.package is not None:
-            return True
-        if o.key_or_group not in self.groups:
-            self.groups[o.key_or_group] = bool(self.loader.get_group_options(o.key_or_group))
-        return self.groups[o.key_or_group]
+        """A config-group choice, an addition or deletion: changes the composition, not a value
+        (asked once per override)."""
+        if o.input_line not in self.structural:
+            key = o.key_or_group
+            if key not in self.groups:
+                self.groups[key] = bool(self.loader.get_group_options(key))
+            changes = o.is_add() or o.is_delete() or o.is_force_add() or o.is_hydra_override() or o.package is not None
+            self.structural[o.input_line] = changes or self.groups[key]
+        return self.structural[o.input_line]
 
     def parse(self, params: Sequence[str], arguments: Sequence[str]) -> tuple[list[list[str]], int]:
         try:
@@ -251,15 +259,21 @@ class Planner:
         if count > 20_000:
             log.info(f"checking {count:,} points (about {count / CHECKED_PER_S:.0f} s) ...")
         points, seen = [], {}
-        for overrides in itertools.product(*choices):
-            point = self.point(list(overrides))
-            if point.key in seen:  # two spellings of one config (0.1 and 0.10): one point
-                continue
-            seen[point.key] = point
-            points.append(point)
-            if time.perf_counter() - last > HEARTBEAT_S:
-                last = time.perf_counter()
-                log.info(f"checked {len(points):,} of {count:,} points")
+        collecting = gc.isenabled()
+        gc.disable()  # what is made here lives on: the collector's passes over it cost a fifth
+        try:
+            for overrides in itertools.product(*choices):
+                point = self.point(list(overrides))
+                if point.key in seen:  # two spellings of one config (0.1 and 0.10): one point
+                    continue
+                seen[point.key] = point
+                points.append(point)
+                if time.perf_counter() - last > HEARTBEAT_S:
+                    last = time.perf_counter()
+                    log.info(f"checked {len(points):,} of {count:,} points")
+        finally:
+            if collecting:
+                gc.enable()
         said: dict[str, None] = {}
         asked: set[tuple] = set()
         for p in points:  # each distinct warning once, asked once per distinct set of what it reads
@@ -277,11 +291,10 @@ class Planner:
         return points
 
     def point(self, overrides: list[str]) -> PlannedPoint:
-        where = f"invalid sweep point [{' '.join(overrides)}]"
         try:
             parsed = self._parse(overrides)
         except HydraException as exc:
-            raise BadInput(f"{where}: {' '.join(str(exc).split())}") from None
+            raise BadInput(f"{_where(overrides)}: {' '.join(str(exc).split())}") from None
         leaves = [o for o in parsed if not self._structural(o)]
         structural = tuple(o.input_line for o in parsed if o not in leaves)
         signature = (structural, tuple(o.key_or_group for o in leaves))
@@ -297,14 +310,20 @@ class Planner:
                 self.composed_by_hydra += 1
                 config = job_config(self.loader.load_sweep_config(self.master, overrides))
         except (HydraException, OmegaConfBaseException) as exc:
-            raise BadInput(f"{where}: {' '.join(str(exc).split())}") from None
+            raise BadInput(f"{_where(overrides)}: {' '.join(str(exc).split())}") from None
         try:
-            point, plant = checked_point(config)
-            parameters = point.parameters(plant)
+            last = comp.last  # the last point planned of this composition
+            point = derived_point(config, last[0].config, last[0].spec) if last is not None else None
+            if point is None:
+                point, plant = checked_point(config, self.validated)
+                parameters = point.parameters(plant)
+            else:  # its plant and parameters are the last point's: nothing it changed reads them
+                plant, parameters = last[0].plant, last[1]
         except ValueError as exc:
-            raise BadInput(f"{where}: {exc}") from None
-        return PlannedPoint(
-            key=config_hash(config),
+            raise BadInput(f"{_where(overrides)}: {exc}") from None
+        texts = key_texts(config, like=(last[0].config, last[2]) if last is not None else None)
+        planned = PlannedPoint(
+            key=key_of(texts),
             job=job_name([o for o in overrides if o.split("=", 1)[0].lstrip("+~") in self.varying], self.exclude),
             overrides=tuple(overrides),
             config=config,
@@ -312,6 +331,9 @@ class Planner:
             spec=point,
             plant=plant,
         )
+        if comp.fast:
+            comp.last = (planned, parameters, texts)
+        return planned
 
     def _compose(self, overrides: list[str], leaves: list[Override]) -> _Composition:
         cfg = self.loader.load_sweep_config(self.master, overrides)
@@ -326,30 +348,37 @@ class Planner:
 
     def _leaf(self, comp: _Composition, o: Override):
         """The leaf's value as the typed config holds it (converted and checked once)."""
-        text = o.get_value_element_as_str()
-        memo = (o.key_or_group, text)
-        if memo not in comp.values:
+        if o.input_line not in comp.values:
             try:
-                comp.values[memo] = self._converted(comp, o)
+                comp.values[o.input_line] = self._converted(comp, o)
             except OmegaConfBaseException as exc:
+                text = o.get_value_element_as_str()
                 raise HydraException(f"{o.key_or_group}={text}: {' '.join(str(exc).split())}") from None
-        return comp.values[memo]
+        return comp.values[o.input_line]
 
     @staticmethod
     def _converted(comp: _Composition, o: Override):
         """A scalar leaf by its typed node's own conversion (what ``OmegaConf.update`` runs, at a
-        tenth of its cost); anything else by an update of the composed config."""
-        parent, _, leaf = o.key_or_group.rpartition(".")
-        section = OmegaConf.select(comp.cfg, parent) if parent else comp.cfg
-        node = section._get_node(leaf, throw_on_missing_key=False) if isinstance(section, DictConfig) else None
-        value = o.value()
-        if isinstance(node, ValueNode) and not isinstance(value, (str, list, dict)) and value is not None:
+        tenth of its cost; the node found once per key); anything else by an update of the
+        composed config."""
+        key = o.key_or_group
+        if key not in comp.nodes:
+            parent, _, leaf = key.rpartition(".")
+            section = OmegaConf.select(comp.cfg, parent) if parent else comp.cfg
+            node = section._get_node(leaf, throw_on_missing_key=False) if isinstance(section, DictConfig) else None
+            comp.nodes[key] = node if isinstance(node, ValueNode) else None
+        node, value = comp.nodes[key], o.value()
+        if node is not None and not isinstance(value, (str, list, dict)) and value is not None:
             return node.validate_and_convert(value)
-        OmegaConf.update(comp.cfg, o.key_or_group, value, merge=True)
-        value = OmegaConf.select(comp.cfg, o.key_or_group)
+        OmegaConf.update(comp.cfg, key, value, merge=True)
+        value = OmegaConf.select(comp.cfg, key)
         if isinstance(value, (DictConfig, ListConfig)):
             value = OmegaConf.to_container(value, resolve=True)
         return value
+
+
+def _where(overrides: Sequence[str]) -> str:
+    return f"invalid sweep point [{' '.join(overrides)}]"
 
 
 def single_point(cfg: DictConfig, overrides: Sequence[str], exclude: Sequence[str]) -> PlannedPoint:
@@ -372,7 +401,7 @@ def select(config: Mapping, key: str, default=None):
     """``OmegaConf.select`` on plain data: the value at a dotted key, or ``default``."""
     node = config
     for part in key.split("."):
-        if not isinstance(node, Mapping) or part not in node:
+        if not isinstance(node, dict) or part not in node:  # plain data
             return default
         node = node[part]
     return node
@@ -388,7 +417,7 @@ def swept_columns(config: Mapping, overrides: Sequence[str]) -> dict[str, object
         if key in UNKEYED or key == "experiment" or key.startswith("hydra"):
             continue
         value = select(config, key, default=text)
-        columns[key] = text if isinstance(value, (Mapping, list)) else value
+        columns[key] = text if isinstance(value, (dict, list)) else value
     return columns
 
 

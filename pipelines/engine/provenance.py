@@ -9,6 +9,7 @@ import hashlib
 import importlib.metadata
 import importlib.util
 import json
+import math
 import subprocess
 from pathlib import Path
 
@@ -80,23 +81,103 @@ UNKEYED = ("name", "resume", "figures", *(f"record.{k}" for k in RECORD_UNKEYED)
 
 def config_hash(config) -> str:
     """Hash of the resolved job config (plain data or a DictConfig), less what does not change
-    the result: the point's key."""
+    the result: the point's key. It is the SHA-256 of ``dumps`` of that config."""
     if not isinstance(config, dict):
         config = OmegaConf.to_container(config, resolve=True)
-    unkeyed = {"hydra", *(k for k in UNKEYED if "." not in k)}
-    data = {k: v for k, v in config.items() if k not in unkeyed}
-    if "record" in data:
-        data["record"] = {k: v for k, v in data["record"].items() if k not in RECORD_UNKEYED}
-    pca = data.get("pca", {})
-    if "predictor" in pca:  # the file's contents key the point, not its path (None: keys as before)
-        path = pca["predictor"]
-        data["pca"] = {k: v for k, v in pca.items() if k != "predictor"}
-    else:
-        path = None
+    return key_of(key_texts(config))
+
+
+def key_texts(config: dict, like: tuple[dict, dict] | None = None) -> dict[str, str]:
+    """The texts of the config's keyed parts (``dumps`` of each top-level value less its
+    unkeyed keys), each made once per distinct section; ``like`` is another point's config
+    and texts, whose texts stand for the sections this one shares with it."""
+    seen, said = like if like is not None else ({}, {})
+    texts = {}
+    for k, v in config.items():
+        if k not in _UNKEYED_TOP:
+            texts[k] = said[k] if k in said and v is seen.get(k) else section_text(v, _DROPPED.get(k, ()))
+    pca = config.get("pca", {})
     if pca.get("start") == "learned":  # the predictor's file decides too
-        data["predictor"] = shipped_digest() if path is None else file_digest(path)
-    return hashlib.sha256(dumps(data).encode()).hexdigest()[:16]
+        if pca is seen.get("pca") and "predictor" in said:
+            texts["predictor"] = said["predictor"]
+        else:
+            path = pca.get("predictor")
+            texts["predictor"] = dumps(shipped_digest() if path is None else file_digest(path))
+    return texts
+
+
+def key_of(texts: dict[str, str]) -> str:
+    """The point's key from its config's texts: the hash of their ``dumps``, as made."""
+    text = "{" + ", ".join([f"{_scalar_text(str, k)}: {texts[k]}" for k in sorted(texts)]) + "}"
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+_UNKEYED_TOP = frozenset({"hydra", *(k for k in UNKEYED if "." not in k)})
+# keys of a section that do not key a point: how it is watched, and the predictor's path (the
+# file's contents key the point)
+_DROPPED = {"record": RECORD_UNKEYED, "pca": ("predictor",)}
 
 
 def dumps(data) -> str:
     return json.dumps(data, sort_keys=True, default=str)
+
+
+class ByIdentity:
+    """A memo keyed by an object's identity: a sweep's points share every config section that
+    their values leave alone, the very same dict. Each object is held beside its value, so its
+    id is not reused while the entry stands; cleared past ``size`` entries."""
+
+    def __init__(self, make, size: int = 4096):
+        self.make, self.size, self.memo = make, size, {}
+
+    def __call__(self, obj):
+        seen = self.memo.get(id(obj))
+        if seen is not None and seen[0] is obj:
+            return seen[1]
+        return self.add(obj)
+
+    def add(self, obj):
+        value = self.make(obj)
+        if len(self.memo) > self.size:
+            self.memo.clear()
+        self.memo[id(obj)] = (obj, value)
+        return value
+
+
+@functools.lru_cache(maxsize=4096)
+def _scalar_text(kind: type, value) -> str:  # typed: 1, 1.0 and True are three texts
+    if kind is int or (kind is float and math.isfinite(value)):
+        return repr(value)  # what json writes of them
+    return dumps(value)
+
+
+def section_text(section, drop: tuple[str, ...] = ()) -> str:
+    """``dumps`` of a config section less the ``drop`` keys, once per distinct section object."""
+    if isinstance(section, dict):
+        if drop not in _TEXTS:
+            _TEXTS[drop] = ByIdentity(lambda s: _dict_text({k: v for k, v in s.items() if k not in drop}))
+        seen = _TEXTS[drop].memo.get(id(section))  # ByIdentity's own lookup, inline: the hot path
+        return seen[1] if seen is not None and seen[0] is section else _TEXTS[drop].add(section)
+    if isinstance(section, (list, tuple)):
+        return dumps(section)
+    try:
+        return _scalar_text(type(section), section)
+    except TypeError:  # unhashable
+        return dumps(section)
+
+
+def _dict_text(data: dict) -> str:
+    """``dumps(data)``; a flat section of scalars (most are) from its values' cached texts."""
+    if any(isinstance(v, (dict, list, tuple)) or not isinstance(k, str) for k, v in data.items()):
+        return dumps(data)
+    try:
+        return (
+            "{"
+            + ", ".join([f"{_scalar_text(str, k)}: {_scalar_text(type(data[k]), data[k])}" for k in sorted(data)])
+            + "}"
+        )
+    except TypeError:  # an unhashable value
+        return dumps(data)
+
+
+_TEXTS: dict[tuple[str, ...], ByIdentity] = {}  # dropped keys -> the memo of texts without them

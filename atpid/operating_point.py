@@ -52,7 +52,7 @@ from atpid.model.simplified import (
     response_bound,
     simplified_amplitude,
 )
-from atpid.model.trajectory import Trajectory
+from atpid.model.trajectory import Status, Trajectory
 from atpid.ranges import check, check_fields
 from atpid.settings import require_bool, require_instance
 
@@ -291,8 +291,7 @@ class OperatingPoint:
                     f"{key}={a!r}: the beam's response (~{response:.2g} m) is below {RESOLVABLE:g} x sim.atol="
                     f"{self.sim.atol:g} m, where the solver's tolerance swamps it; lower sim.atol to study it"
                 )
-            speed = 2 * math.pi * f * response_bound(plant, a, self.frequency)  # the fastest impact there can be
-            check_contacts(plant, speed, self.sim, f"grain_mass={plant.grain_mass!r} at {key}={a!r}")
+            check_contacts(plant, a, f, self.sim, f"grain_mass={plant.grain_mass!r} at {key}={a!r}")
         run = (
             ("control.duration", self.control.duration)
             if self.runs_closed_loop
@@ -388,6 +387,13 @@ def _run_open_loop(point: OperatingPoint, plant: Plant) -> PointResult:
     crit = check_run(run, transient_periods=point.pca.transient_periods) if run.ok else None
     if crit is None:
         message = run.status.value
+        if run.status is Status.STEP_LIMIT:  # what to change: the limit, against the pace it ran at
+            pace = run.n_steps / max(run.t_end - run.t0, 1e-12)
+            message += (
+                f": sim.max_steps={point.sim.max_steps} steps reached t = {run.t_end:.4g} s of sim.duration="
+                f"{point.run.duration:g} s ({pace:.0f} steps/s with its impacts); raise sim.max_steps to about "
+                f"{1.2 * pace * point.run.duration:.2g}"
+            )
     else:
         message = None if crit.met else f"the optimality criteria fail in the run: {', '.join(crit.failed)}"
     row = {

@@ -109,6 +109,10 @@ def main(cfg: DictConfig) -> None:
 def cli() -> None:
     """``atpid-sweep`` and ``python -m pipelines.sweep``: Hydra's command line, with input it
     cannot parse or compose reported in one line and exit code 2, as atpid's own checks are."""
+    # Hydra's parser takes its flags before the overrides only ("a -m b" is "unrecognized
+    # arguments: b"): -m goes first, wherever it was written
+    flags = [a for a in sys.argv[1:] if a in ("-m", "--multirun")]
+    sys.argv[1:] = flags + [a for a in sys.argv[1:] if a not in flags]
     problem = check_arguments(sys.argv[1:])
     if problem is not None:
         print(f"error: {problem}", file=sys.stderr)
@@ -119,7 +123,7 @@ def cli() -> None:
     os.environ["HYDRA_FULL_ERROR"] = "1"
     try:
         main()
-    except (HydraException, OmegaConfBaseException) as exc:
+    except (HydraException, OmegaConfBaseException, OverflowError) as exc:  # OverflowError: past a float
         if debugging:
             raise
         print(f"error: {hydra_reason(exc)}", file=sys.stderr)

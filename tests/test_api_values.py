@@ -58,3 +58,13 @@ def test_a_map_with_a_zero_height_trains_no_predictor():
     table.loc[3, "h_opt"] = 0.0
     with pytest.raises(ValueError, match="h_opt=0.0 at amplitude=.*a container height must be > 0 m"):
         atpid.HeightPredictor.fit(table, atpid.Plant())
+
+
+@pytest.mark.parametrize("frequency", [1e-300, 1e-160])
+def test_a_frequency_too_low_for_the_height_prediction_is_refused(frequency):
+    """Eq. (15)'s fall over a half period overflows: one ValueError naming the frequency."""
+    with pytest.raises(ValueError, match=f"frequency={frequency!r}: a half period of"):
+        atpid.predict_height(atpid.Plant(), 0.02, frequency)
+    # a low frequency Eq. (15) can take: the grain falls back first, the height clamps to 2r
+    plant = atpid.Plant()
+    assert atpid.predict_height(plant, 0.02, 0.1) == plant.closed_height

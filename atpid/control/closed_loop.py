@@ -16,7 +16,14 @@ import pandas as pd
 
 from atpid.control.controllers import Command, Controller, ControlSettings, Observations
 from atpid.decision.objective import amplitude_between, amplitude_envelope
-from atpid.model.complex import SolverSettings, check_base_motion, check_run_memory, check_samples, simulate
+from atpid.model.complex import (
+    SolverSettings,
+    check_base_motion,
+    check_contacts,
+    check_run_memory,
+    check_samples,
+    simulate,
+)
 from atpid.model.plant import Plant
 from atpid.model.schedule import HeightSchedule
 from atpid.model.simplified import clamp_height, excitation_frequency
@@ -283,8 +290,11 @@ def run_closed_loop(
     T = 1 / f
     check_closed_loop(control, sensor, f)
     excitation = Excitation.build(amplitude, control.schedule, f)
-    for a in excitation.amplitudes:  # the command line's check, for a caller of the API too
+    for a in excitation.amplitudes:  # the command line's checks, for a caller of the API too
         check_base_motion("amplitude", a, plant)
+        check_contacts(
+            plant, a, f, solver or SolverSettings(), f"plant.grain_mass={plant.grain_mass!r} at amplitude={a!r}"
+        )
     probe = sensor if isinstance(sensor, Sensor) else Sensor(sensor)
     controller.reset(plant, f)
     h0 = clamp_height(plant, controller.initial_height())[0]

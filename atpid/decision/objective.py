@@ -190,7 +190,7 @@ class Objective:
         self.simulated_s += run.t_end - run.t0
         return run
 
-    def measure(self, run: Trajectory) -> tuple[float, float]:
+    def value(self, run: Trajectory) -> tuple[float, float]:
         """A run's value by ``settings`` and its standard error (NaN for the paper's measure);
         inf for a run the integrator stopped."""
         if not run.ok:
@@ -202,7 +202,7 @@ class Objective:
     def judge(self, height: float) -> tuple[float, float, Trajectory]:
         """The measure at ``height``, its standard error (NaN for the paper's) and the run."""
         run = self.run(height)
-        value, error = self.measure(run)
+        value, error = self.value(run)
         if self.best is None or value < self.best[1]:
             self.best = (height, value, error, run)
         return value, error, run

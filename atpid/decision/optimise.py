@@ -230,7 +230,7 @@ def tuning_objective(
     )
 
 
-def search_height(measure: Objective, h_start: float, plant: Plant, settings: DecisionSettings) -> SearchResult:
+def search_height(objective: Objective, h_start: float, plant: Plant, settings: DecisionSettings) -> SearchResult:
     """The search from ``h_start`` within [2r, max_height]; every candidate is judged alike, by
     a run from the objective's common start. A learned start brackets the prediction narrowly
     (``pca.learned_step``) within ``pca.learned_runs`` runs, climbs only where the response
@@ -243,10 +243,10 @@ def search_height(measure: Objective, h_start: float, plant: Plant, settings: De
         local = dataclasses.replace(
             tuning, method="cliff", step_fraction=pca.learned_step, probes=0, max_iterations=pca.learned_runs
         )
-        return cliff_search(measure, h_start, settings=local, bounds=bounds, climb_margin=tuning.tolerance)
+        return cliff_search(objective, h_start, settings=local, bounds=bounds, climb_margin=tuning.tolerance)
     if tuning.method == "paper":
-        return precise_tuning(measure, h_start, settings=tuning, bounds=bounds)
-    return cliff_search(measure, h_start, settings=tuning, bounds=bounds)
+        return precise_tuning(objective, h_start, settings=tuning, bounds=bounds)
+    return cliff_search(objective, h_start, settings=tuning, bounds=bounds)
 
 
 def check_height(
@@ -274,10 +274,10 @@ def check_height(
         Excitation frequency (Hz); the closed damper's resonance by default.
     """
     require_instance("settings", settings, DecisionSettings)
-    measure = tuning_objective(plant, amplitude, settings, frequency=frequency)
-    result = check_run(measure.run(height), **criteria_settings(settings.pca))
+    objective = tuning_objective(plant, amplitude, settings, frequency=frequency)
+    result = check_run(objective.run(height), **criteria_settings(settings.pca))
     start = f"the decision's run at h = {height:.4g} m from the common start (the first-cycle state at t0 = "
-    return dataclasses.replace(result, start=f"{start}{measure.t0:.4g} s)")
+    return dataclasses.replace(result, start=f"{start}{objective.t0:.4g} s)")
 
 
 def check_decision_runs(settings: DecisionSettings, frequency: float) -> None:
@@ -351,14 +351,14 @@ def optimise_height(
     compile_kernels()  # compute_s times the decision, never a one-off compile
     start = time.perf_counter()
     a_pred = simplified_amplitude(plant, amplitude, f)
-    measure = tuning_objective(plant, amplitude, settings, frequency=f)
+    objective = tuning_objective(plant, amplitude, settings, frequency=f)
     if pca.start == "learned":
         loop = learned_start(plant, amplitude, f, predictor)
     else:
-        loop = pca_loop(plant, amplitude, a_pred, measure, settings.pca, settings.solver, f)
-    search = search_height(measure, loop.height, plant, settings)
+        loop = pca_loop(plant, amplitude, a_pred, objective, settings.pca, settings.solver, f)
+    search = search_height(objective, loop.height, plant, settings)
     compute_s = time.perf_counter() - start
-    return decision_result(plant, amplitude, f, a_pred, settings, loop, search, measure, compute_s)
+    return decision_result(plant, amplitude, f, a_pred, settings, loop, search, objective, compute_s)
 
 
 def decision_result(
@@ -369,7 +369,7 @@ def decision_result(
     settings: DecisionSettings,
     loop: LoopResult,
     search: SearchResult,
-    measure: Objective,
+    objective: Objective,
     compute_s: float,
 ) -> OptimisationResult:
     """The decision's record: the SM, the loop's end, the search's choice, and h_opt's own run
@@ -377,8 +377,8 @@ def decision_result(
     h_pred, clamped = clamp_height(plant, predict_height(plant, a_pred, frequency, clamp=False))
     status, message, x_od_error, opt_crit = "ok", loop.message, math.nan, None
     # every search returns the lowest value it evaluated: the objective's best run is h_opt's
-    if measure.best is not None and measure.best[0] == search.height and math.isfinite(search.response_amplitude):
-        _, _, x_od_error, at_opt = measure.best
+    if objective.best is not None and objective.best[0] == search.height and math.isfinite(search.response_amplitude):
+        _, _, x_od_error, at_opt = objective.best
         opt_crit: CriteriaResult | None = check_run(at_opt, **criteria_settings(settings.pca))
     else:
         status, message = "failed", message or "no candidate height gave a finite response"
@@ -397,7 +397,7 @@ def decision_result(
         x_od=search.response_amplitude,
         x_od_error=x_od_error,
         x_pca=loop.amplitude,
-        measure=measure.label,
+        measure=objective.label,
         search=settings.tuning.method if settings.pca.start == "pca" else "cliff (learned start)",
         loop_outcome=loop.outcome.value,
         criteria_met=loop.outcome is LoopOutcome.CRITERIA_MET,
@@ -406,8 +406,8 @@ def decision_result(
         failed_at_h_opt=[] if opt_crit is None else opt_crit.failed,
         pca_iterations=len(loop.rows),
         tuning_iterations=search.evaluations - 1,
-        cm_runs=measure.runs,
-        simulated_s=measure.simulated_s,
+        cm_runs=objective.runs,
+        simulated_s=objective.simulated_s,
         compute_s=compute_s,
         status=status,
         message=message or None,

@@ -282,22 +282,22 @@ def pca_loop(
     plant: Plant,
     amplitude: float,
     a_pred: float,
-    measure: Objective,
+    objective: Objective,
     pca: PCASettings,
     solver: SolverSettings | None,
     frequency: float,
 ) -> LoopResult:
     """CM_i at h_i from the common start, Eq. (39) from each run's first-cycle end, until the
     optimality criteria hold, the height is a fixed point, or the loop cannot go on (Sec. 3.5).
-    Every run is booked on ``measure``."""
+    Every run is booked on ``objective``."""
     f = frequency
-    state, t0 = measure.state, measure.t0  # CM_1 starts where every tuning run starts
+    state, t0 = objective.state, objective.t0  # CM_1 starts where every tuning run starts
     criteria = criteria_settings(pca)
     rows: list[dict] = []
     h = starting_height(plant, a_pred, f)
     outcome, failed, message, amplitude_met = LoopOutcome.ITERATION_LIMIT, [], "", math.nan
     for i in range(1, pca.max_iterations + 1):
-        run = measure.count(
+        run = objective.count(
             simulate(plant, amplitude, h, t0 + pca.cm_duration, frequency=f, state=state, t0=t0, solver=solver)
         )
         if not run.ok:

@@ -20,7 +20,7 @@ import numpy as np
 from atpid.model import _kernel as K
 from atpid.model.plant import Plant
 from atpid.model.schedule import HeightSchedule
-from atpid.model.simplified import closed_amplitude, excitation_frequency
+from atpid.model.simplified import closed_amplitude, excitation_frequency, response_bound
 from atpid.model.trajectory import Status, Trajectory
 from atpid.ranges import check_fields
 from atpid.settings import is_number, require_instance
@@ -150,9 +150,11 @@ def check_steps(solver: SolverSettings, duration: float, key: str) -> None:
 MIN_CONTACT_STEP = 1e-12  # s: a contact's first step below this cannot advance a run's clock
 
 
-def check_contacts(plant: Plant, speed: float, solver: SolverSettings, key: str) -> None:
-    """Refuse contacts too short to resolve: the first step of a contact at ``speed`` (a
-    fraction of the Hertz contact time) must exceed ``MIN_CONTACT_STEP``."""
+def check_contacts(plant: Plant, amplitude: float, frequency: float, solver: SolverSettings, key: str) -> None:
+    """Refuse contacts too short to resolve: the first step of a contact at the fastest impact
+    the base motion can give (the beam's bound response, ``response_bound``) must exceed
+    ``MIN_CONTACT_STEP``; the step is a fraction of the Hertz contact time."""
+    speed = 2 * math.pi * frequency * response_bound(plant, amplitude, frequency)
     m_red = plant.beam_mass * plant.grain_kg / (plant.beam_mass + plant.grain_kg)
     v = max(speed, 1e-3)
     t_c = 2.868 * math.exp(0.2 * (2 * math.log(m_red) - math.log(plant.grain_radius * plant.effective_youngs**2 * v)))

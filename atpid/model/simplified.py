@@ -128,5 +128,12 @@ def predict_height(
     f = excitation_frequency(plant, frequency)
     velocity = 2 * math.pi * f * a_pred  # Eq. (16)
     half_period = 1.0 / (2.0 * f)
-    height = plant.closed_height + velocity * half_period - plant.gravity * half_period**2 / 2  # Eq. (15)
+    try:
+        height = plant.closed_height + velocity * half_period - plant.gravity * half_period**2 / 2  # Eq. (15)
+    except OverflowError:
+        height = math.nan
+    if not math.isfinite(height):
+        raise ValueError(
+            f"frequency={f!r}: a half period of {half_period:.3g} s, too long for Eq. (15) to give a height"
+        )
     return clamp_height(plant, height)[0] if clamp else height

@@ -9,6 +9,7 @@ from __future__ import annotations
 import difflib
 import functools
 import importlib.resources
+import sys
 
 from hydra import compose, initialize_config_module
 from hydra.core.config_store import ConfigStore
@@ -138,4 +139,8 @@ def hydra_reason(exc: BaseException) -> str:
         return f"{given}: {reason}"
     lines = [line.strip() for line in text.splitlines() if line.strip()]
     keep = [line for line in lines if not line.startswith(("full_key:", "object_type=", "reference_type="))]
-    return " ".join(keep).split(" Config search path:")[0] or type(exc).__name__
+    reason = " ".join(keep).split(" Config search path:")[0] or type(exc).__name__
+    key = next((line.removeprefix("full_key:").strip() for line in lines if line.startswith("full_key:")), "")
+    if isinstance(exc, OverflowError):  # a number past a float's range, met converting it
+        reason += f" (above {sys.float_info.max:.3g})"
+    return f"{key}: {reason}" if key and key not in reason else reason

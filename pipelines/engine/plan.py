@@ -46,7 +46,7 @@ log = logging.getLogger("atpid.sweep")
 MAX_POINTS = 200_000  # a sweep larger than this is refused before anything is composed
 JOB_NAME_MAX = 120  # characters of a point's name; longer ones are cut and given a hash
 HEARTBEAT_S = 5.0
-CHECKED_PER_S = 1500  # points checked a second here (1,400-1,800 measured on 1-D and 3-D sweeps)
+CHECKED_PER_S = 10_000  # points checked a second here (20,000 over seeds, 9,000 over A x mu: benchmark "checking")
 
 
 class BadInput(ValueError):
@@ -351,7 +351,7 @@ class Planner:
         if o.input_line not in comp.values:
             try:
                 comp.values[o.input_line] = self._converted(comp, o)
-            except OmegaConfBaseException as exc:
+            except (OmegaConfBaseException, OverflowError) as exc:  # OverflowError: past a float's range
                 text = o.get_value_element_as_str()
                 raise HydraException(f"{o.key_or_group}={text}: {' '.join(str(exc).split())}") from None
         return comp.values[o.input_line]

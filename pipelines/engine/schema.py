@@ -12,7 +12,7 @@ import pandas as pd
 
 from atpid.decision.pca import LoopOutcome
 
-ROLES = ("parameter", "outcome", "measure", "record", "provenance", "trace")
+ROLES = ("parameter", "outcome", "measurement", "record", "provenance", "trace")
 
 
 @dataclass(frozen=True)
@@ -64,63 +64,67 @@ COLUMNS: dict[str, Column] = {
     ),
     # measurements, in this order: the model-based decision (atpid.optimise_height), then open and
     # closed loops
-    "a_pred": Column("m", "Simplified Model amplitude, Eq. (23)", "measure"),
-    "h_pred": Column("m", "Eq. (15) height, clamped to [2r, max_height]", "measure", shown=True),
-    "h_pred_clamped": Column("", "whether the clamp changed h_pred", "measure"),
+    "a_pred": Column("m", "Simplified Model amplitude, Eq. (23)", "measurement"),
+    "h_pred": Column("m", "Eq. (15) height, clamped to [2r, max_height]", "measurement", shown=True),
+    "h_pred_clamped": Column("", "whether the clamp changed h_pred", "measurement"),
     "start": Column(
-        "", "pca.start: where the search started, pca (the loop) | learned (the height predictor)", "measure"
+        "", "pca.start: where the search started, pca (the loop) | learned (the height predictor)", "measurement"
     ),
     "h_pca": Column(
         "m",
         "height the search starts from: the PCA loop's, or the predictor's (start = learned)",
-        "measure",
+        "measurement",
         shown=True,
     ),
-    "h_opt": Column("m", "height chosen by the search", "measure", shown=True),
-    "x_ud": Column("m", "closed-damper steady amplitude", "measure", shown=True),
-    "x_od": Column("m", "steady response at h_opt, by the row's measure", "measure", shown=True),
-    "x_od_error": Column("m", "standard error of x_od (robust measure; null for the paper's)", "measure"),
-    "x_pca": Column("m", "two-period amplitude of the loop run that met the criteria", "measure"),
-    "measure": Column("", "the measure that judged every height of the row", "measure"),
-    "search": Column("", "tuning.method: cliff | paper; cliff (learned start) after the predictor", "measure"),
+    "h_opt": Column("m", "height chosen by the search", "measurement", shown=True),
+    "x_ud": Column("m", "closed-damper steady amplitude", "measurement", shown=True),
+    "x_od": Column("m", "steady response at h_opt, by the row's measure", "measurement", shown=True),
+    "x_od_error": Column("m", "standard error of x_od (robust measure; null for the paper's)", "measurement"),
+    "x_pca": Column("m", "two-period amplitude of the loop run that met the criteria", "measurement"),
+    "measure": Column("", "the measure that judged every height of the row", "measurement"),
+    "search": Column("", "tuning.method: cliff | paper; cliff (learned start) after the predictor", "measurement"),
     "loop_outcome": Column(
-        "", "how the model-based loop ended: " + " | ".join(o.value for o in LoopOutcome), "measure", shown=True
+        "", "how the model-based loop ended: " + " | ".join(o.value for o in LoopOutcome), "measurement", shown=True
     ),
-    "criteria_met": Column("", "the optimality criteria Eqs. (1)-(5) held (loop run, or an open-loop run)", "measure"),
-    "failed_criteria": Column("", "criteria failed in the loop's last run (an open loop's: in its run)", "measure"),
+    "criteria_met": Column(
+        "", "the optimality criteria Eqs. (1)-(5) held (loop run, or an open-loop run)", "measurement"
+    ),
+    "failed_criteria": Column("", "criteria failed in the loop's last run (an open loop's: in its run)", "measurement"),
     "criteria_at_h_opt": Column(
-        "", "Eqs. (1)-(5) hold in h_opt's own run from the common start", "measure", shown=True
+        "", "Eqs. (1)-(5) hold in h_opt's own run from the common start", "measurement", shown=True
     ),
-    "failed_at_h_opt": Column("", "criteria failed there", "measure"),
-    "pca_iterations": Column("", "CM runs of the loop", "measure"),
-    "tuning_iterations": Column("", "search steps after h_PCA", "measure"),
-    "cm_runs": Column("", "Complex Model runs of the decision, loop and search", "measure", shown=True),
-    "simulated_s": Column("s", "simulated time of those runs", "measure"),
-    "efficiency_pct": Column("%", "damping efficiency (x_ud - x_od) / x_ud", "measure", shown=True),
+    "failed_at_h_opt": Column("", "criteria failed there", "measurement"),
+    "pca_iterations": Column("", "CM runs of the loop", "measurement"),
+    "tuning_iterations": Column("", "search steps after h_PCA", "measurement"),
+    "cm_runs": Column("", "Complex Model runs of the decision, loop and search", "measurement", shown=True),
+    "simulated_s": Column("s", "simulated time of those runs", "measurement"),
+    "efficiency_pct": Column("%", "damping efficiency (x_ud - x_od) / x_ud", "measurement", shown=True),
     "error_pct": Column(
-        "%", "PCA error |h_pca - h_opt| / h_opt (the predictor's error with start = learned)", "measure", shown=True
+        "%", "PCA error |h_pca - h_opt| / h_opt (the predictor's error with start = learned)", "measurement", shown=True
     ),
-    "error_pred_pct": Column("%", "error of Eq. (15), |h_pred - h_opt| / h_opt", "measure", shown=True),
+    "error_pred_pct": Column("%", "error of Eq. (15), |h_pred - h_opt| / h_opt", "measurement", shown=True),
     "steady_amplitude": Column(
-        "m", "last two periods' half peak-to-peak of the run (last segment)", "measure", shown=True
+        "m", "last two periods' half peak-to-peak of the run (last segment)", "measurement", shown=True
     ),
-    "closed_amplitude": Column("m", "the same for the closed damper under the same excitation", "measure"),
-    "reduction_pct": Column("%", "1 - steady_amplitude / closed-damper amplitude", "measure", shown=True),
-    "min_segment_reduction_pct": Column("%", "worst reduction over the excitation segments", "measure"),
-    "impacts": Column("", "impacts in an open-loop run", "measure"),
-    "energy_residual": Column("", "relative residual of the energy balance", "measure"),
+    "closed_amplitude": Column("m", "the same for the closed damper under the same excitation", "measurement"),
+    "reduction_pct": Column("%", "1 - steady_amplitude / closed-damper amplitude", "measurement", shown=True),
+    "min_segment_reduction_pct": Column("%", "worst reduction over the excitation segments", "measurement"),
+    "impacts": Column("", "impacts in an open-loop run", "measurement"),
+    "energy_residual": Column("", "relative residual of the energy balance", "measurement"),
     "max_delay_s": Column(
-        "s", "longest adaptation delay: excitation change to ceiling in place", "measure", shown=True
+        "s", "longest adaptation delay: excitation change to ceiling in place", "measurement", shown=True
     ),
-    "max_detection_s": Column("s", "longest detection delay of an excitation change", "measure"),
+    "max_detection_s": Column("s", "longest detection delay of an excitation change", "measurement"),
     "settle_s": Column(
-        "s", "longest time to settle within control.settle_band of the final amplitude", "measure", shown=True
+        "s", "longest time to settle within control.settle_band of the final amplitude", "measurement", shown=True
     ),
-    "moves": Column("", "ceiling moves commanded", "measure"),
-    "final_height": Column("m", "container height at the end", "measure"),
-    "max_compute_s": Column("s", "longest measured compute time of a decision (wall clock)", "measure", timing=True),
-    "max_decision_delay_s": Column("s", "longest simulated delay of a decision (control.compute_delay)", "measure"),
-    "loop_compute_s": Column("s", "wall-clock time of the closed-loop simulation", "measure", timing=True),
+    "moves": Column("", "ceiling moves commanded", "measurement"),
+    "final_height": Column("m", "container height at the end", "measurement"),
+    "max_compute_s": Column(
+        "s", "longest measured compute time of a decision (wall clock)", "measurement", timing=True
+    ),
+    "max_decision_delay_s": Column("s", "longest simulated delay of a decision (control.compute_delay)", "measurement"),
+    "loop_compute_s": Column("s", "wall-clock time of the closed-loop simulation", "measurement", timing=True),
     # how the row was made, after the measurements in this order
     "overrides": Column("", "the overrides that made the point", "record"),
     "traces": Column("", "the trace kinds the point has (traces/<kind>/, rows with its point key)", "record"),

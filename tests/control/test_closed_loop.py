@@ -202,3 +202,11 @@ def test_a_model_point_decides_once_and_its_closed_loop_applies_that_decision():
     other = run_point(OperatingPoint(amplitude=0.02, grain_mass=0.1, control_mode="model", **{**small, "control": off}))
     assert "reused" not in other.traces["commands"].reason.iloc[0]
     assert other.traces["commands"].height.iloc[0] != other.row["h_opt"]
+
+
+def test_a_grain_whose_contacts_no_step_can_resolve_is_refused_before_the_loop_runs():
+    """The command line's contact check, for the API's closed loop too (it ran into the step
+    limit at t = 0.78 s and raised RuntimeError)."""
+    plant = atpid.Plant(grain_mass=1e-300)
+    with pytest.raises(ValueError, match=r"plant.grain_mass=1e-300 at amplitude=0.02: the grain's contacts last"):
+        atpid.run_closed_loop(plant, atpid.make_controller("closed", plant), amplitude=0.02)

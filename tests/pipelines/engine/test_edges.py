@@ -149,3 +149,24 @@ def test_an_ok_row_beyond_what_the_physics_allows_is_failed_with_the_column(monk
     monkeypatch.setattr(operating_point, "_dispatch", lambda *a: PointResult({"status": "ok", "message": None, **row}))
     result = run_point(OperatingPoint(amplitude=0.02, control_mode="closed"))
     assert result.status == "failed" and named in result.row["message"], result.row["message"]
+
+
+def test_a_run_stopped_by_its_step_limit_says_which_key_to_raise_and_how_far():
+    """Past the up-front check (400 steps cover 3 s at sim.max_step=0.01 s), the impacts take
+    more: a failed row that names sim.max_steps, where the run stopped and the pace it ran at."""
+    point = OperatingPoint(
+        control_mode=atpid.ControlMode.FIXED,
+        height=0.39,
+        sim=atpid.SolverSettings(max_steps=400),
+        run=RunSettings(duration=3.0),
+    )
+    row = run_point(point).row
+    assert row["status"] == "failed"
+    message = row["message"]
+    assert (
+        message.startswith("step limit reached: sim.max_steps=400 steps reached t = ")
+        and "of sim.duration=3 s" in message
+    )
+    pace = float(message.split("(")[1].split(" steps/s")[0])
+    assert 100 < pace < 2000  # the impacts' pace, about 400 a second here
+    assert float(message.rsplit("about ", 1)[1]) > 400

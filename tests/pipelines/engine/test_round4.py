@@ -20,6 +20,8 @@ ROUND_4 = {
     ("record.rerun=maybe",): "record.rerun=maybe: Value 'maybe' is not a valid bool",
     ("control.schedule=abc",): "control.schedule=abc: Invalid value assigned",
     ("amplitude=2**1024",): "amplitude=2**1024: Value '2**1024'",
+    (f"amplitude={2**1024}",): "amplitude: int too large to convert to float (above 1.8e+308)",
+    (f"amplitude=0.1,{2**1024}", "-m"): "int too large to convert to float",
     # an unknown key: its near matches and its section's keys, not Hydra's "+KEY" hint
     ("plant.stifness=500",): "plant.stifness: no such key (did you mean plant.stiffness",
     ("plant.foo=1",): "plant.foo: no such key; plant has: beam_mass, contact_damping_factor, damping",
@@ -51,7 +53,7 @@ ROUND_4 = {
 }
 
 
-@pytest.mark.parametrize("argv", ROUND_4, ids=[" ".join(a) for a in ROUND_4])
+@pytest.mark.parametrize("argv", ROUND_4, ids=[" ".join(a)[:60] for a in ROUND_4])
 def test_round_4_input_gets_one_line_that_says_what_is_wrong(tmp_path, monkeypatch, argv):
     monkeypatch.chdir(tmp_path)
     code, problem = command(*argv)
@@ -135,3 +137,19 @@ def test_the_point_limit_holds_for_floating_ranges():
     )
     with pytest.raises(BadInput, match="the sweep has 200,200 points, more than 200,000"):
         expand(parsed, 0)
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ("grain_mass=0.1,abc", "-m", "name=x"),
+        ("-m", "grain_mass=0.1,abc"),
+        ("--multirun", "grain_mass=abc", "sensor.seed=1"),
+    ],
+)
+def test_the_multirun_flag_is_taken_wherever_it_is_written(tmp_path, monkeypatch, argv):
+    """``a -m b`` as ``-m a b`` (Hydra's parser alone says "unrecognized arguments: b"): the
+    sweep is planned, and its bad value refused by name."""
+    monkeypatch.chdir(tmp_path)
+    code, problem = command(*argv)
+    assert code == 2 and "grain_mass=abc" in problem and "unrecognized" not in problem, problem

@@ -535,7 +535,7 @@ RESOLVABLE = 100.0  # a response must be this many times the solver's absolute t
 # the measurements a row's status vouches for, where the mode gives them
 VOUCHED = ("h_opt", "x_ud", "x_od", "efficiency_pct", "steady_amplitude", "closed_amplitude", "reduction_pct")
 RESPONSES = ("x_ud", "x_od", "steady_amplitude", "closed_amplitude")
-HEIGHTS = ("h_opt", "h_pca")
+HEIGHTS = ("h_opt", "h_start")
 # the energy bound holds for the steady response at the excitation's frequency; the margin
 # covers a half peak-to-peak over a few periods of a not quite periodic motion and the motor's
 # work on the grain while the ceiling moves

@@ -92,10 +92,10 @@ class OptimisationResult:
         Eq. (15) height, clamped to [2r, max_height], and whether the clamp bit.
     start : str
         Where the search started (``pca.start``): ``pca`` or ``learned``.
-    h_pca : float
-        The height the search starts from: the PCA loop's last Eq. (39) height, or with
-        ``start="learned"`` the height predictor's (no loop runs; ``error_pct`` is then the
-        predictor's error against h_opt).
+    h_start : float
+        The height the search starts from: the PCA loop's last Eq. (39) height (h_PCA), or
+        with ``start="learned"`` the height predictor's (no loop runs; ``error_pct`` is then the
+        predictor's error against h_opt). Named ``h_pca`` before; that name still reads it.
     h_opt : float
         The height the search chose.
     x_ud, x_od, x_od_error : float
@@ -130,7 +130,7 @@ class OptimisationResult:
     h_pred: float
     h_pred_clamped: bool
     start: str
-    h_pca: float
+    h_start: float
     h_opt: float
     x_ud: float
     x_od: float
@@ -160,8 +160,14 @@ class OptimisationResult:
 
     @property
     def error_pct(self) -> float:
-        """PCA error |h_PCA - h_opt| / h_opt 100 % (Figs. 27b-29b)."""
-        return 100 * abs(self.h_pca - self.h_opt) / self.h_opt
+        """The start's error |h_start - h_opt| / h_opt 100 %: the PCA error of Figs. 27b-29b, or the
+        predictor's under a learned start."""
+        return 100 * abs(self.h_start - self.h_opt) / self.h_opt
+
+    @property
+    def h_pca(self) -> float:
+        """The former name of ``h_start`` (kept for one release)."""
+        return self.h_start
 
     @property
     def error_pred_pct(self) -> float:
@@ -183,7 +189,7 @@ class OptimisationResult:
             f"f = {self.frequency:.4g} Hz: {self.status}",
             f"  Simplified Model: A_pred = {self.a_pred:.4g} m, h_pred = {self.h_pred:.4g} m (Eq. 15)"
             + (" (clamped)" if self.h_pred_clamped else ""),
-            f"  start, from {start}: h = {self.h_pca:.4g} m ({self.loop_outcome})",
+            f"  start, from {start}: h = {self.h_start:.4g} m ({self.loop_outcome})",
             f"  search ({self.search}): h_opt = {self.h_opt:.4g} m, X_od = {self.x_od:.4g} m "
             f"against X_ud = {self.x_ud:.4g} m: d = {self.efficiency_pct:.1f} %",
             f"  measure: {self.measure}",
@@ -391,7 +397,7 @@ def decision_result(
         h_pred=h_pred,
         h_pred_clamped=clamped,
         start=settings.pca.start,
-        h_pca=loop.height,
+        h_start=loop.height,
         h_opt=search.height,
         x_ud=closed_amplitude(plant, amplitude, frequency),
         x_od=search.response_amplitude,

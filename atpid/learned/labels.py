@@ -26,7 +26,7 @@ def dense_label(plant: Plant, amplitude: float) -> dict[str, float]:
     from 0.4 to 2.5 times the default decision's h_PCA (within [2r, max_height]), then
     ``REFINE_HEIGHTS`` between the best one's neighbours; each judged by the robust measure
     from the common start. Returns the point, h_dense and x_dense (its response)."""
-    h_pca = optimise_height(plant, amplitude).h_pca
+    h_pca = optimise_height(plant, amplitude).h_start  # the default start: the PCA loop's
     objective = tuning_objective(plant, amplitude)
     lo, hi = max(0.4 * h_pca, plant.closed_height), min(2.5 * h_pca, plant.max_height)
     heights = np.geomspace(lo, hi, DENSE_HEIGHTS)

@@ -74,7 +74,7 @@ def bench_pca(args) -> str:
             for method, runs, ms, height, amp in methods
         ]
         notes.append(
-            f"{label}: h_pred = {result.h_pred:.4f} m, h_PCA = {result.h_pca:.4f} m after {result.pca_iterations} "
+            f"{label}: h_pred = {result.h_pred:.4f} m, h_PCA = {result.h_start:.4f} m after {result.pca_iterations} "
             f"CM runs ({result.loop_outcome}), {result.tuning_iterations} search steps."
         )
     header = [

@@ -42,10 +42,10 @@ def judge_point(point: tuple[float, float, float, float]) -> dict:
     ours = atpid.optimise_height(plant, amplitude)
     paper = atpid.optimise_height(plant, amplitude, PAPER_MODE)
     objective = atpid.decision.optimise.tuning_objective(plant, amplitude)
-    lo, hi = max(0.4 * ours.h_pca, plant.closed_height), min(2.5 * ours.h_pca, h_max)
+    lo, hi = max(0.4 * ours.h_start, plant.closed_height), min(2.5 * ours.h_start, h_max)
     dense = atpid.brute_force_scan(objective, np.geomspace(lo, hi, DENSE))
     coarse = atpid.brute_force_scan(objective, np.geomspace(lo, hi, COARSE))
-    brent = atpid.bounded_minimum(objective, (lo, hi), xatol=0.005 * ours.h_pca)
+    brent = atpid.bounded_minimum(objective, (lo, hi), xatol=0.005 * ours.h_start)
     best = dense.response_amplitude
     ratio = {
         "default": ours.x_od / best,
@@ -64,11 +64,11 @@ def judge_point(point: tuple[float, float, float, float]) -> dict:
         ratio=ratio,
         runs=runs,
         outcome=ours.loop_outcome,
-        h_pca=ours.h_pca,
+        h_pca=ours.h_start,
         h_opt=ours.h_opt,
         h_dense=dense.height,
         error_pct=ours.error_pct,
-        error_dense_pct=100 * abs(ours.h_pca - dense.height) / dense.height,
+        error_dense_pct=100 * abs(ours.h_start - dense.height) / dense.height,
         simulated_s=ours.simulated_s,
     )
 

@@ -70,7 +70,7 @@ COLUMNS: dict[str, Column] = {
     "start": Column(
         "", "pca.start: where the search started, pca (the loop) | learned (the height predictor)", "measurement"
     ),
-    "h_pca": Column(
+    "h_start": Column(
         "m",
         "height the search starts from: the PCA loop's, or the predictor's (start = learned)",
         "measurement",
@@ -100,7 +100,10 @@ COLUMNS: dict[str, Column] = {
     "simulated_s": Column("s", "simulated time of those runs", "measurement"),
     "efficiency_pct": Column("%", "damping efficiency (x_ud - x_od) / x_ud", "measurement", shown=True),
     "error_pct": Column(
-        "%", "PCA error |h_pca - h_opt| / h_opt (the predictor's error with start = learned)", "measurement", shown=True
+        "%",
+        "the start's error |h_start - h_opt| / h_opt: the PCA error, or the predictor's (start = learned)",
+        "measurement",
+        shown=True,
     ),
     "error_pred_pct": Column("%", "error of Eq. (15), |h_pred - h_opt| / h_opt", "measurement", shown=True),
     "steady_amplitude": Column(
@@ -173,6 +176,9 @@ COLUMNS: dict[str, Column] = {
     "adaptation_delay_s": Column("s", "time from an excitation change to the ceiling in place", "trace"),
 }
 SCHEMA: dict[str, tuple[str, str]] = {name: (c.unit, c.meaning) for name, c in COLUMNS.items()}
+# Columns renamed since an earlier release (old name -> new): a table written before is read
+# under the new names (the README's notes for upgraders say when each changed).
+RENAMED = {"h_pca": "h_start"}
 TIMING = [name for name, c in COLUMNS.items() if c.timing]  # what two runs of a sweep differ in
 SHOWN = [name for name, c in COLUMNS.items() if c.shown]  # the report's table of rows
 

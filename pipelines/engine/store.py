@@ -38,7 +38,7 @@ import pyarrow.parquet as pq
 from atpid.files import atomic
 from pipelines.engine.lifecycle import pause, pid_alive
 from pipelines.engine.provenance import code_revision, package_version, source_hash
-from pipelines.engine.schema import SCHEMA, column_metadata, column_units, columns, typed
+from pipelines.engine.schema import RENAMED, SCHEMA, column_metadata, column_units, columns, typed
 
 log = logging.getLogger("atpid.sweep")
 
@@ -488,8 +488,10 @@ class CorruptFile(Exception):
 
 
 def read_table(path: Path) -> pd.DataFrame:
-    """A Parquet file read whole, or ``CorruptFile`` naming it (truncated, garbage, missing)."""
+    """A Parquet file read whole, or ``CorruptFile`` naming it (truncated, garbage, missing);
+    columns of an earlier release under their new names (``RENAMED``)."""
     try:
-        return pq.read_table(path).to_pandas()
+        frame = pq.read_table(path).to_pandas()
     except (OSError, pa.ArrowException) as exc:  # ArrowInvalid is a ValueError too: caught here, not as bad input
         raise CorruptFile(Path(path), " ".join(str(exc).split()) or type(exc).__name__) from None
+    return frame.rename(columns={old: new for old, new in RENAMED.items() if old in frame and new not in frame})

@@ -144,7 +144,7 @@ def tuning_figure(data: pd.DataFrame, out: Path, written: list[Path]) -> None:
         ax.plot(
             best.height, best.response_amplitude, "*", ms=14, color="C3", mec="k", label=f"h_opt = {row.h_opt:.4f} m"
         )
-        ax.axvline(row.h_pca, color="0.5", ls="--", lw=0.8, label=f"h_PCA = {row.h_pca:.4f} m")
+        ax.axvline(row.h_start, color="0.5", ls="--", lw=0.8, label=f"h_PCA = {row.h_start:.4f} m")
         measure = "the paper's measure" if "paper" in label else "the robust measure"
         ax.set(xlabel="container height h (m)", ylabel=f"response by {measure} (m)", title=label)
         ax.grid(True, alpha=0.3)

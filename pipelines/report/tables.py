@@ -58,7 +58,7 @@ def reference_values(data: pd.DataFrame) -> dict[str, Ours]:
         out["case_1.a_pred"] = Ours(f"{c1.a_pred:.4f} m", c1.a_pred)
         out["case_1.h_pred"] = Ours(f"{c1.h_pred:.4f} m", c1.h_pred)
         out["case_1.x_ud"] = Ours(f"{c1.x_ud:.4f} m", c1.x_ud)
-        out["case_1.h_opt"] = Ours(f"h_PCA {c1.h_pca:.4f} m, h_opt {c1.h_opt:.4f} m", c1.h_opt)
+        out["case_1.h_opt"] = Ours(f"h_PCA {c1.h_start:.4f} m, h_opt {c1.h_opt:.4f} m", c1.h_opt)
         out["case_1.efficiency"] = Ours(f"{c1.efficiency_pct:.1f} %", c1.efficiency_pct)
     stand = nearest(model, amplitude=0.01, grain_mass=0.2, gravity=9.81)
     if stand is not None:  # the stand's Fig. 10: "approximately 0.4 m" with the damper closed
@@ -68,7 +68,7 @@ def reference_values(data: pd.DataFrame) -> dict[str, Ours]:
     for case in ("case_2", "case_2_sec2", "case_3_sec2"):
         row = at(model, case)
         if row is not None:
-            out[f"{case}.h_opt"] = Ours(f"h_PCA {row.h_pca:.4f} m, h_opt {row.h_opt:.4f} m", row.h_opt)
+            out[f"{case}.h_opt"] = Ours(f"h_PCA {row.h_start:.4f} m, h_opt {row.h_opt:.4f} m", row.h_opt)
     for case in ("case_1", "case_2_sec2", "case_3_sec2"):
         row = at(reproduced, case)
         if row is not None:

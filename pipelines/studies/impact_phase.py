@@ -43,7 +43,7 @@ def ceiling_phase(run: atpid.Trajectory, t_from: float) -> float:
 
 def study(amplitude: float, grain_mass: float, n: int = 57) -> dict[str, np.ndarray]:
     plant = atpid.Plant(grain_mass=grain_mass, gravity=0.0)
-    h_pca = atpid.optimise_height(plant, amplitude).h_pca
+    h_pca = atpid.optimise_height(plant, amplitude).h_start
     objective = tuning_objective(plant, amplitude)
     t_from = objective.t0 + objective.settings.transient_periods / plant.resonance_hz
     ratio = np.linspace(0.7, 1.4, n)

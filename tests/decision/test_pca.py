@@ -139,7 +139,7 @@ def test_search_matches_a_dense_scan_at_a_fifth_of_its_cost(amplitude, grain_mas
     (loop and search)."""
     plant = atpid.Plant(grain_mass=grain_mass, gravity=gravity)
     result = atpid.optimise_height(plant, amplitude)
-    scan = brute_force_scan(tuning_objective(plant, amplitude), np.geomspace(0.4, 2.5, 120) * result.h_pca, n_jobs=2)
+    scan = brute_force_scan(tuning_objective(plant, amplitude), np.geomspace(0.4, 2.5, 120) * result.h_start, n_jobs=2)
     assert result.x_od <= 1.01 * scan.response_amplitude
     assert result.cm_runs <= scan.evaluations / 4
 
@@ -162,7 +162,7 @@ def test_result_row_has_the_contract_fields(case_1):
     row = case_1.to_row()
     for key in (
         "h_pred",
-        "h_pca",
+        "h_start",
         "h_opt",
         "x_ud",
         "x_od",
@@ -174,7 +174,7 @@ def test_result_row_has_the_contract_fields(case_1):
         "status",
     ):
         assert key in row
-    assert row["error_pct"] == pytest.approx(100 * abs(row["h_pca"] - row["h_opt"]) / row["h_opt"])
+    assert row["error_pct"] == pytest.approx(100 * abs(row["h_start"] - row["h_opt"]) / row["h_opt"])
     # every CM run is counted: the loop's, and each tuning candidate (h_PCA re-judged from the common start)
     assert case_1.cm_runs == case_1.pca_iterations + len(case_1.candidates)
     # and their simulated time: 5 s per loop run, the objective's run length per candidate

@@ -134,7 +134,7 @@ def test_a_decision_started_from_the_predictor_runs_no_loop_and_few_runs():
     default = atpid.optimise_height(plant, 0.02)
     assert learned.loop_outcome == "learned" and learned.pca_iterations == 0
     assert learned.cm_runs <= settings.pca.learned_runs
-    assert learned.h_pca == pytest.approx(atpid.predict_optimal_height(plant, 0.02))
+    assert learned.h_start == pytest.approx(atpid.predict_optimal_height(plant, 0.02))
     # the decision is never worse than the prediction itself, and close to the full search's
     assert learned.x_od <= learned.candidates.response_amplitude.iloc[0]
     assert learned.x_od <= 1.03 * default.x_od

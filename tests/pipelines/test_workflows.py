@@ -51,10 +51,10 @@ def test_a_sweep_uses_your_own_predictor_and_keys_its_points_on_the_file(here, o
     assert here(*args, f"pca.predictor={own_predictor}", "name=own") == 0
     table = here.table("own").sort_values("amplitude")
     predicted = atpid.HeightPredictor.load(own_predictor).predict(table.amplitude.to_numpy(), 0.15, 9.81)
-    assert table.h_pca.to_numpy() == pytest.approx(predicted) and (table.loop_outcome == "learned").all()
+    assert table.h_start.to_numpy() == pytest.approx(predicted) and (table.loop_outcome == "learned").all()
     assert here(*args, "name=shipped") == 0  # the shipped predictor: other starts, other keys
     assert set(here.table("shipped").point).isdisjoint(table.point)
-    assert not np.allclose(here.table("shipped").sort_values("amplitude").h_pca, table.h_pca)
+    assert not np.allclose(here.table("shipped").sort_values("amplitude").h_start, table.h_start)
 
 
 @pytest.mark.parametrize(

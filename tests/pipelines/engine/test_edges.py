@@ -137,7 +137,7 @@ def test_the_closed_loop_api_checks_as_the_command_line_does(kw, key):
         ({"steady_amplitude": 2.0}, "steady_amplitude=2 m: more than the base motion can drive"),
         ({"x_od": -5.0}, "x_od=-5 m: more than the base motion can drive"),
         ({"h_opt": 7.5}, "h_opt=7.5 m: outside the ceiling's travel [0.017, 5] m"),
-        ({"h_opt": 0.3, "h_pca": 0.001}, "h_pca=0.001 m: outside the ceiling's travel"),
+        ({"h_opt": 0.3, "h_start": 0.001}, "h_start=0.001 m: outside the ceiling's travel"),
     ],
 )
 def test_an_ok_row_beyond_what_the_physics_allows_is_failed_with_the_column(monkeypatch, row, named):
@@ -170,3 +170,20 @@ def test_a_run_stopped_by_its_step_limit_says_which_key_to_raise_and_how_far():
     pace = float(message.split("(")[1].split(" steps/s")[0])
     assert 100 < pace < 2000  # the impacts' pace, about 400 a second here
     assert float(message.rsplit("about ", 1)[1]) > 400
+
+
+def test_a_table_of_an_earlier_release_is_read_under_the_new_column_names(tmp_path):
+    """h_pca (before) reads as h_start; a table that has both keeps its own h_start."""
+    import pandas as pd
+
+    from pipelines.engine.schema import RENAMED
+    from pipelines.engine.store import read_table
+
+    assert RENAMED == {"h_pca": "h_start"}
+    pd.DataFrame({"point": ["a"], "h_pca": [0.39], "h_opt": [0.42]}).to_parquet(tmp_path / "old.parquet")
+    old = read_table(tmp_path / "old.parquet")
+    assert list(old.columns) == ["point", "h_start", "h_opt"] and old.h_start.iloc[0] == 0.39
+    pd.DataFrame({"h_pca": [1.0], "h_start": [2.0]}).to_parquet(tmp_path / "both.parquet")
+    assert read_table(tmp_path / "both.parquet").h_start.iloc[0] == 2.0
+    result = atpid.optimise_height(atpid.Plant(), 0.02, atpid.DecisionSettings(pca=atpid.PCASettings(start="learned")))
+    assert result.h_pca == result.h_start and "h_pca" not in result.to_row()  # the old name, read-only

@@ -41,7 +41,7 @@ def test_map_train_use_and_report(here, tmp_path):
     plant = atpid.Plant(grain_mass=0.15, gravity=5.0, max_height=60.0)
     settings = atpid.DecisionSettings(atpid.PCASettings(start="learned"))
     result = atpid.optimise_height(plant, 0.05, settings, predictor=predictor)
-    assert result.loop_outcome == "learned" and result.h_pca == pytest.approx(predictor.predict(0.05, 0.15, 5.0))
+    assert result.loop_outcome == "learned" and result.h_start == pytest.approx(predictor.predict(0.05, 0.15, 5.0))
     with pytest.raises(ValueError, match="amplitude=0.01"):
         atpid.optimise_height(plant, 0.01, settings, predictor=predictor)
     report.main([str(folder), "--out", str(tmp_path)])

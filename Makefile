@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run demo test test-all slurm-check benchmark lint clean paper design-map predictor wheel-check docs
+.PHONY: run demo test test-all slurm-check benchmark lint clean paper design-map predictor wheel-check docs audit
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -68,6 +68,11 @@ docs: $(DOCS_STAMP)
 
 lint: $(STAMP)
 	$(PY) -m ruff check .
+
+# The reliability audit (README: Reliability): every round-4 case as a real command in a fresh
+# folder, about 3 minutes; exits 1 unless every case is answered clearly.
+audit: $(STAMP)
+	$(PY) tests/audit/round4.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache

@@ -7,7 +7,6 @@ and ``checked_point`` runs atpid's range checks, so a bad value fails before any
 
 from __future__ import annotations
 
-import copy
 import functools
 import json
 import typing
@@ -295,7 +294,8 @@ def derived_point(cfg: Mapping, checked: Mapping, point: OperatingPoint) -> Oper
     changed = [k for k, v in cfg.items() if v is not checked.get(k)]
     if not changed or len(cfg) != len(checked) or any(k not in CHECKED_ALONE for k in changed):
         return None
-    derived = copy.copy(point)
+    derived = object.__new__(OperatingPoint)  # a copy (copy.copy's reduce costs more than the rest)
+    derived.__dict__.update(point.__dict__)
     for section in changed:
         new, old, alone = cfg[section], checked[section], CHECKED_ALONE[section]
         if new.keys() != old.keys() or any(new[k] != old[k] for k in new if k not in alone):

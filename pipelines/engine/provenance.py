@@ -92,10 +92,13 @@ def key_texts(config: dict, like: tuple[dict, dict] | None = None) -> dict[str, 
     unkeyed keys), each made once per distinct section; ``like`` is another point's config
     and texts, whose texts stand for the sections this one shares with it."""
     seen, said = like if like is not None else ({}, {})
-    texts = {}
-    for k, v in config.items():
-        if k not in _UNKEYED_TOP:
-            texts[k] = said[k] if k in said and v is seen.get(k) else section_text(v, _DROPPED.get(k, ()))
+    if like is not None and config.keys() == seen.keys():  # a point of the same composition
+        texts = dict(said)
+        for k, v in config.items():
+            if v is not seen[k] and k not in _UNKEYED_TOP:
+                texts[k] = section_text(v, _DROPPED.get(k, ()))
+    else:
+        texts = {k: section_text(v, _DROPPED.get(k, ())) for k, v in config.items() if k not in _UNKEYED_TOP}
     pca = config.get("pca", {})
     if pca.get("start") == "learned":  # the predictor's file decides too
         if pca is seen.get("pca") and "predictor" in said:
@@ -103,13 +106,20 @@ def key_texts(config: dict, like: tuple[dict, dict] | None = None) -> dict[str, 
         else:
             path = pca.get("predictor")
             texts["predictor"] = dumps(shipped_digest() if path is None else file_digest(path))
+    else:
+        texts.pop("predictor", None)
     return texts
 
 
 def key_of(texts: dict[str, str]) -> str:
     """The point's key from its config's texts: the hash of their ``dumps``, as made."""
-    text = "{" + ", ".join([f"{_scalar_text(str, k)}: {texts[k]}" for k in sorted(texts)]) + "}"
+    text = "{" + ", ".join([f"{_key_text(k)}{texts[k]}" for k in sorted(texts)]) + "}"
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+@functools.lru_cache(maxsize=256)
+def _key_text(key: str) -> str:
+    return f"{dumps(key)}: "
 
 
 _UNKEYED_TOP = frozenset({"hydra", *(k for k in UNKEYED if "." not in k)})

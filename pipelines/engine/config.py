@@ -291,8 +291,15 @@ def derived_point(cfg: Mapping, checked: Mapping, point: OperatingPoint) -> Oper
     (their own checks run), and no other check, as ``validate`` reads nothing of them. None
     when anything else differs (the sections compared by identity first: a sweep's points
     share the sections their values leave alone)."""
-    changed = [k for k, v in cfg.items() if v is not checked.get(k)]
-    if not changed or len(cfg) != len(checked) or any(k not in CHECKED_ALONE for k in changed):
+    if len(cfg) != len(checked):
+        return None
+    changed = []
+    for k, v in cfg.items():
+        if v is not checked.get(k):
+            if k not in CHECKED_ALONE:
+                return None  # at the first: a point of a product of physical axes pays little here
+            changed.append(k)
+    if not changed:
         return None
     derived = object.__new__(OperatingPoint)  # a copy (copy.copy's reduce costs more than the rest)
     derived.__dict__.update(point.__dict__)

@@ -113,13 +113,12 @@ def key_texts(config: dict, like: tuple[dict, dict] | None = None) -> dict[str, 
 
 def key_of(texts: dict[str, str]) -> str:
     """The point's key from its config's texts: the hash of their ``dumps``, as made."""
-    text = "{" + ", ".join([f"{_key_text(k)}{texts[k]}" for k in sorted(texts)]) + "}"
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
+    return hashlib.sha256(_object_text(texts).encode()).hexdigest()[:16]
 
 
-@functools.lru_cache(maxsize=256)
-def _key_text(key: str) -> str:
-    return f"{dumps(key)}: "
+def _object_text(texts: dict[str, str]) -> str:
+    """``dumps`` of a dict from its values' texts: the keys sorted, as ``json.dumps`` writes them."""
+    return "{" + ", ".join([f"{_scalar_text(str, k)}: {texts[k]}" for k in sorted(texts)]) + "}"
 
 
 _UNKEYED_TOP = frozenset({"hydra", *(k for k in UNKEYED if "." not in k)})
@@ -181,11 +180,7 @@ def _dict_text(data: dict) -> str:
     if any(isinstance(v, (dict, list, tuple)) or not isinstance(k, str) for k, v in data.items()):
         return dumps(data)
     try:
-        return (
-            "{"
-            + ", ".join([f"{_scalar_text(str, k)}: {_scalar_text(type(data[k]), data[k])}" for k in sorted(data)])
-            + "}"
-        )
+        return _object_text({k: _scalar_text(type(v), v) for k, v in data.items()})
     except TypeError:  # an unhashable value
         return dumps(data)
 

@@ -172,8 +172,10 @@ def test_d_a_task_past_its_time_limit_is_named_and_a_rerun_completes(folder):
     """(d) A task that runs into its time limit (submitit's SIGUSR2, then SLURM's) writes what
     it computed and is named with its cause; the sweep exits 3; a re-run with a longer limit
     computes only the rest."""
-    # eight points of ~6 s in one task: longer than SLURM takes to send its warning (< 30 s)
-    points = ["grain_mass=" + ",".join(f"{0.05 + 0.05 * i:.2f}" for i in range(8)), "control.duration=600"]
+    # eight points of ~17 s each in one task (3600 s simulated, this machine): more than twice the
+    # one-minute limit, so that the task meets it on a machine several times faster too (at 600 s
+    # simulated the task once finished in 22 s, before SLURM's warning came)
+    points = ["grain_mass=" + ",".join(f"{0.05 + 0.05 * i:.2f}" for i in range(8)), "control.duration=3600"]
     args = [*points, LONG[2], *SLURM, "hydra.launcher.flush_s=1", "name=limit"]
     proc = run(folder, *args, "hydra.launcher.timeout_min=1")
     assert proc.returncode == 3, proc.output[-3000:]

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 from joblib import Parallel, delayed
 
-from atpid.decision.optimise import optimise_height, tuning_objective
+from atpid.decision.optimise import DecisionSettings, optimise_height, tuning_objective
 from atpid.decision.search import brute_force_scan
 from atpid.learned.predictor import AXES, HeightPredictor, HeldOut
 from atpid.model.plant import Plant
@@ -21,13 +21,14 @@ DENSE_HEIGHTS = 120  # the dense scan's heights, geometric over 0.4-2.5 h_PCA (r
 REFINE_HEIGHTS = 11  # then evenly between the best height's two neighbours
 
 
-def dense_label(plant: Plant, amplitude: float) -> dict[str, float]:
+def dense_label(plant: Plant, amplitude: float, settings: DecisionSettings = DecisionSettings()) -> dict[str, float]:
     """The optimal height at one point by a dense scan: ``DENSE_HEIGHTS`` heights geometric
     from 0.4 to 2.5 times the default decision's h_PCA (within [2r, max_height]), then
     ``REFINE_HEIGHTS`` between the best one's neighbours; each judged by the robust measure
-    from the common start. Returns the point, h_dense and x_dense (its response)."""
-    h_pca = optimise_height(plant, amplitude).h_start  # the default start: the PCA loop's
-    objective = tuning_objective(plant, amplitude)
+    from the common start (``settings``: the decision's, the integrator's among them). Returns
+    the point, h_dense and x_dense (its response)."""
+    h_pca = optimise_height(plant, amplitude, settings).h_start  # the default start: the PCA loop's
+    objective = tuning_objective(plant, amplitude, settings)
     lo, hi = max(0.4 * h_pca, plant.closed_height), min(2.5 * h_pca, plant.max_height)
     heights = np.geomspace(lo, hi, DENSE_HEIGHTS)
     coarse = brute_force_scan(objective, heights)

@@ -1,10 +1,17 @@
-"""The event-driven adaptive integrator of the Complex Model (private, jitted).
+"""The event-driven integrator of the Complex Model (private, jitted).
 
-One Dormand-Prince 5(4) stepper with step-size control, reused by every caller. Contacts are
-discrete modes: a step is taken with the contact forces of the walls in contact at its start;
-a wall's gap changing sign inside a step is located on the step's cubic Hermite interpolant
-and the step is re-taken up to that instant, so no impact is stepped over and small steps are
-taken only while in contact. The public wrapper is ``atpid.simulate``.
+Contacts are discrete modes. Between contacts (free flight, and the locked closed damper) the
+motion is linear and is propagated in closed form (``_fly``): the beam is a damped oscillator
+under harmonic base motion (its forced response plus the homogeneous solution's propagator),
+the grain a parabola, the ceiling a ramp; the work and loss quadratures are Gauss-Legendre sums
+of that exact solution. The next contact is found by safe advance on a bound of the gap's
+second derivative (and of its third, for a gap that opens from rest), so that a gap touching
+zero for however short a time is never stepped over. In contact, one Dormand-Prince 5(4)
+stepper with step-size control: a step is taken with the contact forces of the walls in contact
+at its start; a wall's gap changing sign inside a step is located on the step's cubic Hermite
+interpolant and the step is re-taken up to that instant. ``P_METHOD = DP5`` steps through free
+flight with Dormand-Prince too (the integrator before the closed form). The public wrapper is
+``atpid.simulate``.
 
 The state is a 10-tuple (tuples stay in registers; small arrays cost ten times more here):
 x_s, v_s, x_g, v_g; four quadratures integrated with the same steps for the energy balance
@@ -54,8 +61,14 @@ STEP_TOO_SMALL = 3
     P_INV_MG,
     P_XREF,
     P_VREF,
-) = range(21)
-N_PARAMS = 21
+    P_METHOD,
+) = range(22)
+N_PARAMS = 22
+
+# Integration methods (P_METHOD): free flight and the locked damper in closed form between the
+# contacts, or Dormand-Prince everywhere (the integrator before; kept to compare the two).
+FLIGHT = 0
+DP5 = 1
 
 # Impact record layout.
 I_T, I_WALL, I_VIN, I_VS, I_VG, I_DUR, I_VOUT = range(7)
@@ -173,7 +186,7 @@ def _energy(t, y, mode, p, h):
     return e
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _step(t, y, f0, hs, mode, p, h0, hdot, t0):
     """One Dormand-Prince step of size hs: (y_new, f_new, scaled error norm; <= 1 accepts)."""
     k2 = _rhs(t + _C2 * hs, _madd(y, hs * _A21, f0), mode, p, h0, hdot, t0)
@@ -312,20 +325,26 @@ def _contact_step(p, speed):
 
 
 @nb.njit(cache=True)
+def _grow(kt, ky, kf, km):
+    """The knot buffers at twice their size."""
+    n = kt.shape[0]
+    kt2, ky2, kf2, km2 = np.empty(2 * n), np.empty((2 * n, 4)), np.empty((2 * n, 4)), np.empty(2 * n, np.int64)
+    kt2[:n] = kt
+    ky2[:n] = ky
+    kf2[:n] = kf
+    km2[:n] = km
+    return kt2, ky2, kf2, km2
+
+
+@nb.njit(cache=True, inline="always")
 def _store(kt, ky, kf, km, n, t, y, f, mode):
-    """Append a knot (growing the buffers when full); returns the buffers."""
+    """Append a knot (growing the buffers when full); returns the buffers. Inlined: a call
+    that passes and returns the four arrays cost ~190 ns, more than a Dormand-Prince step."""
     if n == kt.shape[0]:
-        cap = 2 * n
-        kt2, ky2, kf2, km2 = np.empty(cap), np.empty((cap, 4)), np.empty((cap, 4)), np.empty(cap, np.int64)
-        kt2[:n] = kt
-        ky2[:n] = ky
-        kf2[:n] = kf
-        km2[:n] = km
-        kt, ky, kf, km = kt2, ky2, kf2, km2
+        kt, ky, kf, km = _grow(kt, ky, kf, km)
     kt[n] = t
-    for i in range(4):
-        ky[n, i] = y[i]
-        kf[n, i] = f[i]
+    ky[n, 0], ky[n, 1], ky[n, 2], ky[n, 3] = y[0], y[1], y[2], y[3]
+    kf[n, 0], kf[n, 1], kf[n, 2], kf[n, 3] = f[0], f[1], f[2], f[3]
     km[n] = mode
     return kt, ky, kf, km
 
@@ -334,6 +353,300 @@ def _store(kt, ky, kf, km, n, t, y, f, mode):
 def _with(y, x_g, v_s, v_g, contact_loss):
     """y with the grain's position, both velocities and the contact-loss quadrature replaced."""
     return (y[0], v_s, x_g, v_g, y[4], y[5], contact_loss, y[7], y[8], y[9])
+
+
+# --- free flight and the locked damper in closed form --------------------------------------
+
+# Gauss-Legendre nodes and weights on [0, 1] (three points: exact for degree 5).
+_GL_X = (0.5 - 0.5 * math.sqrt(0.6), 0.5, 0.5 + 0.5 * math.sqrt(0.6))
+_GL_W = (5.0 / 18.0, 8.0 / 18.0, 5.0 / 18.0)
+
+# Layout of a row of the linear-motion table (``_linear``): row 0 free flight (the beam alone),
+# row 1 the locked damper (beam and grain as one mass).
+(
+    L_ALPHA,  # c / 2m (1/s)
+    L_W0SQ,  # k / m (1/s^2)
+    L_XST,  # static deflection -m g / k (m)
+    L_PS,  # forced response x_p = XST + PS sin(wt) + PC cos(wt) (m)
+    L_PC,
+    L_H,  # knot spacing (s)
+    L_AF,  # forced acceleration's amplitude w^2 |P| (m/s^2)
+    L_JF,  # forced jerk's amplitude w^3 |P| (m/s^3)
+    L_AH,  # |a_h| <= L_AH * N and |j_h| <= L_JH * N, N = sqrt(w0^2 x_h^2 + v_h^2) (never grows)
+    L_JH,
+    L_CLOSED,  # 1: the closed form holds (0: an undamped beam driven at its own resonance)
+    L_PHI,  # propagator over L_H: 4 entries; then the nodes' propagators and phase rotations
+) = range(12)
+L_ROT = L_PHI + 4  # cos, sin of w * L_H
+L_NODES = L_ROT + 2  # per node: 4 propagator entries, cos, sin
+N_LINEAR = L_NODES + 6 * 3
+
+
+@nb.njit(cache=True, inline="always")
+def _propagator(alpha, w0sq, tau):
+    """exp(M tau) of x'' + 2 alpha x' + w0^2 x = 0 for (x, v): any damping, under or over."""
+    d = w0sq - alpha * alpha
+    if d > 0.0:
+        b = math.sqrt(d)
+        c = math.cos(b * tau)
+        s = math.sin(b * tau) / b
+    elif d < 0.0:
+        b = math.sqrt(-d)
+        c = math.cosh(b * tau)
+        s = math.sinh(b * tau) / b
+    else:
+        c = 1.0
+        s = tau
+    e = math.exp(-alpha * tau)
+    return e * (c + alpha * s), e * s, -e * w0sq * s, e * (c - alpha * s)
+
+
+@nb.njit(cache=True)
+def _linear(p):
+    """The linear motions' constants (flight, locked): forced response, bounds, propagators."""
+    out = np.empty((2, N_LINEAR))
+    w, amp, k, cs, g = p[P_W], p[P_A], p[P_KS], p[P_CS], p[P_G]
+    for row in range(2):
+        m = p[P_MS] if row == 0 else p[P_MS] + p[P_MG]
+        alpha = 0.5 * cs / m
+        w0sq = k / m
+        # m x'' + c x' + k x = k u + c u' - m g with u = A sin(wt): solve for PS sin + PC cos
+        a = k - m * w * w
+        b = cs * w
+        det = a * a + b * b
+        # an undamped beam driven at its own resonance grows without a periodic forced response:
+        # Dormand-Prince steps through that mode instead
+        closed = amp == 0.0 or det > 1e-12 * k * k
+        ps = (a * k * amp + b * b * amp) / det if closed and amp != 0.0 else 0.0
+        pc = (a * b * amp - b * k * amp) / det if closed and amp != 0.0 else 0.0
+        size = math.sqrt(ps * ps + pc * pc)
+        # cubic Hermite between knots errs by ~(omega h)^4 / 384 of the motion: keep it at rtol
+        omega = max(w, math.sqrt(w0sq))
+        h = min(p[P_HMAX], math.sqrt(math.sqrt(384.0 * p[P_RTOL])) / omega)
+        out[row, L_ALPHA] = alpha
+        out[row, L_W0SQ] = w0sq
+        out[row, L_XST] = -m * g / k
+        out[row, L_PS] = ps
+        out[row, L_PC] = pc
+        out[row, L_H] = h
+        out[row, L_AF] = w * w * size
+        out[row, L_JF] = w * w * w * size
+        out[row, L_AH] = math.sqrt(w0sq + 4.0 * alpha * alpha)
+        out[row, L_CLOSED] = 1.0 if closed else 0.0
+        out[row, L_JH] = math.sqrt(
+            4.0 * alpha * alpha * w0sq + (4.0 * alpha * alpha - w0sq) * (4.0 * alpha * alpha - w0sq)
+        )
+        p11, p12, p21, p22 = _propagator(alpha, w0sq, h)
+        out[row, L_PHI], out[row, L_PHI + 1], out[row, L_PHI + 2], out[row, L_PHI + 3] = p11, p12, p21, p22
+        out[row, L_ROT], out[row, L_ROT + 1] = math.cos(w * h), math.sin(w * h)
+        for j in range(3):
+            q = L_NODES + 6 * j
+            p11, p12, p21, p22 = _propagator(alpha, w0sq, _GL_X[j] * h)
+            out[row, q], out[row, q + 1], out[row, q + 2], out[row, q + 3] = p11, p12, p21, p22
+            out[row, q + 4], out[row, q + 5] = math.cos(w * _GL_X[j] * h), math.sin(w * _GL_X[j] * h)
+    return out
+
+
+@nb.njit(cache=True, inline="always")
+def _beam(lin, row, w, s, c, xh, vh):
+    """Beam position, velocity and acceleration from the forced response at phase (s, c) =
+    (sin wt, cos wt) and the homogeneous part (xh, vh)."""
+    ps, pc = lin[row, L_PS], lin[row, L_PC]
+    x = lin[row, L_XST] + ps * s + pc * c + xh
+    v = w * (ps * c - pc * s) + vh
+    a = -w * w * (ps * s + pc * c) - lin[row, L_W0SQ] * xh - 2.0 * lin[row, L_ALPHA] * vh
+    return x, v, a
+
+
+@nb.njit(cache=True, inline="always")
+def _advance(p, lin, row, s0, c0, xh, vh, dt, full):
+    """The homogeneous part dt later (``full``: dt is the knot spacing, whose propagators are
+    tabled), and the base work and beam loss over the interval (three-point Gauss-Legendre on
+    the closed-form motion: the integrands are the same as ``_rhs``'s)."""
+    w, amp, k, cs = p[P_W], p[P_A], p[P_KS], p[P_CS]
+    alpha, w0sq = lin[row, L_ALPHA], lin[row, L_W0SQ]
+    work = 0.0
+    loss = 0.0
+    for j in range(3):
+        if full:
+            q = L_NODES + 6 * j
+            p11, p12, p21, p22 = lin[row, q], lin[row, q + 1], lin[row, q + 2], lin[row, q + 3]
+            cr, sr = lin[row, q + 4], lin[row, q + 5]
+        else:
+            p11, p12, p21, p22 = _propagator(alpha, w0sq, _GL_X[j] * dt)
+            cr, sr = math.cos(w * _GL_X[j] * dt), math.sin(w * _GL_X[j] * dt)
+        s = s0 * cr + c0 * sr
+        c = c0 * cr - s0 * sr
+        x, v, _ = _beam(lin, row, w, s, c, p11 * xh + p12 * vh, p21 * xh + p22 * vh)
+        ud = amp * w * c
+        slip = v - ud
+        work += _GL_W[j] * (k * (amp * s - x) - cs * slip) * ud
+        loss += _GL_W[j] * cs * slip * slip
+    if full:
+        p11, p12, p21, p22 = lin[row, L_PHI], lin[row, L_PHI + 1], lin[row, L_PHI + 2], lin[row, L_PHI + 3]
+    else:
+        p11, p12, p21, p22 = _propagator(alpha, w0sq, dt)
+    return p11 * xh + p12 * vh, p21 * xh + p22 * vh, work * dt, loss * dt
+
+
+TOUCH = 1e-13  # m: a gap this small while closing is a contact's onset
+
+
+@nb.njit(cache=True, inline="always")
+def _cubic(c0, c1, c2, c3, s):
+    return c0 + s * (c1 + s * (c2 - s * c3))
+
+
+@nb.njit(cache=True)
+def _safe(gap, rate, curv, bound_a, bound_j, span):
+    """How far ahead a gap surely stays positive, up to ``span``: the larger of the first roots
+    of two lower bounds, gap + rate s - bound_a s^2 / 2 (|gap''| <= bound_a) and
+    gap + rate s + curv s^2 / 2 - bound_j s^3 / 6 (|gap'''| <= bound_j). A gap at zero that
+    opens (rate > 0, or rate = 0 and curv > 0) is safe for a while by the same bounds."""
+    gap = max(gap, 0.0)  # a negative gap here is the rounding of a release's snap to zero
+    safe = (rate + math.sqrt(max(rate * rate + 2.0 * bound_a * gap, 0.0))) / bound_a
+    if safe >= span:
+        return span
+    c0, c1, c2, c3 = gap, rate, 0.5 * curv, bound_j / 6.0
+    # the cubic's turning points split [0, span] into monotone pieces: the first root is in the
+    # first piece that ends at or below zero
+    lo = 0.0
+    ends = (span, span, span)
+    disc = c2 * c2 + 3.0 * c3 * c1  # turning points: 3 c3 s^2 - 2 c2 s - c1 = 0
+    if disc > 0.0:
+        q = c2 + math.copysign(math.sqrt(disc), c2)  # no cancellation when c3 is tiny
+        if q != 0.0:
+            s1, s2 = q / (3.0 * c3), -c1 / q
+            ends = (min(s1, s2), max(s1, s2), span)
+    for hi in ends:
+        if hi <= lo or hi > span:
+            continue
+        if _cubic(c0, c1, c2, c3, hi) > 0.0:
+            lo = hi
+            continue
+        for _ in range(50):  # bisection on the monotone piece, keeping the positive side
+            mid = 0.5 * (lo + hi)
+            if _cubic(c0, c1, c2, c3, mid) > 0.0:
+                lo = mid
+            else:
+                hi = mid
+            if hi - lo <= 1e-12 * hi:
+                break
+        return max(safe, lo)
+    return span
+
+
+@nb.njit(cache=True)
+def _touch(p, lin, t, s, c, xh, vh, xg, vg, dt, bound_a, bound_j, h_at_t, hdot):
+    """The first instant in [0, dt] after t at which a wall's gap closes to ``TOUCH`` (free
+    flight from the beam's homogeneous part (xh, vh), phase (s, c) = (sin wt, cos wt), and the
+    grain at (xg, vg)): (wall, tau, evaluations); wall -1 when neither touches.
+
+    Safe advance (``_safe``): each step goes only as far as a lower bound of every gap stays
+    positive, so no step passes a zero of a gap, and a graze however short is found."""
+    w, g, two_r = p[P_W], p[P_G], p[P_2R]
+    alpha, w0sq = lin[0, L_ALPHA], lin[0, L_W0SQ]
+    tau = 0.0
+    xs_h, vs_h = xh, vh
+    evals = 0
+    while True:
+        x, v, a = _beam(lin, 0, w, s, c, xs_h, vs_h)
+        x_g = xg + vg * tau - 0.5 * g * tau * tau
+        v_g = vg - g * tau
+        step = np.inf
+        nearest = -1
+        smallest = np.inf
+        for wall in range(2):
+            if wall == 0:
+                gap, rate, curv = x_g - x, v_g - v, -g - a
+            else:
+                gap, rate, curv = x + h_at_t + hdot * tau - x_g - two_r, v + hdot - v_g, a + g
+            if gap < smallest:
+                nearest, smallest = wall, gap
+            if gap < TOUCH and rate <= 0.0:
+                return wall, tau, evals
+            step = min(step, _safe(gap, rate, curv, bound_a, bound_j, dt - tau))
+        if tau + step >= dt:
+            return -1, dt, evals
+        if t + (tau + step) == t + tau:  # no progress in floating point: the gap is at zero
+            return nearest, tau, evals
+        tau += step
+        evals += 1
+        p11, p12, p21, p22 = _propagator(alpha, w0sq, tau)
+        xs_h, vs_h = p11 * xh + p12 * vh, p21 * xh + p22 * vh
+        s = math.sin(w * (t + tau))
+        c = math.cos(w * (t + tau))
+
+
+@nb.njit(cache=True)
+def _fly(p, lin, t, y, mode, t_stop, h_at_t, hdot, kt, ky, kf, km, n, steps, max_steps):
+    """Free flight (mode 0) or the locked damper (mode LOCKED) in closed form from t until the
+    first contact onset or t_stop, storing a knot every ``L_H`` (the exact state there).
+
+    Returns (status, t, y, f, wall, knot buffers, n, steps): wall >= 0 is the wall whose gap
+    closed at t (not yet snapped to zero, its knot not yet stored); -1 at t_stop."""
+    locked = (mode & LOCKED) != 0
+    row = 1 if locked else 0
+    w, g = p[P_W], p[P_G]
+    ps, pc, xst = lin[row, L_PS], lin[row, L_PC], lin[row, L_XST]
+    s0 = math.sin(w * t)
+    c0 = math.cos(w * t)
+    xh = y[0] - (xst + ps * s0 + pc * c0)
+    vh = y[1] - w * (ps * c0 - pc * s0)
+    norm = math.sqrt(lin[row, L_W0SQ] * xh * xh + vh * vh)  # never grows along the flight
+    bound_a = (abs(g) + lin[row, L_AF] + lin[row, L_AH] * norm) * (1.0 + 1e-9) + 1e-300
+    bound_j = (lin[row, L_JF] + lin[row, L_JH] * norm) * (1.0 + 1e-9) + 1e-300
+    x, v, xg, vg = y[0], y[1], y[2], y[3]
+    work, loss = y[4], y[5]
+    a = 0.0
+    status = OK
+    wall = -1
+    h = lin[row, L_H]
+    t_ramp = t  # the ceiling is at h_at_t + hdot (t - t_ramp)
+    while True:
+        steps += 1
+        if steps > max_steps:
+            status = STEP_LIMIT
+            break
+        dt = h
+        last = t + dt >= t_stop - 1e-12 * max(1.0, abs(t_stop))
+        if last:
+            dt = t_stop - t
+        full = not last
+        if not locked:
+            wall, tau, evals = _touch(
+                p, lin, t, s0, c0, xh, vh, xg, vg, dt, bound_a, bound_j, h_at_t + hdot * (t - t_ramp), hdot
+            )
+            steps += evals
+            if wall >= 0:
+                dt, full, last = tau, False, False
+        if dt > 0.0:
+            xh, vh, dw, dl = _advance(p, lin, row, s0, c0, xh, vh, dt, full)
+            work += dw
+            loss += dl
+        t = t_stop if last else t + dt
+        if full:  # a knot spacing on: the phase turns by the tabled angle
+            s0, c0 = s0 * lin[row, L_ROT] + c0 * lin[row, L_ROT + 1], c0 * lin[row, L_ROT] - s0 * lin[row, L_ROT + 1]
+        else:
+            s0 = math.sin(w * t)
+            c0 = math.cos(w * t)
+        x_before = x
+        x, v, a = _beam(lin, row, w, s0, c0, xh, vh)
+        if locked:
+            xg += x - x_before
+            vg = v
+        else:
+            xg += vg * dt - 0.5 * g * dt * dt
+            vg -= g * dt
+        y = (x, v, xg, vg, work, loss, y[6], y[7], s0, c0)
+        if wall >= 0 or last:
+            break
+        kt, ky, kf, km = _store(
+            kt, ky, kf, km, n, t, y, (v, a, vg, a if locked else -g, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), mode
+        )
+        n += 1
+    f = (v, a, vg, a if locked else -g, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    return status, t, y, f, wall, kt, ky, kf, km, n, steps
 
 
 @nb.njit(cache=True, nogil=True)
@@ -360,6 +673,8 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
     imp = np.full((64, N_IMPACT), np.nan)
     n_imp = 0
     open_imp = np.array([-1, -1])
+    flight = p[P_METHOD] == FLIGHT
+    lin = _linear(p)
     n = 0
     steps = 0
     status = OK
@@ -385,8 +700,17 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
         if t >= t_end:
             break
         t_stop = min(t_end, _next_break(bt, t))
+        event_wall = -1
+        fly = flight and (mode == 0 or mode & LOCKED) and lin[1 if mode & LOCKED else 0, L_CLOSED] > 0.0
+        if fly:
+            status, t_ev, y1, f1, event_wall, kt, ky, kf, km, n, steps = _fly(
+                p, lin, t, y, mode, t_stop, h_now + hdot * (t - t_piece), hdot, kt, ky, kf, km, n, steps, max_steps
+            )
+            if event_wall < 0:
+                t, y = t_ev, y1
+            h_ev = h_now + hdot * (t_ev - t_piece)
         # Step until the next knot that must be stored twice (an event or a break).
-        while True:
+        while not fly:
             steps += 1
             if steps > max_steps:
                 status = STEP_LIMIT
@@ -407,7 +731,7 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                     status = STEP_TOO_SMALL
                     break
                 continue
-            event_wall, event_s = -1, 2.0
+            event_s = 2.0
             if not (mode & LOCKED):
                 event_wall, event_s = _find_event(y, f0, y1, f1, hs, mode, h_start, hdot, two_r)
             if event_wall < 0:
@@ -421,14 +745,17 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                 kt, ky, kf, km = _store(kt, ky, kf, km, n, t, y, f0, mode)
                 n += 1
                 continue
-            # Re-take the step up to the event and switch the wall's contact state.
-            h_event = hs * event_s
-            y1, f1, _ = _step(t, y, f0, h_event, mode, p, h_now, hdot, t_piece)
-            t_ev = t + h_event
+            # Re-take the step up to the event.
+            y1, f1, _ = _step(t, y, f0, hs * event_s, mode, p, h_now, hdot, t_piece)
+            t_ev = t + hs * event_s
             y1 = _phase(p, t_ev, y1)
+            h_ev = h_start + hdot * (hs * event_s)
+            break
+        if status != OK:
+            break
+        if event_wall >= 0:  # switch the wall's contact state at t_ev
             kt, ky, kf, km = _store(kt, ky, kf, km, n, t_ev, y1, f1, mode)
             n += 1
-            h_ev = h_start + hdot * h_event
             e_before = _energy(t_ev, y1, mode, p, h_ev)
             bit = FLOOR if event_wall == 0 else CEILING
             if event_wall == 0:  # snap the located root to an exact zero gap
@@ -461,7 +788,6 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
             # The snap moved the grain by the root's tolerance: book its energy as contact loss.
             y = _with(y1, y1[2], y1[1], y1[3], y1[6] + e_before - _energy(t_ev, y1, mode, p, h_ev))
             t = t_ev
-            break
         if status != OK:
             break
     y_out = np.empty(10)

@@ -38,7 +38,11 @@ class SolverSettings:
     max_step : largest step in s (free flight is limited by accuracy, not by this).
     contact_step_fraction : first step after a contact onset, as a fraction of the Hertz
         contact time at the approach speed.
-    max_steps : attempted steps before the run stops with ``Status.STEP_LIMIT``.
+    max_steps : attempted steps before the run stops with ``Status.STEP_LIMIT`` (in free
+        flight: knots and contact searches).
+    method : ``flight`` (default): free flight and the locked damper in closed form between
+        the contacts, Dormand-Prince in contact; ``dp5``: Dormand-Prince everywhere, the
+        integrator before (kept for one release, to compare the two).
     """
 
     rtol: float = 1e-5
@@ -46,9 +50,15 @@ class SolverSettings:
     max_step: float = 0.01
     contact_step_fraction: float = 0.02
     max_steps: int = 5_000_000
+    method: str = "flight"
 
     def __post_init__(self) -> None:
         check_fields(self, "sim")  # looser tolerances break the physics: see atpid.ranges
+        if self.method not in METHODS:
+            raise ValueError(f"sim.method={self.method!r}: must be one of {', '.join(METHODS)}")
+
+
+METHODS = {"flight": K.FLIGHT, "dp5": K.DP5}
 
 
 def _as_state(plant: Plant, state) -> np.ndarray:
@@ -101,6 +111,7 @@ def pack_parameters(
     p[K.P_INV_MG] = 1.0 / plant.grain_kg
     p[K.P_VREF] = speed_scale
     p[K.P_XREF] = speed_scale / (2 * math.pi * frequency)
+    p[K.P_METHOD] = METHODS[solver.method]
     return p
 
 

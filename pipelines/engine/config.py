@@ -20,6 +20,7 @@ import atpid
 from atpid.control.closed_loop import SensorSettings
 from atpid.control.controllers import ControlSettings
 from atpid.decision import objective, pca, search
+from atpid.model import complex as complex_model
 from atpid.model.plant import Plant
 from atpid.operating_point import CHECKED_ALONE, SETTINGS, ControlMode, OperatingPoint, RecordSettings, RunSettings
 from atpid.ranges import RANGES
@@ -141,6 +142,8 @@ CHOICES = {
     "pca.start": " | ".join(pca.STARTS) + " (the search starts from the loop, or the learned predictor)",
     "pca.predictor": "a predictor file for pca.start=learned (null: the shipped one; train_predictor writes one)",
     "tuning.method": " | ".join(search.METHODS) + " (the search after the loop)",
+    "sim.method": " | ".join(complex_model.METHODS)
+    + " (free flight in closed form between the contacts, or Dormand-Prince everywhere)",
     "control.schedule": "[[t s, A m], ...]: the excitation by time (empty: amplitude throughout)",
     "control.measured_delay": "true: delay each decision by its wall-clock time (not reproducible)",
     "record.rerun": "true: a rerun recording of each point",

@@ -1,0 +1,192 @@
+"""The closed-form free flight (``sim.method=flight``) against a tight Dormand-Prince reference
+(``sim.method=dp5`` at rtol 1e-11), against analytic motions, and on gaps that touch zero for
+far less than a knot spacing."""
+
+import math
+
+import numpy as np
+import pytest
+
+import atpid
+from atpid.decision.objective import steady_amplitude
+from atpid.model import reference
+
+CASE_1 = dict(amplitude=0.02, height=0.3922)
+REFERENCE = atpid.SolverSettings(method="dp5", rtol=1e-11, atol=1e-14)
+TIGHT = atpid.SolverSettings(method="flight", rtol=1e-9, atol=1e-12)
+
+
+def _agreement(run, ref, t_end):
+    """Largest position difference (m) on a fine grid, and of the impact times (s)."""
+    t = np.linspace(run.t0, t_end, 20001)
+    dx = np.abs(run.at(t)[:, [0, 2]] - ref.at(t)[:, [0, 2]]).max()
+    ref_times = ref.impact_times[ref.impact_times <= run.t_end]
+    assert len(run.impact_times) == len(ref_times)
+    dt = np.abs(run.impact_times - ref_times).max() if len(ref_times) else 0.0
+    return dx, dt
+
+
+@pytest.fixture(scope="module")
+def case_1():
+    plant = atpid.Plant(grain_mass=0.1)
+    return plant, atpid.simulate(plant, **CASE_1, t_end=5.0, solver=REFERENCE)
+
+
+def test_case_1_follows_the_tight_reference(case_1):
+    plant, ref = case_1
+    run = atpid.simulate(plant, **CASE_1, t_end=5.0, solver=TIGHT)
+    assert len(run.impact_times) == len(ref.impact_times) == 51
+    dx, dt = _agreement(run, ref, 5.0)
+    assert dx < 1e-6 and dt < 1e-7, (dx, dt)
+    assert steady_amplitude(run) == pytest.approx(steady_amplitude(ref), rel=5e-4)
+
+
+def test_at_the_default_tolerance_flight_is_as_close_to_the_reference_as_dp5(case_1):
+    """The contacts, stepped by Dormand-Prince in both, set the error at rtol 1e-5."""
+    plant, ref = case_1
+    errors = {}
+    for method in ("flight", "dp5"):
+        run = atpid.simulate(plant, **CASE_1, t_end=5.0, solver=atpid.SolverSettings(method=method))
+        assert len(run.impact_times) == 51
+        errors[method] = _agreement(run, ref, 5.0)
+        assert steady_amplitude(run) == pytest.approx(steady_amplitude(ref), rel=5e-4)
+    assert errors["flight"][0] < 1.5 * errors["dp5"][0] and errors["flight"][1] < 1.5 * errors["dp5"][1], errors
+
+
+def test_converges_to_the_reference_as_the_tolerance_tightens(case_1):
+    plant, ref = case_1
+    errs = [
+        _agreement(
+            atpid.simulate(plant, **CASE_1, t_end=2.0, solver=atpid.SolverSettings(rtol=r, atol=r * 1e-3)), ref, 2.0
+        )[0]
+        for r in (1e-6, 1e-8, 1e-10)
+    ]
+    assert errs[0] > errs[1] > errs[2] and errs[2] < 5e-8, errs
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_random_states_gravities_and_heights_follow_the_reference(seed):
+    rng = np.random.default_rng(seed)
+    plant = atpid.Plant(grain_mass=float(rng.uniform(0.05, 0.4)), gravity=float(rng.uniform(0.0, 20.0)))
+    height = float(rng.uniform(plant.closed_height + 0.005, 0.3))
+    rest = plant.rest_state()
+    state = rest + np.array([rng.normal(0, 0.01), rng.normal(0, 0.2), 0.0, 0.0])
+    state[2] = state[0] + rng.uniform(0.0, height - plant.closed_height)  # the grain inside the container
+    state[3] = rng.normal(0, 1.0)
+    amplitude = float(rng.uniform(0.0, 0.05))
+    kw = dict(state=state, t_end=1.0)
+    ref = atpid.simulate(plant, amplitude, height, solver=REFERENCE, **kw)
+    run = atpid.simulate(plant, amplitude, height, solver=TIGHT, **kw)
+    assert run.ok and len(run.impact_times) == len(ref.impact_times)
+    np.testing.assert_array_equal(run.impact_walls, ref.impact_walls)
+    dx, dt = _agreement(run, ref, 1.0)
+    assert dx < 1e-6 and dt < 1e-7, (dx, dt)
+
+
+def _grazing_state(plant, height, overlap):
+    """The beam at rest at its own equilibrium (the grain in flight weighs nothing on it) and the
+    grain thrown up so that its apex passes the ceiling by ``overlap`` (m): (state, the time the
+    gap closes, the time it would open again)."""
+    x_s = -plant.beam_mass * plant.gravity / plant.stiffness
+    ceiling = x_s + height - plant.closed_height  # the grain's lowest point touches the ceiling here
+    g = plant.gravity
+    x_g = x_s + 0.5 * (height - plant.closed_height)
+    v_g = math.sqrt(2 * g * (ceiling + overlap - x_g))
+    t_apex = v_g / g
+    half = math.sqrt(2 * max(overlap, 0.0) / g)
+    return np.array([x_s, 0.0, x_g, v_g]), t_apex - half, t_apex + half
+
+
+@pytest.mark.parametrize("overlap", [1e-6, 1e-9, 1e-11])
+def test_a_graze_far_shorter_than_a_knot_spacing_is_found(overlap):
+    """The apex pierces the ceiling by 1 um to 10 pm: a gap below zero for 0.9 ms to 3 us,
+    where a knot spacing is ~7 ms; the contact is found, at the parabola's analytic instant."""
+    plant = atpid.Plant()
+    height = 0.1
+    state, t_on, t_off = _grazing_state(plant, height, overlap)
+    run = atpid.simulate(plant, 0.0, height, t_on + 0.05, state=state)
+    assert t_off - t_on < 1e-3 < np.diff(run.knots_t[run.knots_t < t_on - 0.01]).max()
+    assert list(run.impact_walls) == [1]
+    assert run.impact_times[0] == pytest.approx(t_on, abs=1e-9 + 1e-13 / math.sqrt(2 * plant.gravity * overlap))
+
+
+def test_a_grain_just_short_of_the_ceiling_touches_nothing():
+    plant = atpid.Plant()
+    state, _, _ = _grazing_state(plant, 0.1, -1e-9)  # the apex 1 nm below the ceiling
+    run = atpid.simulate(plant, 0.0, 0.1, 0.1, state=state)
+    assert len(run.impact_times) == 0
+    apex = state[2] + state[3] ** 2 / (2 * plant.gravity)
+    assert apex == pytest.approx(state[0] + 0.1 - plant.closed_height - 1e-9, abs=1e-12)
+    np.testing.assert_allclose(run.x_s, state[0], rtol=0, atol=1e-15)  # the beam stays at rest
+
+
+def test_free_flight_is_a_parabola_and_the_free_beam_its_closed_form():
+    """No contact: the grain's dense output is the parabola, the beam's the scipy reference."""
+    plant = atpid.Plant(gravity=9.81)
+    state = np.array([0.0, 0.3, 0.5, 2.0])
+    run = atpid.simulate(plant, 0.02, 4.0, 0.4, state=state)
+    assert len(run.impact_times) == 0
+    t = np.linspace(0.0, 0.4, 1001)
+    np.testing.assert_allclose(run.at(t)[:, 2], 0.5 + 2.0 * t - 0.5 * 9.81 * t * t, rtol=0, atol=1e-12)
+    t_ref, y_ref, _ = reference.solve_scipy(plant, 0.02, 4.0, 0.4, method="DOP853", rtol=1e-12, atol=1e-14, state=state)
+    # between knots the cubic Hermite errs by about rtol (dp5 at the same rtol by 4e-6 m, 1.3e-4
+    # m/s here); the closed form itself by rounding
+    np.testing.assert_allclose(run.at(t_ref)[:, 0], y_ref[:, 0], rtol=0, atol=2e-6)
+    np.testing.assert_allclose(run.at(t_ref)[:, 1], y_ref[:, 1], rtol=0, atol=6e-5)
+    exact = atpid.simulate(plant, 0.02, 4.0, 0.4, state=state, solver=atpid.SolverSettings(rtol=1e-11, atol=1e-14))
+    np.testing.assert_allclose(exact.at(t_ref)[:, :2], y_ref[:, :2], rtol=0, atol=1e-10)
+
+
+def test_the_locked_damper_follows_the_linear_resonance():
+    plant = atpid.Plant()
+    run = atpid.simulate(plant, 0.02, plant.closed_height, 14.0)
+    ref = atpid.simulate(plant, 0.02, plant.closed_height, 14.0, solver=REFERENCE)
+    k, c, w = plant.stiffness, plant.damping, 2 * math.pi * plant.resonance_hz
+    mass = plant.beam_mass + plant.grain_kg
+    analytic = 0.02 * abs(complex(k, c * w) / complex(k - mass * w * w, c * w))
+    assert steady_amplitude(run) == pytest.approx(analytic, rel=0.01)
+    np.testing.assert_allclose(run.final_state, ref.final_state, rtol=0, atol=1e-9)
+    assert abs(run.energy_residual) < 1e-9  # the closed form and its quadrature are exact to rounding
+
+
+def test_a_moving_ceiling_follows_the_reference():
+    plant = atpid.Plant(grain_mass=0.2)
+    schedule = atpid.HeightSchedule.constant(0.3).then(0.5, 0.1, 0.4).then(1.5, 0.2, 0.3)
+    ref = atpid.simulate(plant, 0.03, schedule, 3.0, solver=REFERENCE)
+    run = atpid.simulate(plant, 0.03, schedule, 3.0, solver=TIGHT)
+    assert len(run.impact_times) == len(ref.impact_times) > 10
+    dx, dt = _agreement(run, ref, 3.0)
+    assert dx < 1e-6 and dt < 1e-7, (dx, dt)
+    assert abs(run.energy_residual) < 1e-6 and run.energy["motor_work"] != 0.0
+
+
+def test_energy_balance_chaining_and_determinism(case_1):
+    plant, _ = case_1
+    whole = atpid.simulate(plant, **CASE_1, t_end=5.0)
+    assert abs(whole.energy_residual) < 1e-5
+    again = atpid.simulate(plant, **CASE_1, t_end=5.0)
+    np.testing.assert_array_equal(whole.knots_y, again.knots_y)
+    first = atpid.simulate(plant, **CASE_1, t_end=2.5)
+    second = atpid.simulate(plant, **CASE_1, t_end=5.0, state=first.final_state, t0=first.t_end)
+    chained = np.concatenate([first.impact_times, second.impact_times])
+    np.testing.assert_allclose(chained, whole.impact_times, atol=1e-6)
+
+
+def test_the_heavy_chaotic_case_stays_with_the_reference_as_long_as_dp5():
+    plant = atpid.Plant(grain_mass=0.3)
+    height = atpid.predict_height(plant, atpid.simplified_amplitude(plant, 0.09))
+    t_ref, y_ref, _ = reference.solve_scipy(
+        plant, 0.09, height, 6.0, method="DOP853", rtol=1e-10, atol=1e-12, events=True
+    )
+
+    def within_1mm(method):
+        run = atpid.simulate(plant, 0.09, height, 6.0, solver=atpid.SolverSettings(method=method))
+        off = np.abs(run.at(t_ref)[:, 0] - y_ref[:, 0]) > 1e-3
+        return t_ref[np.argmax(off)] if off.any() else 6.0
+
+    assert within_1mm("flight") >= within_1mm("dp5") - 0.05
+
+
+def test_an_unknown_method_is_refused():
+    with pytest.raises(ValueError, match=r"sim.method='rk4': must be one of flight, dp5"):
+        atpid.SolverSettings(method="rk4")

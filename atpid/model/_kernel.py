@@ -186,24 +186,39 @@ def _energy(t, y, mode, p, h):
     return e
 
 
+_ZERO = (0.0,) * 10
+
+
 @nb.njit(cache=True, inline="always")
-def _step(t, y, f0, hs, mode, p, h0, hdot, t0):
-    """One Dormand-Prince step of size hs: (y_new, f_new, scaled error norm; <= 1 accepts)."""
-    k2 = _rhs(t + _C2 * hs, _madd(y, hs * _A21, f0), mode, p, h0, hdot, t0)
+def _drv(x, y, mode, p, h0, hdot, t0, t_on, clock):
+    """The derivative in a step's clock: time x = t (``clock`` False), or the contact clock
+    sigma, t = t_on + sigma^4, from a contact's onset: there the Hertz damping's overlap^(1/4),
+    which grows like (t - t_on)^(1/4), is smooth, and the steps need not shrink onto the onset."""
+    if not clock:
+        return _rhs(x, y, mode, p, h0, hdot, t0)
+    x3 = x * x * x
+    return _madd(_ZERO, 4.0 * x3, _rhs(t_on + x3 * x, y, mode, p, h0, hdot, t0))
+
+
+@nb.njit(cache=True, inline="always")
+def _step(t, y, f0, hs, mode, p, h0, hdot, t0, t_on, clock):
+    """One Dormand-Prince step of size hs in the clock t (``clock`` False) or sigma (``_drv``):
+    (y_new, f_new, scaled error norm; <= 1 accepts)."""
+    k2 = _drv(t + _C2 * hs, _madd(y, hs * _A21, f0), mode, p, h0, hdot, t0, t_on, clock)
     s = _madd(_madd(y, hs * _A31, f0), hs * _A32, k2)
-    k3 = _rhs(t + _C3 * hs, s, mode, p, h0, hdot, t0)
+    k3 = _drv(t + _C3 * hs, s, mode, p, h0, hdot, t0, t_on, clock)
     s = _madd(_madd(_madd(y, hs * _A41, f0), hs * _A42, k2), hs * _A43, k3)
-    k4 = _rhs(t + _C4 * hs, s, mode, p, h0, hdot, t0)
+    k4 = _drv(t + _C4 * hs, s, mode, p, h0, hdot, t0, t_on, clock)
     s = _madd(_madd(_madd(_madd(y, hs * _A51, f0), hs * _A52, k2), hs * _A53, k3), hs * _A54, k4)
-    k5 = _rhs(t + _C5 * hs, s, mode, p, h0, hdot, t0)
+    k5 = _drv(t + _C5 * hs, s, mode, p, h0, hdot, t0, t_on, clock)
     s = _madd(
         _madd(_madd(_madd(_madd(y, hs * _A61, f0), hs * _A62, k2), hs * _A63, k3), hs * _A64, k4),
         hs * _A65,
         k5,
     )
-    k6 = _rhs(t + hs, s, mode, p, h0, hdot, t0)
+    k6 = _drv(t + hs, s, mode, p, h0, hdot, t0, t_on, clock)
     y1 = _madd(_madd(_madd(_madd(_madd(y, hs * _B1, f0), hs * _B3, k3), hs * _B4, k4), hs * _B5, k5), hs * _B6, k6)
-    f1 = _rhs(t + hs, y1, mode, p, h0, hdot, t0)
+    f1 = _drv(t + hs, y1, mode, p, h0, hdot, t0, t_on, clock)
     e = _madd(_madd(_madd((0.0,) * 10, hs * _E1, f0), hs * _E3, k3), hs * _E4, k4)
     e = _madd(_madd(_madd(e, hs * _E5, k5), hs * _E6, k6), hs * _E7, f1)
     rtol, atol = p[P_RTOL], p[P_ATOL]
@@ -225,6 +240,16 @@ def _step(t, y, f0, hs, mode, p, h0, hdot, t0):
         # the motion is free, but the elastic energy it released still has to be resolved.
         e_tol = rtol * p[P_ESCALE]
         err = max(err, abs(e[4]) / e_tol, abs(e[5]) / e_tol, abs(e[6]) / e_tol, abs(e[7]) / e_tol)
+        if p[P_METHOD] == FLIGHT:
+            # the overlap and its rate to rtol of their own size (a resting grain's overlap is
+            # ~1 um, below rtol of the positions): the same error in both bodies cancels
+            xi0, xi1 = y[0] - y[2], y1[0] - y1[2]
+            rate0, rate1 = y[1] - y[3], y1[1] - y1[3]
+            err = max(
+                err,
+                abs(e[0] - e[2]) / (atol + rtol * max(abs(xi0), abs(xi1))),
+                abs(e[1] - e[3]) / (atol + rtol * max(abs(rate0), abs(rate1))),
+            )
     return y1, f1, err
 
 
@@ -292,6 +317,44 @@ def _find_event(y, f0, y1, f1, hs, mode, h_start, hdot, two_r):
                     break
                 lo = s_j
     return event_wall, event_s
+
+
+@nb.njit(cache=True)
+def _grip(wall, y0, f0, y1, f1, hs, s, p, h, two_r):
+    """The sign of a wall's contact force at fraction s of a step on a still ceiling at height h:
+    kc xi^(5/4) + cc xi' > 0 while it pushes (Eq. 29 over xi^(1/4)); -1 once the gap is open."""
+    xs = _hermite(y0[0], f0[0], y1[0], f1[0], hs, s)
+    xg = _hermite(y0[2], f0[2], y1[2], f1[2], hs, s)
+    vs = _hermite(y0[1], f0[1], y1[1], f1[1], hs, s)
+    vg = _hermite(y0[3], f0[3], y1[3], f1[3], hs, s)
+    if wall == 0:
+        xi, rate = xs - xg, vs - vg
+    else:
+        xi, rate = xg + two_r - xs - h, vg - vs
+    if xi <= 0.0:
+        return -1.0
+    return p[P_KC] * xi * math.sqrt(math.sqrt(xi)) + p[P_CC] * rate
+
+
+@nb.njit(cache=True)
+def _find_kink(wall, y0, f0, y1, f1, hs, p, h, two_r):
+    """Fraction of a step at which a wall's contact force falls to zero with the bodies still
+    overlapping (the force may not pull: from there the motion is free), or 2.0."""
+    if (
+        _grip(wall, y0, f0, y1, f1, hs, 0.0, p, h, two_r) <= 0.0
+        or _grip(wall, y0, f0, y1, f1, hs, 1.0, p, h, two_r) >= 0.0
+    ):
+        return 2.0
+    lo, hi = 0.0, 1.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if _grip(wall, y0, f0, y1, f1, hs, mid, p, h, two_r) > 0.0:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo < 1e-13:
+            break
+    return hi
 
 
 @nb.njit(cache=True)
@@ -524,12 +587,16 @@ def _safe(gap, rate, curv, bound_a, bound_j, span):
         if _cubic(c0, c1, c2, c3, hi) > 0.0:
             lo = hi
             continue
-        for _ in range(50):  # bisection on the monotone piece, keeping the positive side
-            mid = 0.5 * (lo + hi)
-            if _cubic(c0, c1, c2, c3, mid) > 0.0:
-                lo = mid
+        c_lo, c_hi = _cubic(c0, c1, c2, c3, lo), _cubic(c0, c1, c2, c3, hi)
+        for _ in range(8):  # false position on the monotone piece, keeping the positive side
+            mid = lo + (hi - lo) * c_lo / (c_lo - c_hi)
+            if not lo < mid < hi:
+                mid = 0.5 * (lo + hi)
+            c_mid = _cubic(c0, c1, c2, c3, mid)
+            if c_mid > 0.0:
+                lo, c_lo = mid, c_mid
             else:
-                hi = mid
+                hi, c_hi = mid, c_mid
             if hi - lo <= 1e-12 * hi:
                 break
         return max(safe, lo)
@@ -679,6 +746,11 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
     steps = 0
     status = OK
 
+    clock = False  # stepping a contact in sigma, t = t_on + sigma^4 (method FLIGHT, still ceiling)
+    t_on = 0.0
+    hsg = 0.0  # the sigma step
+    tau_max = 0.0  # the contact clock's span: then time again (a grain resting on a wall)
+    kinked = False  # this contact's force has fallen to zero once already
     while True:
         h_now, hdot = _height(bt, bh, t)
         # Closed damper: the grain is locked when the ceiling sits at 2r and does not rise.
@@ -689,6 +761,7 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
             y = _with(y, y[0], v, v, y[6])
             mode = LOCKED
             y = _with(y, y[2], y[1], y[3], y[6] + e_before - _energy(t, y, mode, p, h_now))
+            clock = False
         elif (mode & LOCKED) and not want_lock:
             mode = FLOOR  # released resting on the floor
             y = _with(y, y[0], y[1], y[1], y[6])
@@ -700,6 +773,11 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
         if t >= t_end:
             break
         t_stop = min(t_end, _next_break(bt, t))
+        if clock and hdot != 0.0:  # the ceiling starts to move: time again
+            clock = False
+        if clock:
+            x = math.sqrt(math.sqrt(t - t_on))
+            f0 = _madd(_ZERO, 4.0 * x * x * x, f0)
         event_wall = -1
         fly = flight and (mode == 0 or mode & LOCKED) and lin[1 if mode & LOCKED else 0, L_CLOSED] > 0.0
         if fly:
@@ -715,45 +793,95 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
             if steps > max_steps:
                 status = STEP_LIMIT
                 break
-            hs = min(hs, p[P_HMAX])
-            last = t + hs >= t_stop - 1e-12 * max(1.0, abs(t_stop))
+            if clock:
+                x_stop = math.sqrt(math.sqrt(t_stop - t_on))
+                hx = hsg
+            else:
+                x, x_stop = t, t_stop
+                hs = min(hs, p[P_HMAX])
+                hx = hs
+            last = x + hx >= x_stop - 1e-12 * max(1.0, abs(x_stop))
             if last:
-                hs = t_stop - t
-            y1, f1, err = _step(t, y, f0, hs, mode, p, h_now, hdot, t_piece)
+                hx = x_stop - x
+            y1, f1, err = _step(x, y, f0, hx, mode, p, h_now, hdot, t_piece, t_on, clock)
             h_start = h_now + hdot * (t - t_piece)
             finite = math.isfinite(y1[0]) and math.isfinite(y1[1]) and math.isfinite(y1[2]) and math.isfinite(y1[3])
             if not finite or err > 1.0:
-                if not finite and hs < 1e-12:
+                if not finite and hx < 1e-12:
                     status = NON_FINITE
                     break
-                hs *= max(0.2, 0.9 * math.exp(-0.2 * math.log(err))) if finite else 0.1
-                if hs < 1e-14 * max(1.0, abs(t)):
-                    status = STEP_TOO_SMALL
-                    break
+                hx *= max(0.2, 0.9 * math.exp(-0.2 * math.log(err))) if finite else 0.1
+                if clock:
+                    hsg = hx
+                else:
+                    hs = hx
+                    if hs < 1e-14 * max(1.0, abs(t)):
+                        status = STEP_TOO_SMALL
+                        break
                 continue
             event_s = 2.0
             if not (mode & LOCKED):
-                event_wall, event_s = _find_event(y, f0, y1, f1, hs, mode, h_start, hdot, two_r)
-            if event_wall < 0:
+                event_wall, event_s = _find_event(y, f0, y1, f1, hx, mode, h_start, hdot, two_r)
+            kink_s = 2.0
+            if flight and not kinked and hdot == 0.0 and (mode == FLOOR or mode == CEILING):
+                kink_s = _find_kink(0 if mode == FLOOR else 1, y, f0, y1, f1, hx, p, h_start, two_r)
+            if event_wall < 0 and kink_s > 1.0:
                 fac = 5.0 if err < 1e-10 else min(5.0, max(0.2, 0.9 * math.exp(-0.2 * math.log(err))))
-                t = t_stop if last else t + hs
+                x_new = x_stop if last else x + hx
+                t = t_stop if last else (t_on + x_new * x_new * x_new * x_new if clock else x_new)
                 y = _phase(p, t, y1)
                 f0 = f1
-                hs *= fac
+                hx *= fac
+                if clock:
+                    hsg = hx
+                    if not last:
+                        f_t = _madd(_ZERO, 0.25 / (x_new * x_new * x_new), f1)
+                        if t - t_on > tau_max:  # a long contact: time again
+                            clock = False
+                            f0 = f_t
+                            hs = 4.0 * x_new * x_new * x_new * hx
+                        x = x_new
+                else:
+                    hs = hx
+                    f_t = f1
                 if last:
                     break
+                kt, ky, kf, km = _store(kt, ky, kf, km, n, t, y, f_t, mode)
+                n += 1
+                continue
+            if kink_s < event_s:  # the force has fallen to zero: a knot there, then time again
+                y1, f1, _ = _step(x, y, f0, hx * kink_s, mode, p, h_now, hdot, t_piece, t_on, clock)
+                x_new = x + hx * kink_s
+                if clock:
+                    t = t_on + x_new * x_new * x_new * x_new
+                    hs = 4.0 * x_new * x_new * x_new * hx * (1.0 - kink_s)
+                    clock = False
+                else:
+                    t = x_new
+                    hs = max(hx * (1.0 - kink_s), 1e-3 * hx)
+                y = _phase(p, t, y1)
+                f0 = _rhs(t, y, mode, p, h_now, hdot, t_piece)
+                kinked = True  # once a contact: the rest is left to the step control
                 kt, ky, kf, km = _store(kt, ky, kf, km, n, t, y, f0, mode)
                 n += 1
                 continue
             # Re-take the step up to the event.
-            y1, f1, _ = _step(t, y, f0, hs * event_s, mode, p, h_now, hdot, t_piece)
-            t_ev = t + hs * event_s
+            y1, f1, _ = _step(x, y, f0, hx * event_s, mode, p, h_now, hdot, t_piece, t_on, clock)
+            if clock:
+                x_new = x + hx * event_s
+                t_ev = t_on + x_new * x_new * x_new * x_new
+                f1 = _madd(_ZERO, 0.25 / (x_new * x_new * x_new), f1)
+                hs = 4.0 * x_new * x_new * x_new * hx
+                clock = False
+            else:
+                t_ev = t + hs * event_s
             y1 = _phase(p, t_ev, y1)
-            h_ev = h_start + hdot * (hs * event_s)
+            h_ev = h_start + hdot * (hx * event_s)
             break
         if status != OK:
             break
         if event_wall >= 0:  # switch the wall's contact state at t_ev
+            kinked = False
             kt, ky, kf, km = _store(kt, ky, kf, km, n, t_ev, y1, f1, mode)
             n += 1
             e_before = _energy(t_ev, y1, mode, p, h_ev)
@@ -785,6 +913,12 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                 open_imp[event_wall] = n_imp
                 n_imp += 1
                 hs = min(hs, _contact_step(p, abs(rate)))
+                if flight and hdot == 0.0 and (mode == FLOOR or mode == CEILING):
+                    # one wall in contact under a still ceiling: step the contact in its clock
+                    clock = True
+                    t_on = t_ev
+                    hsg = math.sqrt(math.sqrt(hs))
+                    tau_max = 4.0 * hs / p[P_CONTACT_FRAC]  # four Hertz contact times
             # The snap moved the grain by the root's tolerance: book its energy as contact loss.
             y = _with(y1, y1[2], y1[1], y1[3], y1[6] + e_before - _energy(t_ev, y1, mode, p, h_ev))
             t = t_ev

@@ -1,18 +1,76 @@
-"""Section "integrator": the Complex Model's integrator against scipy's LSODA and a fixed-step RK4."""
+"""Section "integrator": the Complex Model's integrator (closed-form flight, the default; and
+Dormand-Prince everywhere, ``sim.method=dp5``) against the integrator as it was before the
+closed form (its kernel loaded from git), scipy's LSODA and RK45, and a fixed-step RK4."""
 
 from __future__ import annotations
 
+import importlib.util
+import statistics
 import subprocess
 import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
 import atpid
 from atpid.decision.objective import steady_amplitude
+from atpid.model import complex as complex_model
 from atpid.model import reference
 from pipelines.benchmark import median_time, section, table
 
-# --- integrator ---------------------------------------------------------------------------
+# the integrator before the closed form, as committed: the baseline "today's integrator"
+BEFORE = "ca636b1"
+REPO = Path(__file__).resolve().parents[2]
+TIGHT = atpid.SolverSettings(method="dp5", rtol=1e-11, atol=1e-14)
+METHODS = ("flight", "dp5")
+
+
+def interleaved_medians(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
+    """Median time of each function, their runs interleaved so that the machine's load falls on
+    all alike (this machine is shared)."""
+    times: dict[str, list[float]] = {name: [] for name in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            start = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - start)
+    return {name: statistics.median(t) for name, t in times.items()}
+
+
+def _kernel_before():
+    """The kernel module at ``BEFORE``, loaded from git under its own name (None without git)."""
+    try:
+        source = subprocess.run(
+            ["git", "show", f"{BEFORE}:atpid/model/_kernel.py"], cwd=REPO, capture_output=True, text=True, check=True
+        ).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    folder = Path(tempfile.mkdtemp(prefix="atpid-kernel-before-"))
+    path = folder / "kernel_before.py"
+    path.write_text(source)
+    spec = importlib.util.spec_from_file_location("kernel_before", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _kernel_call(kernel, plant, amplitude, height, t_end, method):
+    """The bare kernel call of ``simulate`` (packing and integration, no Trajectory): the like
+    for like comparison with the kernel before."""
+    f = plant.resonance_hz
+    speed = max(2 * np.pi * f * complex_model.closed_amplitude(plant, amplitude, f), 1e-3)
+    p = complex_model.pack_parameters(plant, amplitude, f, atpid.SolverSettings(method=method), speed)
+    p = p[: kernel.N_PARAMS]
+    y0 = plant.rest_state()
+    y = np.zeros(8)
+    y[:4] = y0
+    mode = complex_model.contact_mode(plant, y0, height)
+    bt, bh = np.array([0.0]), np.array([height])
+    capacity = int(max(256, t_end * 1000))
+    return lambda: kernel.integrate(p, y, mode, 0.0, float(t_end), 1e-4, bt, bh, 5_000_000, capacity)
 
 
 def _amplitude_on_samples(t: np.ndarray, x: np.ndarray, period: float) -> float:
@@ -39,15 +97,24 @@ def _cold_start() -> tuple[float, float]:
     return imp, first
 
 
-def _integrator_case(label, plant, amplitude, height, t_end, repeats, rk4=True):
+def _fidelity(run, tight, until: float) -> tuple[str, str]:
+    """Largest position difference (m, both bodies) from the tight run up to ``until`` s, and
+    of the impact times there (s); "n/a" when the impact counts differ by then."""
+    t = np.linspace(run.t0, until, 20001)
+    dx = np.abs(run.at(t)[:, [0, 2]] - tight.at(t)[:, [0, 2]]).max()
+    mine, theirs = run.impact_times[run.impact_times <= until], tight.impact_times[tight.impact_times <= until]
+    dt = f"{np.abs(mine - theirs).max():.1e}" if len(mine) == len(theirs) and len(mine) else "n/a"
+    return f"{dx:.1e}", dt
+
+
+def _integrator_case(label, plant, amplitude, height, t_end, repeats, before, until, rk4=True):
     period = 1 / plant.resonance_hz
     t_ref, y_ref, onsets = reference.solve_scipy(
         plant, amplitude, height, t_end, method="DOP853", rtol=1e-10, atol=1e-12, events=True
     )
-    # the reference's steady amplitude, on a continuous solution at a tolerance as tight
-    tight = atpid.simulate(plant, amplitude, height, t_end, solver=atpid.SolverSettings(rtol=1e-11, atol=1e-13))
+    # the steady amplitude and the fidelity measures on a continuous solution at rtol 1e-11
+    tight = atpid.simulate(plant, amplitude, height, t_end, solver=TIGHT)
     ref_amp = steady_amplitude(tight)
-    n_ref = len(onsets)
     rows = []
 
     def agrees_until(t, x):
@@ -55,29 +122,49 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, rk4=True):
         off = np.abs(np.interp(t_ref, t, x) - y_ref[:, 0]) > 1e-3
         return f"{t_ref[np.argmax(off)]:.2f}" if off.any() else f"{t_end:g} (whole run)"
 
-    def row(name, seconds, amp, n_imp, until, note=""):
+    def row(name, seconds, amp, n_imp, until_1mm, fidelity=("", ""), note=""):
+        per_impact = f"{1e6 * seconds / n_imp:.1f}" if n_imp else ""
         rows.append(
             [
                 name,
-                f"{1e3 * seconds:.2f}",
+                f"{1e3 * seconds:.3f}",
+                per_impact,
                 f"{amp:.5f}",
                 f"{100 * (amp / ref_amp - 1):+.3f}",
                 n_imp,
-                until,
+                *fidelity,
+                until_1mm,
                 note,
             ]
         )
 
-    atpid.simulate(plant, amplitude, height, t_end)  # warm-up (JIT / cache load)
-    t_atpid, tr = median_time(lambda: atpid.simulate(plant, amplitude, height, t_end), repeats)
-    row(
-        "atpid.simulate (DP5 + events, rtol 1e-5)",
-        t_atpid,
-        steady_amplitude(tr),
-        len(tr.impacts),
-        agrees_until(t_ref, tr.at(t_ref)[:, 0]),
-    )
-    times = {"atpid": t_atpid}
+    solvers = {m: atpid.SolverSettings(method=m) for m in METHODS}
+    runs = {m: atpid.simulate(plant, amplitude, height, t_end, solver=s) for m, s in solvers.items()}  # warm-up
+    fns = {m: (lambda s=s: atpid.simulate(plant, amplitude, height, t_end, solver=s)) for m, s in solvers.items()}
+    kernels = {f"kernel {m}": _kernel_call(complex_model.K, plant, amplitude, height, t_end, m) for m in METHODS}
+    if before is not None:
+        kernels[f"kernel at {BEFORE}"] = _kernel_call(before, plant, amplitude, height, t_end, "dp5")
+    for fn in kernels.values():
+        fn()  # compile or load
+    times = interleaved_medians({**fns, **kernels}, repeats)
+    names = {
+        "flight": "atpid.simulate, closed-form flight (default), rtol 1e-5",
+        "dp5": "atpid.simulate, sim.method=dp5, rtol 1e-5",
+    }
+    for m in METHODS:
+        tr = runs[m]
+        row(
+            names[m],
+            times[m],
+            steady_amplitude(tr),
+            len(tr.impacts),
+            agrees_until(t_ref, tr.at(t_ref)[:, 0]),
+            _fidelity(tr, tight, until),
+            f"{tr.n_steps} steps",
+        )
+    for name in kernels:
+        n_imp = len(runs["dp5" if name.endswith(BEFORE) else name.split()[-1]].impacts)
+        row(f"{name} (the kernel call alone)", times[name], np.nan, n_imp, "", note="bare kernel: packing + integrate")
     for method in ("LSODA", "RK45"):
         secs, (t, y, _) = median_time(
             lambda m=method: reference.solve_scipy(plant, amplitude, height, t_end, method=m, rtol=1e-6),
@@ -90,7 +177,7 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, rk4=True):
             _amplitude_on_samples(t, y[:, 0], period),
             _onsets_on_samples(plant, y, height),
             agrees_until(t, y[:, 0]),
-            f"{len(t)} steps",
+            note=f"{len(t)} steps",
         )
     if rk4:
         reference.solve_rk4(plant, amplitude, height, 0.01)  # compile
@@ -104,38 +191,77 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, rk4=True):
             agrees_until(t, y[:, 0]),
         )
     rows.append(
-        [
-            "reference: scipy DOP853 rtol 1e-10 + events",
-            "",
-            f"{ref_amp:.5f}",
-            "",
-            n_ref,
-            "",
-            "amplitude on atpid's rtol 1e-11 dense output",
-        ]
+        ["reference: scipy DOP853 rtol 1e-10 + events", "", "", f"{ref_amp:.5f}", "", len(onsets), "", "", "", ""]
     )
     header = [
         "solver",
         "median ms",
+        "µs per impact",
         "steady amplitude (m)",
         "vs ref. %",
         "impacts",
+        f"max position error to {until:g} s (m)",
+        f"max impact-time error to {until:g} s (s)",
         "within 1 mm until (s)",
         "note",
     ]
+    for r in rows:  # the kernel-only rows have no amplitude of their own
+        r[3:5] = ["", ""] if r[3] == "nan" else r[3:5]
     text = f"**{label}**\n\n" + table(header, rows) + "\n\n"
+    flight = times["flight"]
     ratios = [
-        f"LSODA / atpid = **{times['LSODA'] / t_atpid:.0f}×**",
-        f"RK45 / atpid = {times['RK45'] / t_atpid:.0f}×",
+        f"LSODA / flight = **{times['LSODA'] / flight:.0f}×**",
+        f"RK45 / flight = {times['RK45'] / flight:.0f}×",
+        f"dp5 / flight = **{times['dp5'] / flight:.2f}×**",
+        f"kernel dp5 / kernel flight = {times['kernel dp5'] / times['kernel flight']:.2f}×",
     ]
+    if before is not None:
+        ratios.append(
+            f"kernel at {BEFORE} / kernel flight = **{times[f'kernel at {BEFORE}'] / times['kernel flight']:.2f}×**"
+        )
     if rk4:
-        ratios.append(f"RK4 / atpid = **{times['RK4'] / t_atpid:.0f}×**")
+        ratios.append(f"RK4 / flight = **{times['RK4'] / flight:.0f}×**")
     return text + "Speed-up: " + ", ".join(ratios) + "\n"
+
+
+def _decisions(repeats: int) -> str:
+    """One decision from the learned start and from the PCA loop, on one core, per integrator."""
+    points = [(0.1, 0.02), (0.3, 0.09), (0.1, 0.005), (0.2, 0.05)]
+    rows = []
+    for start in ("learned", "pca"):
+        fns = {}
+        for method in METHODS:
+            settings = atpid.DecisionSettings(
+                atpid.PCASettings(start=start), solver=atpid.SolverSettings(method=method)
+            )
+            for mu, amp in points:
+                plant = atpid.Plant(grain_mass=mu)
+                fns[(method, mu, amp)] = lambda p=plant, a=amp, s=settings: atpid.optimise_height(p, a, s)
+        for fn in fns.values():
+            fn()  # warm-up
+        times = interleaved_medians(fns, repeats)
+        for mu, amp in points:
+            cms = {m: fns[(m, mu, amp)]().cm_runs for m in METHODS}
+            rows.append(
+                [
+                    start,
+                    f"{mu:g}",
+                    f"{amp:g}",
+                    *(f"{1e3 * times[(m, mu, amp)]:.1f}" for m in METHODS),
+                    f"{times[('dp5', mu, amp)] / times[('flight', mu, amp)]:.2f}",
+                    f"{cms['flight']} / {cms['dp5']}",
+                ]
+            )
+    header = ["start", "mu", "A (m)", "flight ms", "dp5 ms", "dp5 / flight", "CM runs (flight / dp5)"]
+    return (
+        "**One decision (`optimise_height`), one core, median of interleaved repeats**\n\n" + table(header, rows) + "\n"
+    )
 
 
 @section("integrator")
 def bench_integrator(args) -> str:
-    parts = ["## Complex Model integrator (issue: Foundation)\n"]
+    parts = ["## Complex Model integrator (issues: Foundation; Free flight in closed form)\n"]
+    before = _kernel_before()
     case1 = atpid.Plant(grain_mass=0.1)
     parts.append(
         _integrator_case(
@@ -145,6 +271,8 @@ def bench_integrator(args) -> str:
             0.3922,
             5.0,
             args.repeats,
+            before,
+            until=5.0,
         )
     )
     heavy = atpid.Plant(grain_mass=0.3)
@@ -157,7 +285,24 @@ def bench_integrator(args) -> str:
             h_pred,
             10.0,
             max(3, args.repeats // 3),
+            before,
+            until=1.0,
             rk4=not args.quick,
+        )
+    )
+    small = atpid.Plant(grain_mass=0.1)
+    h_small = atpid.predict_height(small, atpid.simplified_amplitude(small, 0.005))
+    parts.append(
+        _integrator_case(
+            f"Small amplitude: A = 0.005 m, mu = 0.1, h = h_pred = {h_small:.4f} m, 10 s",
+            small,
+            0.005,
+            h_small,
+            10.0,
+            max(3, args.repeats // 3),
+            before,
+            until=2.0,
+            rk4=False,
         )
     )
     parts.append(
@@ -165,12 +310,17 @@ def bench_integrator(args) -> str:
         "so any two solvers (the reference at rtol 1e-10 against itself at 1e-11 included) part by 1 mm "
         "after a few seconds and the last-two-period amplitude is one draw of a fluctuating quantity. "
         "There the speed and the time the solvers stay within 1 mm of the reference are the comparison, "
-        "not the amplitude.\n"
+        "not the amplitude; the position and impact-time errors are taken over its first second only. "
+        "The errors are against atpid at rtol 1e-11 under `sim.method=dp5` (the same model; the scipy "
+        "reference agrees with it to its own tolerance). The kernel rows time the bare integration "
+        f"(the knot store of the kernel at {BEFORE} cost ~190 ns a call, more than a Dormand-Prince step: "
+        "it is inlined now, which the dp5 kernel row shares).\n"
     )
+    parts.append(_decisions(max(3, args.repeats // 3)))
     imports, first = _cold_start()
     parts.append(
         f"Cold start in a fresh process with numba's cache warm: `import atpid` {imports:.2f} s, "
         f"first `simulate` of case 1 {first:.2f} s (the first run after a change of the kernel compiles "
-        "it, about 10-20 s, once).\n"
+        "it, about 20-30 s, once).\n"
     )
     return "\n".join(parts)

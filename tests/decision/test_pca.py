@@ -77,8 +77,10 @@ def test_case_1_reproduces_the_paper(case_1, case_1_paper):
         assert result.h_opt == pytest.approx(0.3922, rel=0.02)
         assert result.x_ud == pytest.approx(0.4448, rel=1e-3)
         assert result.criteria_at_h_opt
-    # with the paper's tuning and measure, the paper-mode figures stay as they were published here
-    assert case_1_paper.h_opt == pytest.approx(0.3887, abs=5e-5)
+    # with the paper's tuning and measure, the paper-mode figures: the converged height (0.38893
+    # under either integrator at rtol 1e-9; Dormand-Prince through free flight gave 0.3887 at
+    # the default rtol, the closed-form flight gives 0.38892)
+    assert case_1_paper.h_opt == pytest.approx(0.3889, abs=5e-5)
     assert case_1_paper.efficiency_pct == pytest.approx(80.6, abs=0.05)
     assert case_1.efficiency_pct == pytest.approx(80.6, abs=0.5)
     assert "robust" in case_1.measure and "paper" in case_1_paper.measure

@@ -41,8 +41,10 @@ def test_case_1_follows_the_tight_reference(case_1):
     assert steady_amplitude(run) == pytest.approx(steady_amplitude(ref), rel=5e-4)
 
 
-def test_at_the_default_tolerance_flight_is_as_close_to_the_reference_as_dp5(case_1):
-    """The contacts, stepped by Dormand-Prince in both, set the error at rtol 1e-5."""
+def test_at_the_default_tolerance_flight_is_closer_to_the_reference_than_dp5(case_1):
+    """At rtol 1e-5 the contacts set the error: stepped in the contact clock, with the overlap
+    resolved to rtol of itself, they put the run within 3 um and 1 us of the reference over
+    5 s, where Dormand-Prince through the onset's singularity is 2e-5 m and 1.3e-5 s off."""
     plant, ref = case_1
     errors = {}
     for method in ("flight", "dp5"):
@@ -50,7 +52,33 @@ def test_at_the_default_tolerance_flight_is_as_close_to_the_reference_as_dp5(cas
         assert len(run.impact_times) == 51
         errors[method] = _agreement(run, ref, 5.0)
         assert steady_amplitude(run) == pytest.approx(steady_amplitude(ref), rel=5e-4)
-    assert errors["flight"][0] < 1.5 * errors["dp5"][0] and errors["flight"][1] < 1.5 * errors["dp5"][1], errors
+    dx, dt = errors["flight"]
+    assert dx < 3e-6 and dt < 1e-6, errors
+    assert 5 * dx < errors["dp5"][0] and 5 * dt < errors["dp5"][1], errors
+
+
+def test_a_single_impact_in_the_contact_clock_is_resolved_to_the_tolerance():
+    """A grain dropped on the floor of the still beam: its separation speed and contact time
+    against the rtol-1e-11 reference, at the default rtol 1e-5."""
+    plant = atpid.Plant(grain_mass=0.1)
+    x_s = -plant.beam_mass * plant.gravity / plant.stiffness
+    for speed in (0.3, 3.0):
+        state = [x_s, 0.0, x_s + 1e-4, -speed]
+        ref = atpid.simulate(plant, 0.0, 1.0, 0.004, state=state, solver=REFERENCE)
+        run = atpid.simulate(plant, 0.0, 1.0, 0.004, state=state)
+        (impact,), (exact,) = run.impacts.itertuples(), ref.impacts.itertuples()
+        assert impact.separation_speed == pytest.approx(exact.separation_speed, rel=1e-5)
+        assert impact.duration == pytest.approx(exact.duration, rel=1e-5)
+        assert abs(run.energy_residual) < 1e-4
+
+
+def test_an_undamped_beam_driven_at_its_resonance_is_stepped_by_dormand_prince():
+    """No periodic forced response exists (the motion grows like t sin): that mode falls back
+    to Dormand-Prince (the locked damper here: the same knots as sim.method=dp5)."""
+    plant = atpid.Plant(damping=0.0)
+    run = atpid.simulate(plant, 0.01, plant.closed_height, 2.0)
+    ref = atpid.simulate(plant, 0.01, plant.closed_height, 2.0, solver=atpid.SolverSettings(method="dp5"))
+    np.testing.assert_array_equal(run.knots_y, ref.knots_y)
 
 
 def test_converges_to_the_reference_as_the_tolerance_tightens(case_1):

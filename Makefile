@@ -84,7 +84,10 @@ paper: $(STAMP)
 # Beyond the paper: the design map (2,560 decisions over A, mu, g; ~4 min on two cores), a
 # predictor trained on it (data/sweeps/design_map/predictor.npz: the fit, and 200 held-out points
 # labelled by dense scans, ~5 min), and the paper's report with the map's figures.
+# The map's folder is made anew: a change of the code that changes the points' keys (a new
+# setting) would otherwise leave the old code's rows beside the new ones.
 design-map: $(STAMP)
+	rm -rf data/sweeps/design_map
 	$(PY) -m pipelines.sweep +experiment=design_map -m
 	$(PY) -m pipelines.studies.train_predictor data/sweeps/design_map
 	$(PY) -m pipelines.studies.paper --out reports/paper --design-map

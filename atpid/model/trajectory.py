@@ -40,6 +40,8 @@ def _impacts_frame(raw: np.ndarray) -> pd.DataFrame:
     floor = raw[:, K.I_WALL] == 0
     # the ceiling moves at v_s + dh/dt; the approach speed there is v_g - v_s - dh/dt
     wall_velocity = np.where(floor, raw[:, K.I_VS], raw[:, K.I_VG] - vin)
+    with np.errstate(divide="ignore", invalid="ignore"):  # a touch at zero speed has no restitution
+        restitution = np.where(vin > 0, vout / vin, np.nan)
     return pd.DataFrame(
         {
             "t": raw[:, K.I_T],
@@ -50,7 +52,7 @@ def _impacts_frame(raw: np.ndarray) -> pd.DataFrame:
             "wall_velocity": wall_velocity,
             "duration": raw[:, K.I_DUR],
             "separation_speed": vout,
-            "restitution": vout / vin,
+            "restitution": restitution,
         }
     )
 

@@ -81,6 +81,12 @@ def read_map(sweep_dir: Path):
     if "start" in table and (table.start.dropna() != "pca").any():
         raise ValueError("pca.start: the map has learned-start rows; train on the PCA's own decisions")
     nodes = table[table.status == "ok"].groupby(["amplitude", "grain_mass", "gravity"]).size()
+    if (nodes > 1).any() and "source_hash" in table and table.source_hash.nunique() > 1:
+        codes = ", ".join(sorted(table.source_hash.unique()))
+        raise ValueError(
+            f"the map holds rows of {table.source_hash.nunique()} code versions ({codes}): its points were "
+            "computed again after a change of the code; train on a map swept by one code (a fresh name=)"
+        )
     if (nodes > 1).any():
         (a, mu, g), n = next((k, v) for k, v in nodes.items() if v > 1)
         swept = sorted(k for k in given if k not in ("amplitude", "grain_mass", "gravity"))

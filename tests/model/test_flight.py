@@ -3,6 +3,7 @@
 far less than a knot spacing."""
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -218,3 +219,18 @@ def test_the_heavy_chaotic_case_stays_with_the_reference_as_long_as_dp5():
 def test_an_unknown_method_is_refused():
     with pytest.raises(ValueError, match=r"sim.method='rk4': must be one of flight, dp5"):
         atpid.SolverSettings(method="rk4")
+
+
+def test_a_touch_at_zero_speed_has_no_restitution():
+    """A contact that begins at zero approach speed (a grain settling onto a wall) is a row of
+    the impacts with restitution NaN, not a division by zero."""
+    from atpid.model import _kernel as K
+    from atpid.model.trajectory import _impacts_frame
+
+    raw = np.full((2, K.N_IMPACT), 0.1)
+    raw[:, K.I_WALL] = 0
+    raw[1, K.I_VIN] = 0.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        restitution = _impacts_frame(raw).restitution.to_numpy()
+    assert restitution[0] == pytest.approx(1.0) and np.isnan(restitution[1])

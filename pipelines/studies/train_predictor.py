@@ -32,7 +32,7 @@ from omegaconf import OmegaConf
 import atpid
 from atpid.files import write_atomically
 from atpid.learned.labels import dense_label, evaluate, heldout_points
-from atpid.learned.predictor import KINDS, HeightPredictor
+from atpid.learned.predictor import AXES, KINDS, HeightPredictor
 from pipelines.engine.executors import kill_workers
 from pipelines.engine.exits import BadArgument, guarded
 from pipelines.engine.provenance import source_hash
@@ -46,6 +46,7 @@ LABEL_S = 0.8  # one dense label's cost on one core here, measured: 0.74-0.86 s 
 ESTIMATE_FROM = 500  # held-out counts from which the estimate is printed before the work
 SEED = 2026
 LABELS = "heldout.parquet"
+MAP_LABELS = "map_labels.parquet"  # --labels dense: every node's dense scan
 
 
 def read_map(sweep_dir: Path):
@@ -112,31 +113,42 @@ def _given(table: pd.DataFrame) -> dict[str, set[str]]:
 
 def labels(sweep_dir: Path, predictor, plant, count: int, seed: int, n_jobs: int = 2) -> pd.DataFrame:
     """The held-out points' dense-scan labels, computed once per code, count and seed."""
+    points = heldout_points(predictor.domain, count, seed)
+    return dense_labels(sweep_dir / LABELS, points, plant, f"{count} held-out points", {"seed": str(seed)}, n_jobs)
 
-    path = sweep_dir / LABELS
+
+def dense_labels(path: Path, points: pd.DataFrame, plant, what: str, key: dict[str, str], n_jobs: int) -> pd.DataFrame:
+    """Dense-scan labels of ``points`` (amplitude, grain_mass, gravity), cached in ``path``
+    and reused while the code and ``key`` are the same."""
     code = source_hash()
     cached = _cached(path)
-    if cached is not None:
-        if len(cached) == count and cached.attrs.get("seed") == str(seed) and cached.attrs.get("source") == code:
+    if cached is not None and len(cached) == len(points) and cached.attrs.get("source") == code:
+        if all(cached.attrs.get(k) == v for k, v in key.items()):
             return cached
-    points = heldout_points(predictor.domain, count, seed)
-    log.info(f"labelling {count} held-out points by dense scans on {n_jobs} cores ...")
+    log.info(f"labelling {what} by dense scans on {n_jobs} cores ...")
     jobs = (
         delayed(dense_label)(plant.replace(grain_mass=m, gravity=g), a)
         for a, m, g in zip(points.amplitude, points.grain_mass, points.gravity, strict=True)
     )
-
     try:
         frame = pd.DataFrame(Parallel(n_jobs=n_jobs)(jobs))
     except BaseException:  # Ctrl-C, SIGTERM: the workers go at once, leaving nothing behind
         kill_workers(get_reusable_executor())
         raise
     get_reusable_executor().shutdown(wait=True)  # joblib keeps its workers for a next call: none comes
-    frame.attrs.update(seed=str(seed), source=code)
+    frame.attrs.update(source=code, **key)
     buffer = io.BytesIO()
     frame.to_parquet(buffer)
     write_atomically(path, buffer.getvalue())
     return frame
+
+
+def map_labels(sweep_dir: Path, table: pd.DataFrame, plant, n_jobs: int = 2) -> pd.DataFrame:
+    """The map's nodes labelled by dense scans in place of its decisions: a table to fit on
+    (``h_opt`` is the dense scan's best height)."""
+    nodes = table[table.status == "ok"][list(AXES)].drop_duplicates().sort_values(list(AXES)).reset_index(drop=True)
+    frame = dense_labels(sweep_dir / MAP_LABELS, nodes, plant, f"the map's {len(nodes):,} nodes", {}, n_jobs)
+    return frame.assign(h_opt=frame.h_dense, status="ok")
 
 
 def _cached(path: Path) -> pd.DataFrame | None:
@@ -150,12 +162,14 @@ def _cached(path: Path) -> pd.DataFrame | None:
         return None
 
 
-def train(sweep_dir: Path, kind: str, count: int, seed: int, n_jobs: int = 2):
-    """Fit, label the held-out points, evaluate: the predictor with its held-out record."""
+def train(sweep_dir: Path, kind: str, count: int, seed: int, n_jobs: int = 2, dense: bool = False):
+    """Fit (on the map's decisions, or ``dense``: on every node's dense scan), label the
+    held-out points, evaluate: the predictor with its held-out record."""
 
     table, plant = read_map(sweep_dir)
     source = str(table.source_hash.iloc[0]) if "source_hash" in table else ""
-    predictor = HeightPredictor.fit(table, plant, kind=kind, source=source)
+    fit_on = map_labels(sweep_dir, table, plant, n_jobs) if dense else table
+    predictor = HeightPredictor.fit(fit_on, plant, kind=kind, source=source)
     if count:
         held = labels(sweep_dir, predictor, plant, count, seed, n_jobs)
         predictor.heldout = evaluate(predictor, held, plant, n_jobs=n_jobs)
@@ -186,6 +200,12 @@ def main(argv: list[str] | None = None) -> None:
         "--heldout", type=int, default=HELDOUT, help=f"held-out points, 0 to {HELDOUT_MAX:,} (default {HELDOUT})"
     )
     parser.add_argument("--seed", type=int, default=SEED, help="seed of the held-out points")
+    parser.add_argument(
+        "--labels",
+        default="decisions",
+        choices=("decisions", "dense"),
+        help="fit on the map's decisions (default) or on a dense scan of every node (~0.8 s a node on a core)",
+    )
     parser.add_argument("--out", type=Path, help="the predictor file (default: <map>/predictor.npz)")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
@@ -198,7 +218,9 @@ def main(argv: list[str] | None = None) -> None:
     if args.heldout >= ESTIMATE_FROM:
         minutes = args.heldout * LABEL_S / 2 / 60
         log.info(f"{args.heldout:,} held-out points: about {minutes:.0f} min of dense scans on 2 cores")
-    predictor = train(args.sweep_dir, args.kind, args.heldout, args.seed)
+    if args.labels == "dense":
+        log.info("--labels dense: every node of the map is labelled by a dense scan (cached in the map's folder)")
+    predictor = train(args.sweep_dir, args.kind, args.heldout, args.seed, dense=args.labels == "dense")
     out = predictor.save(out)
     size = out.stat().st_size / 1024
     log.info(f"predictor ({predictor.kind}) written to {out} ({size:.0f} kB), domain {predictor.domain}")

@@ -81,15 +81,17 @@ clean:
 paper: $(STAMP)
 	$(PY) -m pipelines.studies.paper --out reports/paper
 
-# Beyond the paper: the design map (2,560 decisions over A, mu, g; ~4 min on two cores), a
-# predictor trained on it (data/sweeps/design_map/predictor.npz: the fit, and 200 held-out points
-# labelled by dense scans, ~5 min), and the paper's report with the map's figures.
-# The map's folder is made anew: a change of the code that changes the points' keys (a new
-# setting) would otherwise leave the old code's rows beside the new ones.
+# Beyond the paper: the design map (2,560 decisions over A, mu, g; ~1 min on two cores), a
+# predictor fitted on a dense scan of every node (data/sweeps/design_map/predictor.npz; ~12 min
+# on two cores when the code has changed, the labels are cached per code) and judged on 200
+# held-out points labelled alike (~1.5 min), and the paper's report with the map's figures.
+# The map's rows are made anew (a change of the code that changes the points' keys would
+# otherwise leave the old code's rows beside the new ones); its cached labels are kept.
 design-map: $(STAMP)
-	rm -rf data/sweeps/design_map
+	find data/sweeps/design_map -mindepth 1 -maxdepth 1 ! -name map_labels.parquet ! -name heldout.parquet \
+		-exec rm -rf {} + 2>/dev/null || true
 	$(PY) -m pipelines.sweep +experiment=design_map -m
-	$(PY) -m pipelines.studies.train_predictor data/sweeps/design_map
+	$(PY) -m pipelines.studies.train_predictor data/sweeps/design_map --labels dense
 	$(PY) -m pipelines.studies.paper --out reports/paper --design-map
 
 # Ship the map's predictor as atpid's own (atpid/learned/predictors/paper.npz), then the report again:

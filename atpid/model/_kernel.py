@@ -449,14 +449,22 @@ N_LINEAR = L_NODES + 6 * 3
 def _propagator(alpha, w0sq, tau):
     """exp(M tau) of x'' + 2 alpha x' + w0^2 x = 0 for (x, v): any damping, under or over."""
     d = w0sq - alpha * alpha
+    if d < 0.0:  # overdamped: exp(-alpha tau) cosh and sinh as two decaying exponentials
+        b = math.sqrt(-d)
+        if b * tau < 1.0:  # cosh and sinh stay small (and sinh / b exact near critical damping)
+            e = math.exp(-alpha * tau)
+            ec = e * math.cosh(b * tau)
+            es = e * math.sinh(b * tau) / b
+        else:  # exp((b - alpha) tau) without cancellation, and no cosh to overflow
+            slow = math.exp(-w0sq / (alpha + b) * tau)
+            fast = math.exp(-(alpha + b) * tau)
+            ec = 0.5 * (slow + fast)
+            es = 0.5 * (slow - fast) / b
+        return ec + alpha * es, es, -w0sq * es, ec - alpha * es
     if d > 0.0:
         b = math.sqrt(d)
         c = math.cos(b * tau)
         s = math.sin(b * tau) / b
-    elif d < 0.0:
-        b = math.sqrt(-d)
-        c = math.cosh(b * tau)
-        s = math.sinh(b * tau) / b
     else:
         c = 1.0
         s = tau
@@ -483,8 +491,9 @@ def _linear(p):
         ps = (a * k * amp + b * b * amp) / det if closed and amp != 0.0 else 0.0
         pc = (a * b * amp - b * k * amp) / det if closed and amp != 0.0 else 0.0
         size = math.sqrt(ps * ps + pc * pc)
-        # cubic Hermite between knots errs by ~(omega h)^4 / 384 of the motion: keep it at rtol
-        omega = max(w, math.sqrt(w0sq))
+        # cubic Hermite between knots errs by ~(omega h)^4 / 384 of the motion: keep it at rtol,
+        # omega the fastest of the drive, the beam's own frequency and (overdamped) its fast decay
+        omega = max(w, math.sqrt(w0sq), alpha + math.sqrt(max(alpha * alpha - w0sq, 0.0)))
         h = min(p[P_HMAX], math.sqrt(math.sqrt(384.0 * p[P_RTOL])) / omega)
         out[row, L_ALPHA] = alpha
         out[row, L_W0SQ] = w0sq
@@ -699,6 +708,9 @@ def _fly(p, lin, t, y, mode, t_stop, h_at_t, hdot, kt, ky, kf, km, n, steps, max
             c0 = math.cos(w * t)
         x_before = x
         x, v, a = _beam(lin, row, w, s0, c0, xh, vh)
+        if not (math.isfinite(x) and math.isfinite(v)):
+            status = NON_FINITE
+            break
         if locked:
             xg += x - x_before
             vg = v

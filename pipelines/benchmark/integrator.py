@@ -26,6 +26,12 @@ BEFORE = "ca636b1"
 REPO = Path(__file__).resolve().parents[2]
 TIGHT = atpid.SolverSettings(method="dp5", rtol=1e-11, atol=1e-14)
 METHODS = ("flight", "dp5")
+# (label, mu, A (m), height (m; None: h_pred), run (s), fidelity measured up to (s), fewer repeats)
+CASES = [
+    ("Case 1", 0.1, 0.02, 0.3922, 5.0, 5.0, False),
+    ("Heavy case", 0.3, 0.09, None, 10.0, 1.0, True),
+    ("Small amplitude", 0.1, 0.005, None, 10.0, 2.0, True),
+]
 
 
 def interleaved_medians(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
@@ -262,49 +268,13 @@ def _decisions(repeats: int) -> str:
 def bench_integrator(args) -> str:
     parts = ["## Complex Model integrator (issues: Foundation; Free flight in closed form)\n"]
     before = _kernel_before()
-    case1 = atpid.Plant(grain_mass=0.1)
-    parts.append(
-        _integrator_case(
-            "Case 1: A = 0.02 m, mu = 0.1, h = 0.3922 m, 5 s from rest",
-            case1,
-            0.02,
-            0.3922,
-            5.0,
-            args.repeats,
-            before,
-            until=5.0,
-        )
-    )
-    heavy = atpid.Plant(grain_mass=0.3)
-    h_pred = atpid.predict_height(heavy, atpid.simplified_amplitude(heavy, 0.09))
-    parts.append(
-        _integrator_case(
-            f"Heavy case: A = 0.09 m, mu = 0.3, h = h_pred = {h_pred:.4f} m, 10 s",
-            heavy,
-            0.09,
-            h_pred,
-            10.0,
-            max(3, args.repeats // 3),
-            before,
-            until=1.0,
-            rk4=not args.quick,
-        )
-    )
-    small = atpid.Plant(grain_mass=0.1)
-    h_small = atpid.predict_height(small, atpid.simplified_amplitude(small, 0.005))
-    parts.append(
-        _integrator_case(
-            f"Small amplitude: A = 0.005 m, mu = 0.1, h = h_pred = {h_small:.4f} m, 10 s",
-            small,
-            0.005,
-            h_small,
-            10.0,
-            max(3, args.repeats // 3),
-            before,
-            until=2.0,
-            rk4=False,
-        )
-    )
+    for name, mu, amplitude, height, t_end, until, few in CASES:
+        plant = atpid.Plant(grain_mass=mu)
+        h = height or atpid.predict_height(plant, atpid.simplified_amplitude(plant, amplitude))
+        label = f"{name}: A = {amplitude:g} m, mu = {mu:g}, h = {'' if height else 'h_pred = '}{h:.4f} m, {t_end:g} s"
+        repeats = max(3, args.repeats // 3) if few else args.repeats
+        rk4 = name == "Case 1" or (name == "Heavy case" and not args.quick)
+        parts.append(_integrator_case(label, plant, amplitude, h, t_end, repeats, before, until=until, rk4=rk4))
     parts.append(
         "At h_pred the heavy case is in the irregular regime of the paper's Fig. 19: the motion is chaotic, "
         "so any two solvers (the reference at rtol 1e-10 against itself at 1e-11 included) part by 1 mm "

@@ -113,15 +113,13 @@ def test_the_shipped_predictor_is_small_and_records_the_paper_plant_and_its_doma
 
 def test_the_shipped_files_recorded_error_matches_a_recomputation():
     """Two of its held-out points, labelled again by dense scans and predicted again: the
-    numbers the file records. Its labels were made by Dormand-Prince through free flight
-    (``sim.method=dp5``), before the closed form: they are recomputed with that integrator."""
+    numbers the file records (labelled by the default integrator, closed-form flight)."""
     p = shipped_predictor()
     held = p.heldout.frame
-    labelled_by = atpid.DecisionSettings(solver=atpid.SolverSettings(method="dp5"))
     for i in (0, 1):
         row = held.iloc[i]
         plant = PAPER.replace(grain_mass=row.grain_mass, gravity=row.gravity)
-        label = dense_label(plant, row.amplitude, labelled_by)
+        label = dense_label(plant, row.amplitude)
         assert label["h_dense"] == pytest.approx(row.h_dense, rel=1e-9)
         assert label["x_dense"] == pytest.approx(row.x_dense, rel=1e-9)
         assert float(p.predict(row.amplitude, row.grain_mass, row.gravity)) == pytest.approx(row.h_predicted, rel=1e-12)

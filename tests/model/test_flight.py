@@ -234,3 +234,19 @@ def test_a_touch_at_zero_speed_has_no_restitution():
         warnings.simplefilter("error")
         restitution = _impacts_frame(raw).restitution.to_numpy()
     assert restitution[0] == pytest.approx(1.0) and np.isnan(restitution[1])
+
+
+@pytest.mark.parametrize("damping", [23.7, 50.0, 1e5])
+def test_critically_and_overdamped_beams_follow_the_reference(damping):
+    """The propagator holds under any damping: near critical (c = 2 sqrt(k m_s) = 23.6 N s/m),
+    overdamped, and so overdamped that cosh would overflow over one knot spacing."""
+    plant = atpid.Plant(damping=damping)
+    state = np.array([0.01, 0.5, 0.3, 0.0])
+    run = atpid.simulate(plant, 0.02, 4.0, 0.5, state=state)
+    ref = atpid.simulate(plant, 0.02, 4.0, 0.5, state=state, solver=REFERENCE)
+    assert run.ok and len(run.impact_times) == len(ref.impact_times)
+    t = np.linspace(0.0, 0.5, 2001)
+    # knots follow the fastest decay too, so the dense output between them holds to ~rtol
+    np.testing.assert_allclose(run.at(t)[:, [0, 2]], ref.at(t)[:, [0, 2]], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(run.impact_times, ref.impact_times, rtol=0, atol=3e-6)
+    assert np.all(np.isfinite(run.knots_y))

@@ -2,9 +2,11 @@
 report; at a small size, in this process."""
 
 import numpy as np
+import pandas as pd
 import pytest
 
 import atpid
+from atpid.learned.labels import dense_label
 from pipelines import report
 from pipelines.studies import train_predictor
 
@@ -75,3 +77,25 @@ def test_training_on_what_is_not_a_one_plant_map_is_refused(here, capsys):
         train_predictor.main(["nothing"])
     assert "sweep_dir='nothing': no such folder" in capsys.readouterr().err
     assert np.isfinite(atpid.predict_optimal_height(atpid.Plant(), 0.02))
+
+
+def test_a_predictor_fitted_on_dense_scans_of_the_nodes(here, caplog):
+    """``--labels dense``: each node labelled by a dense scan (cached in the map's folder and
+    reused), and the predictor reproduces those labels at the nodes."""
+    small = ["+experiment=design_map", "name=dense", "amplitude=0.02,0.04", "grain_mass=0.1,0.2", "gravity=0.0,9.81"]
+    assert here(*small) == 0
+    folder = here.dir("dense")
+    out = folder / "dense.npz"
+    train_predictor.main([str(folder), "--labels", "dense", "--heldout", "0", "--out", str(out)])
+    labels = pd.read_parquet(folder / train_predictor.MAP_LABELS)
+    assert len(labels) == 8 and labels.attrs["source"] == here.table("dense").source_hash.iloc[0]
+    predictor = atpid.HeightPredictor.load(out)
+    h = predictor.predict(labels.amplitude, labels.grain_mass, labels.gravity)
+    assert h == pytest.approx(labels.h_dense.to_numpy(), rel=1e-12)
+    node = labels.iloc[0]
+    plant = atpid.Plant(grain_mass=node.grain_mass, gravity=node.gravity, max_height=60.0)
+    assert node.h_dense == dense_label(plant, node.amplitude)["h_dense"]
+    caplog.clear()
+    with caplog.at_level("INFO", logger="atpid.train_predictor"):
+        train_predictor.main([str(folder), "--labels", "dense", "--heldout", "0", "--out", str(out)])
+    assert "labelling" not in caplog.text  # the cached labels, not a second scan

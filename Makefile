@@ -96,8 +96,11 @@ design-map: $(STAMP)
 
 # Ship the map's predictor as atpid's own (atpid/learned/predictors/paper.npz), then the report again:
 # the learned-start studies are keyed on the shipped file and rerun.
+# The learned-start study's rows of the file before are cleared (keyed on the file, they would
+# stay beside the new ones). Commit the new file before the report for clean revisions.
 predictor: design-map
 	cp data/sweeps/design_map/predictor.npz atpid/learned/predictors/paper.npz
+	rm -rf data/sweeps/schedule_learned
 	$(PY) -m pipelines.studies.paper --out reports/paper --design-map
 
 # The installed package outside the checkout: build the wheel, install it into a fresh venv, run

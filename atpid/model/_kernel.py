@@ -194,13 +194,12 @@ def _drv(x, y, mode, p, h0, hdot, t0, t_on, clock):
     """The derivative in a step's clock: time x = t (``clock`` False), or the contact clock
     sigma, t = t_on + sigma^4, from a contact's onset: there the Hertz damping's overlap^(1/4),
     which grows like (t - t_on)^(1/4), is smooth, and the steps need not shrink onto the onset."""
-    if not clock:
-        return _rhs(x, y, mode, p, h0, hdot, t0)
     x3 = x * x * x
-    return _madd(_ZERO, 4.0 * x3, _rhs(t_on + x3 * x, y, mode, p, h0, hdot, t0))
+    f = _rhs(t_on + x3 * x if clock else x, y, mode, p, h0, hdot, t0)
+    return _madd(_ZERO, 4.0 * x3, f) if clock else f
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def _step(t, y, f0, hs, mode, p, h0, hdot, t0, t_on, clock):
     """One Dormand-Prince step of size hs in the clock t (``clock`` False) or sigma (``_drv``):
     (y_new, f_new, scaled error norm; <= 1 accepts)."""

@@ -885,7 +885,7 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                 hs = 4.0 * x_new * x_new * x_new * hx
                 clock = False
             else:
-                t_ev = t + hs * event_s
+                t_ev = t + hx * event_s  # hx: the step as taken (cut at t_stop)
             y1 = _phase(p, t_ev, y1)
             h_ev = h_start + hdot * (hx * event_s)
             break

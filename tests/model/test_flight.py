@@ -250,3 +250,18 @@ def test_critically_and_overdamped_beams_follow_the_reference(damping):
     np.testing.assert_allclose(run.at(t)[:, [0, 2]], ref.at(t)[:, [0, 2]], rtol=0, atol=1e-6)
     np.testing.assert_allclose(run.impact_times, ref.impact_times, rtol=0, atol=3e-6)
     assert np.all(np.isfinite(run.knots_y))
+
+
+@pytest.mark.parametrize("method", ["flight", "dp5"])
+def test_breaks_of_the_schedule_do_not_move_the_impacts(method):
+    """A schedule's breaks cut steps short; a contact event inside a cut step is placed in the
+    cut step's own time: 100 still moves (to the same height) leave every impact where it was."""
+    plant = atpid.Plant(grain_mass=0.1)
+    breaks = atpid.HeightSchedule.constant(0.3922)
+    for k in range(100):
+        breaks = breaks.then(0.0137 + 0.0493 * k, 0.3922, 0.001)
+    solver = atpid.SolverSettings(method=method, rtol=1e-9, atol=1e-12)
+    plain = atpid.simulate(plant, 0.02, 0.3922, 5.0, solver=solver)
+    cut = atpid.simulate(plant, 0.02, breaks, 5.0, solver=solver)
+    assert len(cut.impact_times) == len(plain.impact_times)
+    np.testing.assert_allclose(cut.impact_times, plain.impact_times, rtol=0, atol=1e-7)

@@ -129,14 +129,15 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, before, un
         return f"{t_ref[np.argmax(off)]:.2f}" if off.any() else f"{t_end:g} (whole run)"
 
     def row(name, seconds, amp, n_imp, until_1mm, fidelity=("", ""), note=""):
+        """A table row; ``amp`` None for the kernel-only rows, which have no amplitude of their own."""
         per_impact = f"{1e6 * seconds / n_imp:.1f}" if n_imp else ""
         rows.append(
             [
                 name,
                 f"{1e3 * seconds:.3f}",
                 per_impact,
-                f"{amp:.5f}",
-                f"{100 * (amp / ref_amp - 1):+.3f}",
+                "" if amp is None else f"{amp:.5f}",
+                "" if amp is None else f"{100 * (amp / ref_amp - 1):+.3f}",
                 n_imp,
                 *fidelity,
                 until_1mm,
@@ -147,12 +148,13 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, before, un
     solvers = {m: atpid.SolverSettings(method=m) for m in METHODS}
     runs = {m: atpid.simulate(plant, amplitude, height, t_end, solver=s) for m, s in solvers.items()}  # warm-up
     fns = {m: (lambda s=s: atpid.simulate(plant, amplitude, height, t_end, solver=s)) for m, s in solvers.items()}
-    kernels = {f"kernel {m}": _kernel_call(complex_model.K, plant, amplitude, height, t_end, m) for m in METHODS}
+    # each kernel row: its call, and the method whose run it integrates (the kernel before is dp5's)
+    kernels = {f"kernel {m}": (_kernel_call(complex_model.K, plant, amplitude, height, t_end, m), m) for m in METHODS}
     if before is not None:
-        kernels[f"kernel at {BEFORE}"] = _kernel_call(before, plant, amplitude, height, t_end, "dp5")
-    for fn in kernels.values():
+        kernels[f"kernel at {BEFORE}"] = (_kernel_call(before, plant, amplitude, height, t_end, "dp5"), "dp5")
+    for fn, _ in kernels.values():
         fn()  # compile or load
-    times = interleaved_medians({**fns, **kernels}, repeats)
+    times = interleaved_medians({**fns, **{name: fn for name, (fn, _) in kernels.items()}}, repeats)
     names = {
         "flight": "atpid.simulate, closed-form flight (default), rtol 1e-5",
         "dp5": "atpid.simulate, sim.method=dp5, rtol 1e-5",
@@ -168,9 +170,9 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, before, un
             _fidelity(tr, tight, until),
             f"{tr.n_steps} steps",
         )
-    for name in kernels:
-        n_imp = len(runs["dp5" if name.endswith(BEFORE) else name.split()[-1]].impacts)
-        row(f"{name} (the kernel call alone)", times[name], np.nan, n_imp, "", note="bare kernel: packing + integrate")
+    for name, (_, method) in kernels.items():
+        n_imp = len(runs[method].impacts)
+        row(f"{name} (the kernel call alone)", times[name], None, n_imp, "", note="bare kernel: packing + integrate")
     for method in ("LSODA", "RK45"):
         secs, (t, y, _) = median_time(
             lambda m=method: reference.solve_scipy(plant, amplitude, height, t_end, method=m, rtol=1e-6),
@@ -211,8 +213,6 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, before, un
         "within 1 mm until (s)",
         "note",
     ]
-    for r in rows:  # the kernel-only rows have no amplitude of their own
-        r[3:5] = ["", ""] if r[3] == "nan" else r[3:5]
     text = f"**{label}**\n\n" + table(header, rows) + "\n\n"
     flight = times["flight"]
     ratios = [

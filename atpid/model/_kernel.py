@@ -190,13 +190,30 @@ _ZERO = (0.0,) * 10
 
 
 @nb.njit(cache=True, inline="always")
+def _clock_t(t_on, x):
+    """The time at contact clock x: t = t_on + x^4."""
+    return t_on + x * x * x * x
+
+
+@nb.njit(cache=True, inline="always")
+def _clock_x(t_on, t):
+    """The contact clock at time t: x = (t - t_on)^(1/4)."""
+    return math.sqrt(math.sqrt(t - t_on))
+
+
+@nb.njit(cache=True, inline="always")
+def _dt_dx(x):
+    """dt/dx = 4 x^3 of the contact clock: a derivative in t times it is one in x."""
+    return 4.0 * x * x * x
+
+
+@nb.njit(cache=True, inline="always")
 def _drv(x, y, mode, p, h0, hdot, t0, t_on, clock):
     """The derivative in a step's clock: time x = t (``clock`` False), or the contact clock
     sigma, t = t_on + sigma^4, from a contact's onset: there the Hertz damping's overlap^(1/4),
     which grows like (t - t_on)^(1/4), is smooth, and the steps need not shrink onto the onset."""
-    x3 = x * x * x
-    f = _rhs(t_on + x3 * x if clock else x, y, mode, p, h0, hdot, t0)
-    return _madd(_ZERO, 4.0 * x3, f) if clock else f
+    f = _rhs(_clock_t(t_on, x) if clock else x, y, mode, p, h0, hdot, t0)
+    return _madd(_ZERO, _dt_dx(x), f) if clock else f
 
 
 @nb.njit(cache=True)
@@ -277,24 +294,40 @@ def _gap(wall, y0, f0, y1, f1, hs, s, h_start, hdot, two_r):
 
 
 @nb.njit(cache=True)
-def _locate(wall, y0, f0, y1, f1, hs, lo, hi, h_start, hdot, two_r):
-    """Bisection for the gap's root in [lo, hi] (sign change assumed); returns the far side."""
-    g_lo = _gap(wall, y0, f0, y1, f1, hs, lo, h_start, hdot, two_r)
+def _probe(grip, wall, y0, f0, y1, f1, hs, s, p, h_start, hdot, two_r):
+    """What a bisection follows at fraction s of a step: a wall's contact force sign
+    (``grip``, ``_grip``; the ceiling still) or its gap (``_gap``)."""
+    if grip:
+        return _grip(wall, y0, f0, y1, f1, hs, s, p, h_start, two_r)
+    return _gap(wall, y0, f0, y1, f1, hs, s, h_start, hdot, two_r)
+
+
+@nb.njit(cache=True)
+def _bisect(grip, wall, y0, f0, y1, f1, hs, lo, hi, p, h_start, hdot, two_r, scale, width):
+    """Bisection for a sign change of ``_probe`` in [lo, hi] (assumed) down to ``width`` of the
+    step's fraction times ``scale``; returns the far side."""
+    g_lo = _probe(grip, wall, y0, f0, y1, f1, hs, lo, p, h_start, hdot, two_r)
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        g_mid = _gap(wall, y0, f0, y1, f1, hs, mid, h_start, hdot, two_r)
+        g_mid = _probe(grip, wall, y0, f0, y1, f1, hs, mid, p, h_start, hdot, two_r)
         if (g_mid > 0.0) == (g_lo > 0.0):
             lo = mid
             g_lo = g_mid
         else:
             hi = mid
-        if (hi - lo) * hs < 1e-15:
+        if (hi - lo) * scale < width:
             break
     return hi
 
 
 @nb.njit(cache=True)
-def _find_event(y, f0, y1, f1, hs, mode, h_start, hdot, two_r):
+def _locate(wall, y0, f0, y1, f1, hs, lo, hi, p, h_start, hdot, two_r):
+    """The gap's root in [lo, hi] (sign change assumed) to 1e-15 s; returns the far side."""
+    return _bisect(False, wall, y0, f0, y1, f1, hs, lo, hi, p, h_start, hdot, two_r, hs, 1e-15)
+
+
+@nb.njit(cache=True)
+def _find_event(y, f0, y1, f1, hs, mode, p, h_start, hdot, two_r):
     """Earliest contact onset or release inside a step: (wall or -1, fraction of the step)."""
     event_wall = -1
     event_s = 2.0
@@ -302,7 +335,7 @@ def _find_event(y, f0, y1, f1, hs, mode, h_start, hdot, two_r):
         bit = FLOOR if wall == 0 else CEILING
         if mode & bit:  # release: the gap opens again by the step's end
             if _gap(wall, y, f0, y1, f1, hs, 1.0, h_start, hdot, two_r) > 0.0:
-                s = _locate(wall, y, f0, y1, f1, hs, 0.0, 1.0, h_start, hdot, two_r)
+                s = _locate(wall, y, f0, y1, f1, hs, 0.0, 1.0, p, h_start, hdot, two_r)
                 if s < event_s:
                     event_wall, event_s = wall, s
         else:  # onset: also look inside the step, for a grazing contact
@@ -310,7 +343,7 @@ def _find_event(y, f0, y1, f1, hs, mode, h_start, hdot, two_r):
             for j in range(1, 5):
                 s_j = 0.25 * j
                 if _gap(wall, y, f0, y1, f1, hs, s_j, h_start, hdot, two_r) < 0.0:
-                    s = _locate(wall, y, f0, y1, f1, hs, lo, s_j, h_start, hdot, two_r)
+                    s = _locate(wall, y, f0, y1, f1, hs, lo, s_j, p, h_start, hdot, two_r)
                     if s < event_s:
                         event_wall, event_s = wall, s
                     break
@@ -344,16 +377,7 @@ def _find_kink(wall, y0, f0, y1, f1, hs, p, h, two_r):
         or _grip(wall, y0, f0, y1, f1, hs, 1.0, p, h, two_r) >= 0.0
     ):
         return 2.0
-    lo, hi = 0.0, 1.0
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if _grip(wall, y0, f0, y1, f1, hs, mid, p, h, two_r) > 0.0:
-            lo = mid
-        else:
-            hi = mid
-        if hi - lo < 1e-13:
-            break
-    return hi
+    return _bisect(True, wall, y0, f0, y1, f1, hs, 0.0, 1.0, p, h, 0.0, two_r, 1.0, 1e-13)
 
 
 @nb.njit(cache=True)
@@ -674,6 +698,7 @@ def _fly(p, lin, t, y, mode, t_stop, h_at_t, hdot, kt, ky, kf, km, n, steps, max
     x, v, xg, vg = y[0], y[1], y[2], y[3]
     work, loss = y[4], y[5]
     a = 0.0
+    f = (v, a, vg, a if locked else -g, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # the derivative at each step end
     status = OK
     wall = -1
     h = lin[row, L_H]
@@ -717,13 +742,11 @@ def _fly(p, lin, t, y, mode, t_stop, h_at_t, hdot, kt, ky, kf, km, n, steps, max
             xg += vg * dt - 0.5 * g * dt * dt
             vg -= g * dt
         y = (x, v, xg, vg, work, loss, y[6], y[7], s0, c0)
+        f = (v, a, vg, a if locked else -g, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         if wall >= 0 or last:
             break
-        kt, ky, kf, km = _store(
-            kt, ky, kf, km, n, t, y, (v, a, vg, a if locked else -g, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), mode
-        )
+        kt, ky, kf, km = _store(kt, ky, kf, km, n, t, y, f, mode)
         n += 1
-    f = (v, a, vg, a if locked else -g, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     return status, t, y, f, wall, kt, ky, kf, km, n, steps
 
 
@@ -787,13 +810,27 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
         if clock and hdot != 0.0:  # the ceiling starts to move: time again
             clock = False
         if clock:
-            x = math.sqrt(math.sqrt(t - t_on))
-            f0 = _madd(_ZERO, 4.0 * x * x * x, f0)
+            x = _clock_x(t_on, t)
+            f0 = _madd(_ZERO, _dt_dx(x), f0)
         event_wall = -1
         fly = flight and (mode == 0 or mode & LOCKED) and lin[1 if mode & LOCKED else 0, L_CLOSED] > 0.0
         if fly:
             status, t_ev, y1, f1, event_wall, kt, ky, kf, km, n, steps = _fly(
-                p, lin, t, y, mode, t_stop, h_now + hdot * (t - t_piece), hdot, kt, ky, kf, km, n, steps, max_steps
+                p,
+                lin,
+                t,
+                y,
+                mode,
+                t_stop,
+                h_now,
+                hdot,
+                kt,
+                ky,
+                kf,
+                km,
+                n,
+                steps,
+                max_steps,  # t_piece is t
             )
             if event_wall < 0:
                 t, y = t_ev, y1
@@ -805,7 +842,7 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                 status = STEP_LIMIT
                 break
             if clock:
-                x_stop = math.sqrt(math.sqrt(t_stop - t_on))
+                x_stop = _clock_x(t_on, t_stop)
                 hx = hsg
             else:
                 x, x_stop = t, t_stop
@@ -832,25 +869,25 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                 continue
             event_s = 2.0
             if not (mode & LOCKED):
-                event_wall, event_s = _find_event(y, f0, y1, f1, hx, mode, h_start, hdot, two_r)
+                event_wall, event_s = _find_event(y, f0, y1, f1, hx, mode, p, h_start, hdot, two_r)
             kink_s = 2.0
             if flight and not kinked and hdot == 0.0 and (mode == FLOOR or mode == CEILING):
                 kink_s = _find_kink(0 if mode == FLOOR else 1, y, f0, y1, f1, hx, p, h_start, two_r)
             if event_wall < 0 and kink_s > 1.0:
                 fac = 5.0 if err < 1e-10 else min(5.0, max(0.2, 0.9 * math.exp(-0.2 * math.log(err))))
                 x_new = x_stop if last else x + hx
-                t = t_stop if last else (t_on + x_new * x_new * x_new * x_new if clock else x_new)
+                t = t_stop if last else (_clock_t(t_on, x_new) if clock else x_new)
                 y = _phase(p, t, y1)
                 f0 = f1
                 hx *= fac
                 if clock:
                     hsg = hx
                     if not last:
-                        f_t = _madd(_ZERO, 0.25 / (x_new * x_new * x_new), f1)
+                        f_t = _madd(_ZERO, 1.0 / _dt_dx(x_new), f1)
                         if t - t_on > tau_max:  # a long contact: time again
                             clock = False
                             f0 = f_t
-                            hs = 4.0 * x_new * x_new * x_new * hx
+                            hs = _dt_dx(x_new) * hx
                         x = x_new
                 else:
                     hs = hx
@@ -864,8 +901,8 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                 y1, f1, _ = _step(x, y, f0, hx * kink_s, mode, p, h_now, hdot, t_piece, t_on, clock)
                 x_new = x + hx * kink_s
                 if clock:
-                    t = t_on + x_new * x_new * x_new * x_new
-                    hs = 4.0 * x_new * x_new * x_new * hx * (1.0 - kink_s)
+                    t = _clock_t(t_on, x_new)
+                    hs = _dt_dx(x_new) * hx * (1.0 - kink_s)
                     clock = False
                 else:
                     t = x_new
@@ -880,9 +917,9 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
             y1, f1, _ = _step(x, y, f0, hx * event_s, mode, p, h_now, hdot, t_piece, t_on, clock)
             if clock:
                 x_new = x + hx * event_s
-                t_ev = t_on + x_new * x_new * x_new * x_new
-                f1 = _madd(_ZERO, 0.25 / (x_new * x_new * x_new), f1)
-                hs = 4.0 * x_new * x_new * x_new * hx
+                t_ev = _clock_t(t_on, x_new)
+                f1 = _madd(_ZERO, 1.0 / _dt_dx(x_new), f1)
+                hs = _dt_dx(x_new) * hx
                 clock = False
             else:
                 t_ev = t + hx * event_s  # hx: the step as taken (cut at t_stop)

@@ -191,8 +191,8 @@ _compiled = False
 def compile_kernels() -> bool:
     """Compile the integrator's jitted kernels, or load them from numba's on-disk cache.
 
-    Call it before timing anything: the first call in a process takes ~15 s on a fresh install
-    (a compile) or ~0.3 s (a cache load); later calls return at once. Returns whether this
+    Call it before timing anything: the first call in a process takes ~30 s of CPU on a fresh
+    install (a compile) or ~0.3 s (a cache load); later calls return at once. Returns whether this
     call did the work. A tiny real run, so that the signatures are exactly those used later.
     """
     global _compiled
@@ -261,6 +261,37 @@ def energy_balance(y_end: np.ndarray, energy_change: float) -> dict[str, float]:
     }
 
 
+def kernel_arguments(
+    plant: Plant,
+    amplitude: float,
+    frequency: float,
+    schedule: HeightSchedule,
+    solver: SolverSettings,
+    y0: np.ndarray,
+    t0: float,
+    t_end: float,
+) -> tuple:
+    """The arguments of ``K.integrate`` for a checked run: the packed parameters, the 8-state
+    (positions, velocities and the four energy quadratures at zero), the contact mode at t0,
+    the span, the first step, the schedule's breakpoints, the step limit and the knot capacity."""
+    speed_scale = max(
+        abs(y0[1]),
+        abs(y0[3]),
+        2 * math.pi * frequency * closed_amplitude(plant, amplitude, frequency) if amplitude > 0 else 0.0,
+        1e-3,
+    )
+    p = pack_parameters(plant, amplitude, frequency, solver, speed_scale)
+    bt, bh = schedule.breakpoints()
+    mode = contact_mode(plant, y0, float(schedule.at(t0)), float(schedule.rate(t0)))
+    y = np.zeros(8)
+    y[:4] = y0
+    h_init = min(solver.max_step, 1e-4)
+    # knots: sized from an estimate (~180 a second), never above a million at first (80 MB);
+    # the kernel doubles the buffers when a run needs more
+    capacity = int(min(max(256, (t_end - t0) * 1000), 1_000_000))
+    return p, y, mode, float(t0), float(t_end), h_init, bt, bh, solver.max_steps, capacity
+
+
 def simulate(
     plant: Plant,
     amplitude: float,
@@ -297,26 +328,10 @@ def simulate(
         Sample the returned arrays uniformly at this rate (Hz) instead of at the step ends.
     """
     f, schedule, solver = _checked_run(plant, amplitude, height, t0, t_end, frequency, solver, sample_rate)
-    y0 = _as_state(plant, state)
-    speed_scale = max(
-        abs(y0[1]),
-        abs(y0[3]),
-        2 * math.pi * f * closed_amplitude(plant, amplitude, f) if amplitude > 0 else 0.0,
-        1e-3,
-    )
-    p = pack_parameters(plant, amplitude, f, solver, speed_scale)
-    bt, bh = schedule.breakpoints()
+    args = kernel_arguments(plant, amplitude, f, schedule, solver, _as_state(plant, state), t0, t_end)
+    p, y, mode = args[0], args[1], args[2]
     h_start = float(schedule.at(t0))
-    mode = contact_mode(plant, y0, h_start, float(schedule.rate(t0)))
-    y = np.zeros(8)
-    y[:4] = y0
-    h_init = min(solver.max_step, 1e-4)
-    # knots: sized from an estimate (~180 a second), never above a million at first (80 MB);
-    # the kernel doubles the buffers when a run needs more
-    capacity = int(min(max(256, (t_end - t0) * 1000), 1_000_000))
-    code, t, y_end, mode_end, _, kt, ky, kf, km, imp, attempts = K.integrate(
-        p, y, mode, float(t0), float(t_end), h_init, bt, bh, solver.max_steps, capacity
-    )
+    code, t, y_end, mode_end, _, kt, ky, kf, km, imp, attempts = K.integrate(*args)
     e0 = K._energy(float(t0), y, mode, p, h_start)
     e1 = K._energy(t, y_end, mode_end, p, float(schedule.at(t)))
     energy = energy_balance(y_end, e1 - e0)

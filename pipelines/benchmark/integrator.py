@@ -64,19 +64,21 @@ def _kernel_before():
 
 
 def _kernel_call(kernel, plant, amplitude, height, t_end, method):
-    """The bare kernel call of ``simulate`` (packing and integration, no Trajectory): the like
-    for like comparison with the kernel before."""
-    f = plant.resonance_hz
-    speed = max(2 * np.pi * f * complex_model.closed_amplitude(plant, amplitude, f), 1e-3)
-    p = complex_model.pack_parameters(plant, amplitude, f, atpid.SolverSettings(method=method), speed)
-    p = p[: kernel.N_PARAMS]
-    y0 = plant.rest_state()
-    y = np.zeros(8)
-    y[:4] = y0
-    mode = complex_model.contact_mode(plant, y0, height)
-    bt, bh = np.array([0.0]), np.array([height])
-    capacity = int(max(256, t_end * 1000))
-    return lambda: kernel.integrate(p, y, mode, 0.0, float(t_end), 1e-4, bt, bh, 5_000_000, capacity)
+    """The bare kernel call of ``simulate`` (its arguments as ``simulate`` packs them, the
+    integration, no Trajectory): the like for like comparison with the kernel before, which
+    reads the parameters it knows (its ``N_PARAMS``)."""
+    args = complex_model.kernel_arguments(
+        plant,
+        amplitude,
+        plant.resonance_hz,
+        atpid.HeightSchedule.constant(height),
+        atpid.SolverSettings(method=method),
+        plant.rest_state(),
+        0.0,
+        float(t_end),
+    )
+    p = args[0][: kernel.N_PARAMS]
+    return lambda: kernel.integrate(p, *args[1:])
 
 
 def _amplitude_on_samples(t: np.ndarray, x: np.ndarray, period: float) -> float:

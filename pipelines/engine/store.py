@@ -487,6 +487,21 @@ class CorruptFile(Exception):
         self.path, self.reason = path, reason
 
 
+def this_code_rows(frame: pd.DataFrame) -> tuple[pd.DataFrame, int]:
+    """The rows this code computed, and how many of other code versions were left out.
+
+    A folder swept again after a change of the code that changed its points' keys (a new
+    setting) holds the rows of both codes side by side; its readers (the report, the predictor's
+    training) take this code's. A table of one code, or with none of this code's rows, is
+    returned whole: there is nothing to choose by."""
+    if "source_hash" not in frame or frame.source_hash.nunique() < 2:
+        return frame, 0
+    mine = frame.source_hash == source_hash()
+    if not mine.any():
+        return frame, 0
+    return frame[mine].reset_index(drop=True), int((~mine).sum())
+
+
 def read_table(path: Path) -> pd.DataFrame:
     """A Parquet file read whole, or ``CorruptFile`` naming it (truncated, garbage, missing);
     columns of an earlier release under their new names (``RENAMED``)."""

@@ -13,8 +13,7 @@ from omegaconf import OmegaConf
 from atpid.operating_point import ControlMode
 from pipelines.engine.config import DEFAULT_FIGURES
 from pipelines.engine.exits import BadArgument
-from pipelines.engine.provenance import source_hash
-from pipelines.engine.store import MERGED, CorruptFile, read_table, read_trace
+from pipelines.engine.store import MERGED, CorruptFile, read_table, read_trace, this_code_rows
 
 # the control modes whose rows hold a model-based decision (h_opt, efficiency, the loop's outcome)
 DECIDING = tuple(mode.value for mode in ControlMode if mode.decides)
@@ -56,18 +55,14 @@ def load(sweep_dirs: list[Path]) -> pd.DataFrame:
 
 
 def _this_code(frame: pd.DataFrame, sweep_dir: Path) -> pd.DataFrame:
-    """A folder swept again after a change of the code that changed its points' keys holds the
-    rows of both codes side by side: the report is of this code's rows, when it has any."""
-    if "source_hash" not in frame or frame.source_hash.nunique() < 2:
-        return frame
-    mine = frame.source_hash == source_hash()
-    if not mine.any():
-        return frame
-    print(
-        f"note: {sweep_dir}: {int((~mine).sum())} rows of other code versions left out (the report is of this code's)",
-        file=sys.stderr,
-    )
-    return frame[mine].reset_index(drop=True)
+    """The report is of this code's rows (``store.this_code_rows``); a note names the rest."""
+    frame, left_out = this_code_rows(frame)
+    if left_out:
+        print(
+            f"note: {sweep_dir}: {left_out} rows of other code versions left out (the report is of this code's)",
+            file=sys.stderr,
+        )
+    return frame
 
 
 def tagged(data: pd.DataFrame, tag: str) -> pd.DataFrame:

@@ -36,13 +36,13 @@ from atpid.learned.predictor import AXES, KINDS, HeightPredictor
 from pipelines.engine.executors import kill_workers
 from pipelines.engine.exits import BadArgument, guarded
 from pipelines.engine.provenance import source_hash
-from pipelines.engine.store import MERGED, CorruptFile, read_table
+from pipelines.engine.store import MERGED, CorruptFile, read_table, this_code_rows
 
 log = logging.getLogger("atpid.train_predictor")
 
 HELDOUT = 200  # held-out points by default (each a dense scan of ~130 CM runs)
 HELDOUT_MAX = 20_000  # more is a mistake: ~2 h of dense scans on two cores
-LABEL_S = 0.8  # one dense label's cost on one core here, measured: 0.74-0.86 s (A = 0.005-0.08 m)
+LABEL_S = 0.57  # one dense label's cost on one core here, measured: the design map's 2,560 in 12 min on two
 ESTIMATE_FROM = 500  # held-out counts from which the estimate is printed before the work
 SEED = 2026
 LABELS = "heldout.parquet"
@@ -81,12 +81,15 @@ def read_map(sweep_dir: Path):
         raise ValueError(f"control_mode: the map has {sorted(modes)}, a predictor trains on decision or model rows")
     if "start" in table and (table.start.dropna() != "pca").any():
         raise ValueError("pca.start: the map has learned-start rows; train on the PCA's own decisions")
+    table, left_out = this_code_rows(table)
+    if left_out:
+        log.info(f"{sweep_dir}: {left_out} rows of other code versions left out (the predictor trains on this code's)")
     nodes = table[table.status == "ok"].groupby(["amplitude", "grain_mass", "gravity"]).size()
     if (nodes > 1).any() and "source_hash" in table and table.source_hash.nunique() > 1:
         codes = ", ".join(sorted(table.source_hash.unique()))
         raise ValueError(
-            f"the map holds rows of {table.source_hash.nunique()} code versions ({codes}): its points were "
-            "computed again after a change of the code; train on a map swept by one code (a fresh name=)"
+            f"the map holds rows of {table.source_hash.nunique()} code versions ({codes}) and none of this code's: "
+            "sweep it again with this code, or train on a map swept by one code (a fresh name=)"
         )
     if (nodes > 1).any():
         (a, mu, g), n = next((k, v) for k, v in nodes.items() if v > 1)
@@ -125,7 +128,8 @@ def dense_labels(path: Path, points: pd.DataFrame, plant, what: str, key: dict[s
     if cached is not None and len(cached) == len(points) and cached.attrs.get("source") == code:
         if all(cached.attrs.get(k) == v for k, v in key.items()):
             return cached
-    log.info(f"labelling {what} by dense scans on {n_jobs} cores ...")
+    minutes = len(points) * LABEL_S / max(n_jobs, 1) / 60
+    log.info(f"labelling {what} by dense scans on {n_jobs} cores: about {minutes:.1f} min ...")
     jobs = (
         delayed(dense_label)(plant.replace(grain_mass=m, gravity=g), a)
         for a, m, g in zip(points.amplitude, points.grain_mass, points.gravity, strict=True)
@@ -204,7 +208,7 @@ def main(argv: list[str] | None = None) -> None:
         "--labels",
         default="decisions",
         choices=("decisions", "dense"),
-        help="fit on the map's decisions (default) or on a dense scan of every node (~0.8 s a node on a core)",
+        help="fit on the map's decisions (default) or on a dense scan of every node (~0.6 s a node on a core)",
     )
     parser.add_argument("--out", type=Path, help="the predictor file (default: <map>/predictor.npz)")
     args = parser.parse_args(argv)

@@ -8,6 +8,7 @@ import pytest
 import atpid
 from atpid.learned.labels import dense_label
 from pipelines import report
+from pipelines.engine import store
 from pipelines.studies import train_predictor
 
 # a corner of the design map: 4 A x 2 mu x 2 g, each point's decision alone
@@ -99,3 +100,23 @@ def test_a_predictor_fitted_on_dense_scans_of_the_nodes(here, caplog):
     with caplog.at_level("INFO", logger="atpid.train_predictor"):
         train_predictor.main([str(folder), "--labels", "dense", "--heldout", "0", "--out", str(out)])
     assert "labelling" not in caplog.text  # the cached labels, not a second scan
+
+
+def test_a_map_swept_again_by_new_code_trains_on_this_codes_rows(here, caplog):
+    """The same policy as the report's (``store.this_code_rows``): the rows of an earlier code
+    beside this code's are left out and counted; a map with none of this code's is refused."""
+    assert here("control_mode=decision", "amplitude=0.02,0.04", "name=again") == 0
+    folder = here.dir("again")
+    table = here.table("again")
+    older = table.assign(point=table.point + "-old", source_hash="0123456789abcdef", h_opt=2 * table.h_opt)
+    both = pd.concat([older, table], ignore_index=True)
+    store.write_table(both, folder / store.MERGED, {})
+    with caplog.at_level("INFO", logger="atpid.train_predictor"):
+        rows, _ = train_predictor.read_map(folder)
+    assert sorted(rows.point) == sorted(table.point) and list(rows.h_opt) == list(table.h_opt)
+    assert "2 rows of other code versions left out" in caplog.text
+    store.write_table(
+        both.assign(source_hash=["0123456789abcdef"] * 2 + ["fedcba9876543210"] * 2), folder / store.MERGED, {}
+    )
+    with pytest.raises(ValueError, match="2 code versions .* and none of this code's"):
+        train_predictor.read_map(folder)

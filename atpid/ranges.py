@@ -131,6 +131,11 @@ RANGES: dict[str, Range] = {
     "pca.learned_runs": Range(
         "learned start: CM runs of the search at most", low=1, low_open=False, high=1000, integer=True
     ),
+    "pca.learned_unsure": Range(
+        "learned start: where the map's nodes differ from the prediction by more than this, judge them too",
+        low_open=False,
+        high=1.0,
+    ),
     # the measure that judges a height (the group objective)
     "objective.transient_periods": Range(
         "periods left out before the robust measure (the run's length is checked against memory)",

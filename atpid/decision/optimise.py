@@ -236,20 +236,31 @@ def tuning_objective(
     )
 
 
-def search_height(objective: Objective, h_start: float, plant: Plant, settings: DecisionSettings) -> SearchResult:
+def search_height(
+    objective: Objective,
+    h_start: float,
+    plant: Plant,
+    settings: DecisionSettings,
+    alternatives: tuple[float, ...] = (),
+) -> SearchResult:
     """The search from ``h_start`` within [2r, max_height]; every candidate is judged alike, by
     a run from the objective's common start. A learned start brackets the prediction narrowly
     (``pca.learned_step``) within ``pca.learned_runs`` runs, climbs only where the response
     falls by more than ``tuning.tolerance`` (a prediction on the flat plateau just above the
     cliff finds the edge below it) and probes no plateau: the predictor was trained on the
-    searches' own choices, plateau or edge."""
+    searches' own choices, plateau or edge. Where it is unsure (``alternatives``, from
+    ``pca.learned_unsure``) it judges those heights first, one run each beyond its budget,
+    and brackets the best of them and the prediction."""
     bounds = (plant.closed_height, plant.max_height)
     tuning, pca = settings.tuning, settings.pca
     if pca.start == "learned":
+        runs = pca.learned_runs + len(alternatives)
         local = dataclasses.replace(
-            tuning, method="cliff", step_fraction=pca.learned_step, probes=0, max_iterations=pca.learned_runs
+            tuning, method="cliff", step_fraction=pca.learned_step, probes=0, max_iterations=runs
         )
-        return cliff_search(objective, h_start, settings=local, bounds=bounds, climb_margin=tuning.tolerance)
+        return cliff_search(
+            objective, h_start, settings=local, bounds=bounds, climb_margin=tuning.tolerance, candidates=alternatives
+        )
     if tuning.method == "paper":
         return precise_tuning(objective, h_start, settings=tuning, bounds=bounds)
     return cliff_search(objective, h_start, settings=tuning, bounds=bounds)
@@ -359,10 +370,10 @@ def optimise_height(
     a_pred = simplified_amplitude(plant, amplitude, f)
     objective = tuning_objective(plant, amplitude, settings, frequency=f)
     if pca.start == "learned":
-        loop = learned_start(plant, amplitude, f, predictor)
+        loop = learned_start(plant, amplitude, f, predictor, unsure=pca.learned_unsure)
     else:
         loop = pca_loop(plant, amplitude, a_pred, objective, settings.pca, settings.solver, f)
-    search = search_height(objective, loop.height, plant, settings)
+    search = search_height(objective, loop.height, plant, settings, alternatives=loop.alternatives)
     compute_s = time.perf_counter() - start
     return decision_result(plant, amplitude, f, a_pred, settings, loop, search, objective, compute_s)
 

@@ -57,6 +57,10 @@ class PCASettings:
     learned_step, learned_runs : the learned start's search: it brackets the prediction at
         ``1 +- learned_step`` and closes in by golden sections, ``learned_runs`` CM runs at most
         (the prediction itself is one of them, so the decision is never worse than it).
+    learned_unsure : where the map's nodes around the point, carried to its amplitude, differ
+        from the prediction by more than this fraction (the optimum jumps between branches
+        there), the search first judges each of them, one CM run apiece beyond
+        ``learned_runs``, and brackets the best (``HeightPredictor.alternatives``); 0: never.
     predictor : the predictor file a learned start reads (``python -m pipelines.studies.train_predictor``
         writes one); None: the one shipped for the paper's plant. Only with ``start="learned"``.
     """
@@ -72,6 +76,7 @@ class PCASettings:
     start: str = "pca"
     learned_step: float = 0.03
     learned_runs: int = 6
+    learned_unsure: float = 0.05
     predictor: str | None = None
 
     def __post_init__(self) -> None:
@@ -87,7 +92,7 @@ class PCASettings:
                 )
             object.__setattr__(self, "predictor", str(self.predictor))
         if self.start == "pca":
-            warn_ignored(self, "pca", "pca.start=pca", ("learned_step", "learned_runs"))
+            warn_ignored(self, "pca", "pca.start=pca", ("learned_step", "learned_runs", "learned_unsure"))
         else:
             warn_ignored(self, "pca", "pca.start=learned", LOOP_KEYS)
 
@@ -266,6 +271,7 @@ class LoopResult:
     message: str
     amplitude: float
     rows: list[dict]
+    alternatives: tuple[float, ...] = ()  # a learned start's heights to judge beside its own
 
 
 def criteria_settings(pca: PCASettings) -> dict[str, float]:
@@ -351,12 +357,17 @@ def pca_loop(
     return LoopResult(h, outcome, failed, message, amplitude_met, rows)
 
 
-def learned_start(plant: Plant, amplitude: float, frequency: float, predictor=None) -> LoopResult:
+def learned_start(plant: Plant, amplitude: float, frequency: float, predictor=None, unsure: float = 0.0) -> LoopResult:
     """The search's start from the height predictor (``pca.start=learned``): no loop runs.
     ``predictor`` defaults to the one shipped for the paper's plant; a plant or an amplitude
-    outside its domain raises ``ValueError`` naming the parameter."""
+    outside its domain raises ``ValueError`` naming the parameter. With ``unsure`` > 0 the
+    result carries the heights the search judges beside the prediction where the map's nodes
+    around the point disagree with it (``pca.learned_unsure``)."""
     require_instance("predictor", predictor, HeightPredictor, optional=True)
     predictor = predictor if predictor is not None else load_predictor(None)
     h = predictor.predict_for(plant, amplitude, frequency=frequency)
+    others = tuple(predictor.alternatives(plant, amplitude, unsure)) if unsure > 0 else ()
     message = f"the search starts from the height predictor's {h:.4g} m ({predictor.name}); no PCA loop ran"
-    return LoopResult(h, LoopOutcome.LEARNED, [], message, math.nan, [])
+    if others:
+        message += f"; unsure there, it judges the map's {', '.join(f'{v:.4g}' for v in others)} m too"
+    return LoopResult(h, LoopOutcome.LEARNED, [], message, math.nan, [], others)

@@ -7,7 +7,7 @@ of fixed length from a fixed start, as a function of the height.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -217,6 +217,7 @@ def cliff_search(
     settings: TuningSettings = TuningSettings(),
     bounds: tuple[float, float] = (0.0, math.inf),
     climb_margin: float = 0.0,
+    candidates: Sequence[float] = (),
 ) -> SearchResult:
     """A height search that knows the landscape's shape (the default tuning).
 
@@ -241,12 +242,20 @@ def cliff_search(
     climb_margin : float
         The bracket walks up only where its first step up falls by more than this fraction
         (0: any fall; a learned start, close to the edge, uses ``tolerance``).
+    candidates : sequence of float
+        Heights (m) judged first beside ``h_start`` (a learned start's where it is unsure,
+        stage ``unsure``): the bracket starts from the best of them all.
     """
     if not (is_number(h_start) and h_start > 0):
         raise ValueError(f"h_start={h_start!r}: must be a finite height > 0")
     f = _Evaluations(objective, bounds, settings.max_iterations)
     ratio = 1 + settings.step_fraction
     start = float(np.clip(h_start, *bounds))
+    if candidates:
+        f(start, "unsure")
+        for h in candidates:
+            f(h, "unsure")
+        start = f.best()[0]
     _golden(f, *_bracket(f, start, ratio, climb_margin), settings.height_tolerance, "edge")
     edge, edge_amp = f.best()
     if settings.probes:

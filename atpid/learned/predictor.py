@@ -308,6 +308,41 @@ class HeightPredictor:
             )
         return max(h, plant.closed_height)
 
+    def alternatives(self, plant: Plant, amplitude: float, spread: float) -> list[float]:
+        """Where the predictor is unsure, the heights a search should judge beside its
+        prediction (m, ascending): the labels of the map's nodes around (amplitude, the plant's
+        mu and g), each carried to ``amplitude`` along h ~ A, that differ from the prediction
+        and from each other by more than the fraction ``spread``, within [2r, max_height].
+
+        Below A = 0.03 m the optimum jumps between branches from one map node to the next, and
+        an interpolation between them lies on neither. Only the ``interpolation`` kind keeps
+        its nodes' labels: the others have none to offer (an empty list)."""
+        if self.kind != "interpolation":
+            return []
+        p = self.params
+        log_a = math.log(amplitude)
+        cells = [
+            _cell(nodes, v)
+            for nodes, v in zip(
+                (p["log_amplitude"], p["grain_mass"], p["gravity"]),
+                (log_a, plant.grain_mass, plant.gravity),
+                strict=True,
+            )
+        ]
+        h0 = float(self.predict(amplitude, plant.grain_mass, plant.gravity))
+        carried = sorted(
+            math.exp(p["log_height"][i, j, k] + log_a - p["log_amplitude"][i])
+            for i in cells[0]
+            for j in cells[1]
+            for k in cells[2]
+        )
+        out: list[float] = []
+        for h in carried:
+            h = min(max(h, plant.closed_height), plant.max_height)
+            if abs(h / h0 - 1) > spread and (not out or h > out[-1] * (1 + spread)):
+                out.append(h)
+        return out
+
     def _evaluate(self, log_a: np.ndarray, mu: np.ndarray, g: np.ndarray) -> np.ndarray:
         p = self.params
         if self.kind == "interpolation":
@@ -534,6 +569,14 @@ def _fit_interpolation(grid: _Grid, rows: pd.DataFrame) -> dict[str, np.ndarray]
         "gravity": grid.gravity,
         "log_height": grid.log_height,
     }
+
+
+def _cell(nodes: np.ndarray, value: float) -> tuple[int, ...]:
+    """The indices of the nodes that bound ``value`` on one axis (one node on an axis of one)."""
+    if len(nodes) == 1:
+        return (0,)
+    i = int(np.clip(np.searchsorted(nodes, value, side="right") - 1, 0, len(nodes) - 2))
+    return (i, i + 1)
 
 
 def _multilinear_one(values: list, nodes: tuple[list, ...], at: tuple[float, ...]) -> float:

@@ -133,11 +133,53 @@ def test_a_decision_started_from_the_predictor_runs_no_loop_and_few_runs():
     learned = atpid.optimise_height(plant, 0.02, settings)
     default = atpid.optimise_height(plant, 0.02)
     assert learned.loop_outcome == "learned" and learned.pca_iterations == 0
-    assert learned.cm_runs <= settings.pca.learned_runs
+    alternatives = shipped_predictor().alternatives(plant, 0.02, settings.pca.learned_unsure)
+    assert learned.cm_runs <= settings.pca.learned_runs + len(alternatives)
     assert learned.h_start == pytest.approx(atpid.predict_optimal_height(plant, 0.02))
     # the decision is never worse than the prediction itself, and close to the full search's
     assert learned.x_od <= learned.candidates.response_amplitude.iloc[0]
     assert learned.x_od <= 1.03 * default.x_od
+
+
+def test_where_the_nodes_jump_between_branches_the_predictor_offers_both():
+    """``alternatives``: on a map with h proportional to A every node carried to the point
+    agrees with the prediction; across a jump between two branches (h = 3 A below 0.05 m,
+    6 A above) the interpolation lies on neither, and both branches are offered."""
+    proportional = HeightPredictor.fit(synthetic_map(lambda a, m, g: 3.0 * a), PAPER)
+    plant = PAPER.replace(grain_mass=0.2, gravity=5.0)
+    assert proportional.alternatives(plant, 0.04, 0.01) == []
+    jump = HeightPredictor.fit(synthetic_map(lambda a, m, g: np.where(a < 0.05, 3.0, 6.0) * a), PAPER)
+    a = float(np.sqrt(0.0363 * 0.0621))  # inside the cell across the jump (nodes ~0.036 and ~0.062 m)
+    h = float(jump.predict(a, 0.2, 5.0))
+    assert 3.2 * a < h < 5.8 * a  # between the branches
+    assert jump.alternatives(plant, a, 0.05) == pytest.approx([3.0 * a, 6.0 * a], rel=1e-9)
+    # a spread wider than the jump hides it; kinds that keep no nodes' labels offer nothing
+    assert jump.alternatives(plant, a, 1.5) == []
+    assert (
+        HeightPredictor.fit(synthetic_map(lambda a, m, g: 3.0 * a), PAPER, kind="linear_law").alternatives(
+            plant, 0.04, 0.01
+        )
+        == []
+    )
+
+
+def test_where_the_predictor_is_unsure_the_decision_judges_its_alternatives_first():
+    """Below A = 0.03 m the shipped map's nodes disagree: the learned start judges each of
+    them (one run apiece beyond ``learned_runs``) and the decision is never worse than the
+    best of them; ``learned_unsure=0`` keeps the narrow search."""
+    plant = atpid.Plant(grain_mass=0.2, gravity=7.0)
+    unsure = atpid.DecisionSettings(atpid.PCASettings(start="learned"))
+    alternatives = shipped_predictor().alternatives(plant, 0.008, unsure.pca.learned_unsure)
+    assert alternatives  # the point is one where the map's nodes disagree
+    wide = atpid.optimise_height(plant, 0.008, unsure)
+    judged = wide.candidates[wide.candidates.stage == "unsure"]
+    assert judged.height.tolist()[1:] == pytest.approx(alternatives, rel=1e-12)
+    assert wide.cm_runs <= unsure.pca.learned_runs + len(alternatives)
+    assert wide.x_od <= judged.response_amplitude.min()
+    narrow = atpid.optimise_height(
+        plant, 0.008, atpid.DecisionSettings(atpid.PCASettings(start="learned", learned_unsure=0.0))
+    )
+    assert "unsure" not in set(narrow.candidates.stage) and narrow.cm_runs <= unsure.pca.learned_runs
 
 
 def test_a_learned_start_for_a_plant_it_does_not_know_is_refused_before_any_work():

@@ -12,6 +12,7 @@ from pipelines.benchmark import (  # noqa: F401 (each section module registers i
     compile,
     integrator,
     lifecycle,
+    maps,
     pca,
     predictor,
     scale,

@@ -19,7 +19,7 @@ from atpid.learned.predictor import KINDS, SHIPPED, HeightPredictor, _grid
 from pipelines.benchmark import median_time, section, table
 from pipelines.benchmark.search import study_points
 from pipelines.engine.run import sweep
-from pipelines.studies.train_predictor import HELDOUT, SEED, labels, read_map
+from pipelines.studies.train_predictor import HELDOUT, SEED, labels, map_labels, read_map
 
 MAP = Path("data/sweeps/design_map")
 DEPENDENCY = {
@@ -27,7 +27,8 @@ DEPENDENCY = {
     "linear_law": "scipy (linear interpolation)",
     "network": "numpy + scipy (L-BFGS)",
 }
-LEARNED = atpid.DecisionSettings(atpid.PCASettings(start="learned"))
+LEARNED = atpid.DecisionSettings(atpid.PCASettings(start="learned"))  # unsure: judges the nodes' heights too
+NARROW = atpid.DecisionSettings(atpid.PCASettings(start="learned", learned_unsure=0.0))  # the 6-run search alone
 SPLIT = 0.03  # m: below, the optimum jumps between branches from one map node to the next
 
 
@@ -81,19 +82,33 @@ def vectorised_per_s(predictor, n: int = 100_000) -> float:
     return n / secs
 
 
-def learned_decision(point) -> dict:
-    """One study point: the learned-start decision and the default one, against a dense scan."""
+def learned_decisions(point) -> dict:
+    """One study point: the learned-start decisions (unsure and narrow), against a dense scan."""
 
     amplitude, mu, g, h_max = point
     plant = atpid.Plant(grain_mass=mu, gravity=g, max_height=h_max)
-    label = dense_label(plant, amplitude)
-    learned = atpid.optimise_height(plant, amplitude, LEARNED)
-    return dict(
-        point=point,
-        ratio=learned.x_od / label["x_dense"],
-        runs=learned.cm_runs,
-        h_opt=learned.h_opt,
-        h_dense=label["h_dense"],
+    x_dense = dense_label(plant, amplitude)["x_dense"]
+    out = {"point": point}
+    for name, settings in (("unsure", LEARNED), ("narrow", NARROW)):
+        d = atpid.optimise_height(plant, amplitude, settings)
+        out[name] = (d.x_od / x_dense, d.cm_runs)
+    return out
+
+
+def heldout_decision(plant, amplitude: float, settings) -> tuple[float, int]:
+    """A learned-start decision at a held-out point: its robust response and CM runs."""
+    d = atpid.optimise_height(plant, amplitude, settings)
+    return d.x_od, d.cm_runs
+
+
+def decision_figures(ratio: np.ndarray, runs: np.ndarray, regular: np.ndarray) -> str:
+    """Decisions judged against the dense best: within 3 % (all, below and above the split),
+    the worst ratio, the CM runs."""
+    low, high = (f"{np.sum(ratio[sel] <= 1.03)} / {sel.sum()}" for sel in (~regular, regular))
+    return (
+        f"within 3 %: {np.sum(ratio <= 1.03)} / {len(ratio)} (A < {SPLIT:g} m: {low}, A >= {SPLIT:g} m: {high}), "
+        f"within 1 %: {np.sum(ratio <= 1.01)}; worst ratio {ratio.max():.3f}; CM runs median {np.median(runs):.0f}, "
+        f"mean {runs.mean():.2f}, max {runs.max()}"
     )
 
 
@@ -132,19 +147,21 @@ def bench_predictor(args) -> str:
     wall, points = run_map()
     frame, plant = read_map(MAP)
     source = str(frame.source_hash.iloc[0])
+    dense = map_labels(MAP, frame, plant)  # every node's dense scan, as the shipped predictor is fitted
     rows, fitted = [], {}
     held = None
-    for kind in KINDS:
-        fit_s, predictor = median_time(lambda k=kind: HeightPredictor.fit(frame, plant, kind=k, source=source), 1)
+    for kind, fit_on in [*((k, dense) for k in KINDS), ("interpolation", frame)]:
+        name = kind if fit_on is dense else f"{kind} on the map's decisions (the labels before)"
+        fit_s, predictor = median_time(lambda k=kind, t=fit_on: HeightPredictor.fit(t, plant, kind=k, source=source), 1)
         held = labels(MAP, predictor, plant, HELDOUT, SEED) if held is None else held
         predictor.heldout = evaluate(predictor, held, plant, n_jobs=2)
         with tempfile.TemporaryDirectory() as tmp:
             size = predictor.save(Path(tmp) / "p.npz").stat().st_size / 1024
         s = predictor.recorded
-        fitted[kind] = predictor
+        fitted[name] = predictor
         rows.append(
             [
-                kind,
+                name,
                 f"{s['median_error_pct']:.2f}",
                 f"{s['p95_error_pct']:.2f}",
                 f"{s['max_error_pct']:.1f}",
@@ -157,7 +174,7 @@ def bench_predictor(args) -> str:
             ]
         )
     for method in ("pchip", "cubic"):
-        fit_s, smooth = median_time(lambda m=method: SmoothGrid(frame, m), 1)
+        fit_s, smooth = median_time(lambda m=method: SmoothGrid(dense, m), 1)
         s = evaluate(smooth, held, plant, n_jobs=2).summary()
         rows.append(
             [
@@ -211,6 +228,7 @@ def bench_predictor(args) -> str:
     )
     regular = (held.amplitude >= SPLIT).to_numpy()
     shipped_held = fitted["interpolation"].heldout
+    before_held = fitted["interpolation on the map's decisions (the labels before)"].heldout
     ship_ratio, ship_err = shipped_held.response_ratio, shipped_held.height_error_pct
 
     def split(ratio, err):
@@ -224,18 +242,29 @@ def bench_predictor(args) -> str:
 
     between = ~np.isin(np.round(held.gravity, 2), [0.0, 1.62, 3.71, 9.81])
 
-    # decisions started from the shipped predictor, at every distinct study point
+    # decisions started from the shipped predictor, at every distinct study point and at the
+    # held-out points, where the predictor is unsure (the default) and with the narrow search alone
     study = study_points()
-    judged = Parallel(n_jobs=2)(delayed(learned_decision)(p) for p in study)
-    costs, default_costs = [], []
+    judged = Parallel(n_jobs=2)(delayed(learned_decisions)(p) for p in study)
+    study_regular = np.array([a >= SPLIT for a, *_ in study])
+    costs = {"unsure": [], "narrow": [], "pca": []}
     for amplitude, mu, g, h_max in study:
         p = atpid.Plant(grain_mass=mu, gravity=g, max_height=h_max)
-        costs.append(median_time(lambda p=p, a=amplitude: atpid.optimise_height(p, a, LEARNED), 3)[0])
-        default_costs.append(median_time(lambda p=p, a=amplitude: atpid.optimise_height(p, a), 3)[0])
-    ratio = np.array([j["ratio"] for j in judged])
-    runs = np.array([j["runs"] for j in judged])
-    worst = judged[int(np.argmax(ratio))]["point"]
-    costs, default_costs = 1e3 * np.array(costs), 1e3 * np.array(default_costs)
+        for name, settings in (("unsure", LEARNED), ("narrow", NARROW), ("pca", atpid.DecisionSettings())):
+            costs[name].append(median_time(lambda p=p, a=amplitude, s=settings: atpid.optimise_height(p, a, s), 3)[0])
+    costs = {k: 1e3 * np.array(v) for k, v in costs.items()}
+    decision_rows = []
+    for name, settings in (("unsure", LEARNED), ("narrow", NARROW)):
+        ratio = np.array([j[name][0] for j in judged])
+        runs = np.array([j[name][1] for j in judged])
+        decision_rows.append([name, f"{len(study)} study points", decision_figures(ratio, runs, study_regular)])
+        on_held = Parallel(n_jobs=2)(
+            delayed(heldout_decision)(plant.replace(grain_mass=m, gravity=g), a, settings)
+            for a, m, g in zip(held.amplitude, held.grain_mass, held.gravity, strict=True)
+        )
+        ratio = np.array([x for x, _ in on_held]) / held.x_dense.to_numpy()
+        runs = np.array([r for _, r in on_held])
+        decision_rows.append([name, f"{len(held)} held-out points", decision_figures(ratio, runs, regular)])
 
     fixed, measured = schedule_runs(False), schedule_runs(True)
     sched_rows = []
@@ -281,18 +310,22 @@ def bench_predictor(args) -> str:
         + "\n\n"
         f"The shipped predictor (`atpid/learned/predictors/paper.npz`, {SHIPPED.stat().st_size / 1024:.0f} "
         f"kB) is the `{shipped.kind}` kind; its file records: {shipped.recorded}.\n\n"
-        f"By amplitude: the shipped kind {split(ship_ratio, ship_err)}. The default decision (the map's "
-        f"labels) {split(own_ratio.to_numpy(), own_err.to_numpy())}: a predictor of the map's decisions "
-        "inherits their scatter where the optimum jumps between the cliff's edge and intermittent branches.\n\n"
-        f"**Decisions started from the predictor** (`pca.start=learned`: bracket the prediction at ±3 %, golden "
-        "sections, at most 6 CM runs, climbing only where the response falls by over 1 %) at the "
-        f"{len(study)} distinct study points, judged by the robust measure "
-        f"against a dense scan: within 1 %: {np.sum(ratio <= 1.01)} / {len(ratio)}, within 3 %: "
-        f"{np.sum(ratio <= 1.03)} / {len(ratio)}; worst ratio {ratio.max():.3f} at A = {worst[0]:g}, μ = {worst[1]:g}, "
-        f"g = {worst[2]:g}. CM runs: median {np.median(runs):.0f}, max {runs.max()}. Compute (one core, median of 3 "
-        f"each): median **{np.median(costs):.1f} ms** (worst {costs.max():.1f} ms) against the PCA start's "
-        f"{np.median(default_costs):.1f} ms in the same process: **{np.median(default_costs / costs):.1f}x** "
-        "less.\n\n"
+        f"By amplitude: the shipped kind (dense labels) {split(ship_ratio, ship_err)}. The same interpolation "
+        f"on the map's decisions {split(before_held.response_ratio, before_held.height_error_pct)}. The default "
+        f"decision itself {split(own_ratio.to_numpy(), own_err.to_numpy())}: a predictor of the map's decisions "
+        "inherits their scatter where the optimum jumps between the cliff's edge and intermittent branches, and "
+        "below A = 0.03 m an interpolation between nodes on different branches lies on neither.\n\n"
+        "**Decisions started from the predictor** (`pca.start=learned`: bracket the prediction at ±3 %, golden "
+        "sections, 6 CM runs, climbing only where the response falls by over 1 %; `unsure`, the default: where "
+        "the map's nodes around the point, carried to its amplitude, differ from the prediction by over 5 % "
+        "(`pca.learned_unsure`), each of them is judged first, one run apiece beyond the 6; `narrow`: "
+        "`pca.learned_unsure=0`), judged by the robust measure against a dense scan's best:\n\n"
+        + table(["search", "points", "decisions"], decision_rows)
+        + "\n\n"
+        f"Compute at the {len(study)} study points (one core, median of 3 each): unsure median "
+        f"**{np.median(costs['unsure']):.1f} ms** (worst {costs['unsure'].max():.1f} ms), narrow "
+        f"{np.median(costs['narrow']):.1f} ms, against the PCA start's {np.median(costs['pca']):.1f} ms in the same "
+        f"process: **{np.median(costs['pca'] / costs['unsure']):.1f}x** less.\n\n"
         "**The schedule experiment in learned mode** (A = 0.02 → 0.01 → 0.015 m every 5 s, μ = 0.1, model-based "
         "controller; reductions against the closed damper per segment, adaptation delay per change, compute per "
         "decision as measured):\n\n"

@@ -9,6 +9,7 @@ this one replaced (the previous revision's, where git has it) on the same points
 
 from __future__ import annotations
 
+import contextlib
 import os
 import statistics
 import subprocess
@@ -99,24 +100,36 @@ def outside(run: Run, rows: pd.DataFrame, workers: int = 2) -> float:
     return 1 - float(rows.wall_s.sum()) / workers / run.wall
 
 
-def replaced_sweeper(tmp: Path, points: list[str]) -> Run | None:
-    """The previous revision's sweeper on the same points, from a git worktree of it (None
-    without git or that revision)."""
+@contextlib.contextmanager
+def revision(rev: str, tmp: Path):
+    """An earlier revision's checkout (a git worktree in ``tmp``) and the environment that runs
+    its commands: (folder, env), or None without git or that revision. Removed after."""
     root = REPORT.parents[1]
-    old = tmp / "replaced"
-    made = subprocess.run(["git", "worktree", "add", "--detach", str(old), REPLACED], cwd=root, capture_output=True)
+    old = tmp / f"rev-{rev}"
+    made = subprocess.run(["git", "worktree", "add", "--detach", str(old), rev], cwd=root, capture_output=True)
     if made.returncode != 0:
-        return None
+        yield None
+        return
     # its configs as its own package (the installed one maps pipelines.conf to this checkout's conf/)
     (old / "pipelines" / "conf").symlink_to(Path("..") / "conf")
     try:
-        env = {"PYTHONPATH": str(old), "NUMBA_CACHE_DIR": str(tmp / "numba-replaced")}
-        Run(["control_mode=closed", "sim.duration=0.5"], old, env)  # its one-off compile, not timed
-        return Run([*points, "hydra.sweep.dir=" + str(tmp / "replaced-out"), "-m"], old, env)
-    except RuntimeError:  # its launcher plugins are not installed (they are no longer dependencies)
-        return None
+        yield old, {"PYTHONPATH": str(old), "NUMBA_CACHE_DIR": str(tmp / f"numba-{rev}")}
     finally:
         subprocess.run(["git", "worktree", "remove", "--force", str(old)], cwd=root, capture_output=True)
+
+
+def replaced_sweeper(tmp: Path, points: list[str]) -> Run | None:
+    """The previous revision's sweeper on the same points, from a git worktree of it (None
+    without git or that revision)."""
+    with revision(REPLACED, tmp) as checkout:
+        if checkout is None:
+            return None
+        old, env = checkout
+        try:
+            Run(["control_mode=closed", "sim.duration=0.5"], old, env)  # its one-off compile, not timed
+            return Run([*points, "hydra.sweep.dir=" + str(tmp / "replaced-out"), "-m"], old, env)
+        except RuntimeError:  # its launcher plugins are not installed (they are no longer dependencies)
+            return None
 
 
 @section("scale")

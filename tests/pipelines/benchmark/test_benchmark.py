@@ -11,7 +11,18 @@ def test_every_section_module_registers_its_section(capsys):
     with pytest.raises(SystemExit):
         main(["--help"])
     shown = capsys.readouterr().out
-    for name in ("checking", "integrator", "compile", "pca", "search", "sweep", "closed_loop", "scale", "predictor"):
+    for name in (
+        "checking",
+        "integrator",
+        "compile",
+        "pca",
+        "search",
+        "sweep",
+        "closed_loop",
+        "scale",
+        "predictor",
+        "maps",
+    ):
         assert name in SECTIONS and name in shown
 
 

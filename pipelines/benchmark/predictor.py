@@ -175,7 +175,7 @@ def bench_predictor(args) -> str:
         )
     for method in ("pchip", "cubic"):
         fit_s, smooth = median_time(lambda m=method: SmoothGrid(dense, m), 1)
-        s = evaluate(smooth, held, plant, n_jobs=2).summary()
+        s = evaluate(smooth, held, plant, n_jobs=2).figures()
         rows.append(
             [
                 smooth.kind,

@@ -90,13 +90,13 @@ def learned_decisions(point) -> dict:
     x_dense = dense_label(plant, amplitude)["x_dense"]
     out = {"point": point}
     for name, settings in (("unsure", LEARNED), ("narrow", NARROW)):
-        d = atpid.optimise_height(plant, amplitude, settings)
-        out[name] = (d.x_od / x_dense, d.cm_runs)
+        x_od, runs = decision(plant, amplitude, settings)
+        out[name] = (x_od / x_dense, runs)
     return out
 
 
-def heldout_decision(plant, amplitude: float, settings) -> tuple[float, int]:
-    """A learned-start decision at a held-out point: its robust response and CM runs."""
+def decision(plant, amplitude: float, settings) -> tuple[float, int]:
+    """A decision's robust response and its CM runs."""
     d = atpid.optimise_height(plant, amplitude, settings)
     return d.x_od, d.cm_runs
 
@@ -259,7 +259,7 @@ def bench_predictor(args) -> str:
         runs = np.array([j[name][1] for j in judged])
         decision_rows.append([name, f"{len(study)} study points", decision_figures(ratio, runs, study_regular)])
         on_held = Parallel(n_jobs=2)(
-            delayed(heldout_decision)(plant.replace(grain_mass=m, gravity=g), a, settings)
+            delayed(decision)(plant.replace(grain_mass=m, gravity=g), a, settings)
             for a, m, g in zip(held.amplitude, held.grain_mass, held.gravity, strict=True)
         )
         ratio = np.array([x for x, _ in on_held]) / held.x_dense.to_numpy()

@@ -43,7 +43,6 @@ log = logging.getLogger("atpid.train_predictor")
 HELDOUT = 200  # held-out points by default (each a dense scan of ~130 CM runs)
 HELDOUT_MAX = 20_000  # more is a mistake: ~2 h of dense scans on two cores
 LABEL_S = 0.57  # one dense label's cost on one core here, measured: the design map's 2,560 in 12 min on two
-ESTIMATE_FROM = 500  # held-out counts from which the estimate is printed before the work
 SEED = 2026
 LABELS = "heldout.parquet"
 MAP_LABELS = "map_labels.parquet"  # --labels dense: every node's dense scan
@@ -219,9 +218,6 @@ def main(argv: list[str] | None = None) -> None:
         raise BadArgument(f"sweep_dir={str(args.sweep_dir)!r}: no such folder")
     out = args.out or args.sweep_dir / "predictor.npz"
     check_out(out)
-    if args.heldout >= ESTIMATE_FROM:
-        minutes = args.heldout * LABEL_S / 2 / 60
-        log.info(f"{args.heldout:,} held-out points: about {minutes:.0f} min of dense scans on 2 cores")
     if args.labels == "dense":
         log.info("--labels dense: every node of the map is labelled by a dense scan (cached in the map's folder)")
     predictor = train(args.sweep_dir, args.kind, args.heldout, args.seed, dense=args.labels == "dense")

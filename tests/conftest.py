@@ -1,4 +1,5 @@
 import os
+import signal
 import time
 import uuid
 
@@ -6,6 +7,15 @@ import psutil
 import pytest
 
 import atpid
+
+
+def ctrl_c_reaches_it() -> None:
+    """``preexec_fn`` for a child that a test stops with SIGINT: SIGINT at its default, as in a
+    terminal. A suite run in the background (``make test &``, a CI job's shell) starts with
+    SIGINT ignored, its children inherit that, and Python then turns no Ctrl-C into a
+    ``KeyboardInterrupt``: the test's Ctrl-C would never arrive."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
 
 # Every process the suite starts inherits this mark, so that one left running (re-parented to
 # init after its parent died, say) can still be told apart from the rest of the machine.

@@ -16,6 +16,7 @@ import atpid
 from atpid.control.closed_loop import run_closed_loop
 from atpid.control.controllers import ControlSettings, MeasuredResponseController
 from atpid.recording import LiveRecorder, RecordSettings, record
+from tests.conftest import ctrl_c_reaches_it
 
 RERUN = str(Path(sys.executable).parent / "rerun")  # installed with rerun-sdk, beside the interpreter
 # The viewer binary itself: the `rerun` script above is a Python wrapper that starts it as a
@@ -213,6 +214,7 @@ def test_atpid_view_serves_the_web_viewer_and_stops_all_of_it_on_ctrl_c(tmp_path
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=ctrl_c_reaches_it,
     )
     try:
         line = proc.stdout.readline()

@@ -4,8 +4,11 @@ One job array per sweep, one task per ``points_per_task`` points. Each task comp
 and writes them in batches into the sweep's folder, as a worker does (``run_task``); the sweep's
 process only follows them. What it does at each turn of a task's life:
 
-- **states** come from ``squeue`` (SLURM) or from the local processes, never from ``sacct``:
-  accounting is off on most small clusters, and where it is off the sweep says so once;
+- **states** come from ``squeue -t all`` (SLURM) or from the local processes, never from
+  ``sacct``: accounting is off on most small clusters, and where it is off the sweep says so
+  once. A task has ended when it shows an end state (COMPLETED, TIMEOUT, ...) or has left the
+  queue, and has stayed so for ``GONE_S``: a requeue passes through states, and on a busy
+  controller moments, in which the task is briefly neither running nor pending;
 - **a task that ends without its result** (cancelled, past its time limit, its node lost) is
   named with its cause and its points, the others run on, and the sweep exits with code 3: a
   re-run of the same command submits only the points without a row. Tasks are not resubmitted
@@ -30,7 +33,7 @@ import signal
 import subprocess
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -49,8 +52,24 @@ log = logging.getLogger("atpid.sweep")
 
 POLL_S = 1.0
 CANCEL_WAIT_S = 15.0  # how long a Ctrl-C'd sweep waits for its cancelled tasks to write what they computed
-RESULT_WAIT_S = 5.0  # a result file on a shared folder may show a moment after its task left the queue
+# how long a task must stay out of the queue, or in an end state, without a result before the
+# sweep calls it lost: a result file on a shared folder may show a moment after its task left,
+# and a requeued task comes back
+GONE_S = 5.0
+# SLURM's end states (squeue's %T): a task in one of them runs no more unless it is requeued
+END_STATES = {
+    "BOOT_FAIL": "its node failed to boot",
+    "CANCELLED": "cancelled",
+    "COMPLETED": "ended without a result",
+    "DEADLINE": "past its deadline",
+    "FAILED": "failed without a result",
+    "NODE_FAIL": "its node was lost",
+    "OUT_OF_MEMORY": "out of memory",
+    "PREEMPTED": "pre-empted",
+    "TIMEOUT": "past its time limit",
+}
 # what SLURM writes in a task's error stream when it ends one, and what the sweep then says
+# (the last such line counts: a requeued task's stream keeps the first run's)
 SLURM_CAUSES = {"DUE TO TIME LIMIT": "past its time limit", "DUE TO PREEMPTION": "pre-empted", "CANCELLED": "cancelled"}
 
 
@@ -111,6 +130,8 @@ class TaskState:
     state: str = "PENDING"
     ended: bool = False
     cause: str | None = None  # why it ended without its result, else None
+    gone_since: float | None = None  # when it was first seen out of the queue or in an end state
+    end_state: str | None = None  # the end state squeue showed for it since then, if any
 
 
 @dataclass
@@ -125,6 +146,7 @@ class Cluster:
     flush_s: float = 60.0  # a task writes its rows at least this often: what a killed task can lose
     poll_s: float = POLL_S
     tasks: list[TaskState] = field(default_factory=list)
+    clock: Callable[[], float] = time.monotonic  # what GONE_S is counted on
 
     @property
     def name(self) -> str:
@@ -177,17 +199,28 @@ class Cluster:
             raise TasksLost("; ".join(what))
 
     def _update(self, task: TaskState, states: dict[str, str], local: bool) -> list[Done] | None:
-        """Take in a task's state; its reports once it ended with them."""
+        """Take in a task's state; its reports once it ended with them.
+
+        A task out of the queue (or in an end state) ends at once when its result is there,
+        and otherwise only once it has stayed out for ``GONE_S``: the state it comes back in
+        (a requeue: PENDING) counts as if it had never left."""
         job_id = str(task.job.job_id)
         if local:  # the local executor: its processes are this machine's
-            if not task.job.done():
-                task.state = "RUNNING"
-                return None
-        elif job_id in states:
-            task.state = states[job_id]
+            state = None if task.job.done() else "RUNNING"
+        else:
+            state = states.get(job_id)
+        if state is not None and state not in END_STATES:
+            task.state, task.gone_since, task.end_state = state, None, None
+            return None
+        now = self.clock()
+        if task.gone_since is None:
+            task.gone_since = now
+        task.end_state = state or task.end_state  # squeue keeps an ended task for MinJobAge only
+        result = task.job.paths.result_pickle
+        if not result.exists() and now - task.gone_since < GONE_S:
             return None
         task.ended = True
-        outcome = self._outcome(task)
+        outcome = self._outcome(task, task.end_state)
         if isinstance(outcome, list):
             task.state = "COMPLETED"
             return outcome
@@ -195,14 +228,12 @@ class Cluster:
         log.error(f"task {job_id}: {outcome}; its points without a row are computed by a re-run")
         return None
 
-    def _outcome(self, task: TaskState) -> list[Done] | str:
-        """A finished task's reports, or why it has none."""
+    def _outcome(self, task: TaskState, state: str | None) -> list[Done] | str:
+        """A finished task's reports, or why it has none (``state``: the end state squeue
+        showed, None when it was only seen out of the queue)."""
         from submitit.core.utils import pickle_load
 
         path = task.job.paths.result_pickle
-        deadline = time.monotonic() + RESULT_WAIT_S
-        while not path.exists() and time.monotonic() < deadline:
-            time.sleep(0.2)
         if path.exists():
             try:
                 kind, value = pickle_load(path)
@@ -213,16 +244,18 @@ class Cluster:
             last = [line.strip() for line in str(value).strip().splitlines() if line.strip()]
             cause = QUALIFIED.sub(r"\1: ", last[-1]) if last else "no cause given"
             return f"failed: {cause}"
-        return self._cause(task)
+        return END_STATES[state] if state is not None else self._cause(task)
 
     def _cause(self, task: TaskState) -> str:
-        """Why a task left the queue without a result, from what SLURM wrote in its error stream."""
+        """Why a task left the queue without a result, from the last line SLURM wrote of it in
+        its error stream."""
         try:
             text = Path(task.job.paths.stderr).read_text(errors="replace")
         except OSError:
             text = ""
+        said = [line for line in text.splitlines() if any(marker in line for marker in SLURM_CAUSES)]
         for marker, cause in SLURM_CAUSES.items():
-            if marker in text:
+            if said and marker in said[-1]:
                 return cause
         return f"ended without a result (last seen {task.state}; its log: {task.job.paths.stderr})"
 
@@ -273,7 +306,10 @@ class SlurmQueue:
         None when squeue does not answer (said once; asked again at the next poll)."""
         try:
             proc = subprocess.run(
-                ["squeue", "-h", "-r", "-j", self.array, "-o", "%i|%T"], capture_output=True, text=True, timeout=60
+                ["squeue", "-h", "-r", "-t", "all", "-j", self.array, "-o", "%i|%T"],
+                capture_output=True,
+                text=True,
+                timeout=60,
             )
         except (OSError, subprocess.TimeoutExpired) as exc:
             proc = subprocess.CompletedProcess([], 1, "", str(exc))
@@ -295,7 +331,10 @@ class SlurmQueue:
         subprocess.run(["scancel", self.array], capture_output=True, timeout=60)
 
     def wait_empty(self, seconds: float) -> None:
-        """Until the array has left the queue, or ``seconds``."""
+        """Until every task of the array has ended (left the queue or in an end state), or ``seconds``."""
         deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline and self.states() != {}:
+        while time.monotonic() < deadline:
+            states = self.states()
+            if states is not None and all(state in END_STATES for state in states.values()):
+                return
             time.sleep(0.5)

@@ -59,7 +59,9 @@ def started(name, argv, limit=60):
     """A long sweep: it must start computing (or refuse) within ``limit`` s; then Ctrl-C, which
     must stop it with exit 130 and no traceback."""
     start = time.perf_counter()
-    p = subprocess.Popen(argv, cwd=WORK, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    # SIGINT at its default in the child, as in a terminal, even when the audit runs in the background
+    ctrl_c = lambda: signal.signal(signal.SIGINT, signal.SIG_DFL)  # noqa: E731
+    p = subprocess.Popen(argv, cwd=WORK, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, preexec_fn=ctrl_c)
     lines, began = [], None
     for line in p.stdout:
         lines.append(line)

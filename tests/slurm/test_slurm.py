@@ -20,6 +20,7 @@ import pandas.testing as pdt
 import pytest
 
 from pipelines.engine import schema
+from tests.conftest import ctrl_c_reaches_it
 
 pytestmark = pytest.mark.slurm
 
@@ -35,8 +36,9 @@ MAP = [
     *SMALL,
 ]
 SLURM = ["hydra/launcher=slurm", "hydra.launcher.partition=debug"]
-# a few points of seconds each, for the cases that act on a running task
-LONG = ["grain_mass=0.1,0.15,0.2,0.25", "control.duration=300", "control.compute_delay=0.02"]
+# four points of ~3 s each on this machine (600 s simulated), for the cases that act on a running
+# task (each checks that the task still ran when it acted)
+LONG = ["grain_mass=0.1,0.15,0.2,0.25", "control.duration=600", "control.compute_delay=0.02"]
 
 
 def command(*args: str) -> list[str]:
@@ -51,7 +53,13 @@ def run(cwd: Path, *args: str, timeout: float = 240) -> subprocess.CompletedProc
 
 def start(cwd: Path, *args: str) -> subprocess.Popen:
     return subprocess.Popen(
-        command(*args), cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True
+        command(*args),
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+        preexec_fn=ctrl_c_reaches_it,
     )
 
 
@@ -155,6 +163,7 @@ def test_c_a_requeued_task_loses_nothing_and_writes_no_row_twice(folder):
     out = folder / "data" / "sweeps" / "requeue"
     wait_for(lambda: out.joinpath("rows").is_dir() and len(rows_written(out)) >= 1, 120)
     (task,) = squeue()
+    assert len(rows_written(out)) < 4, "the task ended before its requeue: make LONG's points longer"
     subprocess.run(["scontrol", "requeue", task], check=True)
     # SLURM holds a requeued job back for a while (BeginTime): here it may start again at once
     wait_for(lambda: squeue().get(task) == "PENDING", 60)
@@ -216,6 +225,7 @@ def test_f_ctrl_c_cancels_the_sweeps_tasks_and_keeps_what_they_wrote(folder):
     sweep = start(folder, *args)
     out = folder / "data" / "sweeps" / "ctrl_c"
     wait_for(lambda: out.joinpath("rows").is_dir() and len(rows_written(out)) >= 1, 120)
+    assert sweep.poll() is None, "the sweep ended before its Ctrl-C: make LONG's points longer"
     os.killpg(sweep.pid, signal.SIGINT)
     output, _ = sweep.communicate(timeout=60)
     assert sweep.returncode == 130, output[-3000:]

@@ -18,6 +18,7 @@ import psutil
 import pytest
 
 from pipelines.engine.lifecycle import INTERRUPTED, MOMENTS, TERMINATED
+from tests.conftest import ctrl_c_reaches_it
 from tests.pipelines.conftest import comparable, small
 
 # the fault tier: make test runs it after the rest (pytest -m faults)
@@ -43,6 +44,7 @@ class Running:
             stderr=subprocess.STDOUT,
             text=True,
             start_new_session=True,
+            preexec_fn=ctrl_c_reaches_it,
         )
         self.lines: list[str] = []
         self.reader = threading.Thread(target=self._read, daemon=True)

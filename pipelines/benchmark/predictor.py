@@ -14,7 +14,7 @@ from scipy.interpolate import RegularGridInterpolator
 
 import atpid
 from atpid.control.controllers import ControlSettings, make_controller
-from atpid.learned.labels import dense_label, evaluate
+from atpid.learned.labels import dense_label, evaluate, response_at
 from atpid.learned.predictor import KINDS, SHIPPED, HeightPredictor, _grid
 from pipelines.benchmark import median_time, section, table
 from pipelines.benchmark.search import study_points
@@ -46,6 +46,20 @@ class SmoothGrid:
     def predict(self, amplitude, grain_mass, gravity):
         a, m, g = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (amplitude, grain_mass, gravity)))
         return np.exp(self.rgi(np.column_stack([np.log(a.ravel()), m.ravel(), g.ravel()]))).reshape(a.shape)
+
+
+def off_by(held: pd.DataFrame, plant, errors: tuple[float, ...]) -> np.ndarray:
+    """How sharp the best height is: the robust response at h_dense (1 - e) and h_dense (1 + e)
+    for each relative error e, over the dense scan's best (points x errors x 2 sides). A
+    predictor whose height is off by e keeps its response within 3 % only where these are."""
+    jobs = [
+        delayed(response_at)(plant.replace(grain_mass=m, gravity=g), a, h * (1 + side * e))
+        for a, m, g, h in zip(held.amplitude, held.grain_mass, held.gravity, held.h_dense, strict=True)
+        for e in errors
+        for side in (-1, 1)
+    ]
+    x = np.array(Parallel(n_jobs=2)(jobs), float).reshape(len(held), len(errors), 2)
+    return x / held.x_dense.to_numpy()[:, None, None]
 
 
 def run_map() -> tuple[float, int]:
@@ -241,6 +255,16 @@ def bench_predictor(args) -> str:
         return "; ".join(parts)
 
     between = ~np.isin(np.round(held.gravity, 2), [0.0, 1.62, 3.71, 9.81])
+    errors = (0.005, 0.01, 0.02, 0.03, 0.05)
+    node_step = float(np.exp(np.diff(np.log(np.unique(frame.amplitude))).mean()) - 1)
+    sharp = off_by(held, plant, errors) <= 1.03
+    sharp_rows = [
+        [where, *(f"{100 * sharp[sel, j].mean():.0f} %" for j in range(len(errors)))]
+        for sel, where in (
+            (~regular, f"A < {SPLIT:g} m ({(~regular).sum()} points)"),
+            (regular, f"A >= {SPLIT:g} m ({regular.sum()} points)"),
+        )
+    ]
 
     # decisions started from the shipped predictor, at every distinct study point and at the
     # held-out points, where the predictor is unsure (the default) and with the narrow search alone
@@ -315,6 +339,14 @@ def bench_predictor(args) -> str:
         f"decision itself {split(own_ratio.to_numpy(), own_err.to_numpy())}: a predictor of the map's decisions "
         "inherits their scatter where the optimum jumps between the cliff's edge and intermittent branches, and "
         "below A = 0.03 m an interpolation between nodes on different branches lies on neither.\n\n"
+        "**How sharp the best is**: the robust response at the dense best height moved by a relative error e "
+        "(down and up, each counted), within 3 % of the best at this share of the held-out points. A predictor "
+        "whose height is off by e inherits these shares:\n\n"
+        + table(["held-out points", *(f"e = {100 * e:g} %" for e in errors)], sharp_rows)
+        + f"\n\nBelow A = {SPLIT:g} m even e = {100 * errors[0]:g} % keeps the response within 3 % at only "
+        f"{100 * sharp[~regular, 0].mean():.0f} % of the points: a response within 3 % at 95 % of them asks for "
+        f"heights more exact than that, everywhere in that range, where the map's nodes ({100 * node_step:.0f} % "
+        "apart in A) lie on different branches; the learned decision below searches at the point instead.\n\n"
         "**Decisions started from the predictor** (`pca.start=learned`: bracket the prediction at ±3 %, golden "
         "sections, 6 CM runs, climbing only where the response falls by over 1 %; `unsure`, the default: where "
         "the map's nodes around the point, carried to its amplitude, differ from the prediction by over 5 % "

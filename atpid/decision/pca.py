@@ -366,7 +366,7 @@ def learned_start(plant: Plant, amplitude: float, frequency: float, predictor=No
     require_instance("predictor", predictor, HeightPredictor, optional=True)
     predictor = predictor if predictor is not None else load_predictor(None)
     h = predictor.predict_for(plant, amplitude, frequency=frequency)
-    others = tuple(predictor.alternatives(plant, amplitude, unsure)) if unsure > 0 else ()
+    others = tuple(predictor.alternatives(plant, amplitude, unsure, prediction=h)) if unsure > 0 else ()
     message = f"the search starts from the height predictor's {h:.4g} m ({predictor.name}); no PCA loop ran"
     if others:
         message += f"; unsure there, it judges the map's {', '.join(f'{v:.4g}' for v in others)} m too"

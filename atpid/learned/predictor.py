@@ -308,11 +308,15 @@ class HeightPredictor:
             )
         return max(h, plant.closed_height)
 
-    def alternatives(self, plant: Plant, amplitude: float, spread: float) -> list[float]:
+    def alternatives(
+        self, plant: Plant, amplitude: float, spread: float, *, prediction: float | None = None
+    ) -> list[float]:
         """Where the predictor is unsure, the heights a search should judge beside its
         prediction (m, ascending): the labels of the map's nodes around (amplitude, the plant's
-        mu and g), each carried to ``amplitude`` along h ~ A, that differ from the prediction
-        and from each other by more than the fraction ``spread``, within [2r, max_height].
+        mu and g), each carried to ``amplitude`` along h ~ A and brought within [2r,
+        max_height], that differ from the prediction and from each other by more than the
+        fraction ``spread``. ``prediction``: the height the search starts from (default this
+        predictor's, within the same bounds).
 
         Below A = 0.03 m the optimum jumps between branches from one map node to the next, and
         an interpolation between them lies on neither. Only the ``interpolation`` kind keeps
@@ -329,7 +333,12 @@ class HeightPredictor:
                 strict=True,
             )
         ]
-        h0 = float(self.predict(amplitude, plant.grain_mass, plant.gravity))
+
+        def bounded(h: float) -> float:
+            return min(max(h, plant.closed_height), plant.max_height)
+
+        if prediction is None:
+            prediction = bounded(float(self.predict(amplitude, plant.grain_mass, plant.gravity)))
         carried = sorted(
             math.exp(p["log_height"][i, j, k] + log_a - p["log_amplitude"][i])
             for i in cells[0]
@@ -337,9 +346,8 @@ class HeightPredictor:
             for k in cells[2]
         )
         out: list[float] = []
-        for h in carried:
-            h = min(max(h, plant.closed_height), plant.max_height)
-            if abs(h / h0 - 1) > spread and (not out or h > out[-1] * (1 + spread)):
+        for h in map(bounded, carried):
+            if abs(h / prediction - 1) > spread and (not out or h > out[-1] * (1 + spread)):
                 out.append(h)
         return out
 

@@ -814,23 +814,9 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
             f0 = _madd(_ZERO, _dt_dx(x), f0)
         event_wall = -1
         fly = flight and (mode == 0 or mode & LOCKED) and lin[1 if mode & LOCKED else 0, L_CLOSED] > 0.0
-        if fly:
+        if fly:  # from t_piece = t: the height at t is h_now
             status, t_ev, y1, f1, event_wall, kt, ky, kf, km, n, steps = _fly(
-                p,
-                lin,
-                t,
-                y,
-                mode,
-                t_stop,
-                h_now,
-                hdot,
-                kt,
-                ky,
-                kf,
-                km,
-                n,
-                steps,
-                max_steps,  # t_piece is t
+                p, lin, t, y, mode, t_stop, h_now, hdot, kt, ky, kf, km, n, steps, max_steps
             )
             if event_wall < 0:
                 t, y = t_ev, y1

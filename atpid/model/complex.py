@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -261,6 +262,21 @@ def energy_balance(y_end: np.ndarray, energy_change: float) -> dict[str, float]:
     }
 
 
+class KernelArguments(NamedTuple):
+    """``K.integrate``'s arguments, in its order (``K.integrate(*args)``)."""
+
+    p: np.ndarray  # the packed parameters (``pack_parameters``)
+    y: np.ndarray  # the 8-state: positions, velocities and the four energy quadratures at zero
+    mode: int  # the contact mode at t0
+    t0: float
+    t_end: float
+    h_init: float  # the first step (s)
+    bt: np.ndarray  # the schedule's breakpoints: times
+    bh: np.ndarray  # and heights
+    max_steps: int
+    capacity: int  # the knot buffers' first size
+
+
 def kernel_arguments(
     plant: Plant,
     amplitude: float,
@@ -270,10 +286,8 @@ def kernel_arguments(
     y0: np.ndarray,
     t0: float,
     t_end: float,
-) -> tuple:
-    """The arguments of ``K.integrate`` for a checked run: the packed parameters, the 8-state
-    (positions, velocities and the four energy quadratures at zero), the contact mode at t0,
-    the span, the first step, the schedule's breakpoints, the step limit and the knot capacity."""
+) -> KernelArguments:
+    """The arguments of ``K.integrate`` for a checked run."""
     speed_scale = max(
         abs(y0[1]),
         abs(y0[3]),
@@ -289,7 +303,7 @@ def kernel_arguments(
     # knots: sized from an estimate (~180 a second), never above a million at first (80 MB);
     # the kernel doubles the buffers when a run needs more
     capacity = int(min(max(256, (t_end - t0) * 1000), 1_000_000))
-    return p, y, mode, float(t0), float(t_end), h_init, bt, bh, solver.max_steps, capacity
+    return KernelArguments(p, y, mode, float(t0), float(t_end), h_init, bt, bh, solver.max_steps, capacity)
 
 
 def simulate(
@@ -329,11 +343,10 @@ def simulate(
     """
     f, schedule, solver = _checked_run(plant, amplitude, height, t0, t_end, frequency, solver, sample_rate)
     args = kernel_arguments(plant, amplitude, f, schedule, solver, _as_state(plant, state), t0, t_end)
-    p, y, mode = args[0], args[1], args[2]
     h_start = float(schedule.at(t0))
     code, t, y_end, mode_end, _, kt, ky, kf, km, imp, attempts = K.integrate(*args)
-    e0 = K._energy(float(t0), y, mode, p, h_start)
-    e1 = K._energy(t, y_end, mode_end, p, float(schedule.at(t)))
+    e0 = K._energy(args.t0, args.y, args.mode, args.p, h_start)
+    e1 = K._energy(t, y_end, mode_end, args.p, float(schedule.at(t)))
     energy = energy_balance(y_end, e1 - e0)
     traj = Trajectory(
         plant=plant,

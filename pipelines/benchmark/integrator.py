@@ -77,8 +77,8 @@ def _kernel_call(kernel, plant, amplitude, height, t_end, method):
         0.0,
         float(t_end),
     )
-    p = args[0][: kernel.N_PARAMS]
-    return lambda: kernel.integrate(p, *args[1:])
+    args = args._replace(p=args.p[: kernel.N_PARAMS])
+    return lambda: kernel.integrate(*args)
 
 
 def _amplitude_on_samples(t: np.ndarray, x: np.ndarray, period: float) -> float:

@@ -153,6 +153,10 @@ def test_where_the_nodes_jump_between_branches_the_predictor_offers_both():
     h = float(jump.predict(a, 0.2, 5.0))
     assert 3.2 * a < h < 5.8 * a  # between the branches
     assert jump.alternatives(plant, a, 0.05) == pytest.approx([3.0 * a, 6.0 * a], rel=1e-9)
+    # a search that starts on one branch is offered the other; the bounds hold for both
+    assert jump.alternatives(plant, a, 0.05, prediction=3.0 * a) == pytest.approx([6.0 * a], rel=1e-9)
+    low = plant.replace(max_height=4.0 * a)
+    assert jump.alternatives(low, a, 0.05, prediction=4.0 * a) == pytest.approx([3.0 * a], rel=1e-9)
     # a spread wider than the jump hides it; kinds that keep no nodes' labels offer nothing
     assert jump.alternatives(plant, a, 1.5) == []
     assert (

@@ -1,5 +1,6 @@
 import os
 import signal
+import subprocess
 import time
 import uuid
 
@@ -15,6 +16,22 @@ def ctrl_c_reaches_it() -> None:
     SIGINT ignored, its children inherit that, and Python then turns no Ctrl-C into a
     ``KeyboardInterrupt``: the test's Ctrl-C would never arrive."""
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def start_command(argv: list[str], cwd, env: dict | None = None) -> subprocess.Popen:
+    """The user's command as a terminal starts it: a process group of its own (a Ctrl-C to
+    the group reaches its workers too), SIGINT at its default; stdout and stderr as one text
+    stream."""
+    return subprocess.Popen(
+        argv,
+        cwd=cwd,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+        preexec_fn=ctrl_c_reaches_it,
+    )
 
 
 # Every process the suite starts inherits this mark, so that one left running (re-parented to

@@ -20,7 +20,7 @@ import pandas.testing as pdt
 import pytest
 
 from pipelines.engine import schema
-from tests.conftest import ctrl_c_reaches_it
+from tests.conftest import start_command
 
 pytestmark = pytest.mark.slurm
 
@@ -52,15 +52,7 @@ def run(cwd: Path, *args: str, timeout: float = 240) -> subprocess.CompletedProc
 
 
 def start(cwd: Path, *args: str) -> subprocess.Popen:
-    return subprocess.Popen(
-        command(*args),
-        cwd=cwd,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        start_new_session=True,
-        preexec_fn=ctrl_c_reaches_it,
-    )
+    return start_command(command(*args), cwd)
 
 
 def squeue() -> dict[str, str]:

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import os
 import signal
-import subprocess
 import sys
 import threading
 import time
@@ -18,7 +17,7 @@ import psutil
 import pytest
 
 from pipelines.engine.lifecycle import INTERRUPTED, MOMENTS, TERMINATED
-from tests.conftest import ctrl_c_reaches_it
+from tests.conftest import start_command
 from tests.pipelines.conftest import comparable, small
 
 # the fault tier: make test runs it after the rest (pytest -m faults)
@@ -36,16 +35,7 @@ class Running:
 
     def __init__(self, folder: Path, pause: str):
         env = {**os.environ, "ATPID_PAUSE_AT": pause, "ATPID_PAUSE_S": "60", "HYDRA_FULL_ERROR": "0"}
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "pipelines.sweep", *SWEEP, "name=life", "-m"],
-            cwd=folder,
-            env=env,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            start_new_session=True,
-            preexec_fn=ctrl_c_reaches_it,
-        )
+        self.proc = start_command([sys.executable, "-m", "pipelines.sweep", *SWEEP, "name=life", "-m"], folder, env)
         self.lines: list[str] = []
         self.reader = threading.Thread(target=self._read, daemon=True)
         self.reader.start()

@@ -41,8 +41,8 @@ def same(a, b) -> str:
         return f"False: other points ({len(a)} against {len(b)} rows)"
     differ = []
     for column in (c for c in a.columns if c in b.columns and c not in TIMING):
-        x, y = a[column].astype(object), b[column].astype(object)
-        rows = int((x.ne(y) & ~(x.isna() & y.isna())).sum())
+        # by repr: a float's is exact, and NaN, None and pd.NA each read the same on both sides
+        rows = sum(repr(x) != repr(y) for x, y in zip(a[column].astype(object), b[column].astype(object), strict=True))
         if rows:
             differ.append(f"{column} ({rows} rows)")
     if not only and not differ:

@@ -32,3 +32,28 @@ def test_an_unknown_section_is_refused_naming_the_choices(capsys):
     assert info.value.code == 2
     err = capsys.readouterr().err
     assert "--only: unknown section 'nope'" in err and "integrator" in err
+
+
+def test_the_lifecycle_comparison_names_the_columns_that_differ_and_reads_missing_values_alike():
+    """``same``: tables equal but for their timing columns (missing values of every kind
+    included) are the same; otherwise it names each column and how many rows differ."""
+    import numpy as np
+    import pandas as pd
+
+    from pipelines.benchmark.lifecycle import same
+
+    a = pd.DataFrame(
+        {
+            "job": ["a", "b"],
+            "point": ["p", "q"],
+            "x": [0.1, float("nan")],
+            "note": pd.array(["ok", pd.NA], dtype="string"),
+            "wall_s": [1.0, 2.0],
+        }
+    )
+    b = a.assign(wall_s=[3.0, 4.0])
+    assert same(a, b) == "True"
+    assert same(a, b.assign(x=[0.1, 1.0])) == "False: x (1 rows)"
+    one_ulp = float(np.nextafter(0.1, 1.0))  # the comparison is exact
+    assert same(a, b.assign(x=[one_ulp, float("nan")], note=["ok", "no"])) == "False: x (1 rows); note (1 rows)"
+    assert same(a, b.drop(columns="note")) == "False: only in one: note"

@@ -4,7 +4,7 @@
   15 s closed loop) on joblib's two workers, submitit's local executor and a real single-node
   SLURM cluster on this host (``tests/slurm/cluster.sh``, started here and stopped after; the
   SLURM row is left out, with the reason, where the daemons cannot start).
-- Four long closed loops (``control.duration=3000``, ~45 s a point here) on one worker, on two
+- Four long closed loops (``control.duration=3000``, ~15 s a point here) on one worker, on two
   with the workers started while the first point runs (the default), and on two started at once
   (``fan_out=always``): that no core waits for the first point, and that no worker is replaced
   (loky's "A worker stopped while some jobs were given" is counted in every run's output).
@@ -122,7 +122,8 @@ def bench_lifecycle(args) -> str:
                 say(f"4 long closed loops, {label}: {walls[label][-1]:.1f} s")
         one, two, always = (statistics.median(walls[k]) for k in ("one", "two", "always"))
         lines.append(
-            f"\n**Four long closed loops** (`{' '.join(LONG)}`), whole commands, one run each (a run is minutes):\n\n"
+            f"\n**Four long closed loops** (`{' '.join(LONG)}`), whole commands, one run each "
+            "(a run is about a minute):\n\n"
             + table(
                 ["launcher", "wall s", "x one worker"],
                 [

@@ -254,9 +254,8 @@ class Cluster:
         except OSError:
             text = ""
         said = [line for line in text.splitlines() if any(marker in line for marker in SLURM_CAUSES)]
-        for marker, cause in SLURM_CAUSES.items():
-            if said and marker in said[-1]:
-                return cause
+        if said:
+            return next(cause for marker, cause in SLURM_CAUSES.items() if marker in said[-1])
         return f"ended without a result (last seen {task.state}; its log: {task.job.paths.stderr})"
 
     def status(self) -> str:

@@ -63,7 +63,7 @@ def _kernel_before():
     return module
 
 
-def _kernel_call(kernel, plant, amplitude, height, t_end, method):
+def _kernel_call(kernel, plant, amplitude, height, t_end, method, rtol=None):
     """The bare kernel call of ``simulate`` (its arguments as ``simulate`` packs them, the
     integration, no Trajectory): the like for like comparison with the kernel before, which
     reads the parameters it knows (its ``N_PARAMS``)."""
@@ -72,7 +72,9 @@ def _kernel_call(kernel, plant, amplitude, height, t_end, method):
         amplitude,
         plant.resonance_hz,
         atpid.HeightSchedule.constant(height),
-        atpid.SolverSettings(method=method),
+        atpid.SolverSettings(method=method)
+        if rtol is None
+        else atpid.SolverSettings(method=method, rtol=rtol, atol=rtol * 1e-3),
         plant.rest_state(),
         0.0,
         float(t_end),
@@ -232,6 +234,47 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, before, un
     return text + "Speed-up: " + ", ".join(ratios) + "\n"
 
 
+# the rtol ladder (steps of about 2) on which the integrator before is tightened until it is as
+# accurate as flight: its loosest rung that is, which favours the baseline (its error is not
+# monotone in rtol: a rung can be lucky)
+LADDER = tuple(m * 10.0**e for e in range(-5, -10, -1) for m in (1.0, 0.5, 0.2))
+
+
+def _position_error(run, tight, until: float) -> float:
+    """Largest position difference (m, both bodies) from the tight run up to ``until`` s."""
+    t = np.linspace(run.t0, until, 20001)
+    return float(np.abs(run.at(t)[:, [0, 2]] - tight.at(t)[:, [0, 2]]).max())
+
+
+def _equal_accuracy(plant, amplitude, height, t_end, until, repeats, before) -> list[str]:
+    """A work-precision row: the flight kernel at the default rtol against the kernel before at
+    the loosest rtol of ``LADDER`` whose position error (to ``until``) is no larger. The error
+    of the kernel before is that of ``sim.method=dp5`` at the same settings, which takes the
+    same steps (checked on the knots)."""
+    tight = atpid.simulate(plant, amplitude, height, t_end, solver=TIGHT)
+    target = _position_error(atpid.simulate(plant, amplitude, height, t_end), tight, until)
+    for rtol in LADDER:
+        solver = atpid.SolverSettings(method="dp5", rtol=rtol, atol=rtol * 1e-3)
+        run = atpid.simulate(plant, amplitude, height, t_end, solver=solver)
+        error = _position_error(run, tight, until)
+        if error <= target:
+            break
+    mine = _kernel_call(complex_model.K, plant, amplitude, height, t_end, "flight")
+    theirs = _kernel_call(before, plant, amplitude, height, t_end, "dp5", rtol=rtol)
+    same = np.array_equal(theirs()[5], run.knots_t)
+    mine()
+    times = interleaved_medians({"flight": mine, "before": theirs}, repeats)
+    return [
+        f"{target:.1e}",
+        f"{rtol:g}" + ("" if error <= target else " (the ladder's end)"),
+        f"{error:.1e}",
+        f"{1e3 * times['flight']:.3f}",
+        f"{1e3 * times['before']:.3f}",
+        f"**{times['before'] / times['flight']:.2f}×**",
+        "yes" if same else "no",
+    ]
+
+
 def _decisions(repeats: int) -> str:
     """One decision from the learned start and from the PCA loop, on one core, per integrator."""
     points = [(0.1, 0.02), (0.3, 0.09), (0.1, 0.005), (0.2, 0.05)]
@@ -288,6 +331,30 @@ def bench_integrator(args) -> str:
         f"(the knot store of the kernel at {BEFORE} cost ~190 ns a call, more than a Dormand-Prince step: "
         "it is inlined now, which the dp5 kernel row shares).\n"
     )
+    if before is not None:
+        rows = []
+        for name, mu, amplitude, height, t_end, until, _ in CASES:
+            plant = atpid.Plant(grain_mass=mu)
+            h = height or atpid.predict_height(plant, atpid.simplified_amplitude(plant, amplitude))
+            rows.append([name, *_equal_accuracy(plant, amplitude, h, t_end, until, max(3, args.repeats // 3), before)])
+        header = [
+            "case",
+            "flight error, rtol 1e-5 (m)",
+            f"rtol at which the kernel at {BEFORE} is as accurate",
+            "its error (m)",
+            "kernel flight ms",
+            f"kernel at {BEFORE} ms",
+            "ratio",
+            "dp5's steps",
+        ]
+        parts.append(
+            f"**At equal accuracy: the kernel at {BEFORE} tightened until its position error (to the "
+            "case's fidelity time, against the rtol-1e-11 run) is no larger than flight's at the default**\n\n"
+            + table(header, rows)
+            + "\n\nThe tables above compare both integrators at one rtol, where flight is the more accurate "
+            "by 5-70×: its contacts are stepped in the contact clock with the overlap resolved to rtol of "
+            "itself. This table asks what that accuracy costs the integrator before.\n"
+        )
     parts.append(_decisions(max(3, args.repeats // 3)))
     imports, first = _cold_start()
     parts.append(

@@ -238,4 +238,10 @@ def bench_scale(args) -> str:
             f"folder of 11 files per point), on {len(t_now)} points of the map: {before.wall:.1f} s against "
             f"{now.wall:.1f} s, **{before.wall / now.wall:.1f}x** faster."
         )
+    elif not args.quick:
+        lines.append(
+            f"\n**Against the sweeper it replaced** ({REPLACED}): not measured in this run. Its checkout "
+            "could not run a sweep: it needs git and its Hydra launcher plugins (hydra-joblib-launcher, "
+            "hydra-submitit-launcher), which are no longer dependencies and so not installed."
+        )
     return "## Sweep scale (issue: sweeps at the speed of the engine)\n\n" + "\n".join(lines) + "\n"

@@ -253,12 +253,14 @@ def _equal_accuracy(plant, amplitude, height, t_end, until, repeats, before) -> 
     same steps (checked on the knots)."""
     tight = atpid.simulate(plant, amplitude, height, t_end, solver=TIGHT)
     target = _position_error(atpid.simulate(plant, amplitude, height, t_end), tight, until)
+    errors = []
     for rtol in LADDER:
         solver = atpid.SolverSettings(method="dp5", rtol=rtol, atol=rtol * 1e-3)
         run = atpid.simulate(plant, amplitude, height, t_end, solver=solver)
-        error = _position_error(run, tight, until)
-        if error <= target:
+        errors.append(_position_error(run, tight, until))
+        if errors[-1] <= target:
             break
+    error = errors[-1]
     mine = _kernel_call(complex_model.K, plant, amplitude, height, t_end, "flight")
     theirs = _kernel_call(before, plant, amplitude, height, t_end, "dp5", rtol=rtol)
     same = np.array_equal(theirs()[5], run.knots_t)
@@ -266,6 +268,7 @@ def _equal_accuracy(plant, amplitude, height, t_end, until, repeats, before) -> 
     times = interleaved_medians({"flight": mine, "before": theirs}, repeats)
     return [
         f"{target:.1e}",
+        f"{errors[0]:.1e} ({errors[0] / target:.0f}x)",
         f"{rtol:g}" + ("" if error <= target else " (the ladder's end)"),
         f"{error:.1e}",
         f"{1e3 * times['flight']:.3f}",
@@ -340,6 +343,7 @@ def bench_integrator(args) -> str:
         header = [
             "case",
             "flight error, rtol 1e-5 (m)",
+            f"the kernel at {BEFORE}'s, rtol 1e-5 (m)",
             f"rtol at which the kernel at {BEFORE} is as accurate",
             "its error (m)",
             "kernel flight ms",
@@ -351,9 +355,9 @@ def bench_integrator(args) -> str:
             f"**At equal accuracy: the kernel at {BEFORE} tightened until its position error (to the "
             "case's fidelity time, against the rtol-1e-11 run) is no larger than flight's at the default**\n\n"
             + table(header, rows)
-            + "\n\nThe tables above compare both integrators at one rtol, where flight is the more accurate "
-            "by 5-70×: its contacts are stepped in the contact clock with the overlap resolved to rtol of "
-            "itself. This table asks what that accuracy costs the integrator before.\n"
+            + "\n\nAt one rtol (the tables above) flight is the more accurate: its contacts are stepped in "
+            "the contact clock with the overlap resolved to rtol of itself. This table asks what that "
+            "accuracy costs the integrator before; its loosest rung that reaches it is taken.\n"
         )
     parts.append(_decisions(max(3, args.repeats // 3)))
     imports, first = _cold_start()

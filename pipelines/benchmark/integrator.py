@@ -246,6 +246,19 @@ def _position_error(run, tight, until: float) -> float:
     return float(np.abs(run.at(t)[:, [0, 2]] - tight.at(t)[:, [0, 2]]).max())
 
 
+def loosest_rung(ladder, measure, target):
+    """Walk ``ladder`` (loose to tight) until ``measure(rung)``, an (error, result) pair, gives
+    an error no larger than ``target``: (that rung or the ladder's last, the errors measured on
+    the way, its result)."""
+    errors = []
+    for rung in ladder:
+        error, result = measure(rung)
+        errors.append(error)
+        if error <= target:
+            break
+    return rung, errors, result
+
+
 def _equal_accuracy(plant, amplitude, height, t_end, until, repeats, before) -> list[str]:
     """A work-precision row: the flight kernel at the default rtol against the kernel before at
     the loosest rtol of ``LADDER`` whose position error (to ``until``) is no larger. The error
@@ -253,13 +266,14 @@ def _equal_accuracy(plant, amplitude, height, t_end, until, repeats, before) -> 
     same steps (checked on the knots)."""
     tight = atpid.simulate(plant, amplitude, height, t_end, solver=TIGHT)
     target = _position_error(atpid.simulate(plant, amplitude, height, t_end), tight, until)
-    errors = []
-    for rtol in LADDER:
-        solver = atpid.SolverSettings(method="dp5", rtol=rtol, atol=rtol * 1e-3)
-        run = atpid.simulate(plant, amplitude, height, t_end, solver=solver)
-        errors.append(_position_error(run, tight, until))
-        if errors[-1] <= target:
-            break
+
+    def measure(rtol):
+        run = atpid.simulate(
+            plant, amplitude, height, t_end, solver=atpid.SolverSettings(method="dp5", rtol=rtol, atol=rtol * 1e-3)
+        )
+        return _position_error(run, tight, until), run
+
+    rtol, errors, run = loosest_rung(LADDER, measure, target)
     error = errors[-1]
     mine = _kernel_call(complex_model.K, plant, amplitude, height, t_end, "flight")
     theirs = _kernel_call(before, plant, amplitude, height, t_end, "dp5", rtol=rtol)

@@ -57,3 +57,15 @@ def test_the_lifecycle_comparison_names_the_columns_that_differ_and_reads_missin
     one_ulp = float(np.nextafter(0.1, 1.0))  # the comparison is exact
     assert same(a, b.assign(x=[one_ulp, float("nan")], note=["ok", "no"])) == "False: x (1 rows); note (1 rows)"
     assert same(a, b.drop(columns="note")) == "False: only in one: note"
+
+
+def test_the_work_precision_ladder_takes_its_loosest_rung_as_accurate_as_the_target():
+    """Errors that are not monotone in rtol: the first rung at or under the target is taken,
+    with every error on the way; a target out of reach ends on the ladder's last rung."""
+    from pipelines.benchmark.integrator import loosest_rung
+
+    errors = {1e-5: 8e-5, 1e-6: 2e-5, 1e-7: 3e-6, 1e-8: 2e-5, 1e-9: 1e-7}
+    ladder = list(errors)
+    assert loosest_rung(ladder, lambda r: (errors[r], f"run {r:g}"), 3e-6) == (1e-7, [8e-5, 2e-5, 3e-6], "run 1e-07")
+    rung, seen, run = loosest_rung(ladder, lambda r: (errors[r], r), 1e-8)
+    assert rung == run == 1e-9 and seen == list(errors.values())

@@ -10,6 +10,7 @@ from pipelines.benchmark import (  # noqa: F401 (each section module registers i
     checking,
     closed_loop,
     compile,
+    contact,
     integrator,
     lifecycle,
     maps,

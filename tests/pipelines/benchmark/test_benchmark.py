@@ -22,6 +22,8 @@ def test_every_section_module_registers_its_section(capsys):
         "scale",
         "predictor",
         "maps",
+        "lifecycle",
+        "contact",
     ):
         assert name in SECTIONS and name in shown
 
@@ -69,3 +71,38 @@ def test_the_work_precision_ladder_takes_its_loosest_rung_as_accurate_as_the_tar
     assert loosest_rung(ladder, lambda r: (errors[r], f"run {r:g}"), 3e-6) == (1e-7, [8e-5, 2e-5, 3e-6], "run 1e-07")
     rung, seen, run = loosest_rung(ladder, lambda r: (errors[r], r), 1e-8)
     assert rung == run == 1e-9 and seen == list(errors.values())
+
+
+def test_the_contact_clock_of_the_contact_section_is_the_hertz_contact():
+    """Without damping, a floor contact in the section's clock lasts the two-body Hertz time
+    2.868 (m_red^2 / (R E^2 v))^(1/5) and separates at the closing speed (the beam's spring and
+    gravity are slow on 0.3 ms). With the paper's damping the force falls to zero at a positive
+    overlap, where the motion is smooth in sigma: steps of one size converge fast on it."""
+    from scipy.integrate import solve_ivp
+
+    import atpid
+    from pipelines.benchmark.contact import contact_clock
+
+    speed, span = 1.0, (0.0, 0.01**0.25)
+
+    def contact(plant, **steps):
+        rhs, force_zero = contact_clock(plant)
+        x_s = -plant.beam_mass * plant.gravity / plant.stiffness
+        sol = solve_ivp(rhs, span, [x_s, 0.0, x_s, -speed], method="DOP853", events=force_zero, **steps)
+        (s_end,), (y_end,) = sol.t_events[0], sol.y_events[0]
+        return s_end, y_end[1] - y_end[3]
+
+    undamped = atpid.Plant(grain_mass=0.1, contact_damping_factor=0.0)
+    m_red = undamped.beam_mass * undamped.grain_kg / (undamped.beam_mass + undamped.grain_kg)
+    hertz = 2.868 * (m_red**2 / (undamped.grain_radius * undamped.effective_youngs**2 * speed)) ** 0.2
+    s_end, rate = contact(undamped, rtol=1e-12, atol=1e-18)
+    assert s_end**4 == pytest.approx(hertz, rel=2e-3)
+    assert rate == pytest.approx(-speed, rel=2e-3)  # separating as fast as it closed
+
+    damped = atpid.Plant(grain_mass=0.1)
+    s_end, rate = contact(damped, rtol=1e-12, atol=1e-18)
+    assert -speed < rate < 0.0  # it loses energy
+    errors = [
+        abs(contact(damped, rtol=1.0, atol=1.0, first_step=s_end / n, max_step=s_end / n)[1] - rate) for n in (6, 8, 12)
+    ]
+    assert errors[0] > errors[1] > errors[2] and errors[2] < 1e-8 * speed, errors

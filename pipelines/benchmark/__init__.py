@@ -3,8 +3,9 @@
     python -m pipelines.benchmark                 # every section
     python -m pipelines.benchmark --only integrator
 
-One module per section (``integrator``, ``compile``, ``pca``, ``search``, ``workers``,
-``closed_loop``, ``scale``); each prints its table and replaces its own block in
+One module per section (``integrator``, ``contact``, ``compile``, ``pca``, ``search``,
+``workers`` (section ``sweep``), ``closed_loop``, ``scale``, ``checking``, ``predictor``, ``maps``,
+``lifecycle``); each prints its table and replaces its own block in
 ``reports/benchmark.md``. Times are medians of repeated runs after warm-up; this machine is
 shared, so read ratios.
 """

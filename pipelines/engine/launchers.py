@@ -95,6 +95,15 @@ def check_keys(launcher, kind: str) -> None:
         raise ValueError(f"hydra.launcher.mem_gb={mem!r}: must be a number of GB > 0")
 
 
+def warning_s(timeout_min: int) -> int:
+    """How long before a task's time limit SLURM warns it (submitit's ``signal_delay_s``, its
+    SIGUSR2): a quarter of the limit, 10 to 90 s. submitit's 90 s would come at once under a limit
+    of 1.5 min or less, before the task can take the warning; SLURM may still send it up to a
+    minute early (its event resolution), so a limit under 2 min is never warned reliably.
+    ``additional_parameters.signal_delay_s`` sets it."""
+    return int(min(90, max(10, 60 * timeout_min // 4)))
+
+
 def kind_of(launcher) -> str | None:
     """Which launcher a ``hydra.launcher`` config is: its typed config's name, ``basic`` for
     Hydra's own, None for any other."""
@@ -133,6 +142,7 @@ def dispatcher(launcher) -> Serial | Pool | Cluster:
         local = {f.name for f in fields(LocalLauncher)}
         extra = OmegaConf.to_container(launcher.additional_parameters, resolve=True)
         params = {k if k in local else f"slurm_{k}": v for k, v in {**given, **extra}.items()}
+        params.setdefault("slurm_signal_delay_s", warning_s(launcher.timeout_min))
     else:
         params = given
     return Cluster(kind, str(launcher.submitit_folder), per_task, params, float(flush_s))

@@ -173,18 +173,19 @@ def test_d_a_task_past_its_time_limit_is_named_and_a_rerun_completes(folder):
     """(d) A task that runs into its time limit (submitit's SIGUSR2, then SLURM's) writes what
     it computed and is named with its cause; the sweep exits 3; a re-run with a longer limit
     computes only the rest."""
-    # eight points of ~17 s each in one task (3600 s simulated, this machine): more than twice the
-    # one-minute limit, so that the task meets it on a machine several times faster too (at 600 s
-    # simulated the task once finished in 22 s, before SLURM's warning came)
-    points = ["grain_mass=" + ",".join(f"{0.05 + 0.05 * i:.2f}" for i in range(8)), "control.duration=3600"]
+    # eight points of 16-34 s each in one task (7200 s simulated, this machine on a fast and a slow
+    # day): the task meets the warning, 30 s before its two-minute limit or up to a minute earlier
+    # (SLURM's event resolution), on a machine twice as fast too. Under a one-minute limit the
+    # warning was due at the start, and once killed the task before Python could take it.
+    points = ["grain_mass=" + ",".join(f"{0.05 + 0.05 * i:.2f}" for i in range(8)), "control.duration=7200"]
     args = [*points, LONG[2], *SLURM, "hydra.launcher.flush_s=1", "name=limit"]
-    proc = run(folder, *args, "hydra.launcher.timeout_min=1")
+    proc = run(folder, *args, "hydra.launcher.timeout_min=2")
     assert proc.returncode == 3, proc.output[-3000:]
     assert "stopped at its time limit" in proc.output and "Traceback" not in proc.output
     first = table(folder, "limit")
     done = int((first.status == "ok").sum())
     assert done < 8 and (first.status == "failed").sum() == 8 - done
-    again = run(folder, *args, "hydra.launcher.timeout_min=10", "hydra.launcher.points_per_task=2")
+    again = run(folder, *args, "hydra.launcher.timeout_min=10", "hydra.launcher.points_per_task=1")
     assert again.returncode == 0, again.output[-3000:]
     assert f"{done} done already (resume=same_code), {8 - done} to compute" in again.output
     assert (table(folder, "limit").status == "ok").all()

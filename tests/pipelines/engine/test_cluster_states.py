@@ -123,3 +123,19 @@ def test_a_failed_task_is_named_with_the_last_line_of_its_error(follow):
     cloudpickle_dump(("error", error), job.paths.result_pickle)
     poll("FAILED")
     assert task.cause == "failed: TaskStopped: stopped at its time limit"
+
+
+@pytest.mark.parametrize(("minutes", "warning"), [(1, 15), (2, 30), (6, 90), (60, 90)])
+def test_slurm_warns_a_task_a_quarter_of_its_limit_ahead_at_most_90_s(minutes, warning):
+    """submitit's own 90 s would arrive at once under a one-minute limit, and kill the task
+    before it can take the warning (SIGUSR2's default action); a setting of the user's wins."""
+    from omegaconf import OmegaConf
+
+    from pipelines.engine.launchers import SlurmLauncher, dispatcher
+
+    cluster = dispatcher(OmegaConf.structured(SlurmLauncher(timeout_min=minutes, submitit_folder="f")))  # a stub sbatch
+    assert cluster.parameters["slurm_signal_delay_s"] == warning
+    own = OmegaConf.structured(
+        SlurmLauncher(timeout_min=minutes, submitit_folder="f", additional_parameters={"signal_delay_s": 120})
+    )
+    assert dispatcher(own).parameters["slurm_signal_delay_s"] == 120

@@ -43,7 +43,7 @@ test-all: $(STAMP)
 
 # The cluster path on a real scheduler: a single-node SLURM cluster on this host (Debian's
 # slurm-wlm and munge, installed when missing; config, state and logs under SLURM_DIR), the
-# tests/slurm tier against it, and the daemons stopped whatever the outcome (~5 min).
+# tests/slurm tier against it, and the daemons stopped whatever the outcome (~6 min).
 SLURM_DIR ?= /tmp/atpid-slurm
 slurm-check: $(STAMP)
 	tests/slurm/cluster.sh start $(SLURM_DIR)

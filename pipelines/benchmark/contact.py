@@ -18,6 +18,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 import atpid
+from atpid.model import _kernel as K
 from pipelines.benchmark import section, table
 
 SPEEDS = (0.3, 1.0, 3.0)  # closing speeds, m/s
@@ -36,8 +37,7 @@ def contact_clock(plant: atpid.Plant):
     kc, cc = plant.contact_stiffness, plant.contact_damping
 
     def rhs(s, y):
-        xi, rate = max(y[0] - y[2], 0.0), y[1] - y[3]
-        force = max(kc * xi * math.sqrt(xi) + cc * rate * math.sqrt(math.sqrt(xi)), 0.0)
+        force, _ = K._force(max(y[0] - y[2], 0.0), y[1] - y[3], kc, cc)  # Eqs. 28-29, as the kernel
         dt_ds = 4.0 * s * s * s
         return [
             dt_ds * y[1],
@@ -64,7 +64,7 @@ def _errors(sol, exact, speed):
 def bench_contact(args) -> str:
     plant = atpid.Plant(grain_mass=0.1)
     rhs, force_zero = contact_clock(plant)
-    x_s = -plant.beam_mass * plant.gravity / plant.stiffness
+    x_s = plant.beam_equilibrium
     rows = []
     for speed in SPEEDS:
         y0 = [x_s, 0.0, x_s, -speed]

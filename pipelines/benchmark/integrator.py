@@ -107,11 +107,16 @@ def _cold_start() -> tuple[float, float]:
     return imp, first
 
 
+def _position_error(run, tight, until: float) -> float:
+    """Largest position difference (m, both bodies) from the tight run up to ``until`` s."""
+    t = np.linspace(run.t0, until, 20001)
+    return float(np.abs(run.at(t)[:, [0, 2]] - tight.at(t)[:, [0, 2]]).max())
+
+
 def _fidelity(run, tight, until: float) -> tuple[str, str]:
     """Largest position difference (m, both bodies) from the tight run up to ``until`` s, and
     of the impact times there (s); "n/a" when the impact counts differ by then."""
-    t = np.linspace(run.t0, until, 20001)
-    dx = np.abs(run.at(t)[:, [0, 2]] - tight.at(t)[:, [0, 2]]).max()
+    dx = _position_error(run, tight, until)
     mine, theirs = run.impact_times[run.impact_times <= until], tight.impact_times[tight.impact_times <= until]
     dt = f"{np.abs(mine - theirs).max():.1e}" if len(mine) == len(theirs) and len(mine) else "n/a"
     return f"{dx:.1e}", dt
@@ -240,12 +245,6 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, before, un
 LADDER = tuple(m * 10.0**e for e in range(-5, -10, -1) for m in (1.0, 0.5, 0.2))
 
 
-def _position_error(run, tight, until: float) -> float:
-    """Largest position difference (m, both bodies) from the tight run up to ``until`` s."""
-    t = np.linspace(run.t0, until, 20001)
-    return float(np.abs(run.at(t)[:, [0, 2]] - tight.at(t)[:, [0, 2]]).max())
-
-
 def loosest_rung(ladder, measure, target):
     """Walk ``ladder`` (loose to tight) until ``measure(rung)``, an (error, result) pair, gives
     an error no larger than ``target``: (that rung or the ladder's last, the errors measured on
@@ -330,13 +329,17 @@ def _decisions(repeats: int) -> str:
 def bench_integrator(args) -> str:
     parts = ["## Complex Model integrator (issues: Foundation; Free flight in closed form)\n"]
     before = _kernel_before()
+    accuracy_rows = []  # the work-precision table's, when the kernel before is there
+    few_repeats = max(3, args.repeats // 3)
     for name, mu, amplitude, height, t_end, until, few in CASES:
         plant = atpid.Plant(grain_mass=mu)
         h = height or atpid.predict_height(plant, atpid.simplified_amplitude(plant, amplitude))
         label = f"{name}: A = {amplitude:g} m, mu = {mu:g}, h = {'' if height else 'h_pred = '}{h:.4f} m, {t_end:g} s"
-        repeats = max(3, args.repeats // 3) if few else args.repeats
+        repeats = few_repeats if few else args.repeats
         rk4 = name == "Case 1" or (name == "Heavy case" and not args.quick)
         parts.append(_integrator_case(label, plant, amplitude, h, t_end, repeats, before, until=until, rk4=rk4))
+        if before is not None:
+            accuracy_rows.append([name, *_equal_accuracy(plant, amplitude, h, t_end, until, few_repeats, before)])
     parts.append(
         "At h_pred the heavy case is in the irregular regime of the paper's Fig. 19: the motion is chaotic, "
         "so any two solvers (the reference at rtol 1e-10 against itself at 1e-11 included) part by 1 mm "
@@ -348,12 +351,7 @@ def bench_integrator(args) -> str:
         f"(the knot store of the kernel at {BEFORE} cost ~190 ns a call, more than a Dormand-Prince step: "
         "it is inlined now, which the dp5 kernel row shares).\n"
     )
-    if before is not None:
-        rows = []
-        for name, mu, amplitude, height, t_end, until, _ in CASES:
-            plant = atpid.Plant(grain_mass=mu)
-            h = height or atpid.predict_height(plant, atpid.simplified_amplitude(plant, amplitude))
-            rows.append([name, *_equal_accuracy(plant, amplitude, h, t_end, until, max(3, args.repeats // 3), before)])
+    if accuracy_rows:
         header = [
             "case",
             "flight error, rtol 1e-5 (m)",
@@ -368,12 +366,12 @@ def bench_integrator(args) -> str:
         parts.append(
             f"**At equal accuracy: the kernel at {BEFORE} tightened until its position error (to the "
             "case's fidelity time, against the rtol-1e-11 run) is no larger than flight's at the default**\n\n"
-            + table(header, rows)
+            + table(header, accuracy_rows)
             + "\n\nAt one rtol (the tables above) flight is the more accurate: its contacts are stepped in "
             "the contact clock with the overlap resolved to rtol of itself. This table asks what that "
             "accuracy costs the integrator before; its loosest rung that reaches it is taken.\n"
         )
-    parts.append(_decisions(max(3, args.repeats // 3)))
+    parts.append(_decisions(few_repeats))
     imports, first = _cold_start()
     parts.append(
         f"Cold start in a fresh process with numba's cache warm: `import atpid` {imports:.2f} s, "

@@ -62,7 +62,7 @@ def test_a_single_impact_in_the_contact_clock_is_resolved_to_the_tolerance():
     """A grain dropped on the floor of the still beam: its separation speed and contact time
     against the rtol-1e-11 reference, at the default rtol 1e-5."""
     plant = atpid.Plant(grain_mass=0.1)
-    x_s = -plant.beam_mass * plant.gravity / plant.stiffness
+    x_s = plant.beam_equilibrium
     for speed in (0.3, 3.0):
         state = [x_s, 0.0, x_s + 1e-4, -speed]
         ref = atpid.simulate(plant, 0.0, 1.0, 0.004, state=state, solver=REFERENCE)
@@ -116,7 +116,7 @@ def _grazing_state(plant, height, overlap):
     """The beam at rest at its own equilibrium (the grain in flight weighs nothing on it) and the
     grain thrown up so that its apex passes the ceiling by ``overlap`` (m): (state, the time the
     gap closes, the time it would open again)."""
-    x_s = -plant.beam_mass * plant.gravity / plant.stiffness
+    x_s = plant.beam_equilibrium
     ceiling = x_s + height - plant.closed_height  # the grain's lowest point touches the ceiling here
     g = plant.gravity
     x_g = x_s + 0.5 * (height - plant.closed_height)

@@ -87,7 +87,7 @@ def test_the_contact_clock_of_the_contact_section_is_the_hertz_contact():
 
     def contact(plant, **steps):
         rhs, force_zero = contact_clock(plant)
-        x_s = -plant.beam_mass * plant.gravity / plant.stiffness
+        x_s = plant.beam_equilibrium
         sol = solve_ivp(rhs, span, [x_s, 0.0, x_s, -speed], method="DOP853", events=force_zero, **steps)
         (s_end,), (y_end,) = sol.t_events[0], sol.y_events[0]
         return s_end, y_end[1] - y_end[3]

@@ -303,27 +303,65 @@ def _probe(grip, wall, y0, f0, y1, f1, hs, s, p, h_start, hdot, two_r):
 
 
 @nb.njit(cache=True)
-def _bisect(grip, wall, y0, f0, y1, f1, hs, lo, hi, p, h_start, hdot, two_r, scale, width):
-    """Bisection for a sign change of ``_probe`` in [lo, hi] (assumed) down to ``width`` of the
-    step's fraction times ``scale``; returns the far side."""
+def _root(grip, wall, y0, f0, y1, f1, hs, lo, hi, p, h_start, hdot, two_r, scale, width):
+    """A sign change of ``_probe`` in [lo, hi] (assumed), bracketed down to ``width`` of the
+    step's fraction times ``scale``; returns the bracket's far side.
+
+    Illinois false position: the end kept twice in a row has its value halved, so that both
+    ends close in. A pair of probes that has not halved the bracket is followed by a bisection,
+    so that it never takes more than twice bisection's probes; near a simple root it takes a
+    handful instead of bisection's ~45. Ends of one sign (a gap at an exact zero) bisect."""
     g_lo = _probe(grip, wall, y0, f0, y1, f1, hs, lo, p, h_start, hdot, two_r)
-    for _ in range(60):
+    g_hi = _probe(grip, wall, y0, f0, y1, f1, hs, hi, p, h_start, hdot, two_r)
+    falsi = (g_hi > 0.0) != (g_lo > 0.0)
+    kept = 0  # the end the last probe moved: -1 lo, 1 hi
+    before = hi - lo  # the bracket two probes ago
+    for k in range(120):
+        span = hi - lo
+        if span * scale < width:
+            break
         mid = 0.5 * (lo + hi)
+        if falsi and not (k % 2 == 0 and k > 0 and span > 0.5 * before):
+            guess = lo + span * g_lo / (g_lo - g_hi)
+            if lo < guess < hi:
+                mid = guess
+        if k % 2 == 0:
+            before = span
         g_mid = _probe(grip, wall, y0, f0, y1, f1, hs, mid, p, h_start, hdot, two_r)
         if (g_mid > 0.0) == (g_lo > 0.0):
-            lo = mid
-            g_lo = g_mid
+            lo, g_lo = mid, g_mid
+            if kept < 0:
+                g_hi *= 0.5
+            kept = -1
         else:
-            hi = mid
-        if (hi - lo) * scale < width:
-            break
+            hi, g_hi = mid, g_mid
+            if kept > 0:
+                g_lo *= 0.5
+            kept = 1
     return hi
 
 
 @nb.njit(cache=True)
 def _locate(wall, y0, f0, y1, f1, hs, lo, hi, p, h_start, hdot, two_r):
     """The gap's root in [lo, hi] (sign change assumed) to 1e-15 s; returns the far side."""
-    return _bisect(False, wall, y0, f0, y1, f1, hs, lo, hi, p, h_start, hdot, two_r, hs, 1e-15)
+    return _root(False, wall, y0, f0, y1, f1, hs, lo, hi, p, h_start, hdot, two_r, hs, 1e-15)
+
+
+@nb.njit(cache=True, inline="always")
+def _clear(wall, y0, f0, y1, f1, hs, h_start, hdot, two_r):
+    """Whether a wall's gap surely stays open over a step. The gap's interpolant (``_gap``) is
+    the cubic Hermite of its end values and rates (the ceiling's ramp is linear, so it is
+    one); its value weights are in [0, 1] and its rate weights at most 4/27 in size, so it
+    stays above the smaller end value less 4/27 hs times both rates (and ``TOUCH`` more, for
+    the interpolant's own rounding: a gap this near zero is probed)."""
+    if wall == 0:
+        g0, g1 = y0[2] - y0[0], y1[2] - y1[0]
+        d0, d1 = f0[2] - f0[0], f1[2] - f1[0]
+    else:
+        g0 = y0[0] + h_start - y0[2] - two_r
+        g1 = y1[0] + h_start + hdot * hs - y1[2] - two_r
+        d0, d1 = f0[0] + hdot - f0[2], f1[0] + hdot - f1[2]
+    return min(g0, g1) - 4.0 / 27.0 * hs * (abs(d0) + abs(d1)) > TOUCH
 
 
 @nb.njit(cache=True)
@@ -338,7 +376,8 @@ def _find_event(y, f0, y1, f1, hs, mode, p, h_start, hdot, two_r):
                 s = _locate(wall, y, f0, y1, f1, hs, 0.0, 1.0, p, h_start, hdot, two_r)
                 if s < event_s:
                     event_wall, event_s = wall, s
-        else:  # onset: also look inside the step, for a grazing contact
+        elif not _clear(wall, y, f0, y1, f1, hs, h_start, hdot, two_r):
+            # onset: also look inside the step, for a grazing contact
             lo = 0.0
             for j in range(1, 5):
                 s_j = 0.25 * j
@@ -377,7 +416,7 @@ def _find_kink(wall, y0, f0, y1, f1, hs, p, h, two_r):
         or _grip(wall, y0, f0, y1, f1, hs, 1.0, p, h, two_r) >= 0.0
     ):
         return 2.0
-    return _bisect(True, wall, y0, f0, y1, f1, hs, 0.0, 1.0, p, h, 0.0, two_r, 1.0, 1e-13)
+    return _root(True, wall, y0, f0, y1, f1, hs, 0.0, 1.0, p, h, 0.0, two_r, 1.0, 1e-13)
 
 
 @nb.njit(cache=True)

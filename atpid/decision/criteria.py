@@ -17,7 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from atpid.model.trajectory import Trajectory
+from atpid.model import _kernel as K
+from atpid.model.trajectory import Trajectory, wall_velocity
 from atpid.settings import require_instance, require_positive
 
 CRITERIA = {
@@ -37,14 +38,14 @@ class CriteriaResult:
 
     @property
     def met(self) -> bool:
-        return bool(len(self.periods)) and bool(self.periods[list(CRITERIA)].all().all())
+        return bool(len(self.periods)) and not self.failed
 
     @property
     def failed(self) -> list[str]:
         """Names of the criteria that failed in at least one period."""
         if not len(self.periods):
             return ["impact_every_period"]
-        return [name for name in CRITERIA if not self.periods[name].all()]
+        return [name for name in CRITERIA if not self.periods[name].to_numpy().all()]
 
     def summary(self) -> str:
         """One line: which run, over how many periods, and the verdict."""
@@ -78,16 +79,29 @@ def check_impacts(
     period : float
         Vibration period T in s.
     """
+    return _check(
+        impacts["t"].to_numpy(float),
+        (impacts["wall"] == "floor").to_numpy(),
+        impacts["wall_velocity"].to_numpy(float),
+        impacts["grain_velocity"].to_numpy(float),
+        impacts["duration"].to_numpy(float),
+        zero_crossings,
+        period,
+        t_from,
+        t_to,
+        phase_before,
+        phase_after,
+        gamma,
+    )
+
+
+def _check(t, floor, v_wall, v_grain, duration, zero_crossings, period, t_from, t_to, phase_before, phase_after, gamma):
+    """``check_impacts`` on the impact table's columns as arrays."""
     if not (period > 0 and math.isfinite(period)):
         raise ValueError(f"period={period!r}: must be > 0")
     for name, value in (("phase_before", phase_before), ("phase_after", phase_after), ("gamma", gamma)):
         require_positive(f"pca.{name}", value)
-    n = int(math.floor((t_to - t_from) / period + 1e-9))
-    t = impacts["t"].to_numpy(float)
-    floor = (impacts["wall"] == "floor").to_numpy()
-    v_wall = impacts["wall_velocity"].to_numpy(float)
-    v_grain = impacts["grain_velocity"].to_numpy(float)
-    duration = impacts["duration"].to_numpy(float)
+    n = max(int(math.floor((t_to - t_from) / period + 1e-9)), 0)
     duration = np.where(np.isnan(duration), t_to - t, duration)  # still touching at the end
     # Eqs. (1)-(2): the floor rises into a falling grain; the ceiling falls onto a rising one.
     opposite = np.where(floor, (v_wall > 0) & (v_grain < 0), (v_wall < 0) & (v_grain > 0))
@@ -104,22 +118,29 @@ def check_impacts(
     else:
         in_phase = np.zeros(len(t), bool)
     short = duration < gamma * period
-    rows = []
-    for k in range(n):
-        lo, hi = t_from + k * period, t_from + (k + 1) * period
-        sel = (t >= lo) & (t < hi)
-        rows.append(
+    # the period of each impact: [t_from + k T, t_from + (k + 1) T), those outside the n periods dropped
+    edges = t_from + np.arange(n + 1) * period
+    k = np.searchsorted(edges, t, side="right") - 1
+    inside = (k >= 0) & (k < n) & (t < edges[-1])
+    k = k[inside]
+
+    def every(ok):  # per period: no impact in it fails the criterion
+        return np.bincount(k, weights=~ok[inside], minlength=n) == 0
+
+    count = np.bincount(k, minlength=n)
+    return CriteriaResult(
+        pd.DataFrame(
             {
-                "period": k,
-                "t_start": lo,
-                "impacts": int(sel.sum()),
-                "opposite_directions": bool(opposite[sel].all()),
-                "impact_phase": bool(in_phase[sel].all()),
-                "impact_every_period": bool(sel.any()),
-                "no_sticking": bool(short[sel].all()),
+                "period": np.arange(n),
+                "t_start": edges[:-1],
+                "impacts": count,
+                "opposite_directions": every(opposite),
+                "impact_phase": every(in_phase),
+                "impact_every_period": count > 0,
+                "no_sticking": every(short),
             }
         )
-    return CriteriaResult(pd.DataFrame(rows))
+    )
 
 
 def beam_zero_crossings(run: Trajectory) -> np.ndarray:
@@ -153,15 +174,20 @@ def check_run(
         The criteria's tolerances (``pca.phase_before``, ``pca.phase_after``, ``pca.gamma``).
     """
     require_instance("run", run, Trajectory)
-    result = check_impacts(
-        run.impacts,
+    raw = run.impact_records  # the impact table's columns, without building it
+    result = _check(
+        raw[:, K.I_T],
+        raw[:, K.I_WALL] == 0,
+        wall_velocity(raw),
+        raw[:, K.I_VG],
+        raw[:, K.I_DUR],
         beam_zero_crossings(run),
         run.period,
         run.t0 + transient_periods * run.period,
         run.t_end,
-        phase_before=phase_before,
-        phase_after=phase_after,
-        gamma=gamma,
+        phase_before,
+        phase_after,
+        gamma,
     )
     return dataclasses.replace(result, start=_start_of(run))
 

@@ -135,20 +135,20 @@ def first_cycle(plant: Plant, a_pred: float, height: float, frequency: float | N
     g, two_r = plant.gravity, plant.closed_height
     v0 = w * a_pred
 
-    def beam(t):
-        return a_pred * math.sin(w * t)
+    def beam(t, sin=math.sin):  # sin=np.sin: at an array of times
+        return a_pred * sin(w * t)
 
     def first_root(fun, t_lo, t_hi, n=400):
         ts = np.linspace(t_lo, t_hi, n)
-        vals = np.array([fun(t) for t in ts])
+        vals = fun(ts, np.sin)  # the scan at once; the root on the scalar function
         k = np.nonzero(np.sign(vals[:-1]) != np.sign(vals[1:]))[0]
         return brentq(fun, ts[k[0]], ts[k[0] + 1], xtol=1e-14) if len(k) else math.nan
 
     period = 1 / f
     eps = 1e-9 * period
 
-    def ceiling_gap(t):  # grain's top below the ceiling
-        return beam(t) + height - two_r - (v0 * t - 0.5 * g * t * t)
+    def ceiling_gap(t, sin=math.sin):  # grain's top below the ceiling
+        return beam(t, sin) + height - two_r - (v0 * t - 0.5 * g * t * t)
 
     t_c = first_root(ceiling_gap, eps, 3 * period)
     if not math.isfinite(t_c) or w * w * a_pred <= g:
@@ -161,9 +161,9 @@ def first_cycle(plant: Plant, a_pred: float, height: float, frequency: float | N
     x_c = v0 * t_c - 0.5 * g * t_c * t_c
     v_c = w * a_pred * math.cos(w * t_c)  # the grain takes the beam's velocity at the ceiling
 
-    def floor_gap(t):
+    def floor_gap(t, sin=math.sin):
         tau = t - t_c
-        return x_c + v_c * tau - 0.5 * g * tau * tau - beam(t)
+        return x_c + v_c * tau - 0.5 * g * tau * tau - beam(t, sin)
 
     t_f = first_root(floor_gap, t_c + eps, t_c + 3 * period)
     x_beam = beam(t_f)

@@ -34,12 +34,16 @@ class Status(enum.Enum):
 _WALLS = np.array(["floor", "ceiling"])
 
 
+def wall_velocity(raw: np.ndarray) -> np.ndarray:
+    """The velocity of the wall hit at each impact of a raw impact table (m/s): the floor moves
+    with the beam; the ceiling at v_s + dh/dt, so that the approach speed there is
+    v_g - v_s - dh/dt."""
+    return np.where(raw[:, K.I_WALL] == 0, raw[:, K.I_VS], raw[:, K.I_VG] - raw[:, K.I_VIN])
+
+
 def _impacts_frame(raw: np.ndarray) -> pd.DataFrame:
     vin = raw[:, K.I_VIN]
     vout = raw[:, K.I_VOUT]
-    floor = raw[:, K.I_WALL] == 0
-    # the ceiling moves at v_s + dh/dt; the approach speed there is v_g - v_s - dh/dt
-    wall_velocity = np.where(floor, raw[:, K.I_VS], raw[:, K.I_VG] - vin)
     with np.errstate(divide="ignore", invalid="ignore"):  # a touch at zero speed has no restitution
         restitution = np.where(vin > 0, vout / vin, np.nan)
     return pd.DataFrame(
@@ -49,7 +53,7 @@ def _impacts_frame(raw: np.ndarray) -> pd.DataFrame:
             "approach_speed": vin,
             "beam_velocity": raw[:, K.I_VS],
             "grain_velocity": raw[:, K.I_VG],
-            "wall_velocity": wall_velocity,
+            "wall_velocity": wall_velocity(raw),
             "duration": raw[:, K.I_DUR],
             "separation_speed": vout,
             "restitution": restitution,

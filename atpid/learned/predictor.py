@@ -579,11 +579,17 @@ def _fit_interpolation(grid: _Grid, rows: pd.DataFrame) -> dict[str, np.ndarray]
     }
 
 
+def _lower(axis, value: float) -> int:
+    """The index of the lower node of the grid cell that holds ``value`` on a sorted axis of at
+    least two nodes (the first or last cell beyond the axis' ends)."""
+    return min(max(bisect.bisect_right(axis, value) - 1, 0), len(axis) - 2)
+
+
 def _cell(nodes: np.ndarray, value: float) -> tuple[int, ...]:
     """The indices of the nodes that bound ``value`` on one axis (one node on an axis of one)."""
     if len(nodes) == 1:
         return (0,)
-    i = int(np.clip(np.searchsorted(nodes, value, side="right") - 1, 0, len(nodes) - 2))
+    i = _lower(nodes, value)
     return (i, i + 1)
 
 
@@ -591,7 +597,7 @@ def _multilinear_one(values: list, nodes: tuple[list, ...], at: tuple[float, ...
     """``_multilinear`` at one point, on nested lists: the weighted corners of its grid cell."""
     cell, weights = [], []
     for x, axis in zip(at, nodes, strict=True):
-        i = min(max(bisect.bisect_right(axis, x) - 1, 0), len(axis) - 2)
+        i = _lower(axis, x)
         cell.append(i)
         weights.append(min(max((x - axis[i]) / (axis[i + 1] - axis[i]), 0.0), 1.0))
     total = 0.0

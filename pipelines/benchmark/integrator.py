@@ -19,10 +19,13 @@ import atpid
 from atpid.decision.objective import steady_amplitude
 from atpid.model import complex as complex_model
 from atpid.model import reference
+from atpid.model.trajectory import Status, Trajectory
 from pipelines.benchmark import median_time, section, table
 
 # the integrator before the closed form, as committed: the baseline "today's integrator"
 BEFORE = "ca636b1"
+# the closed-form kernel of the stop before, whose roots were bisected (a row beside this one's)
+BISECTED = "95269db"
 REPO = Path(__file__).resolve().parents[2]
 TIGHT = atpid.SolverSettings(method="dp5", rtol=1e-11, atol=1e-14)
 METHODS = ("flight", "dp5")
@@ -46,18 +49,18 @@ def interleaved_medians(fns: dict[str, Callable[[], object]], repeats: int) -> d
     return {name: statistics.median(t) for name, t in times.items()}
 
 
-def _kernel_before():
-    """The kernel module at ``BEFORE``, loaded from git under its own name (None without git)."""
+def _kernel_before(rev: str = BEFORE):
+    """The kernel module at ``rev``, loaded from git under its own name (None without git)."""
     try:
         source = subprocess.run(
-            ["git", "show", f"{BEFORE}:atpid/model/_kernel.py"], cwd=REPO, capture_output=True, text=True, check=True
+            ["git", "show", f"{rev}:atpid/model/_kernel.py"], cwd=REPO, capture_output=True, text=True, check=True
         ).stdout
     except (OSError, subprocess.CalledProcessError):
         return None
     folder = Path(tempfile.mkdtemp(prefix="atpid-kernel-before-"))
-    path = folder / "kernel_before.py"
+    path = folder / f"kernel_{rev}.py"
     path.write_text(source)
-    spec = importlib.util.spec_from_file_location("kernel_before", path)
+    spec = importlib.util.spec_from_file_location(f"kernel_{rev}", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
@@ -122,7 +125,7 @@ def _fidelity(run, tight, until: float) -> tuple[str, str]:
     return f"{dx:.1e}", dt
 
 
-def _integrator_case(label, plant, amplitude, height, t_end, repeats, before, until, rk4=True):
+def _integrator_case(label, plant, amplitude, height, t_end, repeats, before, bisected, until, rk4=True):
     period = 1 / plant.resonance_hz
     t_ref, y_ref, onsets = reference.solve_scipy(
         plant, amplitude, height, t_end, method="DOP853", rtol=1e-10, atol=1e-12, events=True
@@ -157,13 +160,16 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, before, un
     solvers = {m: atpid.SolverSettings(method=m) for m in METHODS}
     runs = {m: atpid.simulate(plant, amplitude, height, t_end, solver=s) for m, s in solvers.items()}  # warm-up
     fns = {m: (lambda s=s: atpid.simulate(plant, amplitude, height, t_end, solver=s)) for m, s in solvers.items()}
-    # each kernel row: its call, and the method whose run it integrates (the kernel before is dp5's)
-    kernels = {f"kernel {m}": (_kernel_call(complex_model.K, plant, amplitude, height, t_end, m), m) for m in METHODS}
+    # each kernel row's call: this code's under both methods, the kernel before (dp5's, under
+    # dp5) and the bisected one (flight's before this stop's root finding, under flight)
+    kernels = {f"kernel {m}": _kernel_call(complex_model.K, plant, amplitude, height, t_end, m) for m in METHODS}
     if before is not None:
-        kernels[f"kernel at {BEFORE}"] = (_kernel_call(before, plant, amplitude, height, t_end, "dp5"), "dp5")
-    for fn, _ in kernels.values():
+        kernels[f"kernel at {BEFORE}"] = _kernel_call(before, plant, amplitude, height, t_end, "dp5")
+    if bisected is not None:
+        kernels[f"kernel at {BISECTED}"] = _kernel_call(bisected, plant, amplitude, height, t_end, "flight")
+    for fn in kernels.values():
         fn()  # compile or load
-    times = interleaved_medians({**fns, **{name: fn for name, (fn, _) in kernels.items()}}, repeats)
+    times = interleaved_medians({**fns, **kernels}, repeats)
     names = {
         "flight": "atpid.simulate, closed-form flight (default), rtol 1e-5",
         "dp5": "atpid.simulate, sim.method=dp5, rtol 1e-5",
@@ -179,8 +185,8 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, before, un
             _fidelity(tr, tight, until),
             f"{tr.n_steps} steps",
         )
-    for name, (_, method) in kernels.items():
-        n_imp = len(runs[method].impacts)
+    for name, fn in kernels.items():
+        n_imp = len(fn()[9])  # its own run's impacts: in the chaotic case kernels part
         row(f"{name} (the kernel call alone)", times[name], None, n_imp, "", note="bare kernel: packing + integrate")
     for method in ("LSODA", "RK45"):
         secs, (t, y, _) = median_time(
@@ -230,10 +236,11 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, before, un
         f"dp5 / flight = **{times['dp5'] / flight:.2f}×**",
         f"kernel dp5 / kernel flight = {times['kernel dp5'] / times['kernel flight']:.2f}×",
     ]
-    if before is not None:
-        ratios.append(
-            f"kernel at {BEFORE} / kernel flight = **{times[f'kernel at {BEFORE}'] / times['kernel flight']:.2f}×**"
-        )
+    for rev in (BEFORE, BISECTED):
+        if f"kernel at {rev}" in times:
+            ratios.append(
+                f"kernel at {rev} / kernel flight = **{times[f'kernel at {rev}'] / times['kernel flight']:.2f}×**"
+            )
     if rk4:
         ratios.append(f"RK4 / flight = **{times['RK4'] / flight:.0f}×**")
     return text + "Speed-up: " + ", ".join(ratios) + "\n"
@@ -258,25 +265,44 @@ def loosest_rung(ladder, measure, target):
     return rung, errors, result
 
 
+def _kernel_run(kernel, plant, amplitude, height, t_end, method, rtol=None) -> Trajectory:
+    """A kernel's own run, wrapped for its dense output (``at``) as ``simulate`` wraps it."""
+    code, _, y_end, mode, _, kt, ky, kf, km, imp, steps = _kernel_call(
+        kernel, plant, amplitude, height, t_end, method, rtol
+    )()
+    return Trajectory(
+        plant=plant,
+        amplitude=amplitude,
+        frequency=plant.resonance_hz,
+        schedule=atpid.HeightSchedule.constant(height),
+        status=Status.from_code(code),
+        knots_t=kt,
+        knots_y=ky,
+        knots_f=kf,
+        knots_mode=km,
+        impact_records=imp,
+        final_state=y_end[:4].copy(),
+        final_mode=int(mode),
+        energy={},
+        n_steps=int(steps),
+    )
+
+
 def _equal_accuracy(plant, amplitude, height, t_end, until, repeats, before) -> list[str]:
     """A work-precision row: the flight kernel at the default rtol against the kernel before at
-    the loosest rtol of ``LADDER`` whose position error (to ``until``) is no larger. The error
-    of the kernel before is that of ``sim.method=dp5`` at the same settings, which takes the
-    same steps (checked on the knots)."""
+    the loosest rtol of ``LADDER`` whose position error (to ``until``, of its own run) is no
+    larger."""
     tight = atpid.simulate(plant, amplitude, height, t_end, solver=TIGHT)
     target = _position_error(atpid.simulate(plant, amplitude, height, t_end), tight, until)
 
     def measure(rtol):
-        run = atpid.simulate(
-            plant, amplitude, height, t_end, solver=atpid.SolverSettings(method="dp5", rtol=rtol, atol=rtol * 1e-3)
-        )
+        run = _kernel_run(before, plant, amplitude, height, t_end, "dp5", rtol)
         return _position_error(run, tight, until), run
 
-    rtol, errors, run = loosest_rung(LADDER, measure, target)
+    rtol, errors, _ = loosest_rung(LADDER, measure, target)
     error = errors[-1]
     mine = _kernel_call(complex_model.K, plant, amplitude, height, t_end, "flight")
     theirs = _kernel_call(before, plant, amplitude, height, t_end, "dp5", rtol=rtol)
-    same = np.array_equal(theirs()[5], run.knots_t)
     mine()
     times = interleaved_medians({"flight": mine, "before": theirs}, repeats)
     return [
@@ -287,7 +313,6 @@ def _equal_accuracy(plant, amplitude, height, t_end, until, repeats, before) -> 
         f"{1e3 * times['flight']:.3f}",
         f"{1e3 * times['before']:.3f}",
         f"**{times['before'] / times['flight']:.2f}×**",
-        "yes" if same else "no",
     ]
 
 
@@ -328,7 +353,7 @@ def _decisions(repeats: int) -> str:
 @section("integrator")
 def bench_integrator(args) -> str:
     parts = ["## Complex Model integrator (issues: Foundation; Free flight in closed form)\n"]
-    before = _kernel_before()
+    before, bisected = _kernel_before(BEFORE), _kernel_before(BISECTED)
     accuracy_rows = []  # the work-precision table's, when the kernel before is there
     few_repeats = max(3, args.repeats // 3)
     for name, mu, amplitude, height, t_end, until, few in CASES:
@@ -337,7 +362,9 @@ def bench_integrator(args) -> str:
         label = f"{name}: A = {amplitude:g} m, mu = {mu:g}, h = {'' if height else 'h_pred = '}{h:.4f} m, {t_end:g} s"
         repeats = few_repeats if few else args.repeats
         rk4 = name == "Case 1" or (name == "Heavy case" and not args.quick)
-        parts.append(_integrator_case(label, plant, amplitude, h, t_end, repeats, before, until=until, rk4=rk4))
+        parts.append(
+            _integrator_case(label, plant, amplitude, h, t_end, repeats, before, bisected, until=until, rk4=rk4)
+        )
         if before is not None:
             accuracy_rows.append([name, *_equal_accuracy(plant, amplitude, h, t_end, until, few_repeats, before)])
     parts.append(
@@ -349,7 +376,11 @@ def bench_integrator(args) -> str:
         "The errors are against atpid at rtol 1e-11 under `sim.method=dp5` (the same model; the scipy "
         "reference agrees with it to its own tolerance). The kernel rows time the bare integration "
         f"(the knot store of the kernel at {BEFORE} cost ~190 ns a call, more than a Dormand-Prince step: "
-        "it is inlined now, which the dp5 kernel row shares).\n"
+        "it is inlined now, which the dp5 kernel row shares). The kernel at "
+        f"{BISECTED} is the closed-form integrator with the gap's roots and the contact force's zero "
+        "bisected, and every wall out of contact probed at each contact step: its row measures the "
+        "Illinois root finding and the clear-gap bound. Its impacts and µs per impact are its own run's "
+        "(in the chaotic case the kernels part after a few seconds).\n"
     )
     if accuracy_rows:
         header = [
@@ -361,7 +392,6 @@ def bench_integrator(args) -> str:
             "kernel flight ms",
             f"kernel at {BEFORE} ms",
             "ratio",
-            "dp5's steps",
         ]
         parts.append(
             f"**At equal accuracy: the kernel at {BEFORE} tightened until its position error (to the "

@@ -4,6 +4,7 @@ closed form (its kernel loaded from git), scipy's LSODA and RK45, and a fixed-st
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import statistics
 import subprocess
@@ -19,7 +20,7 @@ import atpid
 from atpid.decision.objective import steady_amplitude
 from atpid.model import complex as complex_model
 from atpid.model import reference
-from atpid.model.trajectory import Status, Trajectory
+from atpid.model.trajectory import Trajectory
 from pipelines.benchmark import median_time, section, table
 
 # the integrator before the closed form, as committed: the baseline "today's integrator"
@@ -266,26 +267,11 @@ def loosest_rung(ladder, measure, target):
 
 
 def _kernel_run(kernel, plant, amplitude, height, t_end, method, rtol=None) -> Trajectory:
-    """A kernel's own run, wrapped for its dense output (``at``) as ``simulate`` wraps it."""
-    code, _, y_end, mode, _, kt, ky, kf, km, imp, steps = _kernel_call(
-        kernel, plant, amplitude, height, t_end, method, rtol
-    )()
-    return Trajectory(
-        plant=plant,
-        amplitude=amplitude,
-        frequency=plant.resonance_hz,
-        schedule=atpid.HeightSchedule.constant(height),
-        status=Status.from_code(code),
-        knots_t=kt,
-        knots_y=ky,
-        knots_f=kf,
-        knots_mode=km,
-        impact_records=imp,
-        final_state=y_end[:4].copy(),
-        final_mode=int(mode),
-        energy={},
-        n_steps=int(steps),
-    )
+    """A kernel's own run for its dense output (``at``) and impact times: this code's run of the
+    case with the kernel's knots and impacts in place of its own (what those two read)."""
+    _, _, _, _, _, kt, ky, kf, km, imp, _ = _kernel_call(kernel, plant, amplitude, height, t_end, method, rtol)()
+    run = atpid.simulate(plant, amplitude, height, t_end)
+    return dataclasses.replace(run, knots_t=kt, knots_y=ky, knots_f=kf, knots_mode=km, impact_records=imp)
 
 
 def _equal_accuracy(plant, amplitude, height, t_end, until, repeats, before) -> list[str]:

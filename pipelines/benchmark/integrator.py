@@ -5,6 +5,7 @@ closed form (its kernel loaded from git), scipy's LSODA and RK45, and a fixed-st
 from __future__ import annotations
 
 import dataclasses
+import functools
 import importlib.util
 import statistics
 import subprocess
@@ -28,7 +29,15 @@ BEFORE = "ca636b1"
 # the closed-form kernel of the stop before, whose roots were bisected (a row beside this one's)
 BISECTED = "95269db"
 REPO = Path(__file__).resolve().parents[2]
-TIGHT = atpid.SolverSettings(method="dp5", rtol=1e-11, atol=1e-14)
+
+
+@functools.cache
+def _tight() -> atpid.SolverSettings:
+    """The reference's solver, built when first used: its rtol is outside the usual range and
+    says so (once, when a section measures against it, not at import)."""
+    return atpid.SolverSettings(method="dp5", rtol=1e-11, atol=1e-14)
+
+
 METHODS = ("flight", "dp5")
 # (label, mu, A (m), height (m; None: h_pred), run (s), fidelity measured up to (s), fewer repeats)
 CASES = [
@@ -132,7 +141,7 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, before, bi
         plant, amplitude, height, t_end, method="DOP853", rtol=1e-10, atol=1e-12, events=True
     )
     # the steady amplitude and the fidelity measures on a continuous solution at rtol 1e-11
-    tight = atpid.simulate(plant, amplitude, height, t_end, solver=TIGHT)
+    tight = atpid.simulate(plant, amplitude, height, t_end, solver=_tight())
     ref_amp = steady_amplitude(tight)
     rows = []
 
@@ -278,7 +287,7 @@ def _equal_accuracy(plant, amplitude, height, t_end, until, repeats, before) -> 
     """A work-precision row: the flight kernel at the default rtol against the kernel before at
     the loosest rtol of ``LADDER`` whose position error (to ``until``, of its own run) is no
     larger."""
-    tight = atpid.simulate(plant, amplitude, height, t_end, solver=TIGHT)
+    tight = atpid.simulate(plant, amplitude, height, t_end, solver=_tight())
     target = _position_error(atpid.simulate(plant, amplitude, height, t_end), tight, until)
 
     def measure(rtol):

@@ -250,13 +250,13 @@ def search_height(
     cliff finds the edge below it) and probes no plateau: the predictor was trained on the
     searches' own choices, plateau or edge. Where it is unsure (``alternatives``, from
     ``pca.learned_unsure``) it judges those heights first, one run each beyond its budget,
-    and brackets the best of them and the prediction."""
+    and brackets the prediction and, where one of them beats it, the best of them too, each
+    within ``pca.learned_runs``."""
     bounds = (plant.closed_height, plant.max_height)
     tuning, pca = settings.tuning, settings.pca
     if pca.start == "learned":
-        runs = pca.learned_runs + len(alternatives)
         local = dataclasses.replace(
-            tuning, method="cliff", step_fraction=pca.learned_step, probes=0, max_iterations=runs
+            tuning, method="cliff", step_fraction=pca.learned_step, probes=0, max_iterations=pca.learned_runs
         )
         return cliff_search(
             objective, h_start, settings=local, bounds=bounds, climb_margin=tuning.tolerance, candidates=alternatives

@@ -60,7 +60,8 @@ class PCASettings:
     learned_unsure : where the map's nodes around the point, carried to its amplitude, differ
         from the prediction by more than this fraction (the optimum jumps between branches
         there), the search first judges each of them, one CM run apiece beyond
-        ``learned_runs``, and brackets the best (``HeightPredictor.alternatives``); 0: never.
+        ``learned_runs``, and brackets the prediction and, where one of them beats it, the best
+        of them too, each within ``learned_runs`` (``HeightPredictor.alternatives``); 0: never.
     predictor : the predictor file a learned start reads (``python -m pipelines.studies.train_predictor``
         writes one); None: the one shipped for the paper's plant. Only with ``start="learned"``.
     """

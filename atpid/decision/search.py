@@ -243,20 +243,28 @@ def cliff_search(
         The bracket walks up only where its first step up falls by more than this fraction
         (0: any fall; a learned start, close to the edge, uses ``tolerance``).
     candidates : sequence of float
-        Heights (m) judged first beside ``h_start`` (a learned start's where it is unsure,
-        stage ``unsure``): the bracket starts from the best of them all.
+        Heights (m) judged first beside ``h_start``, one evaluation each beyond
+        ``max_iterations`` (a learned start's where it is unsure, stage ``unsure``). The
+        bracket of ``h_start`` is searched, and where a candidate's one value beats it, the
+        best candidate's bracket too, with ``max_iterations`` of its own: on a cliff one value
+        at the start need not be its bracket's best.
     """
     if not (is_number(h_start) and h_start > 0):
         raise ValueError(f"h_start={h_start!r}: must be a finite height > 0")
-    f = _Evaluations(objective, bounds, settings.max_iterations)
+    f = _Evaluations(objective, bounds, settings.max_iterations + len(candidates))
     ratio = 1 + settings.step_fraction
     start = float(np.clip(h_start, *bounds))
+    starts = [start]
     if candidates:
         f(start, "unsure")
         for h in candidates:
             f(h, "unsure")
-        start = f.best()[0]
-    _golden(f, *_bracket(f, start, ratio, climb_margin), settings.height_tolerance, "edge")
+        if f.best()[0] != start:
+            starts.append(f.best()[0])
+    for k, h0 in enumerate(starts):
+        if k:  # the second bracket's own budget; its start is judged already
+            f.budget = len(f.rows) + settings.max_iterations - 1
+        _golden(f, *_bracket(f, h0, ratio, climb_margin), settings.height_tolerance, "edge")
     edge, edge_amp = f.best()
     if settings.probes:
         probes = [edge * settings.probe_ratio ** (k / settings.probes) for k in range(settings.probes + 1)]

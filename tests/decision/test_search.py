@@ -35,6 +35,33 @@ def test_a_plateau_that_beats_the_edge_by_more_than_the_tolerance_is_taken():
     assert 0.55 < result.height < 0.75 and result.response_amplitude == 0.03
 
 
+# a learned start's narrow search (pca.start=learned: learned_step, learned_runs, no probes)
+NARROW = TuningSettings(step_fraction=0.03, probes=0, max_iterations=6)
+
+
+def two_branches(h: float) -> float:
+    """The prediction 0.38 m lies 5 % below a cliff edge at 0.40 m (the response there 0.05), where
+    one value at 0.38 (0.0525) loses to a node's height on another branch (0.051 at 0.70 m,
+    rising 0.05 a metre around it)."""
+    return cliff(h) if h <= 0.55 else 0.051 + 0.05 * abs(h - 0.70)
+
+
+def test_a_candidate_that_beats_the_start_gets_its_bracket_and_the_start_keeps_its_own():
+    """On a cliff, one value at the start is not its bracket's best: both brackets are searched,
+    each within its own budget, the candidates judged beyond them, and the edge is found; a
+    candidate that loses to the start costs its one value alone."""
+    result = cliff_search(two_branches, 0.38, settings=NARROW, climb_margin=0.01, candidates=(0.70,))
+    assert result.height <= EDGE and result.response_amplitude < 0.0505
+    assert two_branches(0.70) < two_branches(0.38)
+    heights = result.candidates.height
+    assert heights.between(0.65, 0.75).sum() > 1  # the candidate's bracket was searched too
+    assert result.evaluations <= 1 + 2 * NARROW.max_iterations - 1
+    # a candidate that loses to the start: judged once, the start's bracket alone
+    lost = cliff_search(two_branches, 0.38, settings=NARROW, climb_margin=0.01, candidates=(1.5,))
+    assert lost.candidates.height.between(1.4, 1.6).sum() == 1
+    assert lost.evaluations <= 1 + NARROW.max_iterations and lost.height == result.height
+
+
 def test_the_search_respects_its_bounds_and_refuses_a_bad_start():
     result = cliff_search(cliff, 0.3, settings=TuningSettings(), bounds=(0.1, 0.35))
     assert result.candidates.height.between(0.1, 0.35).all() and result.height == pytest.approx(0.35)

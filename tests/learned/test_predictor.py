@@ -169,8 +169,9 @@ def test_where_the_nodes_jump_between_branches_the_predictor_offers_both():
 
 def test_where_the_predictor_is_unsure_the_decision_judges_its_alternatives_first():
     """Below A = 0.03 m the shipped map's nodes disagree: the learned start judges each of
-    them (one run apiece beyond ``learned_runs``) and the decision is never worse than the
-    best of them; ``learned_unsure=0`` keeps the narrow search."""
+    them (one run apiece beyond ``learned_runs``), searches the prediction's bracket and, where
+    a node's height beats it, that one's too (``learned_runs`` each), and the decision is never
+    worse than the best of them; ``learned_unsure=0`` keeps the narrow search."""
     plant = atpid.Plant(grain_mass=0.2, gravity=7.0)
     unsure = atpid.DecisionSettings(atpid.PCASettings(start="learned"))
     alternatives = shipped_predictor().alternatives(plant, 0.008, unsure.pca.learned_unsure)
@@ -178,7 +179,7 @@ def test_where_the_predictor_is_unsure_the_decision_judges_its_alternatives_firs
     wide = atpid.optimise_height(plant, 0.008, unsure)
     judged = wide.candidates[wide.candidates.stage == "unsure"]
     assert judged.height.tolist()[1:] == pytest.approx(alternatives, rel=1e-12)
-    assert wide.cm_runs <= unsure.pca.learned_runs + len(alternatives)
+    assert wide.cm_runs <= 2 * unsure.pca.learned_runs - 1 + len(alternatives)
     assert wide.x_od <= judged.response_amplitude.min()
     narrow = atpid.optimise_height(
         plant, 0.008, atpid.DecisionSettings(atpid.PCASettings(start="learned", learned_unsure=0.0))

@@ -350,7 +350,8 @@ def bench_predictor(args) -> str:
         "**Decisions started from the predictor** (`pca.start=learned`: bracket the prediction at ±3 %, golden "
         "sections, 6 CM runs, climbing only where the response falls by over 1 %; `unsure`, the default: where "
         "the map's nodes around the point, carried to its amplitude, differ from the prediction by over 5 % "
-        "(`pca.learned_unsure`), each of them is judged first, one run apiece beyond the 6; `narrow`: "
+        "(`pca.learned_unsure`), each of them is judged first, one run apiece beyond the 6, and where one beats "
+        "the prediction its bracket is searched too, in up to 5 runs more; `narrow`: "
         "`pca.learned_unsure=0`), judged by the robust measure against a dense scan's best:\n\n"
         + table(["search", "points", "decisions"], decision_rows)
         + "\n\n"

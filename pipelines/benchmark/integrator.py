@@ -275,11 +275,11 @@ def loosest_rung(ladder, measure, target):
     return rung, errors, result
 
 
-def _kernel_run(kernel, plant, amplitude, height, t_end, method, rtol=None) -> Trajectory:
-    """A kernel's own run for its dense output (``at``) and impact times: this code's run of the
-    case with the kernel's knots and impacts in place of its own (what those two read)."""
+def _kernel_run(kernel, run, plant, amplitude, height, t_end, method, rtol=None) -> Trajectory:
+    """A kernel's own run of the case for its dense output (``at``) and impact times: ``run``,
+    this code's run of it, with the kernel's knots and impacts in place of its own (what those
+    two read)."""
     _, _, _, _, _, kt, ky, kf, km, imp, _ = _kernel_call(kernel, plant, amplitude, height, t_end, method, rtol)()
-    run = atpid.simulate(plant, amplitude, height, t_end)
     return dataclasses.replace(run, knots_t=kt, knots_y=ky, knots_f=kf, knots_mode=km, impact_records=imp)
 
 
@@ -288,10 +288,11 @@ def _equal_accuracy(plant, amplitude, height, t_end, until, repeats, before) -> 
     the loosest rtol of ``LADDER`` whose position error (to ``until``, of its own run) is no
     larger."""
     tight = atpid.simulate(plant, amplitude, height, t_end, solver=_tight())
-    target = _position_error(atpid.simulate(plant, amplitude, height, t_end), tight, until)
+    default = atpid.simulate(plant, amplitude, height, t_end)
+    target = _position_error(default, tight, until)
 
     def measure(rtol):
-        run = _kernel_run(before, plant, amplitude, height, t_end, "dp5", rtol)
+        run = _kernel_run(before, default, plant, amplitude, height, t_end, "dp5", rtol)
         return _position_error(run, tight, until), run
 
     rtol, errors, _ = loosest_rung(LADDER, measure, target)

@@ -38,7 +38,7 @@ from pipelines.engine.plan import single_point
 from pipelines.engine.point import PlannedPoint
 from pipelines.engine.progress import Progress
 from pipelines.engine.run import signal_name, verdict
-from pipelines.engine.store import done, load, merge
+from pipelines.engine.store import done_points, load, merge
 from pipelines.engine.warmup import compile_kernels
 from pipelines.engine.worker import run_chunk
 
@@ -91,7 +91,7 @@ def main(cfg: DictConfig) -> None:
         try:
             compile_kernels()
             stored = load(root)
-            if point.key in stored.rows.index and done(stored.rows.loc[point.key], point.config["resume"]):
+            if point.key in done_points(stored.rows, point.config["resume"]):
                 log.info(f"{point.job}: done already, skipped")
             else:
                 with Progress(1) as progress:

@@ -27,7 +27,7 @@ from pipelines.engine.arguments import check_arguments, hydra_reason
 from pipelines.engine.cluster import TasksLost
 from pipelines.engine.config import check_name
 from pipelines.engine.executors import kill_workers
-from pipelines.engine.exits import BAD_INPUT, COMPLETE, FAILED_ROWS, HELD, INCOMPLETE, counted
+from pipelines.engine.exits import BAD_INPUT, COMPLETE, FAILED_ROWS, HELD, INCOMPLETE, counted, fault_line, one_line
 from pipelines.engine.launchers import dispatcher
 from pipelines.engine.lifecycle import INTERRUPTED, Terminated, cleaning_up, exit_code, pause, terminable
 from pipelines.engine.live_view import SweepView
@@ -36,8 +36,9 @@ from pipelines.engine.point import PlannedPoint
 from pipelines.engine.progress import Progress
 from pipelines.engine.store import (
     MISSING_JOB,
+    CorruptFile,
     claimed,
-    done,
+    done_points,
     load,
     merge,
     old_layout,
@@ -103,10 +104,11 @@ def _multirun(master: DictConfig, loader, params: Sequence[str], arguments: Sequ
         return sweep.run()
     except (KeyboardInterrupt, Terminated) as exc:
         return sweep.stopped(exc)
+    except CorruptFile as exc:  # a file that does not read back whole, outside the batches
+        print(f"error: {one_line(exc)}", file=sys.stderr)
+        return INCOMPLETE
     except OSError as exc:
-        if exc.errno not in UNWRITABLE:
-            raise
-        print(f"error: {_unwritable(exc, root)}", file=sys.stderr)
+        print(f"error: {_unwritable(exc, root) if exc.errno in UNWRITABLE else fault_line(exc)}", file=sys.stderr)
         return INCOMPLETE
 
 
@@ -150,7 +152,8 @@ class Sweep:
             log.error(f"corrupt batch moved to corrupt/, its points are recomputed: {problem}")
         policy = points[0].config["resume"]
         rows = stored.rows
-        todo = [p for p in points if p.key not in rows.index or not done(rows.loc[p.key], policy)]
+        standing = done_points(rows, policy)
+        todo = [p for p in points if p.key not in standing]
         kept = len(points) - len(todo)
         setup = time.perf_counter() - self.started
         log.info(

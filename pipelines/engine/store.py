@@ -112,25 +112,53 @@ def _check_file(path: Path) -> None:
         raise CorruptFile(path, " ".join(str(exc).split()) or type(exc).__name__) from None
 
 
+def _listing(root: Path) -> list[Path]:
+    return sorted((root / ROWS).glob("part-*.parquet"))
+
+
+LOAD_TRIES = 4  # listings read before one is taken as it stands (batches landing all the while)
+
+
 def load(root: Path) -> Stored:
     """Every batch's rows, after checking that the rows file and each trace file it lists read
-    back; a batch that does not is moved to ``corrupt/`` and named in ``corrupt``."""
-    frames, corrupt = [], []
-    for path in sorted((root / ROWS).glob("part-*.parquet")):
+    back; a batch that does not is moved to ``corrupt/`` and named in ``corrupt``.
+
+    Another sweep into the same folder may merge meanwhile, and its merge compacts batches
+    away (their rows replaced by a newer batch's) or rewrites them: a listing is read again
+    until it holds still while it is read, so that no row replaced in a file read is missing
+    from the view (the batch that replaced it is there, in the next listing)."""
+    corrupt: list[str] = []  # each moved aside once, whichever listing found it
+    for _ in range(LOAD_TRIES):
+        listed = _listing(root)
+        frames, moved, vanished = _read_batches(root, listed)
+        corrupt += moved
+        if not vanished and not moved and _listing(root) == listed:
+            break
+    frames = [f for f in frames if len(f)]
+    every = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame({"point": [], "finished": [], "tag": []})
+    newest = every.sort_values("finished", kind="stable").drop_duplicates("point", keep="last")
+    return Stored(newest.set_index("point", drop=False), every, corrupt)
+
+
+def _read_batches(root: Path, listed: list[Path]) -> tuple[list[pd.DataFrame], list[str], bool]:
+    """The rows of the listed batches (each with its ``tag``), the corrupt ones named and moved
+    aside, and whether some batch vanished while it was read (compacted by another merge)."""
+    frames, corrupt, vanished = [], [], False
+    for path in listed:
         tag = path.stem[len("part-") :]
         try:
             frame = read_table(path)
             for kind in json.loads(read_metadata(path).get("traces", "[]")):
                 _check_file(root / TRACES / kind / part_name(tag))
         except CorruptFile as exc:
+            if not path.exists():  # removed meanwhile (a rows file goes before its traces): not corrupt
+                vanished = True
+                continue
             corrupt.append(str(exc))
             _quarantine(root, tag)
             continue
         frames.append(frame.assign(tag=tag))
-    frames = [f for f in frames if len(f)]
-    every = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame({"point": [], "finished": [], "tag": []})
-    newest = every.sort_values("finished", kind="stable").drop_duplicates("point", keep="last")
-    return Stored(newest.set_index("point", drop=False), every, corrupt)
+    return frames, corrupt, vanished
 
 
 def _writer_alive(tag: str) -> bool:
@@ -155,14 +183,13 @@ def compact(root: Path, stored: Stored) -> bool:
             for path in files:
                 path.unlink(missing_ok=True)
             continue
-        points = set(rows.point[keep])
-        for path in files[1:]:  # traces first, rows last, as a batch is written
-            frame = read_table(path)
-            meta = read_metadata(path)
-            write_table(frame[frame.point.isin(points)], path, meta, meta.get("trace"))
-        meta = read_metadata(files[0])
-        write_table(rows[keep].drop(columns="tag"), files[0], meta)
-    batches = {p.stem[len("part-") :] for p in (root / ROWS).glob("part-*.parquet")}
+        try:
+            _rewrite(files, rows[keep])
+        except CorruptFile:
+            if files[0].exists():
+                raise
+            # another sweep's merge compacted it away meanwhile (it knew the same newer rows)
+    batches = {p.stem[len("part-") :] for p in _listing(root)}
     for path in (root / TRACES).glob("*/part-*.parquet"):
         tag = path.stem[len("part-") :]
         if tag not in batches and not _writer_alive(tag):
@@ -170,15 +197,92 @@ def compact(root: Path, stored: Stored) -> bool:
     return changed
 
 
-def done(row: Mapping, policy: str) -> bool:
-    """Whether a stored row may stand in for computing its point again: not failed, its traces
-    and recording written, and computed by this code (``resume=same_code``) or by any code
-    (``resume=reuse_stale``; the merged table marks those ``stale``). ``never`` keeps none."""
-    if policy == "never" or row.get("status") != "ok":
-        return False
-    if pd.notna(row.get("trace_error")) or (pd.notna(row.get("recording_error")) and pd.isna(row.get("recording"))):
-        return False
-    return policy == "reuse_stale" or row.get("source_hash") == source_hash()
+def _rewrite(files: list[Path], kept: pd.DataFrame) -> None:
+    """A batch's files (rows first) with only the ``kept`` rows and their points' traces."""
+    points = set(kept.point)
+    for path in files[1:]:  # traces first, rows last, as a batch is written
+        frame = read_table(path)
+        meta = read_metadata(path)
+        write_table(frame[frame.point.isin(points)], path, meta, meta.get("trace"))
+    write_table(kept.drop(columns="tag"), files[0], read_metadata(files[0]))
+
+
+def done_points(rows: pd.DataFrame, policy: str) -> set[str]:
+    """The points whose stored row may stand in for computing them again (``rows``: the newest
+    of each point): not failed, its traces and recording written, and computed by this code
+    (``resume=same_code``) or by any code (``resume=reuse_stale``; the merged table marks those
+    ``stale``). ``never`` keeps none."""
+    if policy == "never" or rows.empty:
+        return set()
+
+    def column(name: str) -> pd.Series:
+        return rows[name] if name in rows else pd.Series(None, index=rows.index, dtype=object)
+
+    kept = column("status").eq("ok").fillna(False).astype(bool) & column("trace_error").isna()
+    kept &= ~(column("recording_error").notna() & column("recording").isna())
+    if policy != "reuse_stale":
+        kept &= column("source_hash").eq(source_hash()).fillna(False).astype(bool)
+    return set(rows.point[kept])
+
+
+DONE_COLUMNS = ("point", "finished", "status", "trace_error", "recording_error", "recording", "source_hash")
+
+
+class Written:
+    """The newest row of each point in a sweep folder, as batches land: each rows file read
+    once (the columns ``done_points`` asks for), again only when it is rewritten. A worker that
+    has just claimed a point asks whether the point got its row meanwhile: another sweep into
+    the same name computed it after this one planned, and released its claim once the row was
+    written. One per folder and process (``written``): a worker reads a file once a sweep."""
+
+    def __init__(self, root: Path):
+        self.root, self.listed = Path(root), None
+        self.files: dict[Path, tuple[int, pd.DataFrame]] = {}  # path -> (mtime, its rows)
+        self.kept: dict[str, set[str]] = {}  # policy -> done_points of the newest rows
+
+    def done(self, key: str, policy: str) -> bool:
+        """Whether ``key`` has a row that may stand in for computing it (``never``: none)."""
+        if policy == "never":
+            return False
+        try:
+            listed = (self.root / ROWS).stat().st_mtime_ns  # a file added, renamed or removed changes it
+        except FileNotFoundError:
+            return False  # no batch yet
+        if listed != self.listed:
+            self.listed, self.kept = listed, {}
+            self._read()
+        if policy not in self.kept:
+            frames = [f for _, f in self.files.values() if len(f)]
+            every = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame({"point": [], "finished": []})
+            newest = every.sort_values("finished", kind="stable").drop_duplicates("point", keep="last")
+            self.kept[policy] = done_points(newest, policy)
+        return key in self.kept[policy]
+
+    def _read(self) -> None:
+        files = {}
+        for path in _listing(self.root):
+            try:
+                stamp = path.stat().st_mtime_ns
+                known = self.files.get(path)
+                if known is None or known[0] != stamp:
+                    with pq.ParquetFile(path) as file:
+                        names = [c for c in DONE_COLUMNS if c in file.schema_arrow.names]
+                        known = (stamp, file.read(columns=names).to_pandas())
+            except (OSError, pa.ArrowException):
+                continue  # compacted away, or corrupt: the merge sees to it; its points are computed
+            files[path] = known
+        self.files = files
+
+
+_written: dict[Path, Written] = {}
+
+
+def written(root: Path) -> Written:
+    """This process's ``Written`` of a sweep folder."""
+    root = Path(root).resolve()
+    if root not in _written:
+        _written[root] = Written(root)
+    return _written[root]
 
 
 # Column order of the merged table: identity, parameters, outcome, measurements, provenance.
@@ -263,10 +367,13 @@ def up_to_date(root: Path, stored: Stored, expected: Mapping[str, dict]) -> Merg
     the rows the batches hold (no batch newer than it, none to compact) and every expected point.
     None where a merge is needed."""
     out = Path(root) / MERGED
-    batches = list((Path(root) / ROWS).glob("part-*.parquet"))
+    batches = _listing(Path(root))
     if not out.is_file() or not batches or stored.corrupt or len(stored.all) != len(stored.rows):
         return None
-    if max(p.stat().st_mtime for p in batches) > out.stat().st_mtime:
+    try:
+        if max(p.stat().st_mtime for p in batches) > out.stat().st_mtime:
+            return None
+    except FileNotFoundError:  # another sweep's merge is at work in this folder: merge anew
         return None
     try:
         rows = read_table(out)
@@ -475,7 +582,11 @@ def write_table(
 
 
 def read_metadata(path: Path) -> dict[str, str]:
-    meta = pq.read_schema(path).metadata or {}
+    """A Parquet file's atpid metadata (``atpid.`` stripped), or ``CorruptFile`` naming it."""
+    try:
+        meta = pq.read_schema(path).metadata or {}
+    except (OSError, pa.ArrowException) as exc:
+        raise CorruptFile(Path(path), " ".join(str(exc).split()) or type(exc).__name__) from None
     return {k.decode()[6:]: v.decode() for k, v in meta.items() if k.startswith(b"atpid.")}
 
 

@@ -27,7 +27,7 @@ from atpid.operating_point import PointResult, run_point
 from pipelines.engine.lifecycle import pid_alive
 from pipelines.engine.point import PlannedPoint
 from pipelines.engine.provenance import UNKEYED
-from pipelines.engine.store import CLAIM_REFRESH_S, RECORDINGS, Claim, write_batch
+from pipelines.engine.store import CLAIM_REFRESH_S, RECORDINGS, Claim, write_batch, written
 from pipelines.engine.warmup import compile_kernels
 
 log = logging.getLogger("atpid.sweep")
@@ -230,6 +230,12 @@ class Batch:
             self.held.append(claim)
         return holder
 
+    def unclaim(self, key: str) -> None:
+        """Give up the claim on a point this batch will not compute."""
+        for claim in [c for c in self.held if c.path.name == key]:
+            self.held.remove(claim)
+            claim.release()
+
     def add(self, key: str, result: PointResult) -> dict:
         self.rows.append(result.row)
         for kind, frame in result.traces.items():
@@ -280,7 +286,7 @@ def run_chunk(
         watch_sweep()
     compile_kernels()  # a cache load: the sweep compiled before fanning out
     report = Tally(progress) if isinstance(progress, Path) else progress
-    batch, reports = Batch(root), []
+    batch, reports, landed = Batch(root), [], written(root)
     try:
         for point in points:
             if until is not None and reports and until():
@@ -291,6 +297,10 @@ def run_chunk(
             holder = batch.claim(point.key)
             if holder is not None:
                 reports.append(Done(point.key, point.job, "claimed", f"being computed by pid {holder}, left to it"))
+                continue
+            if landed.done(point.key, point.config["resume"]):  # by another sweep, since this one planned
+                batch.unclaim(point.key)
+                reports.append(Done(point.key, point.job, "written", "its row was written meanwhile, kept"))
                 continue
             result = compute(point, root, on_tick)
             row = batch.add(point.key, result)

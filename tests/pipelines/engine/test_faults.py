@@ -282,6 +282,95 @@ def store_held():
     return HELD
 
 
+def newer_copy(root, batch, tag, first=None):
+    """Another sweep's batch that replaces the rows of ``batch`` (its ``first`` rows, or all)
+    with later ``finished``, its rows file written as a worker writes one, without traces."""
+    rows = store.read_table(batch).iloc[:first]
+    rows["finished"] += pd.Timedelta(seconds=1)
+    store.write_table(rows, root / ROWS / store.part_name(tag), {"traces": "[]"})
+
+
+def compacted_away(root, batch):
+    """What another sweep's merge does to a batch all of whose rows were replaced."""
+    for path in [batch, *(root / TRACES).glob(f"*/{batch.name}")]:
+        path.unlink()
+
+
+def test_a_batch_compacted_by_another_merge_while_it_is_read_is_neither_corrupt_nor_lost(here, monkeypatch):
+    """The listing is taken, then another sweep writes a batch replacing one listed and its merge
+    removes the replaced one before this read reaches it: the view is read again, and holds the
+    point, from the newer batch; nothing is named corrupt or moved aside."""
+    assert sweep_into(here) == 0
+    root, first = here.dir("sweep"), batches(here)[0]
+    key = store.read_table(first).point.iloc[0]
+    read, raced = store.read_table, []
+
+    def racing(path):
+        if path == first and not raced:
+            raced.append(path)
+            newer_copy(root, first, "1x99999-other")
+            compacted_away(root, first)
+        return read(path)
+
+    monkeypatch.setattr(store, "read_table", racing)
+    stored = store.load(root)
+    assert stored.corrupt == [] and not (root / CORRUPT).exists()
+    assert len(stored.rows) == 3 and stored.rows.loc[key, "tag"] == "1x99999-other"
+
+
+def test_a_merge_whose_batch_another_merge_compacted_first_goes_on(here):
+    """This merge sees a batch one of whose rows a newer batch replaced, to be rewritten; by the
+    time it gets there, another sweep replaced the rest and its merge removed the batch. This
+    one goes on: not an error, not a corrupt file, and it keeps the newest rows."""
+    assert here(*POINTS, *SMALL, "hydra.launcher.n_jobs=1", "name=sweep") == 0  # one batch of three
+    root, (batch,) = here.dir("sweep"), batches(here)
+    newer_copy(root, batch, "1x00001-other", first=1)
+    stale = store.load(root)  # this merge's view: the batch is to be rewritten without its first row
+    newer_copy(root, batch, "1x00002-other")
+    store.merge(root)  # the other sweep's merge: the batch replaced whole, removed
+    merged = store.merge(root, loaded=stale)
+    assert merged.corrupt == [] and not (root / CORRUPT).exists()
+    assert len(merged.rows) == 3 and (merged.rows.status == "ok").all()
+    assert [p.name for p in batches(here)] == [store.part_name("1x00002-other")]
+
+
+@pytest.mark.parametrize("resume, again", [("same_code", False), ("never", True)])
+def test_a_point_whose_row_another_sweep_wrote_since_the_plan_is_not_computed_again(here, monkeypatch, resume, again):
+    """A sweep that planned its points before another sweep into the same name wrote their rows
+    (and released their claims) finds each row once it has claimed the point, and keeps it: the
+    batches are the other's. ``resume=never`` computes them anyway, as it says."""
+    from pipelines.engine import run
+
+    assert sweep_into(here) == 0
+    before = batches(here)
+    planned = store.load(here.dir("nothing"))  # the view before the other sweep wrote
+
+    with monkeypatch.context() as racing:
+        racing.setattr(run, "load", lambda root: planned)
+        assert sweep_into(here, f"resume={resume}") == 0
+    assert "0 done already" in here.log
+    assert (batches(here) != before) is again
+    assert len(here.table("sweep")) == 3 and (here.table("sweep").status == "ok").all()
+
+
+def test_a_fault_of_the_environment_during_a_sweep_is_one_line_and_exit_3(here, monkeypatch, capsys):
+    """An OSError other than a full disk or a read-only place (here an I/O error at the merge)
+    is one line naming the file, exit 3, no traceback; the batches stay."""
+    written = store.write_table
+
+    def write(frame, path, *args, **kw):
+        if path.name == "results.parquet":
+            raise OSError(errno.EIO, "Input/output error", str(path))
+        return written(frame, path, *args, **kw)
+
+    with monkeypatch.context() as failing:
+        failing.setattr(store, "write_table", write)
+        assert sweep_into(here) == INCOMPLETE
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.strip().splitlines()[-1].endswith("results.parquet: Input/output error")
+    assert sweep_into(here) == 0 and "3 done already" in here.log
+
+
 def test_a_claim_names_its_process_by_pid_and_start_time(tmp_path):
     """A claim whose pid now belongs to another process (reused after a reboot or a long run)
     is stale and taken over; one whose process is this same live one is held."""

@@ -259,8 +259,9 @@ def cliff_search(
         f(start, "unsure")
         for h in candidates:
             f(h, "unsure")
-        if f.best()[0] != start:
-            starts.append(f.best()[0])
+        best, _ = f.best()
+        if best != start:
+            starts.append(best)
     for k, h0 in enumerate(starts):
         if k:  # the second bracket's own budget; its start is judged already
             f.budget = len(f.rows) + settings.max_iterations - 1

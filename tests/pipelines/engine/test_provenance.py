@@ -97,3 +97,32 @@ def test_the_one_off_compile_runs_before_the_points_and_says_so(tmp_path):
     assert log.count("numba: compiling") == 1
     assert log.index("numba: kernels ready") < log.index("to compute on")
     assert list((tmp_path / "nb").rglob("*.nbi"))  # the cache the workers load
+
+
+def test_which_stored_rows_stand_in_for_their_points_under_each_resume_policy():
+    """A row stands in for computing its point again when it is ok, its traces and recording
+    were written (a recording that failed but exists stands), and, under ``same_code``, this
+    code computed it; ``reuse_stale`` takes any code's; ``never`` takes none. Read as it is
+    stored: some columns absent, missing values as None or NaN."""
+    from pipelines.engine.provenance import source_hash
+    from pipelines.engine.store import done_points
+
+    mine, other = source_hash(), "0123456789abcdef"
+    rows = pd.DataFrame(
+        [
+            ("kept", "ok", None, None, None, mine),
+            ("failed", "failed", None, None, None, mine),
+            ("trace lost", "ok", "not written: time_series", None, None, mine),
+            ("recording lost", "ok", None, "disk full", None, mine),
+            ("recording kept", "ok", None, "viewer went away", "recordings/a.rrd", mine),
+            ("other code", "ok", float("nan"), float("nan"), None, other),
+            ("no status", None, None, None, None, mine),
+        ],
+        columns=["point", "status", "trace_error", "recording_error", "recording", "source_hash"],
+    )
+    assert done_points(rows, "same_code") == {"kept", "recording kept"}
+    assert done_points(rows, "reuse_stale") == {"kept", "recording kept", "other code"}
+    assert done_points(rows, "never") == set()
+    bare = rows[["point", "status", "source_hash"]]  # a table without the error columns
+    assert done_points(bare, "same_code") == {"kept", "trace lost", "recording lost", "recording kept"}
+    assert done_points(rows.iloc[:0], "same_code") == set()

@@ -353,24 +353,6 @@ def test_a_point_whose_row_another_sweep_wrote_since_the_plan_is_not_computed_ag
     assert len(here.table("sweep")) == 3 and (here.table("sweep").status == "ok").all()
 
 
-def test_a_fault_of_the_environment_during_a_sweep_is_one_line_and_exit_3(here, monkeypatch, capsys):
-    """An OSError other than a full disk or a read-only place (here an I/O error at the merge)
-    is one line naming the file, exit 3, no traceback; the batches stay."""
-    written = store.write_table
-
-    def write(frame, path, *args, **kw):
-        if path.name == "results.parquet":
-            raise OSError(errno.EIO, "Input/output error", str(path))
-        return written(frame, path, *args, **kw)
-
-    with monkeypatch.context() as failing:
-        failing.setattr(store, "write_table", write)
-        assert sweep_into(here) == INCOMPLETE
-    err = capsys.readouterr().err
-    assert "Traceback" not in err and err.strip().splitlines()[-1].endswith("results.parquet: Input/output error")
-    assert sweep_into(here) == 0 and "3 done already" in here.log
-
-
 def test_a_claim_names_its_process_by_pid_and_start_time(tmp_path):
     """A claim whose pid now belongs to another process (reused after a reboot or a long run)
     is stale and taken over; one whose process is this same live one is held."""
@@ -527,20 +509,34 @@ def test_leftovers_of_a_killed_sweep_are_ignored(here, reference):
     pdt.assert_frame_equal(comparable(here.table("sweep")), comparable(reference))
 
 
-def test_a_full_disk_at_the_merge_is_one_line_and_exit_3(here, monkeypatch, capsys):
+def failing_merge(here, monkeypatch, capsys, code: int, reason: str) -> str:
+    """A sweep whose merged table cannot be written (``OSError(code, reason)``): it exits 3;
+    what it printed on stderr."""
     written = store.write_table
 
     def write(frame, path, *args, **kw):
         if path.name == "results.parquet":
-            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+            raise OSError(code, reason, str(path))
         return written(frame, path, *args, **kw)
 
-    with monkeypatch.context() as full:  # (not monkeypatch.undo(): that would undo the fixture's chdir)
-        full.setattr(store, "write_table", write)
+    with monkeypatch.context() as failing:  # (not monkeypatch.undo(): that would undo the fixture's chdir)
+        failing.setattr(store, "write_table", write)
         assert sweep_into(here) == INCOMPLETE
-    err = capsys.readouterr().err
+    return capsys.readouterr().err
+
+
+def test_a_full_disk_at_the_merge_is_one_line_and_exit_3(here, monkeypatch, capsys):
+    err = failing_merge(here, monkeypatch, capsys, errno.ENOSPC, "No space left on device")
     assert "no space left on the device" in err and "Traceback" not in err
     assert sweep_into(here) == 0 and "3 done already" in here.log  # the batches were kept
+
+
+def test_a_fault_of_the_environment_during_a_sweep_is_one_line_and_exit_3(here, monkeypatch, capsys):
+    """An OSError other than a full disk or a read-only place (here an I/O error at the merge)
+    is one line naming the file, exit 3, no traceback; the batches stay."""
+    err = failing_merge(here, monkeypatch, capsys, errno.EIO, "Input/output error")
+    assert "Traceback" not in err and err.strip().splitlines()[-1].endswith("results.parquet: Input/output error")
+    assert sweep_into(here) == 0 and "3 done already" in here.log
 
 
 def test_a_report_without_its_sweeps_config_or_a_trace_still_draws(here, capsys):

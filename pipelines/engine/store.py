@@ -109,7 +109,7 @@ def _check_file(path: Path) -> None:
     try:
         pq.read_metadata(path)
     except (OSError, ValueError) as exc:
-        raise CorruptFile(path, " ".join(str(exc).split()) or type(exc).__name__) from None
+        raise CorruptFile.of(path, exc) from None
 
 
 def _listing(root: Path) -> list[Path]:
@@ -132,12 +132,18 @@ def load(root: Path) -> Stored:
         listed = _listing(root)
         frames, moved, vanished = _read_batches(root, listed)
         corrupt += moved
-        if not vanished and not moved and _listing(root) == listed:
+        if not vanished and _listing(root) == listed:
             break
-    frames = [f for f in frames if len(f)]
-    every = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame({"point": [], "finished": [], "tag": []})
-    newest = every.sort_values("finished", kind="stable").drop_duplicates("point", keep="last")
+    every, newest = _newest(frames, ["point", "finished", "tag"])
     return Stored(newest.set_index("point", drop=False), every, corrupt)
+
+
+def _newest(frames: list[pd.DataFrame], empty: list[str]) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Every row of ``frames`` and the newest row of each point among them (by ``finished``;
+    on a tie, the later in ``frames``); ``empty``: the columns when there are no rows."""
+    frames = [f for f in frames if len(f)]
+    every = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame({c: [] for c in empty})
+    return every, every.sort_values("finished", kind="stable").drop_duplicates("point", keep="last")
 
 
 def _read_batches(root: Path, listed: list[Path]) -> tuple[list[pd.DataFrame], list[str], bool]:
@@ -147,8 +153,8 @@ def _read_batches(root: Path, listed: list[Path]) -> tuple[list[pd.DataFrame], l
     for path in listed:
         tag = path.stem[len("part-") :]
         try:
-            frame = read_table(path)
-            for kind in json.loads(read_metadata(path).get("traces", "[]")):
+            frame, meta = read_with_metadata(path)
+            for kind in json.loads(meta.get("traces", "[]")):
                 _check_file(root / TRACES / kind / part_name(tag))
         except CorruptFile as exc:
             if not path.exists():  # removed meanwhile (a rows file goes before its traces): not corrupt
@@ -201,8 +207,7 @@ def _rewrite(files: list[Path], kept: pd.DataFrame) -> None:
     """A batch's files (rows first) with only the ``kept`` rows and their points' traces."""
     points = set(kept.point)
     for path in files[1:]:  # traces first, rows last, as a batch is written
-        frame = read_table(path)
-        meta = read_metadata(path)
+        frame, meta = read_with_metadata(path)
         write_table(frame[frame.point.isin(points)], path, meta, meta.get("trace"))
     write_table(kept.drop(columns="tag"), files[0], read_metadata(files[0]))
 
@@ -252,9 +257,7 @@ class Written:
             self.listed, self.kept = listed, {}
             self._read()
         if policy not in self.kept:
-            frames = [f for _, f in self.files.values() if len(f)]
-            every = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame({"point": [], "finished": []})
-            newest = every.sort_values("finished", kind="stable").drop_duplicates("point", keep="last")
+            _, newest = _newest([f for _, f in self.files.values()], ["point", "finished"])
             self.kept[policy] = done_points(newest, policy)
         return key in self.kept[policy]
 
@@ -394,7 +397,7 @@ def read_trace(root: Path, kind: str, point: str) -> pd.DataFrame | None:
     try:
         frame = pq.read_table(folder, filters=[("point", "==", point)]).to_pandas()
     except (OSError, ValueError) as exc:
-        raise CorruptFile(folder, " ".join(str(exc).split()) or type(exc).__name__) from None
+        raise CorruptFile.of(folder, exc) from None
     return frame.drop(columns="point").reset_index(drop=True) if len(frame) else None
 
 
@@ -584,9 +587,13 @@ def write_table(
 def read_metadata(path: Path) -> dict[str, str]:
     """A Parquet file's atpid metadata (``atpid.`` stripped), or ``CorruptFile`` naming it."""
     try:
-        meta = pq.read_schema(path).metadata or {}
+        return _atpid_metadata(pq.read_schema(path))
     except (OSError, pa.ArrowException) as exc:
-        raise CorruptFile(Path(path), " ".join(str(exc).split()) or type(exc).__name__) from None
+        raise CorruptFile.of(path, exc) from None
+
+
+def _atpid_metadata(schema: pa.Schema) -> dict[str, str]:
+    meta = schema.metadata or {}
     return {k.decode()[6:]: v.decode() for k, v in meta.items() if k.startswith(b"atpid.")}
 
 
@@ -596,6 +603,11 @@ class CorruptFile(Exception):
     def __init__(self, path: Path, reason: str):
         super().__init__(f"{path}: {reason}")
         self.path, self.reason = path, reason
+
+    @classmethod
+    def of(cls, path: Path, exc: Exception) -> CorruptFile:
+        """The file that ``exc`` (pyarrow's or the system's) failed to read, with its reason on one line."""
+        return cls(Path(path), " ".join(str(exc).split()) or type(exc).__name__)
 
 
 def this_code_rows(frame: pd.DataFrame) -> tuple[pd.DataFrame, int]:
@@ -616,8 +628,15 @@ def this_code_rows(frame: pd.DataFrame) -> tuple[pd.DataFrame, int]:
 def read_table(path: Path) -> pd.DataFrame:
     """A Parquet file read whole, or ``CorruptFile`` naming it (truncated, garbage, missing);
     columns of an earlier release under their new names (``RENAMED``)."""
+    return read_with_metadata(path)[0]
+
+
+def read_with_metadata(path: Path) -> tuple[pd.DataFrame, dict[str, str]]:
+    """``read_table`` and ``read_metadata`` of one file, from one read."""
     try:
-        frame = pq.read_table(path).to_pandas()
+        table = pq.read_table(path)
+        frame = table.to_pandas()
     except (OSError, pa.ArrowException) as exc:  # ArrowInvalid is a ValueError too: caught here, not as bad input
-        raise CorruptFile(Path(path), " ".join(str(exc).split()) or type(exc).__name__) from None
-    return frame.rename(columns={old: new for old, new in RENAMED.items() if old in frame and new not in frame})
+        raise CorruptFile.of(path, exc) from None
+    renamed = frame.rename(columns={old: new for old, new in RENAMED.items() if old in frame and new not in frame})
+    return renamed, _atpid_metadata(table.schema)

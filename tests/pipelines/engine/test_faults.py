@@ -303,7 +303,7 @@ def test_a_batch_compacted_by_another_merge_while_it_is_read_is_neither_corrupt_
     assert sweep_into(here) == 0
     root, first = here.dir("sweep"), batches(here)[0]
     key = store.read_table(first).point.iloc[0]
-    read, raced = store.read_table, []
+    read, raced = store.read_with_metadata, []
 
     def racing(path):
         if path == first and not raced:
@@ -312,8 +312,9 @@ def test_a_batch_compacted_by_another_merge_while_it_is_read_is_neither_corrupt_
             compacted_away(root, first)
         return read(path)
 
-    monkeypatch.setattr(store, "read_table", racing)
+    monkeypatch.setattr(store, "read_with_metadata", racing)
     stored = store.load(root)
+    assert raced == [first]  # the race happened
     assert stored.corrupt == [] and not (root / CORRUPT).exists()
     assert len(stored.rows) == 3 and stored.rows.loc[key, "tag"] == "1x99999-other"
 

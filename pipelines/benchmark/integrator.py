@@ -136,6 +136,8 @@ def _fidelity(run, tight, until: float) -> tuple[str, str]:
 
 
 def _integrator_case(label, plant, amplitude, height, t_end, repeats, before, bisected, until, rk4=True):
+    """The case's table and speed-ups, with the rtol-1e-11 run and the default run it measured
+    (the work-precision row measures against the same two)."""
     period = 1 / plant.resonance_hz
     t_ref, y_ref, onsets = reference.solve_scipy(
         plant, amplitude, height, t_end, method="DOP853", rtol=1e-10, atol=1e-12, events=True
@@ -253,7 +255,7 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, before, bi
             )
     if rk4:
         ratios.append(f"RK4 / flight = **{times['RK4'] / flight:.0f}×**")
-    return text + "Speed-up: " + ", ".join(ratios) + "\n"
+    return text + "Speed-up: " + ", ".join(ratios) + "\n", tight, runs["flight"]
 
 
 # the rtol ladder (steps of about 2) on which the integrator before is tightened until it is as
@@ -283,12 +285,10 @@ def _kernel_run(kernel, run, plant, amplitude, height, t_end, method, rtol=None)
     return dataclasses.replace(run, knots_t=kt, knots_y=ky, knots_f=kf, knots_mode=km, impact_records=imp)
 
 
-def _equal_accuracy(plant, amplitude, height, t_end, until, repeats, before) -> list[str]:
-    """A work-precision row: the flight kernel at the default rtol against the kernel before at
-    the loosest rtol of ``LADDER`` whose position error (to ``until``, of its own run) is no
-    larger."""
-    tight = atpid.simulate(plant, amplitude, height, t_end, solver=_tight())
-    default = atpid.simulate(plant, amplitude, height, t_end)
+def _equal_accuracy(plant, amplitude, height, t_end, until, repeats, before, tight, default) -> list[str]:
+    """A work-precision row: the flight kernel at the default rtol (its run ``default``) against
+    the kernel before at the loosest rtol of ``LADDER`` whose position error (to ``until``, of
+    its own run, from the rtol-1e-11 run ``tight``) is no larger."""
     target = _position_error(default, tight, until)
 
     def measure(rtol):
@@ -358,11 +358,13 @@ def bench_integrator(args) -> str:
         label = f"{name}: A = {amplitude:g} m, mu = {mu:g}, h = {'' if height else 'h_pred = '}{h:.4f} m, {t_end:g} s"
         repeats = few_repeats if few else args.repeats
         rk4 = name == "Case 1" or (name == "Heavy case" and not args.quick)
-        parts.append(
-            _integrator_case(label, plant, amplitude, h, t_end, repeats, before, bisected, until=until, rk4=rk4)
+        text, tight, default = _integrator_case(
+            label, plant, amplitude, h, t_end, repeats, before, bisected, until=until, rk4=rk4
         )
+        parts.append(text)
         if before is not None:
-            accuracy_rows.append([name, *_equal_accuracy(plant, amplitude, h, t_end, until, few_repeats, before)])
+            accuracy = _equal_accuracy(plant, amplitude, h, t_end, until, few_repeats, before, tight, default)
+            accuracy_rows.append([name, *accuracy])
     parts.append(
         "At h_pred the heavy case is in the irregular regime of the paper's Fig. 19: the motion is chaotic, "
         "so any two solvers (the reference at rtol 1e-10 against itself at 1e-11 included) part by 1 mm "

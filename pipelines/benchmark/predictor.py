@@ -126,6 +126,28 @@ def decision_figures(ratio: np.ndarray, runs: np.ndarray, regular: np.ndarray) -
     )
 
 
+def _misses(held: pd.DataFrame, ratio: np.ndarray, beside: np.ndarray) -> str:
+    """What the held-out points that a learned decision leaves more than 3 % above the dense best
+    look like in the scan: the response 1 % below and above the dense best height (``beside``,
+    points x 2, over the dense best), and how many of them are isolated minima (both over 3 %)."""
+    missed = np.flatnonzero(ratio > 1.03)
+    if not len(missed):
+        return ""
+    isolated = int(np.sum((beside[missed] > 1.03).all(axis=1)))
+    each = "; ".join(
+        f"A = {held.amplitude.iloc[i]:.4f} m, μ = {held.grain_mass.iloc[i]:.3f}, g = {held.gravity.iloc[i]:.2f}: "
+        f"ratio {ratio[i]:.3f}, the dense best's response 1 % below and above it {beside[i, 0]:.3f} and "
+        f"{beside[i, 1]:.3f}"
+        for i in missed
+    )
+    return (
+        f"The held-out points the unsure search leaves more than 3 % above the dense best ({len(missed)}): {each}. "
+        f"At {isolated} of them the dense best is an isolated minimum of the scan, over 3 % below the response "
+        "1 % away on both sides, which a search of a few runs lands on only by chance; at the rest one side 1 % "
+        "away is within 3 % of it (a sharp edge).\n\n"
+    )
+
+
 # the simulated compute delay of each mode: the paper's stand's 0.7 s, and the learned decision's
 # (conf/experiment/schedule_learned.yaml: its measured compute, rounded up)
 DELAY = {"pca": 0.7, "learned": 0.02}
@@ -257,7 +279,8 @@ def bench_predictor(args) -> str:
     between = ~np.isin(np.round(held.gravity, 2), [0.0, 1.62, 3.71, 9.81])
     errors = (0.005, 0.01, 0.02, 0.03, 0.05)
     node_step = float(np.exp(np.diff(np.log(np.unique(frame.amplitude))).mean()) - 1)
-    sharp = off_by(held, plant, errors) <= 1.03
+    off = off_by(held, plant, errors)
+    sharp = off <= 1.03
     sharp_rows = [
         [where, *(f"{100 * sharp[sel, j].mean():.0f} %" for j in range(len(errors)))]
         for sel, where in (
@@ -289,6 +312,8 @@ def bench_predictor(args) -> str:
         ratio = np.array([x for x, _ in on_held]) / held.x_dense.to_numpy()
         runs = np.array([r for _, r in on_held])
         decision_rows.append([name, f"{len(held)} held-out points", decision_figures(ratio, runs, regular)])
+        if name == "unsure":
+            misses = _misses(held, ratio, off[:, errors.index(0.01), :])
 
     fixed, measured = schedule_runs(False), schedule_runs(True)
     sched_rows = []
@@ -355,7 +380,8 @@ def bench_predictor(args) -> str:
         "`pca.learned_unsure=0`), judged by the robust measure against a dense scan's best:\n\n"
         + table(["search", "points", "decisions"], decision_rows)
         + "\n\n"
-        f"Compute at the {len(study)} study points (one core, median of 3 each): unsure median "
+        + misses
+        + f"Compute at the {len(study)} study points (one core, median of 3 each): unsure median "
         f"**{np.median(costs['unsure']):.1f} ms** (worst {costs['unsure'].max():.1f} ms), narrow "
         f"{np.median(costs['narrow']):.1f} ms, against the PCA start's {np.median(costs['pca']):.1f} ms in the same "
         f"process: **{np.median(costs['pca'] / costs['unsure']):.1f}x** less.\n\n"

@@ -300,7 +300,7 @@ def bench_predictor(args) -> str:
         for name, settings in (("unsure", LEARNED), ("narrow", NARROW), ("pca", atpid.DecisionSettings())):
             costs[name].append(median_time(lambda p=p, a=amplitude, s=settings: atpid.optimise_height(p, a, s), 3)[0])
     costs = {k: 1e3 * np.array(v) for k, v in costs.items()}
-    decision_rows = []
+    decision_rows, on_held_ratio = [], {}
     for name, settings in (("unsure", LEARNED), ("narrow", NARROW)):
         ratio = np.array([j[name][0] for j in judged])
         runs = np.array([j[name][1] for j in judged])
@@ -312,8 +312,8 @@ def bench_predictor(args) -> str:
         ratio = np.array([x for x, _ in on_held]) / held.x_dense.to_numpy()
         runs = np.array([r for _, r in on_held])
         decision_rows.append([name, f"{len(held)} held-out points", decision_figures(ratio, runs, regular)])
-        if name == "unsure":
-            misses = _misses(held, ratio, off[:, errors.index(0.01), :])
+        on_held_ratio[name] = ratio
+    misses = _misses(held, on_held_ratio["unsure"], off[:, errors.index(0.01), :])
 
     fixed, measured = schedule_runs(False), schedule_runs(True)
     sched_rows = []

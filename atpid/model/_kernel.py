@@ -1018,6 +1018,34 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
 
 
 @nb.njit(cache=True, nogil=True)
+def dense(kt, ky, kf, times, lo, hi):
+    """The cubic Hermite dense output (x_s, v_s, x_g, v_g) at ``times`` (rows), each time in the
+    knot interval that holds it (the first or last one beyond them), and the index of the first
+    time not within [lo, hi] (NaN included; -1 if none): ``Trajectory.at`` without numpy's
+    temporaries, which cost five times the arithmetic on a closed loop's tick of laser samples."""
+    n = kt.shape[0]
+    out = np.empty((times.shape[0], 4))
+    outside = -1
+    for j in range(times.shape[0]):
+        t = times[j]
+        if outside < 0 and not (lo <= t <= hi):
+            outside = j
+        i = min(max(np.searchsorted(kt, t, side="right") - 1, 0), n - 2)
+        t0 = kt[i]
+        dt = kt[i + 1] - t0
+        s = (t - t0) / dt if dt > 0 else 0.0
+        s2, s3 = s * s, s * s * s
+        for c in range(4):
+            out[j, c] = (
+                (2 * s3 - 3 * s2 + 1) * ky[i, c]
+                + (s3 - 2 * s2 + s) * dt * kf[i, c]
+                + (-2 * s3 + 3 * s2) * ky[i + 1, c]
+                + (s3 - s2) * dt * kf[i + 1, c]
+            )
+    return out, outside
+
+
+@nb.njit(cache=True, nogil=True)
 def beam_extrema(kt, ky, kf, t_from, t_to):
     """Turning points of x_s (v_s = 0) on the Hermite dense output within [t_from, t_to].
 

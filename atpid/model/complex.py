@@ -202,6 +202,7 @@ def compile_kernels() -> bool:
     plant = Plant()
     run = simulate(plant, 0.02, 0.3, 2.0 / plant.resonance_hz)
     run.beam_extrema(run.t_end - run.period, run.t_end)  # the response measures' kernel
+    run.at(run.knots_t)  # the dense output's
     _compiled = True
     return True
 

@@ -61,15 +61,6 @@ def _impacts_frame(raw: np.ndarray) -> pd.DataFrame:
     )
 
 
-def hermite(t0, y0, d0, t1, y1, d1, t):
-    """Cubic Hermite interpolation between knots (vectorised)."""
-    dt = t1 - t0
-    with np.errstate(invalid="ignore", divide="ignore"):
-        s = np.where(dt > 0, (t - t0) / dt, 0.0)
-    s2, s3 = s * s, s * s * s
-    return (2 * s3 - 3 * s2 + 1) * y0 + (s3 - 2 * s2 + s) * dt * d0 + (-2 * s3 + 3 * s2) * y1 + (s3 - s2) * dt * d1
-
-
 def step_values(starts: np.ndarray, values: np.ndarray, times: np.ndarray) -> np.ndarray:
     """A step function: ``values[k]`` from ``starts[k]`` on (the first value before ``starts[0]``)."""
     i = np.maximum(np.searchsorted(starts, times, side="right") - 1, 0)
@@ -199,11 +190,6 @@ class Trajectory:
         return self.energy["residual"]
 
     # --- dense output -------------------------------------------------------------------
-    def _intervals(self, times: np.ndarray) -> np.ndarray:
-        tk = self.knots_t
-        idx = np.searchsorted(tk, times, side="right") - 1
-        return np.clip(idx, 0, len(tk) - 2)
-
     def at(self, times: np.ndarray | Sequence[float], extrapolate: bool = False) -> np.ndarray:
         """State ``(x_s, v_s, x_g, v_g)`` at the given times (rows), from the dense output.
 
@@ -211,20 +197,18 @@ class Trajectory:
         nothing there (a cubic continued past its knots grows without bound). ``extrapolate=True``
         continues the first or last step's cubic anyway."""
         times = np.asarray(times, dtype=float)
-        slack = 1e-9 * max(1.0, abs(self.t_end))  # a sample time rounded onto the run's ends
-        outside = (times < self.t0 - slack) | (times > self.t_end + slack) | ~np.isfinite(times)
-        if not extrapolate and outside.any():
-            bad = times[outside].flat[0]
-            raise ValueError(
-                f"t={bad!r}: outside the run [{self.t0:g}, {self.t_end:g}] s (extrapolate=True to continue it)"
-            )
         if len(self.knots_t) < 2:
             return np.repeat(self.knots_y[:1], len(times), axis=0)
-        i = self._intervals(times)
-        t0, t1 = self.knots_t[i], self.knots_t[i + 1]
-        y0, y1 = self.knots_y[i], self.knots_y[i + 1]
-        f0, f1 = self.knots_f[i], self.knots_f[i + 1]
-        return hermite(t0[:, None], y0, f0, t1[:, None], y1, f1, times[:, None])
+        t0, t_end = self.t0, self.t_end
+        slack = 1e-9 * max(1.0, abs(t_end))  # a sample time rounded onto the run's ends
+        lo, hi = (-np.inf, np.inf) if extrapolate else (t0 - slack, t_end + slack)
+        flat = np.ascontiguousarray(times.ravel())
+        values, outside = K.dense(self.knots_t, self.knots_y, self.knots_f, flat, lo, hi)
+        if outside >= 0 and not (extrapolate and np.isnan(flat[outside])):
+            raise ValueError(
+                f"t={flat[outside]!r}: outside the run [{t0:g}, {t_end:g}] s (extrapolate=True to continue it)"
+            )
+        return values.reshape(*times.shape, 4)
 
     def resample(self, rate: float) -> Trajectory:
         """The same run with uniformly sampled arrays at ``rate`` Hz."""

@@ -207,3 +207,22 @@ def test_schedule_window_keeps_h_of_t():
         later = t[t >= t0]
         np.testing.assert_allclose(window.at(later), schedule.at(later), atol=1e-12)
         assert all(t1 + d > t0 for t1, _, d in window.moves)  # only moves still to come
+
+
+def test_the_dense_output_is_the_cubic_hermite_of_the_knots(paper_plant):
+    run = atpid.simulate(paper_plant, **CASE_1, t_end=1.0)
+    t, y, f = run.knots_t, run.knots_y, run.knots_f
+    step = np.diff(t) > 0
+    i = np.flatnonzero(step)  # intervals of positive length
+    assert len(i) < len(t) - 1  # and the contacts' switches, knots repeated at one instant
+    # at each knot the state stored there; where a knot repeats, the state after the switch
+    last = np.r_[t[1:] != t[:-1], True]
+    np.testing.assert_array_equal(run.at(t[last]), y[last])
+    # halfway: (y0 + y1) / 2 + dt (f0 - f1) / 8, the cubic with the knots' values and slopes,
+    # up to the rounding of the halfway instant (a few ulps of t, times the slope)
+    dt = (t[i + 1] - t[i])[:, None]
+    half = 0.5 * (y[i] + y[i + 1]) + dt * (f[i] - f[i + 1]) / 8
+    rounding = 4 * np.finfo(float).eps * t[i + 1, None] * np.maximum(abs(f[i]), abs(f[i + 1]))
+    assert np.all(abs(run.at(0.5 * (t[i] + t[i + 1])) - half) <= 1e-13 * abs(half) + rounding + 1e-18)
+    # a 2-d array of times keeps its shape
+    assert run.at(t[:6].reshape(2, 3)).shape == (2, 3, 4)

@@ -18,6 +18,7 @@ from hydra.errors import HydraException
 from omegaconf import OmegaConf
 
 from pipelines.engine.config import check_name
+from pipelines.engine.text import one_line
 
 # Hydra's keys that would move what a sweep writes out of data/sweeps/<name>/ (or data/runs/<name>/)
 OUTPUT_KEYS = ("hydra.sweep.", "hydra.run.", "hydra.output_subdir", "hydra.runtime.", "hydra.job.chdir")
@@ -71,7 +72,7 @@ def grammar_error(arguments: list[str]) -> str:
         try:
             parser.parse_overrides([argument])
         except HydraException as exc:
-            reason = " ".join(str(exc).split()).split(" See https://")[0]
+            reason = one_line(exc).split(" See https://")[0]
             return f"{argument}: not in Hydra's override grammar ({reason})"
     return "the overrides are not in Hydra's override grammar"
 

@@ -19,6 +19,7 @@ from collections.abc import Callable
 
 from pipelines.engine.lifecycle import INTERRUPTED, TERMINATED, Terminated, terminable
 from pipelines.engine.store import CorruptFile
+from pipelines.engine.text import one_line
 
 # Every exit code of the project's commands (README, "Exit codes"; INTERRUPTED and TERMINATED,
 # 130 and 143, are pipelines.engine.lifecycle's: 128 + the signal's number).
@@ -47,10 +48,6 @@ def fault_line(exc: OSError) -> str:
 def counted(n: int, noun: str) -> str:
     """``1 point``, ``3 points``: a count with its noun, singular or plural."""
     return f"{n:,} {noun}{'' if n == 1 else 's'}"
-
-
-def one_line(text: object) -> str:
-    return " ".join(str(text).split())
 
 
 def guarded(main: Callable[..., int | None]) -> Callable[..., None]:

@@ -40,6 +40,7 @@ from omegaconf.errors import OmegaConfBaseException
 from pipelines.engine.config import checked_point, derived_point, register, unread
 from pipelines.engine.point import PlannedPoint
 from pipelines.engine.provenance import UNKEYED, config_hash, key_of, key_texts
+from pipelines.engine.text import one_line
 
 log = logging.getLogger("atpid.sweep")
 
@@ -245,7 +246,7 @@ class Planner:
         try:
             parsed = self.parser.parse_overrides([*params, *arguments])
         except HydraException as exc:
-            raise BadInput(" ".join(str(exc).split())) from None
+            raise BadInput(one_line(exc)) from None
         choices, count = expand(parsed, len(params))
         self.parsed.update(element_overrides(parsed, choices))
         return choices, count
@@ -294,7 +295,7 @@ class Planner:
         try:
             parsed = self._parse(overrides)
         except HydraException as exc:
-            raise BadInput(f"{_where(overrides)}: {' '.join(str(exc).split())}") from None
+            raise BadInput(f"{_where(overrides)}: {one_line(exc)}") from None
         leaves = [o for o in parsed if not self._structural(o)]
         structural = tuple(o.input_line for o in parsed if o not in leaves)
         signature = (structural, tuple(o.key_or_group for o in leaves))
@@ -310,7 +311,7 @@ class Planner:
                 self.composed_by_hydra += 1
                 config = job_config(self.loader.load_sweep_config(self.master, overrides))
         except (HydraException, OmegaConfBaseException) as exc:
-            raise BadInput(f"{_where(overrides)}: {' '.join(str(exc).split())}") from None
+            raise BadInput(f"{_where(overrides)}: {one_line(exc)}") from None
         try:
             last = comp.last  # the last point planned of this composition
             point = derived_point(config, last[0].config, last[0].spec) if last is not None else None
@@ -353,7 +354,7 @@ class Planner:
                 comp.values[o.input_line] = self._converted(comp, o)
             except (OmegaConfBaseException, OverflowError) as exc:  # OverflowError: past a float's range
                 text = o.get_value_element_as_str()
-                raise HydraException(f"{o.key_or_group}={text}: {' '.join(str(exc).split())}") from None
+                raise HydraException(f"{o.key_or_group}={text}: {one_line(exc)}") from None
         return comp.values[o.input_line]
 
     @staticmethod

@@ -97,7 +97,7 @@ def _multirun(master: DictConfig, loader, params: Sequence[str], arguments: Sequ
         if old_layout(root):
             raise BadInput(old_layout(root))
     except (BadInput, ValueError) as exc:
-        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+        print(f"error: {one_line(exc)}", file=sys.stderr)
         return BAD_INPUT
     sweep = Sweep(root, master, points, list(arguments), launcher, started, planner.varying)
     try:
@@ -181,10 +181,10 @@ class Sweep:
                     print(f"error: {failure}; free some, then re-run to resume", file=sys.stderr)
                     break
                 except TasksLost as exc:  # a cluster's tasks: a re-run submits their points, not this sweep
-                    failure = " ".join(str(exc).split())
+                    failure = one_line(exc)
                     break
                 except Exception as exc:  # a chunk raised, or the launcher lost a worker (and its chunks with it)
-                    failure = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+                    failure = f"{type(exc).__name__}: {one_line(exc)}"
                     again = "; running the points without a row once more" if attempt < RETRIES else ""
                     log.error(f"the sweep did not finish: {failure}{again}")
                     have = load(root).rows

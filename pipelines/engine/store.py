@@ -39,6 +39,7 @@ from atpid.files import atomic
 from pipelines.engine.lifecycle import pause, pid_alive
 from pipelines.engine.provenance import code_revision, package_version, source_hash
 from pipelines.engine.schema import RENAMED, SCHEMA, column_metadata, column_units, columns, typed
+from pipelines.engine.text import one_line
 
 log = logging.getLogger("atpid.sweep")
 
@@ -88,11 +89,13 @@ def write_batch(
 @dataclasses.dataclass
 class Stored:
     """The rows a sweep folder holds: the newest of each point (``rows``, indexed by ``point``,
-    with the batch ``tag`` it came from), every row read (``all``), and what was unreadable."""
+    with the batch ``tag`` it came from), every row read (``all``), what was unreadable, and each
+    batch's rows-file metadata by tag (``meta``: a rewrite keeps it)."""
 
     rows: pd.DataFrame
     all: pd.DataFrame
     corrupt: list[str]
+    meta: dict[str, dict[str, str]]
 
 
 def _quarantine(root: Path, tag: str) -> None:
@@ -130,12 +133,12 @@ def load(root: Path) -> Stored:
     corrupt: list[str] = []  # each moved aside once, whichever listing found it
     for _ in range(LOAD_TRIES):
         listed = _listing(root)
-        frames, moved, vanished = _read_batches(root, listed)
+        frames, metas, moved, vanished = _read_batches(root, listed)
         corrupt += moved
         if not vanished and _listing(root) == listed:
             break
     every, newest = _newest(frames, ["point", "finished", "tag"])
-    return Stored(newest.set_index("point", drop=False), every, corrupt)
+    return Stored(newest.set_index("point", drop=False), every, corrupt, metas)
 
 
 def _newest(frames: list[pd.DataFrame], empty: list[str]) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -146,10 +149,13 @@ def _newest(frames: list[pd.DataFrame], empty: list[str]) -> tuple[pd.DataFrame,
     return every, every.sort_values("finished", kind="stable").drop_duplicates("point", keep="last")
 
 
-def _read_batches(root: Path, listed: list[Path]) -> tuple[list[pd.DataFrame], list[str], bool]:
-    """The rows of the listed batches (each with its ``tag``), the corrupt ones named and moved
-    aside, and whether some batch vanished while it was read (compacted by another merge)."""
-    frames, corrupt, vanished = [], [], False
+def _read_batches(
+    root: Path, listed: list[Path]
+) -> tuple[list[pd.DataFrame], dict[str, dict[str, str]], list[str], bool]:
+    """The rows of the listed batches (each with its ``tag``) and their metadata by tag, the
+    corrupt ones named and moved aside, and whether some batch vanished while it was read
+    (compacted by another merge)."""
+    frames, metas, corrupt, vanished = [], {}, [], False
     for path in listed:
         tag = path.stem[len("part-") :]
         try:
@@ -164,7 +170,8 @@ def _read_batches(root: Path, listed: list[Path]) -> tuple[list[pd.DataFrame], l
             _quarantine(root, tag)
             continue
         frames.append(frame.assign(tag=tag))
-    return frames, corrupt, vanished
+        metas[tag] = meta
+    return frames, metas, corrupt, vanished
 
 
 def _writer_alive(tag: str) -> bool:
@@ -190,7 +197,7 @@ def compact(root: Path, stored: Stored) -> bool:
                 path.unlink(missing_ok=True)
             continue
         try:
-            _rewrite(files, rows[keep])
+            _rewrite(files, rows[keep], stored.meta[tag])
         except CorruptFile:
             if files[0].exists():
                 raise
@@ -203,13 +210,16 @@ def compact(root: Path, stored: Stored) -> bool:
     return changed
 
 
-def _rewrite(files: list[Path], kept: pd.DataFrame) -> None:
-    """A batch's files (rows first) with only the ``kept`` rows and their points' traces."""
+def _rewrite(files: list[Path], kept: pd.DataFrame, meta: dict[str, str]) -> None:
+    """A batch's files (rows first) with only the ``kept`` rows and their points' traces; its
+    rows file keeps ``meta``, the metadata it was read with."""
     points = set(kept.point)
     for path in files[1:]:  # traces first, rows last, as a batch is written
-        frame, meta = read_with_metadata(path)
-        write_table(frame[frame.point.isin(points)], path, meta, meta.get("trace"))
-    write_table(kept.drop(columns="tag"), files[0], read_metadata(files[0]))
+        frame, trace_meta = read_with_metadata(path)
+        write_table(frame[frame.point.isin(points)], path, trace_meta, trace_meta.get("trace"))
+    if not files[0].exists():  # compacted away by another merge meanwhile: not put back
+        raise CorruptFile(files[0], "removed while it was rewritten")
+    write_table(kept.drop(columns="tag"), files[0], meta)
 
 
 def done_points(rows: pd.DataFrame, policy: str) -> set[str]:
@@ -607,7 +617,7 @@ class CorruptFile(Exception):
     @classmethod
     def of(cls, path: Path, exc: Exception) -> CorruptFile:
         """The file that ``exc`` (pyarrow's or the system's) failed to read, with its reason on one line."""
-        return cls(Path(path), " ".join(str(exc).split()) or type(exc).__name__)
+        return cls(Path(path), one_line(exc) or type(exc).__name__)
 
 
 def this_code_rows(frame: pd.DataFrame) -> tuple[pd.DataFrame, int]:

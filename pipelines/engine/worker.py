@@ -28,6 +28,7 @@ from pipelines.engine.lifecycle import pid_alive
 from pipelines.engine.point import PlannedPoint
 from pipelines.engine.provenance import UNKEYED
 from pipelines.engine.store import CLAIM_REFRESH_S, RECORDINGS, Claim, write_batch, written
+from pipelines.engine.text import one_line
 from pipelines.engine.warmup import compile_kernels
 
 log = logging.getLogger("atpid.sweep")
@@ -61,7 +62,7 @@ class Recording:
                 self.fail("live streaming", exc)
 
     def fail(self, what: str, exc: Exception) -> None:
-        message = f"{what}: {type(exc).__name__}: {' '.join(str(exc).split())}"
+        message = f"{what}: {type(exc).__name__}: {one_line(exc)}"
         self.error = self.error or message
         log.warning(f"recording: {message}; the result is kept")
 

@@ -20,9 +20,14 @@ from urllib.parse import urlparse
 import numpy as np
 import pandas as pd
 
-from atpid.control.closed_loop import SensorSettings, check_closed_loop, closed_loop_metrics, run_closed_loop
+from atpid.control.closed_loop import (
+    SensorSettings,
+    check_closed_loop,
+    closed_damper_run,
+    closed_loop_metrics,
+    run_closed_loop,
+)
 from atpid.control.controllers import (
-    ClosedController,
     ControlSettings,
     ModelBasedController,
     controller_model,
@@ -436,7 +441,7 @@ def _run_closed_loop(point: OperatingPoint, plant: Plant, on_tick: Tick | None, 
     )
     kw = dict(amplitude=point.amplitude, control=control, solver=point.sim, frequency=point.frequency)
     run = run_closed_loop(plant, controller, sensor=point.sensor, **kw, on_tick=on_tick)
-    closed = run_closed_loop(plant, ClosedController(), **kw)
+    closed = closed_damper_run(plant, **kw)
     metrics, segments = closed_loop_metrics(run, closed, control.settle_band)
     row = {"status": "ok", "message": None, **metrics}
     row.update(loop_compute_s=time.perf_counter() - start, energy_residual=run.trajectory.energy_residual)

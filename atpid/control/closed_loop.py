@@ -337,6 +337,36 @@ def run_closed_loop(
     return ClosedLoopRun(controller.mode, trajectory, excitation, frame, sample_t[:taken], sample_x[:taken])
 
 
+def closed_damper_run(
+    plant: Plant,
+    *,
+    amplitude: float,
+    control: ControlSettings = ControlSettings(),
+    solver: SolverSettings | None = None,
+    frequency: float | None = None,
+) -> ClosedLoopRun:
+    """The closed damper (h = 2r) under a closed loop's excitation for ``control.duration`` s
+    from rest: the reference a closed loop's reductions are taken against. It is what
+    ``run_closed_loop`` gives with the ``ClosedController``, but nothing is decided, so it runs
+    once per excitation segment instead of once a tick, and takes no laser samples."""
+    require_instance("plant", plant, Plant)
+    f = excitation_frequency(plant, frequency)
+    excitation = Excitation.build(amplitude, control.schedule, f)
+    schedule = HeightSchedule(plant.closed_height)
+    edges = [*excitation.times, control.duration]
+    state, runs = plant.rest_state(), []
+    for a, (t0, t1) in zip(excitation.amplitudes, zip(edges[:-1], edges[1:], strict=True), strict=True):
+        run = simulate(plant, a, schedule, t1, frequency=f, state=state, t0=t0, solver=solver)
+        if not run.ok:
+            raise RuntimeError(f"closed damper at t={t0:.3f} s: {run.status.value}")
+        runs.append(run)
+        state = run.final_state
+    empty = np.empty(0)
+    return ClosedLoopRun(
+        "closed", concatenate(runs, schedule), excitation, pd.DataFrame(columns=COMMAND_COLUMNS), empty, empty
+    )
+
+
 def concatenate(runs: list[Trajectory], schedule: HeightSchedule) -> Trajectory:
     """One Trajectory from chained runs (their knots, impacts and energy joined, and the base
     amplitude of each run kept as ``amplitude_steps``)."""

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import atpid
-from atpid.control.closed_loop import Excitation, Sensor, SensorSettings, run_closed_loop
+from atpid.control.closed_loop import Excitation, Sensor, SensorSettings, closed_damper_run, run_closed_loop
 from atpid.control.controllers import (
     ClosedController,
     ControlSettings,
@@ -13,6 +13,7 @@ from atpid.control.controllers import (
     ModelBasedController,
     SearchController,
 )
+from atpid.model import _kernel as K
 
 SHORT = ControlSettings(duration=4.0)
 
@@ -35,6 +36,21 @@ def test_chain_without_moves_equals_one_open_loop_run(stand):
 def test_closed_controller_is_the_locked_resonance(stand):
     run = run_closed_loop(stand, ClosedController(), amplitude=0.01, control=ControlSettings(duration=12.0))
     assert run.segment_amplitudes()[0] == pytest.approx(atpid.closed_amplitude(stand, 0.01), rel=0.02)
+
+
+def test_the_closed_reference_in_one_run_a_segment_is_the_ticked_closed_loop(stand):
+    """The reference a loop's reductions are taken against: the closed damper run once per
+    excitation segment is the closed controller's ticked loop, to the integrator's accuracy."""
+    control = ControlSettings(duration=9.0, schedule=[[0.0, 0.01], [3.0, 0.03], [6.0, 0.005]])
+    tight = atpid.SolverSettings(rtol=1e-9, atol=1e-12)
+    ticked = run_closed_loop(stand, ClosedController(), amplitude=0.01, control=control, solver=tight)
+    once = closed_damper_run(stand, amplitude=0.01, control=control)
+    np.testing.assert_allclose(once.segment_amplitudes(), ticked.segment_amplitudes(), rtol=2e-5)
+    assert [a for a, _ in once.segment_bounds()] == [a for a, _ in ticked.segment_bounds()]
+    assert once.trajectory.t_end == ticked.trajectory.t_end == 9.0
+    assert list(once.trajectory.amplitude_steps[1]) == [0.01, 0.03, 0.005]
+    assert (once.trajectory.knots_mode == K.LOCKED).all()  # grain held at h = 2r
+    assert abs(once.trajectory.energy_residual) < 1e-8
 
 
 def test_measured_controller_moves_by_eq_15_and_damps(stand):

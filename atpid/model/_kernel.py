@@ -6,10 +6,13 @@ under harmonic base motion (its forced response plus the homogeneous solution's 
 the grain a parabola, the ceiling a ramp; the work and loss quadratures are Gauss-Legendre sums
 of that exact solution. The next contact is found by safe advance on a bound of the gap's
 second derivative (and of its third, for a gap that opens from rest), so that a gap touching
-zero for however short a time is never stepped over. In contact, one Dormand-Prince 5(4)
-stepper with step-size control: a step is taken with the contact forces of the walls in contact
-at its start; a wall's gap changing sign inside a step is located on the step's cubic Hermite
-interpolant and the step is re-taken up to that instant. ``P_METHOD = DP5`` steps through free
+zero for however short a time is never stepped over. In contact, with step-size control: a
+step is taken with the contact forces of the walls in contact at its start; a wall's gap
+changing sign inside a step is located on the step's cubic Hermite interpolant and the step is
+re-taken up to that instant. From a contact's onset (one wall, a still ceiling) the steps are
+DOP853's, in the contact clock sigma (t = t_on + sigma^4), of one size set by the Hertz contact
+time, until the force falls to zero; after that, and under a moving ceiling, Dormand-Prince 5(4)
+steps in time. ``P_METHOD = DP5`` steps through free
 flight with Dormand-Prince too (the integrator before the closed form). The public wrapper is
 ``atpid.simulate``.
 
@@ -26,11 +29,16 @@ import math
 
 import numba as nb
 import numpy as np
+from scipy.integrate._ivp import dop853_coefficients as _dop853
 
 # Mode bits.
 FLOOR = 1
 CEILING = 2
 LOCKED = 4
+# Not a mode: a contact stepper's flag that the force may pull. The contact clock integrates the
+# force's smooth continuation past its zero, where the clamped force would have a kink inside the
+# step; the zero is located on the step and the step re-taken up to it, so no pull is kept.
+PULL = 8
 
 # Kernel status codes (see atpid.model.trajectory.Status).
 OK = 0
@@ -98,6 +106,18 @@ _E1, _E3, _E4, _E5, _E6, _E7 = (
 )
 
 
+# DOP853's tableau (Hairer, Norsett and Wanner; scipy's copy of its coefficients): the contact
+# clock's stepper, 12 stages, the 13th evaluation at the step's end, errors of order 5 and 3.
+_D8_A = np.ascontiguousarray(_dop853.A[:12, :12])
+_D8_B = np.ascontiguousarray(_dop853.B)
+_D8_C = np.ascontiguousarray(_dop853.C[:12])
+_D8_E3 = np.ascontiguousarray(_dop853.E3)
+_D8_E5 = np.ascontiguousarray(_dop853.E5)
+# Steps of the contact clock from the onset to the end of the Hertz contact time at rtol 1e-5,
+# and more as rtol^(-1/8) at a tighter one (the error of a step of one size goes as its 8th power)
+CLOCK_STEPS = 6.0
+
+
 @nb.njit(cache=True, inline="always")
 def _madd(a, c, b):
     """a + c * b for 10-tuples."""
@@ -116,12 +136,13 @@ def _madd(a, c, b):
 
 
 @nb.njit(cache=True, inline="always")
-def _force(xi, rate, kc, cc):
-    """Hertz contact force with nonlinear damping, Eqs. (28)-(29); returns (F, elastic part)."""
+def _force(xi, rate, kc, cc, pull):
+    """Hertz contact force with nonlinear damping, Eqs. (28)-(29); returns (F, elastic part).
+    Decision: a contact never pulls (F >= 0), but for the continuation of ``PULL``."""
     root = math.sqrt(xi)
     elastic = kc * xi * root
     force = elastic + cc * rate * math.sqrt(root)
-    return max(force, 0.0), elastic  # Decision: a contact never pulls.
+    return (force if pull else max(force, 0.0)), elastic
 
 
 @nb.njit(cache=True, inline="always")
@@ -147,13 +168,13 @@ def _rhs(t, y, mode, p, h0, hdot, t0):
         xi = max(y[0] - y[2], 0.0)
         if xi > 0.0:
             rate = y[1] - y[3]
-            f1, elastic = _force(xi, rate, p[P_KC], p[P_CC])
+            f1, elastic = _force(xi, rate, p[P_KC], p[P_CC], mode & PULL)
             loss += (f1 - elastic) * rate
     if mode & CEILING:
         xi = max(y[2] + p[P_2R] - y[0] - h0 - hdot * (t - t0), 0.0)
         if xi > 0.0:
             rate = y[3] - y[1] - hdot  # Eq. (35): the moving ceiling enters the overlap rate.
-            f2, elastic = _force(xi, rate, p[P_KC], p[P_CC])
+            f2, elastic = _force(xi, rate, p[P_KC], p[P_CC], mode & PULL)
             loss += (f2 - elastic) * rate
             motor = -f2 * hdot
     return (
@@ -237,6 +258,12 @@ def _step(t, y, f0, hs, mode, p, h0, hdot, t0, t_on, clock):
     f1 = _drv(t + hs, y1, mode, p, h0, hdot, t0, t_on, clock)
     e = _madd(_madd(_madd((0.0,) * 10, hs * _E1, f0), hs * _E3, k3), hs * _E4, k4)
     e = _madd(_madd(_madd(e, hs * _E5, k5), hs * _E6, k6), hs * _E7, f1)
+    return y1, f1, _error(y, y1, e, mode, p)
+
+
+@nb.njit(cache=True, inline="always")
+def _error(y, y1, e, mode, p):
+    """The scaled norm of a step's error estimate ``e`` (from y to y1; <= 1 accepts)."""
     rtol, atol = p[P_RTOL], p[P_ATOL]
     in_contact = mode & (FLOOR | CEILING)
     if in_contact:  # overlaps are small differences of positions: resolve them
@@ -266,7 +293,115 @@ def _step(t, y, f0, hs, mode, p, h0, hdot, t0, t_on, clock):
                 abs(e[0] - e[2]) / (atol + rtol * max(abs(xi0), abs(xi1))),
                 abs(e[1] - e[3]) / (atol + rtol * max(abs(rate0), abs(rate1))),
             )
-    return y1, f1, err
+    return err
+
+
+@nb.njit(cache=True)
+def _step8(x, y, f0, hs, mode, p, h0, hdot, t0, t_on, clock):
+    """One DOP853 step of size hs, the contact clock's stepper: (y_new, f_new, scaled error
+    norm; <= 1 accepts), the error of order 5 corrected by that of order 3 as in Hairer's code.
+    Unrolled, its stages in registers (zero coefficients left out), as ``_step``."""
+    k0 = f0
+    s = _madd(y, hs * _D8_A[1, 0], k0)
+    k1 = _drv(x + _D8_C[1] * hs, s, mode, p, h0, hdot, t0, t_on, clock)
+    s = _madd(y, hs * _D8_A[2, 0], k0)
+    s = _madd(s, hs * _D8_A[2, 1], k1)
+    k2 = _drv(x + _D8_C[2] * hs, s, mode, p, h0, hdot, t0, t_on, clock)
+    s = _madd(y, hs * _D8_A[3, 0], k0)
+    s = _madd(s, hs * _D8_A[3, 2], k2)
+    k3 = _drv(x + _D8_C[3] * hs, s, mode, p, h0, hdot, t0, t_on, clock)
+    s = _madd(y, hs * _D8_A[4, 0], k0)
+    s = _madd(s, hs * _D8_A[4, 2], k2)
+    s = _madd(s, hs * _D8_A[4, 3], k3)
+    k4 = _drv(x + _D8_C[4] * hs, s, mode, p, h0, hdot, t0, t_on, clock)
+    s = _madd(y, hs * _D8_A[5, 0], k0)
+    s = _madd(s, hs * _D8_A[5, 3], k3)
+    s = _madd(s, hs * _D8_A[5, 4], k4)
+    k5 = _drv(x + _D8_C[5] * hs, s, mode, p, h0, hdot, t0, t_on, clock)
+    s = _madd(y, hs * _D8_A[6, 0], k0)
+    s = _madd(s, hs * _D8_A[6, 3], k3)
+    s = _madd(s, hs * _D8_A[6, 4], k4)
+    s = _madd(s, hs * _D8_A[6, 5], k5)
+    k6 = _drv(x + _D8_C[6] * hs, s, mode, p, h0, hdot, t0, t_on, clock)
+    s = _madd(y, hs * _D8_A[7, 0], k0)
+    s = _madd(s, hs * _D8_A[7, 3], k3)
+    s = _madd(s, hs * _D8_A[7, 4], k4)
+    s = _madd(s, hs * _D8_A[7, 5], k5)
+    s = _madd(s, hs * _D8_A[7, 6], k6)
+    k7 = _drv(x + _D8_C[7] * hs, s, mode, p, h0, hdot, t0, t_on, clock)
+    s = _madd(y, hs * _D8_A[8, 0], k0)
+    s = _madd(s, hs * _D8_A[8, 3], k3)
+    s = _madd(s, hs * _D8_A[8, 4], k4)
+    s = _madd(s, hs * _D8_A[8, 5], k5)
+    s = _madd(s, hs * _D8_A[8, 6], k6)
+    s = _madd(s, hs * _D8_A[8, 7], k7)
+    k8 = _drv(x + _D8_C[8] * hs, s, mode, p, h0, hdot, t0, t_on, clock)
+    s = _madd(y, hs * _D8_A[9, 0], k0)
+    s = _madd(s, hs * _D8_A[9, 3], k3)
+    s = _madd(s, hs * _D8_A[9, 4], k4)
+    s = _madd(s, hs * _D8_A[9, 5], k5)
+    s = _madd(s, hs * _D8_A[9, 6], k6)
+    s = _madd(s, hs * _D8_A[9, 7], k7)
+    s = _madd(s, hs * _D8_A[9, 8], k8)
+    k9 = _drv(x + _D8_C[9] * hs, s, mode, p, h0, hdot, t0, t_on, clock)
+    s = _madd(y, hs * _D8_A[10, 0], k0)
+    s = _madd(s, hs * _D8_A[10, 3], k3)
+    s = _madd(s, hs * _D8_A[10, 4], k4)
+    s = _madd(s, hs * _D8_A[10, 5], k5)
+    s = _madd(s, hs * _D8_A[10, 6], k6)
+    s = _madd(s, hs * _D8_A[10, 7], k7)
+    s = _madd(s, hs * _D8_A[10, 8], k8)
+    s = _madd(s, hs * _D8_A[10, 9], k9)
+    k10 = _drv(x + _D8_C[10] * hs, s, mode, p, h0, hdot, t0, t_on, clock)
+    s = _madd(y, hs * _D8_A[11, 0], k0)
+    s = _madd(s, hs * _D8_A[11, 3], k3)
+    s = _madd(s, hs * _D8_A[11, 4], k4)
+    s = _madd(s, hs * _D8_A[11, 5], k5)
+    s = _madd(s, hs * _D8_A[11, 6], k6)
+    s = _madd(s, hs * _D8_A[11, 7], k7)
+    s = _madd(s, hs * _D8_A[11, 8], k8)
+    s = _madd(s, hs * _D8_A[11, 9], k9)
+    s = _madd(s, hs * _D8_A[11, 10], k10)
+    k11 = _drv(x + _D8_C[11] * hs, s, mode, p, h0, hdot, t0, t_on, clock)
+    y1 = _madd(y, hs * _D8_B[0], k0)
+    y1 = _madd(y1, hs * _D8_B[5], k5)
+    y1 = _madd(y1, hs * _D8_B[6], k6)
+    y1 = _madd(y1, hs * _D8_B[7], k7)
+    y1 = _madd(y1, hs * _D8_B[8], k8)
+    y1 = _madd(y1, hs * _D8_B[9], k9)
+    y1 = _madd(y1, hs * _D8_B[10], k10)
+    y1 = _madd(y1, hs * _D8_B[11], k11)
+    f1 = _drv(x + hs, y1, mode, p, h0, hdot, t0, t_on, clock)
+    e5 = _madd(_ZERO, hs * _D8_E5[0], k0)
+    e5 = _madd(e5, hs * _D8_E5[5], k5)
+    e5 = _madd(e5, hs * _D8_E5[6], k6)
+    e5 = _madd(e5, hs * _D8_E5[7], k7)
+    e5 = _madd(e5, hs * _D8_E5[8], k8)
+    e5 = _madd(e5, hs * _D8_E5[9], k9)
+    e5 = _madd(e5, hs * _D8_E5[10], k10)
+    e5 = _madd(e5, hs * _D8_E5[11], k11)
+    e3 = _madd(_ZERO, hs * _D8_E3[0], k0)
+    e3 = _madd(e3, hs * _D8_E3[5], k5)
+    e3 = _madd(e3, hs * _D8_E3[6], k6)
+    e3 = _madd(e3, hs * _D8_E3[7], k7)
+    e3 = _madd(e3, hs * _D8_E3[8], k8)
+    e3 = _madd(e3, hs * _D8_E3[9], k9)
+    e3 = _madd(e3, hs * _D8_E3[10], k10)
+    e3 = _madd(e3, hs * _D8_E3[11], k11)
+    n5 = _error(y, y1, e5, mode, p)
+    n3 = _error(y, y1, e3, mode, p)
+    if n5 == 0.0 and n3 == 0.0:
+        return y1, f1, 0.0
+    return y1, f1, n5 * n5 / math.sqrt(n5 * n5 + 0.01 * n3 * n3)
+
+
+@nb.njit(cache=True, inline="always")
+def _step_in(clock, x, y, f0, hs, mode, p, h0, hdot, t0, t_on):
+    """A contact's step in its clock (DOP853, the force continued past its zero: ``PULL``), or
+    a step in time (Dormand-Prince): (y_new, f_new, scaled error norm)."""
+    if clock:
+        return _step8(x, y, f0, hs, mode | PULL, p, h0, hdot, t0, t_on, True)
+    return _step(x, y, f0, hs, mode, p, h0, hdot, t0, t_on, False)
 
 
 @nb.njit(cache=True, inline="always")
@@ -823,6 +958,7 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
     t_on = 0.0
     hsg = 0.0  # the sigma step
     tau_max = 0.0  # the contact clock's span: then time again (a grain resting on a wall)
+    hsg_max = 0.0  # the clock's step: of one size, shorter only where its error asks
     kinked = False  # this contact's force has fallen to zero once already
     while True:
         h_now, hdot = _height(bt, bh, t)
@@ -876,14 +1012,14 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
             last = x + hx >= x_stop - 1e-12 * max(1.0, abs(x_stop))
             if last:
                 hx = x_stop - x
-            y1, f1, err = _step(x, y, f0, hx, mode, p, h_now, hdot, t_piece, t_on, clock)
+            y1, f1, err = _step_in(clock, x, y, f0, hx, mode, p, h_now, hdot, t_piece, t_on)
             h_start = h_now + hdot * (t - t_piece)
             finite = math.isfinite(y1[0]) and math.isfinite(y1[1]) and math.isfinite(y1[2]) and math.isfinite(y1[3])
             if not finite or err > 1.0:
                 if not finite and hx < 1e-12:
                     status = NON_FINITE
                     break
-                hx *= max(0.2, 0.9 * math.exp(-0.2 * math.log(err))) if finite else 0.1
+                hx *= max(0.2, 0.9 * math.exp(-(0.125 if clock else 0.2) * math.log(err))) if finite else 0.1
                 if clock:
                     hsg = hx
                 else:
@@ -904,8 +1040,8 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                 t = t_stop if last else (_clock_t(t_on, x_new) if clock else x_new)
                 y = _phase(p, t, y1)
                 f0 = f1
-                hx *= fac
-                if clock:
+                if clock:  # back towards the step of one size
+                    hx = hsg_max if err < 1e-10 else min(hsg_max, hx * max(0.2, 0.9 * math.exp(-0.125 * math.log(err))))
                     hsg = hx
                     if not last:
                         f_t = _madd(_ZERO, 1.0 / _dt_dx(x_new), f1)
@@ -915,6 +1051,7 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                             hs = _dt_dx(x_new) * hx
                         x = x_new
                 else:
+                    hx *= fac
                     hs = hx
                     f_t = f1
                 if last:
@@ -923,11 +1060,14 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                 n += 1
                 continue
             if kink_s < event_s:  # the force has fallen to zero: a knot there, then time again
-                y1, f1, _ = _step(x, y, f0, hx * kink_s, mode, p, h_now, hdot, t_piece, t_on, clock)
+                y1, f1, _ = _step_in(clock, x, y, f0, hx * kink_s, mode, p, h_now, hdot, t_piece, t_on)
                 x_new = x + hx * kink_s
                 if clock:
                     t = _clock_t(t_on, x_new)
-                    hs = _dt_dx(x_new) * hx * (1.0 - kink_s)
+                    # the motion after the zero starts in time at a tenth of the step's rest: the
+                    # whole rest (of a step of one size) passed rtol in position but let the
+                    # energy quadratures drift, to a balance of 3e-5 on case 1 (1e-6 now)
+                    hs = 0.1 * _dt_dx(x_new) * hx * (1.0 - kink_s)
                     clock = False
                 else:
                     t = x_new
@@ -939,7 +1079,7 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                 n += 1
                 continue
             # Re-take the step up to the event.
-            y1, f1, _ = _step(x, y, f0, hx * event_s, mode, p, h_now, hdot, t_piece, t_on, clock)
+            y1, f1, _ = _step_in(clock, x, y, f0, hx * event_s, mode, p, h_now, hdot, t_piece, t_on)
             if clock:
                 x_new = x + hx * event_s
                 t_ev = _clock_t(t_on, x_new)
@@ -990,8 +1130,11 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                     # one wall in contact under a still ceiling: step the contact in its clock
                     clock = True
                     t_on = t_ev
-                    hsg = math.sqrt(math.sqrt(hs))
-                    tau_max = 4.0 * hs / p[P_CONTACT_FRAC]  # four Hertz contact times
+                    t_c = _contact_step(p, abs(rate)) / p[P_CONTACT_FRAC]  # the Hertz contact time
+                    clock_steps = CLOCK_STEPS * math.exp(0.125 * math.log(1e-5 / p[P_RTOL]))
+                    hsg_max = math.sqrt(math.sqrt(t_c)) / max(clock_steps, 2.0)
+                    hsg = hsg_max
+                    tau_max = 4.0 * t_c  # four Hertz contact times
             # The snap moved the grain by the root's tolerance: book its energy as contact loss.
             y = _with(y1, y1[2], y1[1], y1[3], y1[6] + e_before - _energy(t_ev, y1, mode, p, h_ev))
             t = t_ev

@@ -37,7 +37,7 @@ def contact_clock(plant: atpid.Plant):
     kc, cc = plant.contact_stiffness, plant.contact_damping
 
     def rhs(s, y):
-        force, _ = K._force(max(y[0] - y[2], 0.0), y[1] - y[3], kc, cc)  # Eqs. 28-29, as the kernel
+        force, _ = K._force(max(y[0] - y[2], 0.0), y[1] - y[3], kc, cc, False)  # Eqs. 28-29, as the kernel
         dt_ds = 4.0 * s * s * s
         return [
             dt_ds * y[1],
@@ -99,12 +99,15 @@ def bench_contact(args) -> str:
         + __doc__.split("\n\n", 1)[1].replace("\n", " ").strip()
         + "\n\n"
         + table(header, rows)
-        + f"\n\nFor scale: the kernel (rtol 1e-5) takes {kernel.n_steps} Dormand-Prince attempts, 6 evaluations "
-        "each, for the same grain dropped from 0.1 mm at 1 m/s (its flight, the contact and the motion to the "
-        "release). Steps of one size in sigma suit the contact: it is self-similar, so their error hardly "
+        + f"\n\nFor scale: the kernel (rtol 1e-5) takes {kernel.n_steps} attempts for the same grain dropped from "
+        "0.1 mm at 1 m/s (its flight in closed form; the contact to the force's zero in DOP853 steps, 12 "
+        "evaluations each; Dormand-Prince ones, 6 each, to the release). Steps of one size in sigma suit the "
+        "contact: it is self-similar, so their error hardly "
         "depends on the speed. Here the contact's own duration sets their size, which the kernel does not know "
-        "in advance: it would take the size from the Hertz contact time at the closing speed and locate the "
-        "force's zero on the last step's dense output. An undamped contact (`plant.contact_damping_factor=0`) is "
+        "in advance: it takes DOP853 steps of one size from the Hertz contact time at the closing speed (six "
+        "over it at rtol 1e-5, more as rtol^(-1/8)), continues the force past its zero (a clamped force would "
+        "put a kink inside the step that crosses it), locates the zero on that step and re-takes the step up "
+        "to it. An undamped contact (`plant.contact_damping_factor=0`) is "
         "another matter: its force falls to zero with the overlap, at a singularity of overlap^(3/2) that the "
         "onset's clock does not smooth, and steps of one size converge there at about order 2.5.\n"
     )

@@ -26,8 +26,11 @@ from pipelines.benchmark import median_time, section, table
 
 # the integrator before the closed form, as committed: the baseline "today's integrator"
 BEFORE = "ca636b1"
-# the closed-form kernel of the stop before, whose roots were bisected (a row beside this one's)
+# closed-form kernels before two of its changes, each a row beside this one's (under flight):
+# the gap's roots and the force's zero bisected; Dormand-Prince in the contact clock
 BISECTED = "95269db"
+CLOCK_DP5 = "a87d1db"
+FLIGHT_BEFORE = (BISECTED, CLOCK_DP5)
 REPO = Path(__file__).resolve().parents[2]
 
 
@@ -135,7 +138,7 @@ def _fidelity(run, tight, until: float) -> tuple[str, str]:
     return f"{dx:.1e}", dt
 
 
-def _integrator_case(label, plant, amplitude, height, t_end, repeats, before, bisected, until, rk4=True):
+def _integrator_case(label, plant, amplitude, height, t_end, repeats, before, flights, until, rk4=True):
     """The case's table and speed-ups, with the rtol-1e-11 run and the default run it measured
     (the work-precision row measures against the same two)."""
     period = 1 / plant.resonance_hz
@@ -173,12 +176,12 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, before, bi
     runs = {m: atpid.simulate(plant, amplitude, height, t_end, solver=s) for m, s in solvers.items()}  # warm-up
     fns = {m: (lambda s=s: atpid.simulate(plant, amplitude, height, t_end, solver=s)) for m, s in solvers.items()}
     # each kernel row's call: this code's under both methods, the kernel before (dp5's, under
-    # dp5) and the bisected one (flight's before this stop's root finding, under flight)
+    # dp5) and the closed-form ones before two of its changes (``flights``, under flight)
     kernels = {f"kernel {m}": _kernel_call(complex_model.K, plant, amplitude, height, t_end, m) for m in METHODS}
     if before is not None:
         kernels[f"kernel at {BEFORE}"] = _kernel_call(before, plant, amplitude, height, t_end, "dp5")
-    if bisected is not None:
-        kernels[f"kernel at {BISECTED}"] = _kernel_call(bisected, plant, amplitude, height, t_end, "flight")
+    for rev, kernel in flights.items():
+        kernels[f"kernel at {rev}"] = _kernel_call(kernel, plant, amplitude, height, t_end, "flight")
     for fn in kernels.values():
         fn()  # compile or load
     times = interleaved_medians({**fns, **kernels}, repeats)
@@ -248,7 +251,7 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, before, bi
         f"dp5 / flight = **{times['dp5'] / flight:.2f}×**",
         f"kernel dp5 / kernel flight = {times['kernel dp5'] / times['kernel flight']:.2f}×",
     ]
-    for rev in (BEFORE, BISECTED):
+    for rev in (BEFORE, *FLIGHT_BEFORE):
         if f"kernel at {rev}" in times:
             ratios.append(
                 f"kernel at {rev} / kernel flight = **{times[f'kernel at {rev}'] / times['kernel flight']:.2f}×**"
@@ -349,7 +352,8 @@ def _decisions(repeats: int) -> str:
 @section("integrator")
 def bench_integrator(args) -> str:
     parts = ["## Complex Model integrator (issues: Foundation; Free flight in closed form)\n"]
-    before, bisected = _kernel_before(BEFORE), _kernel_before(BISECTED)
+    before = _kernel_before(BEFORE)
+    flights = {rev: kernel for rev in FLIGHT_BEFORE if (kernel := _kernel_before(rev)) is not None}
     accuracy_rows = []  # the work-precision table's, when the kernel before is there
     few_repeats = max(3, args.repeats // 3)
     for name, mu, amplitude, height, t_end, until, few in CASES:
@@ -359,7 +363,7 @@ def bench_integrator(args) -> str:
         repeats = few_repeats if few else args.repeats
         rk4 = name == "Case 1" or (name == "Heavy case" and not args.quick)
         text, tight, default = _integrator_case(
-            label, plant, amplitude, h, t_end, repeats, before, bisected, until=until, rk4=rk4
+            label, plant, amplitude, h, t_end, repeats, before, flights, until=until, rk4=rk4
         )
         parts.append(text)
         if before is not None:
@@ -377,8 +381,11 @@ def bench_integrator(args) -> str:
         "it is inlined now, which the dp5 kernel row shares). The kernel at "
         f"{BISECTED} is the closed-form integrator with the gap's roots and the contact force's zero "
         "bisected, and every wall out of contact probed at each contact step: its row measures the "
-        "Illinois root finding and the clear-gap bound. Its impacts and µs per impact are its own run's "
-        "(in the chaotic case the kernels part after a few seconds).\n"
+        "Illinois root finding and the clear-gap bound. The kernel at "
+        f"{CLOCK_DP5} stepped each contact by adaptive Dormand-Prince in the contact clock: its row measures "
+        "the DOP853 steps of one size that step it now, the force continued past its zero. Each kernel row's "
+        "impacts and µs per impact are its own run's (in the chaotic case the kernels part after a few "
+        "seconds).\n"
     )
     if accuracy_rows:
         header = [

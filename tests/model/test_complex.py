@@ -5,6 +5,7 @@ import pytest
 
 import atpid
 from atpid.decision.objective import steady_amplitude
+from atpid.model import _kernel as K
 from atpid.model import reference
 
 CASE_1 = dict(amplitude=0.02, height=0.3922)
@@ -226,3 +227,24 @@ def test_the_dense_output_is_the_cubic_hermite_of_the_knots(paper_plant):
     assert np.all(abs(run.at(0.5 * (t[i] + t[i + 1])) - half) <= 1e-13 * abs(half) + rounding + 1e-18)
     # a 2-d array of times keeps its shape
     assert run.at(t[:6].reshape(2, 3)).shape == (2, 3, 4)
+
+
+@pytest.mark.parametrize("speed", [0.1, 1.0, 3.0])
+def test_a_contact_never_pulls_and_its_rebound_converges(paper_plant, speed):
+    """The contact clock steps the force's continuation past its zero (``PULL``) and re-takes
+    the step up to the zero: no stored state of the contact feels a pull (the grain's
+    acceleration is never below -g), and the rebound converges with the tolerance."""
+    x0 = paper_plant.beam_equilibrium
+    drop = np.array([x0, 0.0, x0 + 1e-4, -speed])
+    t_end = 1e-4 / speed + 5e-3
+    runs = [
+        atpid.simulate(paper_plant, 0.0, 1.0, t_end, state=drop, solver=atpid.SolverSettings(rtol=r, atol=r * 1e-3))
+        for r in (1e-5, 1e-9)
+    ]
+    for run in runs:
+        touching = (run.knots_mode & K.FLOOR) > 0
+        assert touching.any()
+        assert (run.knots_f[touching, 3] >= -paper_plant.gravity * (1 + 1e-9)).all()
+    coarse, fine = (r.impacts.iloc[0] for r in runs)
+    assert coarse.separation_speed == pytest.approx(fine.separation_speed, rel=1e-5)
+    assert coarse.duration == pytest.approx(fine.duration, rel=1e-5)

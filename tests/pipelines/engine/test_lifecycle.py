@@ -174,17 +174,35 @@ def test_a_second_ctrl_c_during_the_clean_up_stops_at_once_and_loses_nothing(tmp
     pdt.assert_frame_equal(reference, table, check_exact=True)
 
 
-def test_a_ctrl_c_inside_the_numba_kernel_stops_the_run_and_is_no_failed_row():
+def test_a_ctrl_c_inside_the_numba_kernel_stops_the_run_and_is_no_failed_row(monkeypatch):
     """A signal that lands inside the integrator reaches Python as a SystemError whose chain
-    ends in the KeyboardInterrupt: run_point raises the interrupt, it does not make it a row."""
+    ends in the KeyboardInterrupt: run_point raises the interrupt, it does not make it a row.
+    The signal is sent 50 ms after the jitted kernel starts (a run of about 1 s at rtol 1e-8;
+    a timer from the test's start missed the kernel once the kernel got fast enough)."""
+    from atpid.model import complex as complex_model
     from atpid.operating_point import OperatingPoint, RunSettings, run_point
 
-    point = OperatingPoint(control_mode="fixed", height=0.39, run=RunSettings(duration=3000.0))
+    point = OperatingPoint(
+        control_mode="fixed",
+        height=0.39,
+        run=RunSettings(duration=3000.0),
+        sim=complex_model.SolverSettings(rtol=1e-8, atol=1e-11),
+    )
     point.validate()
-    timer = threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT))
-    timer.start()
+    complex_model.compile_kernels()  # its warm-up run is not the one interrupted
+    kernel = complex_model.K.integrate
+    timers = []
+
+    def interrupted_kernel(*args):
+        timers.append(threading.Timer(0.05, os.kill, (os.getpid(), signal.SIGINT)))
+        timers[-1].start()
+        return kernel(*args)
+
+    monkeypatch.setattr(complex_model.K, "integrate", interrupted_kernel)
     try:
         with pytest.raises(KeyboardInterrupt):
             run_point(point)
     finally:
-        timer.cancel()
+        for timer in timers:
+            timer.cancel()
+    assert len(timers) == 1  # the run's one kernel call: the signal landed in it

@@ -36,9 +36,10 @@ MAP = [
     *SMALL,
 ]
 SLURM = ["hydra/launcher=slurm", "hydra.launcher.partition=debug"]
-# four points of ~3 s each on this machine (600 s simulated), for the cases that act on a running
-# task (each checks that the task still ran when it acted)
-LONG = ["grain_mass=0.1,0.15,0.2,0.25", "control.duration=600", "control.compute_delay=0.02"]
+# four points of ~2.5 s each on this machine (2400 s simulated; 600 s took 0.6 s once the kernel
+# got faster, under the 1 s flush, so that a task's two points landed as one batch), for the cases
+# that act on a running task (each checks that the task still ran when it acted)
+LONG = ["grain_mass=0.1,0.15,0.2,0.25", "control.duration=2400", "control.compute_delay=0.02"]
 
 
 def command(*args: str) -> list[str]:

@@ -7,8 +7,10 @@ process only follows them. What it does at each turn of a task's life:
 - **states** come from ``squeue -t all`` (SLURM) or from the local processes, never from
   ``sacct``: accounting is off on most small clusters, and where it is off the sweep says so
   once. A task has ended when it shows an end state (COMPLETED, TIMEOUT, ...) or has left the
-  queue, and has stayed so for ``GONE_S``: a requeue passes through states, and on a busy
-  controller moments, in which the task is briefly neither running nor pending;
+  queue, and has stayed so without its result for ``lost_after_s`` (60 s by default): a requeue
+  passes through states, and on a busy controller moments, in which the task is neither
+  running nor pending, and SLURM may show a requeued task as FAILED for several seconds before
+  it is PENDING again;
 - **a task that ends without its result** (cancelled, past its time limit, its node lost) is
   named with its cause and its points, the others run on, and the sweep exits with code 3: a
   re-run of the same command submits only the points without a row. Tasks are not resubmitted
@@ -42,20 +44,22 @@ import pyarrow.parquet as pq
 
 from pipelines.engine.executors import chunked
 from pipelines.engine.exits import counted
-from pipelines.engine.lifecycle import TimeLimit, raise_terminated, raise_time_limit
+from pipelines.engine.lifecycle import TimeLimit, pause, raise_terminated, raise_time_limit
 from pipelines.engine.point import PlannedPoint
 from pipelines.engine.progress import Progress
 from pipelines.engine.store import ROWS
-from pipelines.engine.worker import Done, fresh_tally, run_chunk
+from pipelines.engine.worker import Done, Tally, fresh_tally, run_chunk
 
 log = logging.getLogger("atpid.sweep")
 
 POLL_S = 1.0
 CANCEL_WAIT_S = 15.0  # how long a Ctrl-C'd sweep waits for its cancelled tasks to write what they computed
 # how long a task must stay out of the queue, or in an end state, without a result before the
-# sweep calls it lost: a result file on a shared folder may show a moment after its task left,
-# and a requeued task comes back
-GONE_S = 5.0
+# sweep calls it lost (``hydra.launcher.lost_after_s``): a result file on a shared folder may show
+# a moment after its task left, and a requeued task comes back, after showing an end state for
+# a while (FAILED for over 5 s, seen on a single-node cluster)
+LOST_AFTER_S = 60.0
+LOCAL_LOST_AFTER_S = 5.0  # the local executor's: no requeue, and its result file is on this machine
 # SLURM's end states (squeue's %T): a task in one of them runs no more unless it is requeued
 END_STATES = {
     "BOOT_FAIL": "its node failed to boot",
@@ -111,8 +115,14 @@ def run_task(root: Path, points: list[PlannedPoint], tally: Path, submitted: flo
     skip = written_since(root, submitted) & {p.key for p in points}
     if skip:
         log.info(f"run again (requeued?): {len(skip)} of its {len(points)} points have their rows already")
+    tallied = Tally(tally)
+
+    def report(landed: list[dict]) -> None:
+        tallied(landed)
+        pause("task_point")  # the test hook's moment: a point computed, its row not yet written
+
     try:
-        return run_chunk(root, points, tally, watch=False, skip=skip, flush_s=flush_s)
+        return run_chunk(root, points, report, watch=False, skip=skip, flush_s=flush_s)
     except TimeLimit:
         written = written_since(root, submitted) & {p.key for p in points}
         raise TaskStopped(
@@ -144,9 +154,10 @@ class Cluster:
     points_per_task: int | None
     parameters: dict
     flush_s: float = 60.0  # a task writes its rows at least this often: what a killed task can lose
+    lost_after_s: float = LOST_AFTER_S  # out of the queue or in an end state this long, without a result: lost
     poll_s: float = POLL_S
     tasks: list[TaskState] = field(default_factory=list)
-    clock: Callable[[], float] = time.monotonic  # what GONE_S is counted on
+    clock: Callable[[], float] = time.monotonic  # what lost_after_s is counted on
 
     @property
     def name(self) -> str:
@@ -202,7 +213,7 @@ class Cluster:
         """Take in a task's state; its reports once it ended with them.
 
         A task out of the queue (or in an end state) ends at once when its result is there,
-        and otherwise only once it has stayed out for ``GONE_S``: the state it comes back in
+        and otherwise only once it has stayed out for ``lost_after_s``: the state it comes back in
         (a requeue: PENDING) counts as if it had never left."""
         job_id = str(task.job.job_id)
         if local:  # the local executor: its processes are this machine's
@@ -213,11 +224,17 @@ class Cluster:
             task.state, task.gone_since, task.end_state = state, None, None
             return None
         now = self.clock()
+        result = task.job.paths.result_pickle
         if task.gone_since is None:
             task.gone_since = now
+            if state in END_STATES and state != "COMPLETED" and not local and not result.exists():
+                log.info(
+                    f"task {job_id}: {state} without a result; called lost after {self.lost_after_s:g} s "
+                    "unless it is requeued meanwhile (hydra.launcher.lost_after_s)"
+                )
         task.end_state = state or task.end_state  # squeue keeps an ended task for MinJobAge only
-        result = task.job.paths.result_pickle
-        if not result.exists() and now - task.gone_since < GONE_S:
+        grace = min(self.lost_after_s, LOCAL_LOST_AFTER_S) if local else self.lost_after_s
+        if not result.exists() and now - task.gone_since < grace:
             return None
         task.ended = True
         outcome = self._outcome(task, task.end_state)

@@ -66,6 +66,9 @@ class SlurmLauncher(LocalLauncher):
     account: Optional[str] = None  # noqa: UP045
     constraint: Optional[str] = None  # noqa: UP045
     exclude: Optional[str] = None  # noqa: UP045
+    # a task out of the queue, or in an end state, without its result for this long is lost (s):
+    # SLURM may show a requeued task as FAILED for several seconds before it is PENDING again
+    lost_after_s: float = 60.0
     additional_parameters: dict[str, Any] = field(default_factory=dict)
 
 
@@ -73,7 +76,7 @@ LAUNCHERS = {"cores": CoresLauncher, "local": LocalLauncher, "slurm": SlurmLaunc
 # submitit's keys that count something: a whole number >= 1
 COUNTS = ("timeout_min", "cpus_per_task", "tasks_per_node", "nodes", "array_parallelism")
 # the keys atpid reads itself; every other one goes to submitit as it is
-OWN = ("points_per_task", "flush_s", "submitit_folder", "additional_parameters")
+OWN = ("points_per_task", "flush_s", "lost_after_s", "submitit_folder", "additional_parameters")
 
 
 def check_keys(launcher, kind: str) -> None:
@@ -134,9 +137,10 @@ def dispatcher(launcher) -> Serial | Pool | Cluster:
         )
     per_task = launcher.get("points_per_task")
     _check_count("hydra.launcher.points_per_task", per_task)
-    flush_s = launcher.get("flush_s")
-    if not is_number(flush_s) or not flush_s > 0:
-        raise ValueError(f"hydra.launcher.flush_s={flush_s!r}: must be a positive number of seconds")
+    seconds = {key: launcher.get(key) for key in ("flush_s", "lost_after_s") if key in launcher}
+    for key, value in seconds.items():
+        if not is_number(value) or not value > 0:
+            raise ValueError(f"hydra.launcher.{key}={value!r}: must be a positive number of seconds")
     given = {k: v for k, v in launcher.items() if k not in OWN and v is not None}
     if kind == "slurm":  # submitit's own names stay; SLURM's take its slurm_ prefix
         local = {f.name for f in fields(LocalLauncher)}
@@ -145,7 +149,7 @@ def dispatcher(launcher) -> Serial | Pool | Cluster:
         params.setdefault("slurm_signal_delay_s", warning_s(launcher.timeout_min))
     else:
         params = given
-    return Cluster(kind, str(launcher.submitit_folder), per_task, params, float(flush_s))
+    return Cluster(kind, str(launcher.submitit_folder), per_task, params, **{k: float(v) for k, v in seconds.items()})
 
 
 def _pool(launcher) -> Serial | Pool:

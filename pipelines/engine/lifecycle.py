@@ -10,6 +10,8 @@ an exit at any moment loses nothing that was written, and the next run removes t
 ``ATPID_PAUSE_AT=<moment>[,<moment>...]`` makes a process stop once at each named moment of a
 sweep's life (``MOMENTS``), say ``atpid: paused at <moment>`` on stderr and sleep there
 (``ATPID_PAUSE_S`` seconds, 60 by default), so that a test can signal it at exactly that moment.
+A cluster's task has one moment of its own, ``task_point``: its first point computed, that
+point's row not yet written (sbatch passes the sweep's environment on to its tasks).
 """
 
 from __future__ import annotations

@@ -20,6 +20,7 @@ import pandas.testing as pdt
 import pytest
 
 from pipelines.engine import schema
+from pipelines.engine.lifecycle import PAUSE_AT, PAUSE_S
 from tests.conftest import start_command
 
 pytestmark = pytest.mark.slurm
@@ -36,24 +37,33 @@ MAP = [
     *SMALL,
 ]
 SLURM = ["hydra/launcher=slurm", "hydra.launcher.partition=debug"]
-# four points of ~2.5 s each on this machine (2400 s simulated; 600 s took 0.6 s once the kernel
-# got faster, under the 1 s flush, so that a task's two points landed as one batch), for the cases
-# that act on a running task (each checks that the task still ran when it acted)
+# four points of ~2.5 s each on this machine (2400 s simulated), for the cases that act on a
+# running task: (e) checks that both tasks ran when it acted; (c) and (f) stop their tasks with
+# the test hook (TASK_PAUSE) and act then
 LONG = ["grain_mass=0.1,0.15,0.2,0.25", "control.duration=2400", "control.compute_delay=0.02"]
+
+
+# the tasks stop once after their first point for 15 s (ATPID_PAUSE_AT, the test hook; sbatch
+# passes the sweep's environment on to them), so that a test acts on a running task on a machine
+# of any speed
+TASK_PAUSE = {PAUSE_AT: "task_point", PAUSE_S: "15"}
 
 
 def command(*args: str) -> list[str]:
     return [sys.executable, "-m", "pipelines.sweep", *args, "-m"]
 
 
-def run(cwd: Path, *args: str, timeout: float = 240) -> subprocess.CompletedProcess:
-    proc = subprocess.run(command(*args), cwd=cwd, capture_output=True, text=True, timeout=timeout)
+def run(cwd: Path, *args: str, timeout: float = 240, env: dict | None = None) -> subprocess.CompletedProcess:
+    """The command to its end; ``env``: variables added to this process's (sbatch passes them on
+    to the tasks)."""
+    environ = {**os.environ, **env} if env else None
+    proc = subprocess.run(command(*args), cwd=cwd, capture_output=True, text=True, timeout=timeout, env=environ)
     proc.output = proc.stdout + proc.stderr
     return proc
 
 
-def start(cwd: Path, *args: str) -> subprocess.Popen:
-    return start_command(command(*args), cwd)
+def start(cwd: Path, *args: str, env: dict | None = None) -> subprocess.Popen:
+    return start_command(command(*args), cwd, {**os.environ, **env} if env else None)
 
 
 def squeue() -> dict[str, str]:
@@ -75,6 +85,13 @@ def wait_for(condition, timeout: float = 120.0, every: float = 0.2):
 def rows_written(folder: Path) -> list[str]:
     """The point of every row in the folder's batches (a point written twice counts twice)."""
     return [key for path in sorted((folder / "rows").glob("part-*.parquet")) for key in pd.read_parquet(path).point]
+
+
+def paused(out: Path) -> int:
+    """How many of a sweep's task runs have stopped at the test hook's moment (ATPID_PAUSE_AT=
+    task_point: a point computed, its row not yet written), from the tasks' logs."""
+    logs = out.glob(".submitit/*/*_log.err")
+    return sum(p.read_text(errors="replace").count("atpid: paused at task_point") for p in logs)
 
 
 def comparable(frame: pd.DataFrame) -> pd.DataFrame:
@@ -131,7 +148,9 @@ def test_a_the_map_on_slurm_is_joblibs_table_g_accounting_said_once_h_progress(f
 def test_b_a_cancelled_task_is_named_and_a_rerun_submits_only_its_points(folder, reference):
     """(b) scancel of one running task: the sweep names it and its points, exits 3; the same
     command again submits only the points without a row, and the table is (a)'s."""
-    args = [*MAP, *SLURM, "hydra.launcher.points_per_task=125", "name=cancel"]
+    # a cancelled task leaves no result: the sweep calls it lost after lost_after_s (60 s by
+    # default, for a requeue that shows an end state first; test_c)
+    args = [*MAP, *SLURM, "hydra.launcher.points_per_task=125", "hydra.launcher.lost_after_s=10", "name=cancel"]
     sweep = start(folder, *args)
     running = wait_for(lambda: [t for t, s in squeue().items() if s == "RUNNING"], 120)
     victim = sorted(running)[-1]
@@ -152,11 +171,13 @@ def test_b_a_cancelled_task_is_named_and_a_rerun_submits_only_its_points(folder,
 def test_c_a_requeued_task_loses_nothing_and_writes_no_row_twice(folder):
     """(c) scontrol requeue of a running task (as a pre-emption does): it writes what it had
     computed on SIGTERM, runs again, skips those points, and every point has one row."""
-    sweep = start(folder, *LONG, *SLURM, "hydra.launcher.flush_s=1", "name=requeue")
+    # the task stops after its first point (the test hook), on a machine of any speed; run again,
+    # it stops after its first point left for 15 s, then goes on
+    sweep = start(folder, *LONG, *SLURM, "hydra.launcher.flush_s=1", "name=requeue", env=TASK_PAUSE)
     out = folder / "data" / "sweeps" / "requeue"
-    wait_for(lambda: out.joinpath("rows").is_dir() and len(rows_written(out)) >= 1, 120)
+    wait_for(lambda: paused(out) == 1, 120)
     (task,) = squeue()
-    assert len(rows_written(out)) < 4, "the task ended before its requeue: make LONG's points longer"
+    assert not list(out.glob("rows/part-*.parquet"))  # its point's row: written on the requeue's SIGTERM
     subprocess.run(["scontrol", "requeue", task], check=True)
     # SLURM holds a requeued job back for a while (BeginTime): here it may start again at once
     wait_for(lambda: squeue().get(task) == "PENDING", 60)
@@ -174,18 +195,21 @@ def test_d_a_task_past_its_time_limit_is_named_and_a_rerun_completes(folder):
     """(d) A task that runs into its time limit (submitit's SIGUSR2, then SLURM's) writes what
     it computed and is named with its cause; the sweep exits 3; a re-run with a longer limit
     computes only the rest."""
-    # eight points of 16-34 s each in one task (7200 s simulated, this machine on a fast and a slow
-    # day): the task meets the warning, 30 s before its two-minute limit or up to a minute earlier
-    # (SLURM's event resolution), on a machine twice as fast too. Under a one-minute limit the
-    # warning was due at the start, and once killed the task before Python could take it.
-    points = ["grain_mass=" + ",".join(f"{0.05 + 0.05 * i:.2f}" for i in range(8)), "control.duration=7200"]
+    # the task stops after its first point (the test hook ATPID_PAUSE_AT=task_point, its row not
+    # yet written) until the limit's warning comes, 30 s before its two-minute limit or up to a
+    # minute earlier (SLURM's event resolution): one of eight points is written, on a machine of
+    # any speed. Under a one-minute limit the warning was due at the start, and once killed the
+    # task before Python could take it.
+    points = ["grain_mass=" + ",".join(f"{0.05 + 0.05 * i:.2f}" for i in range(8)), "control.duration=600"]
     args = [*points, LONG[2], *SLURM, "hydra.launcher.flush_s=1", "name=limit"]
-    proc = run(folder, *args, "hydra.launcher.timeout_min=2")
+    paused = {PAUSE_AT: "task_point", PAUSE_S: "600"}
+    proc = run(folder, *args, "hydra.launcher.timeout_min=2", env=paused)
     assert proc.returncode == 3, proc.output[-3000:]
     assert "stopped at its time limit" in proc.output and "Traceback" not in proc.output
+    assert "1 of its 8 points have their rows" in proc.output, proc.output[-3000:]
     first = table(folder, "limit")
     done = int((first.status == "ok").sum())
-    assert done < 8 and (first.status == "failed").sum() == 8 - done
+    assert done == 1 and (first.status == "failed").sum() == 7
     again = run(folder, *args, "hydra.launcher.timeout_min=10", "hydra.launcher.points_per_task=1")
     assert again.returncode == 0, again.output[-3000:]
     assert f"{done} done already (resume=same_code), {8 - done} to compute" in again.output
@@ -216,16 +240,16 @@ def test_f_ctrl_c_cancels_the_sweeps_tasks_and_keeps_what_they_wrote(folder):
     """(f) Ctrl-C of the submitting process cancels its job array (scancel), merges what the
     tasks wrote before they stopped, exits 130; a re-run completes the table."""
     args = [*LONG, *SLURM, "hydra.launcher.points_per_task=2", "hydra.launcher.flush_s=1", "name=ctrl_c"]
-    sweep = start(folder, *args)
+    sweep = start(folder, *args, env=TASK_PAUSE)  # each task stops after its first point (the test hook)
     out = folder / "data" / "sweeps" / "ctrl_c"
-    wait_for(lambda: out.joinpath("rows").is_dir() and len(rows_written(out)) >= 1, 120)
-    assert sweep.poll() is None, "the sweep ended before its Ctrl-C: make LONG's points longer"
+    wait_for(lambda: paused(out) >= 1, 120)
+    assert sweep.poll() is None, sweep.communicate()[0][-3000:]
     os.killpg(sweep.pid, signal.SIGINT)
     output, _ = sweep.communicate(timeout=60)
     assert sweep.returncode == 130, output[-3000:]
     assert "cancelled the sweep's" in output and "scancel" in output and "Traceback" not in output
     assert not squeue()
     kept = table(folder, "ctrl_c")
-    assert 1 <= len(kept) < 4 and (kept.status == "ok").all()
+    assert 1 <= len(kept) <= 2 and (kept.status == "ok").all()  # the first point of each task at most
     again = run(folder, *args)
     assert again.returncode == 0 and f"{len(kept)} done already" in again.output, again.output[-3000:]

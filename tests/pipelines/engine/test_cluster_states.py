@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from submitit.core.utils import cloudpickle_dump
 
-from pipelines.engine.cluster import GONE_S, Cluster, TaskState
+from pipelines.engine.cluster import LOST_AFTER_S, Cluster, TaskState
 
 REQUEUED = "slurmstepd: *** JOB 7 ON vm CANCELLED AT 2026-12-17T21:11:31 DUE TO JOB REQUEUE ***\n"
 
@@ -57,11 +57,25 @@ def test_a_requeued_task_that_leaves_the_queue_for_a_moment_is_followed_on(follo
     poll("RUNNING")
     poll(None)  # between the requeue and its return to the queue
     poll("REQUEUED")
-    poll("CANCELLED", after=GONE_S / 2)  # an end state for a moment, then back
-    poll("PENDING", after=GONE_S / 2)
-    poll(None, after=GONE_S / 2)
-    poll("RUNNING", after=GONE_S / 2)
+    poll("CANCELLED", after=LOST_AFTER_S / 2)  # an end state for a moment, then back
+    poll("PENDING", after=LOST_AFTER_S / 2)
+    poll(None, after=LOST_AFTER_S / 2)
+    poll("RUNNING", after=LOST_AFTER_S / 2)
     assert not task.ended and task.state == "RUNNING" and task.cause is None
+
+
+def test_a_requeued_task_shown_failed_for_seconds_first_is_followed_on(follow):
+    """SLURM may show a requeued task as FAILED for over 5 s (seen on a single-node cluster),
+    then PENDING: the sweep waits ``lost_after_s`` before it calls a task lost."""
+    task, job, poll = follow
+    job.paths.stderr.write_text(REQUEUED)
+    poll("RUNNING")
+    for _ in range(20):
+        assert poll("FAILED", after=1.0) is None
+    poll(None, after=10.0)  # past MinJobAge: out of the queue
+    poll("PENDING", after=10.0)
+    poll("RUNNING")
+    assert not task.ended and task.cause is None and task.end_state is None
 
 
 def test_a_task_gone_with_its_result_ends_at_once_with_its_reports(follow):
@@ -76,7 +90,7 @@ def test_a_result_that_shows_late_on_a_shared_folder_is_taken(follow):
     poll("RUNNING")
     poll(None)
     cloudpickle_dump(("success", ["report"]), job.paths.result_pickle)
-    assert poll(None, after=GONE_S / 2) == ["report"] and task.cause is None
+    assert poll(None, after=LOST_AFTER_S / 2) == ["report"] and task.cause is None
 
 
 @pytest.mark.parametrize(
@@ -98,9 +112,9 @@ def test_a_task_out_of_the_queue_without_a_result_for_the_grace_is_lost_with_its
     job.paths.stderr.write_text(stderr)
     poll("RUNNING")
     poll(last_state)
-    poll(last_state, after=GONE_S * 0.9)
+    poll(last_state, after=LOST_AFTER_S * 0.9)
     assert not task.ended
-    assert poll(last_state, after=GONE_S * 0.2) is None
+    assert poll(last_state, after=LOST_AFTER_S * 0.2) is None
     assert task.ended and task.state == "FAILED" and task.cause.startswith(cause)
 
 
@@ -112,7 +126,7 @@ def test_an_end_state_seen_before_the_task_left_the_queue_names_the_cause(follow
     poll("PENDING")
     poll("CANCELLED")
     poll(None)
-    poll(None, after=GONE_S)
+    poll(None, after=LOST_AFTER_S)
     assert task.ended and task.cause == "cancelled"
 
 
@@ -139,3 +153,25 @@ def test_slurm_warns_a_task_a_quarter_of_its_limit_ahead_at_most_90_s(minutes, w
         SlurmLauncher(timeout_min=minutes, submitit_folder="f", additional_parameters={"signal_delay_s": 120})
     )
     assert dispatcher(own).parameters["slurm_signal_delay_s"] == 120
+
+
+@pytest.mark.parametrize(("key", "value"), [("lost_after_s", -1.0), ("lost_after_s", 0.0), ("flush_s", -5.0)])
+def test_a_launcher_time_that_is_not_a_positive_number_of_seconds_is_refused_by_name(key, value):
+    from omegaconf import OmegaConf
+
+    from pipelines.engine.launchers import SlurmLauncher, dispatcher
+
+    launcher = OmegaConf.structured(SlurmLauncher(submitit_folder="f"))  # a stub sbatch
+    OmegaConf.update(launcher, key, value, force_add=True)
+    with pytest.raises(ValueError, match=rf"^hydra\.launcher\.{key}={value!r}: must be a positive number of seconds"):
+        dispatcher(launcher)
+
+
+def test_the_grace_for_a_lost_task_is_the_launchers_setting():
+    from omegaconf import OmegaConf
+
+    from pipelines.engine.launchers import SlurmLauncher, dispatcher
+
+    assert dispatcher(OmegaConf.structured(SlurmLauncher(submitit_folder="f"))).lost_after_s == LOST_AFTER_S
+    launcher = OmegaConf.structured(SlurmLauncher(submitit_folder="f", lost_after_s=5))
+    assert dispatcher(launcher).lost_after_s == 5.0

@@ -68,3 +68,14 @@ def test_a_frequency_too_low_for_the_height_prediction_is_refused(frequency):
     # a low frequency Eq. (15) can take: the grain falls back first, the height clamps to 2r
     plant = atpid.Plant()
     assert atpid.predict_height(plant, 0.02, 0.1) == plant.closed_height
+
+
+def test_a_run_of_one_knot_answers_at_its_instant_and_refuses_elsewhere(run):
+    import dataclasses
+
+    one = dataclasses.replace(
+        run, knots_t=run.knots_t[:1], knots_y=run.knots_y[:1], knots_f=run.knots_f[:1], knots_mode=run.knots_mode[:1]
+    )
+    np.testing.assert_array_equal(one.at([run.t0]), run.knots_y[:1])
+    with pytest.raises(ValueError, match="outside the run"):
+        one.at([run.t0 + 1.0])

@@ -11,6 +11,7 @@ A Complex Model run meets them when, in every vibration period after a transient
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
@@ -31,26 +32,35 @@ CRITERIA = {
 
 @dataclass(frozen=True)
 class CriteriaResult:
-    """Outcome per checked period; ``met`` when every period passes every criterion."""
+    """Outcome per checked period; ``met`` when every period passes every criterion.
 
-    periods: pd.DataFrame
+    ``columns`` holds the per-period arrays (``period``, ``t_start``, ``impacts`` and one
+    boolean per criterion); ``periods`` is them as a DataFrame, built when first asked for: a
+    decision reads only the verdict, and the frame cost more than the check itself."""
+
+    columns: dict[str, np.ndarray]
     start: str = "the run given"  # which run was judged, from which start
+
+    @functools.cached_property
+    def periods(self) -> pd.DataFrame:
+        """One row per checked period: its start, its impacts, and each criterion's verdict."""
+        return pd.DataFrame(self.columns)
 
     @property
     def met(self) -> bool:
-        return bool(len(self.periods)) and not self.failed
+        return bool(len(self.columns["period"])) and not self.failed
 
     @property
     def failed(self) -> list[str]:
         """Names of the criteria that failed in at least one period."""
-        if not len(self.periods):
+        if not len(self.columns["period"]):
             return ["impact_every_period"]
-        return [name for name in CRITERIA if not self.periods[name].to_numpy().all()]
+        return [name for name in CRITERIA if not self.columns[name].all()]
 
     def summary(self) -> str:
         """One line: which run, over how many periods, and the verdict."""
         verdict = "met" if self.met else "failed: " + ", ".join(self.failed)
-        return f"Eqs. (1)-(5) over {len(self.periods)} periods of {self.start}: {verdict}"
+        return f"Eqs. (1)-(5) over {len(self.columns['period'])} periods of {self.start}: {verdict}"
 
     def __repr__(self) -> str:
         return f"CriteriaResult({self.summary()})"
@@ -129,17 +139,15 @@ def _check(t, floor, v_wall, v_grain, duration, zero_crossings, period, t_from, 
 
     count = np.bincount(k, minlength=n)
     return CriteriaResult(
-        pd.DataFrame(
-            {
-                "period": np.arange(n),
-                "t_start": edges[:-1],
-                "impacts": count,
-                "opposite_directions": every(opposite),
-                "impact_phase": every(in_phase),
-                "impact_every_period": count > 0,
-                "no_sticking": every(short),
-            }
-        )
+        {
+            "period": np.arange(n),
+            "t_start": edges[:-1],
+            "impacts": count,
+            "opposite_directions": every(opposite),
+            "impact_phase": every(in_phase),
+            "impact_every_period": count > 0,
+            "no_sticking": every(short),
+        }
     )
 
 

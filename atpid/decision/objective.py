@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from atpid.model import _kernel as K
 from atpid.model.complex import SolverSettings, simulate
 from atpid.model.plant import Plant
 from atpid.model.trajectory import Trajectory
@@ -77,14 +78,7 @@ def mean_amplitude(run: Trajectory, periods: int) -> tuple[float, float]:
     edges = run.t_end - run.period * np.arange(periods, -1, -1)
     if edges[0] < run.t0 - 1e-9 * run.period:
         raise ValueError(f"periods={periods!r}: the run is shorter than {periods} periods")
-    tr, xr = run.beam_extrema(edges[0], run.t_end)
-    ends = run.at(edges)[:, 0]
-    k = np.clip(np.searchsorted(edges, tr, side="right") - 1, 0, periods - 1)  # period of each extremum
-    hi = np.maximum(ends[:-1], ends[1:])
-    lo = np.minimum(ends[:-1], ends[1:])
-    np.maximum.at(hi, k, xr)
-    np.minimum.at(lo, k, xr)
-    window = 0.5 * (hi - lo)
+    window = K.period_amplitudes(run.knots_t, run.knots_y, run.knots_f, edges)
     error = float(np.std(window, ddof=1) / math.sqrt(periods)) if periods > 1 else math.nan
     return float(np.mean(window)), error
 

@@ -296,6 +296,20 @@ def _error(y, y1, e, mode, p):
     return err
 
 
+@nb.njit(cache=True, inline="always")
+def _last_stages(start, w, hs, k0, k5, k6, k7, k8, k9, k10, k11):
+    """start + hs w[i] k[i] over the stages 0 and 5-11, added in that order: a DOP853 step's
+    solution (weights ``_D8_B``) and its two error estimates (``_D8_E5``, ``_D8_E3``)."""
+    s = _madd(start, hs * w[0], k0)
+    s = _madd(s, hs * w[5], k5)
+    s = _madd(s, hs * w[6], k6)
+    s = _madd(s, hs * w[7], k7)
+    s = _madd(s, hs * w[8], k8)
+    s = _madd(s, hs * w[9], k9)
+    s = _madd(s, hs * w[10], k10)
+    return _madd(s, hs * w[11], k11)
+
+
 @nb.njit(cache=True)
 def _step8(x, y, f0, hs, mode, p, h0, hdot, t0, t_on, clock):
     """One DOP853 step of size hs, the contact clock's stepper: (y_new, f_new, scaled error
@@ -363,31 +377,10 @@ def _step8(x, y, f0, hs, mode, p, h0, hdot, t0, t_on, clock):
     s = _madd(s, hs * _D8_A[11, 9], k9)
     s = _madd(s, hs * _D8_A[11, 10], k10)
     k11 = _drv(x + _D8_C[11] * hs, s, mode, p, h0, hdot, t0, t_on, clock)
-    y1 = _madd(y, hs * _D8_B[0], k0)
-    y1 = _madd(y1, hs * _D8_B[5], k5)
-    y1 = _madd(y1, hs * _D8_B[6], k6)
-    y1 = _madd(y1, hs * _D8_B[7], k7)
-    y1 = _madd(y1, hs * _D8_B[8], k8)
-    y1 = _madd(y1, hs * _D8_B[9], k9)
-    y1 = _madd(y1, hs * _D8_B[10], k10)
-    y1 = _madd(y1, hs * _D8_B[11], k11)
+    y1 = _last_stages(y, _D8_B, hs, k0, k5, k6, k7, k8, k9, k10, k11)
     f1 = _drv(x + hs, y1, mode, p, h0, hdot, t0, t_on, clock)
-    e5 = _madd(_ZERO, hs * _D8_E5[0], k0)
-    e5 = _madd(e5, hs * _D8_E5[5], k5)
-    e5 = _madd(e5, hs * _D8_E5[6], k6)
-    e5 = _madd(e5, hs * _D8_E5[7], k7)
-    e5 = _madd(e5, hs * _D8_E5[8], k8)
-    e5 = _madd(e5, hs * _D8_E5[9], k9)
-    e5 = _madd(e5, hs * _D8_E5[10], k10)
-    e5 = _madd(e5, hs * _D8_E5[11], k11)
-    e3 = _madd(_ZERO, hs * _D8_E3[0], k0)
-    e3 = _madd(e3, hs * _D8_E3[5], k5)
-    e3 = _madd(e3, hs * _D8_E3[6], k6)
-    e3 = _madd(e3, hs * _D8_E3[7], k7)
-    e3 = _madd(e3, hs * _D8_E3[8], k8)
-    e3 = _madd(e3, hs * _D8_E3[9], k9)
-    e3 = _madd(e3, hs * _D8_E3[10], k10)
-    e3 = _madd(e3, hs * _D8_E3[11], k11)
+    e5 = _last_stages(_ZERO, _D8_E5, hs, k0, k5, k6, k7, k8, k9, k10, k11)
+    e3 = _last_stages(_ZERO, _D8_E3, hs, k0, k5, k6, k7, k8, k9, k10, k11)
     n5 = _error(y, y1, e5, mode, p)
     n3 = _error(y, y1, e3, mode, p)
     if n5 == 0.0 and n3 == 0.0:
@@ -1035,7 +1028,6 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
             if flight and not kinked and hdot == 0.0 and (mode == FLOOR or mode == CEILING):
                 kink_s = _find_kink(0 if mode == FLOOR else 1, y, f0, y1, f1, hx, p, h_start, two_r)
             if event_wall < 0 and kink_s > 1.0:
-                fac = 5.0 if err < 1e-10 else min(5.0, max(0.2, 0.9 * math.exp(-0.2 * math.log(err))))
                 x_new = x_stop if last else x + hx
                 t = t_stop if last else (_clock_t(t_on, x_new) if clock else x_new)
                 y = _phase(p, t, y1)
@@ -1051,7 +1043,7 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                             hs = _dt_dx(x_new) * hx
                         x = x_new
                 else:
-                    hx *= fac
+                    hx *= 5.0 if err < 1e-10 else min(5.0, max(0.2, 0.9 * math.exp(-0.2 * math.log(err))))
                     hs = hx
                     f_t = f1
                 if last:
@@ -1125,12 +1117,13 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                 imp[n_imp, I_VG] = y1[3]
                 open_imp[event_wall] = n_imp
                 n_imp += 1
-                hs = min(hs, _contact_step(p, abs(rate)))
+                first = _contact_step(p, abs(rate))
+                hs = min(hs, first)
                 if flight and hdot == 0.0 and (mode == FLOOR or mode == CEILING):
                     # one wall in contact under a still ceiling: step the contact in its clock
                     clock = True
                     t_on = t_ev
-                    t_c = _contact_step(p, abs(rate)) / p[P_CONTACT_FRAC]  # the Hertz contact time
+                    t_c = first / p[P_CONTACT_FRAC]  # the Hertz contact time
                     clock_steps = CLOCK_STEPS * math.exp(0.125 * math.log(1e-5 / p[P_RTOL]))
                     hsg_max = math.sqrt(math.sqrt(t_c)) / max(clock_steps, 2.0)
                     hsg = hsg_max
@@ -1196,12 +1189,15 @@ def beam_extrema(kt, ky, kf, t_from, t_to):
     bisection on v_s's cubic (with a_s as its derivative); x_s there from its own cubic.
     """
     n = kt.shape[0]
-    times = np.empty(n)
-    values = np.empty(n)
+    first = np.searchsorted(kt, t_from)  # the first knot at or after t_from (knots are in order)
+    times = np.empty(n - first)
+    values = np.empty(n - first)
     m = 0
-    for i in range(n - 1):
+    for i in range(first, n - 1):
         t0, t1 = kt[i], kt[i + 1]
-        if t1 <= t0 or t0 < t_from or t1 > t_to:
+        if t1 > t_to:
+            break  # and every later interval ends past t_to too
+        if t1 <= t0:
             continue
         v0, v1 = ky[i, 1], ky[i + 1, 1]
         if (v0 > 0.0) == (v1 > 0.0):
@@ -1220,3 +1216,40 @@ def beam_extrema(kt, ky, kf, t_from, t_to):
         values[m] = _hermite(ky[i, 0], ky[i, 1], ky[i + 1, 0], ky[i + 1, 1], hs, s)
         m += 1
     return times[:m], values[:m]
+
+
+@nb.njit(cache=True, nogil=True)
+def period_amplitudes(kt, ky, kf, edges):
+    """Half the peak-to-peak of x_s in each period [edges[k], edges[k + 1]]: its turning points
+    there (``beam_extrema``) and its values at the two edges (the dense output), in one call.
+    ``mean_amplitude``'s per-period values without numpy's temporaries: the same numbers, NaN
+    propagating as numpy's maximum and minimum do."""
+    periods = edges.shape[0] - 1
+    ends, _ = dense(kt, ky, kf, edges, -np.inf, np.inf)
+    hi = np.empty(periods)
+    lo = np.empty(periods)
+    for k in range(periods):
+        hi[k] = _greater(ends[k, 0], ends[k + 1, 0])
+        lo[k] = _lesser(ends[k, 0], ends[k + 1, 0])
+    tr, xr = beam_extrema(kt, ky, kf, edges[0], edges[periods])
+    for j in range(tr.shape[0]):
+        k = min(max(np.searchsorted(edges, tr[j], side="right") - 1, 0), periods - 1)
+        hi[k] = _greater(hi[k], xr[j])
+        lo[k] = _lesser(lo[k], xr[j])
+    return 0.5 * (hi - lo)
+
+
+@nb.njit(cache=True, inline="always")
+def _greater(a, b):
+    """numpy's maximum of two floats: NaN if either is."""
+    if a != a or b != b:
+        return np.nan
+    return a if a >= b else b
+
+
+@nb.njit(cache=True, inline="always")
+def _lesser(a, b):
+    """numpy's minimum of two floats: NaN if either is."""
+    if a != a or b != b:
+        return np.nan
+    return a if a <= b else b

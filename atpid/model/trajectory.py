@@ -197,13 +197,16 @@ class Trajectory:
         nothing there (a cubic continued past its knots grows without bound). ``extrapolate=True``
         continues the first or last step's cubic anyway."""
         times = np.asarray(times, dtype=float)
-        if len(self.knots_t) < 2:
-            return np.repeat(self.knots_y[:1], len(times), axis=0)
         t0, t_end = self.t0, self.t_end
         slack = 1e-9 * max(1.0, abs(t_end))  # a sample time rounded onto the run's ends
         lo, hi = (-np.inf, np.inf) if extrapolate else (t0 - slack, t_end + slack)
         flat = np.ascontiguousarray(times.ravel())
-        values, outside = K.dense(self.knots_t, self.knots_y, self.knots_f, flat, lo, hi)
+        if len(self.knots_t) < 2:  # a run stopped at its start: its one state, wherever it holds
+            values = np.repeat(self.knots_y[:1], len(flat), axis=0)
+            out = np.flatnonzero(~((lo <= flat) & (flat <= hi)))
+            outside = int(out[0]) if len(out) else -1
+        else:
+            values, outside = K.dense(self.knots_t, self.knots_y, self.knots_f, flat, lo, hi)
         if outside >= 0 and not (extrapolate and np.isnan(flat[outside])):
             raise ValueError(
                 f"t={flat[outside]!r}: outside the run [{t0:g}, {t_end:g}] s (extrapolate=True to continue it)"

@@ -594,15 +594,8 @@ def write_table(
         pq.write_table(table, tmp)
 
 
-def read_metadata(path: Path) -> dict[str, str]:
-    """A Parquet file's atpid metadata (``atpid.`` stripped), or ``CorruptFile`` naming it."""
-    try:
-        return _atpid_metadata(pq.read_schema(path))
-    except (OSError, pa.ArrowException) as exc:
-        raise CorruptFile.of(path, exc) from None
-
-
 def _atpid_metadata(schema: pa.Schema) -> dict[str, str]:
+    """A Parquet schema's atpid metadata, ``atpid.`` stripped from its keys."""
     meta = schema.metadata or {}
     return {k.decode()[6:]: v.decode() for k, v in meta.items() if k.startswith(b"atpid.")}
 
@@ -642,7 +635,7 @@ def read_table(path: Path) -> pd.DataFrame:
 
 
 def read_with_metadata(path: Path) -> tuple[pd.DataFrame, dict[str, str]]:
-    """``read_table`` and ``read_metadata`` of one file, from one read."""
+    """``read_table`` of one file, and its atpid metadata (``atpid.`` stripped), from one read."""
     try:
         table = pq.read_table(path)
         frame = table.to_pandas()

@@ -201,7 +201,8 @@ def compile_kernels() -> bool:
         return False
     plant = Plant()
     run = simulate(plant, 0.02, 0.3, 2.0 / plant.resonance_hz)
-    run.beam_extrema(run.t_end - run.period, run.t_end)  # the response measures' kernel
+    run.beam_extrema(run.t_end - run.period, run.t_end)  # the response measures' kernels
+    K.period_amplitudes(run.knots_t, run.knots_y, run.knots_f, np.array([run.t0, run.t_end]))
     run.at(run.knots_t)  # the dense output's
     _compiled = True
     return True

@@ -278,8 +278,8 @@ def cliff_search(
             hi = probes[k + 1] if k + 1 < len(probes) else min(probes[k] * step, bounds[1])
             _golden(f, probes[k - 1], probes[k], hi, 4 * settings.height_tolerance, "plateau")
     best_h, best_amp = f.best()
-    frame = pd.DataFrame(f.rows, columns=["iteration", "height", "response_amplitude", "kept", "stage"])
-    frame["kept"] = frame.height == best_h
+    rows = [(i, h, amp, h == best_h, stage) for i, h, amp, _, stage in f.rows]
+    frame = pd.DataFrame(rows, columns=["iteration", "height", "response_amplitude", "kept", "stage"])
     return SearchResult(best_h, best_amp, frame)
 
 

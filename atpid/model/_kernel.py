@@ -404,6 +404,13 @@ def _phase(p, t, y):
 
 
 @nb.njit(cache=True, inline="always")
+def _hermite_slope(a, da, b, db, hs, s):
+    """d/ds of ``_hermite``: the cubic's slope in the fraction s."""
+    s2 = s * s
+    return (6 * s2 - 6 * s) * (a - b) + (3 * s2 - 4 * s + 1) * hs * da + (3 * s2 - 2 * s) * hs * db
+
+
+@nb.njit(cache=True, inline="always")
 def _hermite(a, da, b, db, hs, s):
     """Cubic Hermite interpolant on [0, hs] at fraction s."""
     s2 = s * s
@@ -1185,8 +1192,10 @@ def dense(kt, ky, kf, times, lo, hi):
 def beam_extrema(kt, ky, kf, t_from, t_to):
     """Turning points of x_s (v_s = 0) on the Hermite dense output within [t_from, t_to].
 
-    Returns (times, values). A root of v_s is bracketed between knots and refined by
-    bisection on v_s's cubic (with a_s as its derivative); x_s there from its own cubic.
+    Returns (times, values). A root of v_s is bracketed between knots and refined on v_s's
+    cubic (a_s its knots' slopes) by Newton's steps from the chord's root, a bisection
+    wherever a step would leave the bracket, to 1e-15 of the interval; x_s there from its own
+    cubic (flat at the root: the root's error enters the value squared).
     """
     n = kt.shape[0]
     first = np.searchsorted(kt, t_from)  # the first knot at or after t_from (knots are in order)
@@ -1203,15 +1212,25 @@ def beam_extrema(kt, ky, kf, t_from, t_to):
         if (v0 > 0.0) == (v1 > 0.0):
             continue
         hs = t1 - t0
+        a0, a1 = kf[i, 1], kf[i + 1, 1]
         lo, hi = 0.0, 1.0
-        for _ in range(50):
-            mid = 0.5 * (lo + hi)
-            vm = _hermite(v0, kf[i, 1], v1, kf[i + 1, 1], hs, mid)
+        s = v0 / (v0 - v1)  # the chord's root, then Newton's steps on the cubic, kept in the bracket
+        for _ in range(60):
+            vm = _hermite(v0, a0, v1, a1, hs, s)
+            if vm == 0.0:
+                break
             if (vm > 0.0) == (v0 > 0.0):
-                lo = mid
+                lo = s
             else:
-                hi = mid
-        s = 0.5 * (lo + hi)
+                hi = s
+            slope = _hermite_slope(v0, a0, v1, a1, hs, s)
+            step = s - vm / slope if slope != 0.0 else -1.0
+            if not (lo < step < hi):
+                step = 0.5 * (lo + hi)  # Newton left the bracket: bisect
+            done = abs(step - s) <= 1e-15 or hi - lo <= 1e-15
+            s = step
+            if done:
+                break
         times[m] = t0 + s * hs
         values[m] = _hermite(ky[i, 0], ky[i, 1], ky[i + 1, 0], ky[i + 1, 1], hs, s)
         m += 1

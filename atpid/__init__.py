@@ -2,7 +2,7 @@
 
 from importlib.metadata import PackageNotFoundError, version
 
-from atpid.control.closed_loop import ClosedLoopRun, SensorSettings, run_closed_loop
+from atpid.control.closed_loop import ClosedLoopRun, SensorSettings, closed_damper_run, run_closed_loop
 from atpid.control.controllers import ControlSettings, make_controller
 from atpid.decision.criteria import CriteriaResult, check_impacts, check_run
 from atpid.decision.objective import Objective, ObjectiveSettings, mean_amplitude, steady_amplitude
@@ -17,7 +17,7 @@ from atpid.decision.search import (
     precise_tuning,
 )
 from atpid.learned.predictor import HeightPredictor, predict_optimal_height
-from atpid.model.complex import SolverSettings, compile_kernels, simulate
+from atpid.model.complex import Chain, SolverSettings, compile_kernels, simulate
 from atpid.model.plant import PAPER_DEFAULTS, Plant
 from atpid.model.schedule import HeightSchedule
 from atpid.model.simplified import (
@@ -51,6 +51,8 @@ __all__ = [
     "SensorSettings",
     "make_controller",
     "run_closed_loop",
+    "closed_damper_run",
+    "Chain",
     "DecisionSettings",
     "HeightPredictor",
     "LoopOutcome",

@@ -17,6 +17,7 @@ import pandas as pd
 from atpid.control.controllers import Command, Controller, ControlSettings, Observations
 from atpid.decision.objective import amplitude_between, amplitude_envelope
 from atpid.model.complex import (
+    Chain,
     SolverSettings,
     check_base_motion,
     check_contacts,
@@ -296,6 +297,7 @@ def run_closed_loop(
             plant, a, f, solver or SolverSettings(), f"plant.grain_mass={plant.grain_mass!r} at amplitude={a!r}"
         )
     probe = sensor if isinstance(sensor, Sensor) else Sensor(sensor)
+    chain = Chain(plant, f, solver)  # the ticks' runs, checked once
     controller.reset(plant, f)
     h0 = clamp_height(plant, controller.initial_height())[0]
     schedule = HeightSchedule(h0)
@@ -317,7 +319,7 @@ def run_closed_loop(
             commands.append(command)
         a = excitation.at(t)
         # each tick simulates with only the moves still to come: the kernel scans them every step
-        run = simulate(plant, a, schedule.window(t), t_next, frequency=f, state=state, t0=t, solver=solver)
+        run = chain.run(a, schedule.window(t), state, t, t_next)
         if not run.ok:
             raise RuntimeError(f"closed loop at t={t:.3f} s: {run.status.value}")
         runs.append(run)

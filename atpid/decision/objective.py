@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 
 from atpid.model import _kernel as K
-from atpid.model.complex import SolverSettings, simulate
+from atpid.model.complex import Chain, SolverSettings
 from atpid.model.plant import Plant
 from atpid.model.trajectory import Trajectory
 from atpid.ranges import check_fields, warn_ignored
@@ -153,8 +153,8 @@ class Objective:
         paper_periods: float = 2.0,
     ):
         self.state, self.t0 = state, t0
-        self.args = (plant, amplitude)
-        self.kw = dict(frequency=frequency, state=state, t0=t0, solver=solver)
+        self.amplitude = amplitude
+        self.chain = Chain(plant, frequency, solver)  # every run from this start: checked once
         self.settings = settings
         if settings.measure == "paper":
             self.duration, self.periods = paper_duration, paper_periods
@@ -176,7 +176,7 @@ class Objective:
     def run(self, height: float, duration: float | None = None) -> Trajectory:
         """The CM run at ``height`` from the common start; ``duration`` overrides the run length."""
         t_end = self.t_end if duration is None else self.t0 + duration
-        return self.count(simulate(*self.args, height, t_end, **self.kw))
+        return self.count(self.chain.run(self.amplitude, height, self.state, self.t0, t_end))
 
     def count(self, run: Trajectory) -> Trajectory:
         """Book a CM run of this decision (one of the loop's, or of the search's)."""

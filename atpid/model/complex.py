@@ -237,13 +237,19 @@ def _checked_run(
     check_run_memory(
         "t_end", t_end, t_end - t0, f, advice="chain shorter runs with state=run.final_state, t0=run.t_end"
     )
+    schedule = _checked_height(plant, height)
+    solver = solver or SolverSettings()
+    check_steps(solver, t_end - t0, "t_end - t0")
+    return f, schedule, solver
+
+
+def _checked_height(plant: Plant, height: float | HeightSchedule) -> HeightSchedule:
+    """A run's ceiling as a schedule, checked against the plant."""
     if not (isinstance(height, HeightSchedule) or is_number(height)):
         raise ValueError(f"height={height!r}: must be a number (m) or an atpid.HeightSchedule")
     schedule = height if isinstance(height, HeightSchedule) else HeightSchedule.constant(height)
     schedule.validate(plant)
-    solver = solver or SolverSettings()
-    check_steps(solver, t_end - t0, "t_end - t0")
-    return f, schedule, solver
+    return schedule
 
 
 def energy_balance(y_end: np.ndarray, energy_change: float) -> dict[str, float]:
@@ -279,6 +285,11 @@ class KernelArguments(NamedTuple):
     capacity: int  # the knot buffers' first size
 
 
+def _drive_speed(plant: Plant, amplitude: float, frequency: float) -> float:
+    """The beam's speed amplitude with the damper closed (m/s): the energy error's scale."""
+    return 2 * math.pi * frequency * closed_amplitude(plant, amplitude, frequency) if amplitude > 0 else 0.0
+
+
 def kernel_arguments(
     plant: Plant,
     amplitude: float,
@@ -288,14 +299,13 @@ def kernel_arguments(
     y0: np.ndarray,
     t0: float,
     t_end: float,
+    drive_speed: float | None = None,
 ) -> KernelArguments:
-    """The arguments of ``K.integrate`` for a checked run."""
-    speed_scale = max(
-        abs(y0[1]),
-        abs(y0[3]),
-        2 * math.pi * frequency * closed_amplitude(plant, amplitude, frequency) if amplitude > 0 else 0.0,
-        1e-3,
-    )
+    """The arguments of ``K.integrate`` for a checked run (``drive_speed``: ``_drive_speed``'s,
+    if known)."""
+    if drive_speed is None:
+        drive_speed = _drive_speed(plant, amplitude, frequency)
+    speed_scale = max(abs(y0[1]), abs(y0[3]), drive_speed, 1e-3)
     p = pack_parameters(plant, amplitude, frequency, solver, speed_scale)
     bt, bh = schedule.breakpoints()
     mode = contact_mode(plant, y0, float(schedule.at(t0)), float(schedule.rate(t0)))
@@ -344,13 +354,29 @@ def simulate(
         Sample the returned arrays uniformly at this rate (Hz) instead of at the step ends.
     """
     f, schedule, solver = _checked_run(plant, amplitude, height, t0, t_end, frequency, solver, sample_rate)
-    args = kernel_arguments(plant, amplitude, f, schedule, solver, _as_state(plant, state), t0, t_end)
+    traj = _run(plant, amplitude, f, schedule, solver, _as_state(plant, state), t0, t_end)
+    return traj.resample(sample_rate) if sample_rate is not None else traj
+
+
+def _run(
+    plant: Plant,
+    amplitude: float,
+    f: float,
+    schedule: HeightSchedule,
+    solver: SolverSettings,
+    y0: np.ndarray,
+    t0: float,
+    t_end: float,
+    drive_speed: float | None = None,
+) -> Trajectory:
+    """A checked run: the kernel's integration, its energy balance, the trajectory."""
+    args = kernel_arguments(plant, amplitude, f, schedule, solver, y0, t0, t_end, drive_speed)
     h_start = float(schedule.at(t0))
     code, t, y_end, mode_end, _, kt, ky, kf, km, imp, attempts = K.integrate(*args)
     e0 = K._energy(args.t0, args.y, args.mode, args.p, h_start)
     e1 = K._energy(t, y_end, mode_end, args.p, float(schedule.at(t)))
     energy = energy_balance(y_end, e1 - e0)
-    traj = Trajectory(
+    return Trajectory(
         plant=plant,
         amplitude=float(amplitude),
         frequency=f,
@@ -366,4 +392,41 @@ def simulate(
         energy=energy,
         n_steps=int(attempts),
     )
-    return traj.resample(sample_rate) if sample_rate is not None else traj
+
+
+class Chain:
+    """Runs of one plant under one drive frequency and solver, each from a state and time of
+    its own (a closed loop's ticks, a height search's candidates): ``simulate``'s checks of
+    what they share done once, and of each amplitude once, so that a run of a few
+    milliseconds does not cost as much again in checks. Each run is ``simulate``'s, to the bit.
+
+    Parameters
+    ----------
+    plant : Plant
+    frequency : float, optional
+        Excitation frequency in Hz; default the closed-damper resonance.
+    solver : SolverSettings, optional
+    """
+
+    def __init__(self, plant: Plant, frequency: float | None = None, solver: SolverSettings | None = None):
+        require_instance("plant", plant, Plant)
+        require_instance("solver", solver, SolverSettings, optional=True)
+        self.plant, self.frequency = plant, excitation_frequency(plant, frequency)
+        self.solver = solver or SolverSettings()
+        self._speeds: dict[float, float] = {}  # each amplitude checked: its drive speed
+
+    def run(
+        self, amplitude: float, height: float | HeightSchedule, state: np.ndarray, t0: float, t_end: float
+    ) -> Trajectory:
+        """``simulate(plant, amplitude, height, t_end, frequency=, state=, t0=, solver=)``."""
+        speed = self._speeds.get(amplitude)
+        if speed is None:  # simulate's checks, the amplitude's included, once an amplitude
+            _checked_run(self.plant, amplitude, height, t0, t_end, self.frequency, self.solver, None)
+            speed = self._speeds[amplitude] = _drive_speed(self.plant, amplitude, self.frequency)
+        if not (is_number(t0) and is_number(t_end) and t_end > t0):
+            raise ValueError(f"t_end={t_end!r}: must be a finite number > t0 = {t0!r} (s)")
+        check_run_memory("t_end", t_end, t_end - t0, self.frequency)
+        check_steps(self.solver, t_end - t0, "t_end - t0")
+        schedule = _checked_height(self.plant, height)
+        y0 = _as_state(self.plant, state)
+        return _run(self.plant, amplitude, self.frequency, schedule, self.solver, y0, t0, t_end, speed)

@@ -248,3 +248,46 @@ def test_a_contact_never_pulls_and_its_rebound_converges(paper_plant, speed):
     coarse, fine = (r.impacts.iloc[0] for r in runs)
     assert coarse.separation_speed == pytest.approx(fine.separation_speed, rel=1e-5)
     assert coarse.duration == pytest.approx(fine.duration, rel=1e-5)
+
+
+def test_a_chains_runs_are_simulates_to_the_bit(paper_plant):
+    """``Chain`` checks what its runs share once; each run is still ``simulate``'s, whatever
+    the start, the amplitude or the ceiling's schedule."""
+    from atpid.model.complex import Chain
+
+    chain = Chain(paper_plant)
+    moving = atpid.HeightSchedule(0.3).then(0.2, 0.15, 0.3)
+    state = paper_plant.rest_state()
+    for t0, t_end, amplitude, height in [(0.0, 0.4, 0.02, moving), (0.4, 0.9, 0.05, 0.15), (0.9, 1.0, 0.02, 0.39)]:
+        mine = chain.run(amplitude, height, state, t0, t_end)
+        theirs = atpid.simulate(paper_plant, amplitude, height, t_end, state=state, t0=t0)
+        for name in ("knots_t", "knots_y", "knots_f", "knots_mode", "impact_records", "final_state"):
+            np.testing.assert_array_equal(getattr(mine, name), getattr(theirs, name), err_msg=name)
+        assert mine.energy == theirs.energy and mine.status is theirs.status
+        state = mine.final_state
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        ((float("nan"), 0.3, None, 0.0, 1.0), "amplitude=nan"),
+        ((0.02, 0.3, None, 0.0, 1.0), None),  # the amplitude checked once: what follows is checked each run
+        ((0.02, 0.001, None, 0.0, 1.0), "height=0.001"),
+        ((0.02, 0.3, None, 1.0, 1.0), "t_end=1.0"),
+        ((0.02, 0.3, (0.0, 0.0, math.nan, 0.0), 0.0, 1.0), "state="),
+    ],
+)
+def test_a_chain_refuses_what_simulate_refuses(paper_plant, args, message):
+    from atpid.model.complex import Chain
+
+    chain = Chain(paper_plant)
+    chain.run(0.02, 0.3, paper_plant.rest_state(), 0.0, 0.1)  # an amplitude seen before
+    amplitude, height, state, t0, t_end = args
+    state = paper_plant.rest_state() if state is None else state
+    if message is None:
+        assert chain.run(amplitude, height, state, t0, t_end).ok
+        return
+    with pytest.raises(ValueError, match=message.replace("(", r"\(")):
+        chain.run(amplitude, height, state, t0, t_end)
+    with pytest.raises(ValueError, match=message.replace("(", r"\(")):
+        atpid.simulate(paper_plant, amplitude, height, t_end, state=state, t0=t0)

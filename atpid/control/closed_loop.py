@@ -76,6 +76,8 @@ class Excitation:
         return float(self.at_many(t))
 
     def at_many(self, t: np.ndarray) -> np.ndarray:
+        if len(self.amplitudes) == 1:  # one amplitude throughout: step_values' answer, without its cost
+            return np.full(np.shape(t), self.amplitudes[0])
         return step_values(self.times, self.amplitudes, t)
 
     def changes(self) -> list[float]:

@@ -45,6 +45,8 @@ class HeightSchedule:
 
     def window(self, t0: float) -> HeightSchedule:
         """The same h(t) from t0 on, without the moves that ended before (a chained run's share)."""
+        if not self.moves:  # a still ceiling: the same schedule
+            return self
         moves = []
         for t1, h_new, duration in self.moves:
             if t1 + duration <= t0:
@@ -78,6 +80,8 @@ class HeightSchedule:
 
     def at(self, t: np.ndarray | float) -> np.ndarray:
         """Height h(t) in m."""
+        if not self.moves and isinstance(t, float):  # np.interp's answer, without its cost: a tick asks often
+            return np.float64(self.initial)
         bt, bh = self.breakpoints()
         return np.interp(t, bt, bh)
 

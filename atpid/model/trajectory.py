@@ -28,9 +28,10 @@ class Status(enum.Enum):
 
     @classmethod
     def from_code(cls, code: int) -> Status:
-        return {K.OK: cls.OK, K.STEP_LIMIT: cls.STEP_LIMIT, K.NON_FINITE: cls.NON_FINITE}.get(code, cls.STEP_TOO_SMALL)
+        return _STATUS_OF_CODE.get(code, cls.STEP_TOO_SMALL)
 
 
+_STATUS_OF_CODE = {K.OK: Status.OK, K.STEP_LIMIT: Status.STEP_LIMIT, K.NON_FINITE: Status.NON_FINITE}
 _WALLS = np.array(["floor", "ceiling"])
 
 

@@ -227,14 +227,13 @@ class Cluster:
         result = task.job.paths.result_pickle
         if task.gone_since is None:
             task.gone_since = now
-            if state in END_STATES and state != "COMPLETED" and not local and not result.exists():
+            if state in END_STATES and state != "COMPLETED" and not result.exists():
                 log.info(
                     f"task {job_id}: {state} without a result; called lost after {self.lost_after_s:g} s "
                     "unless it is requeued meanwhile (hydra.launcher.lost_after_s)"
                 )
         task.end_state = state or task.end_state  # squeue keeps an ended task for MinJobAge only
-        grace = min(self.lost_after_s, LOCAL_LOST_AFTER_S) if local else self.lost_after_s
-        if not result.exists() and now - task.gone_since < grace:
+        if not result.exists() and now - task.gone_since < self.lost_after_s:
             return None
         task.ended = True
         outcome = self._outcome(task, task.end_state)

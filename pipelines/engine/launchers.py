@@ -13,7 +13,7 @@ from typing import Any, Optional
 from omegaconf import DictConfig, OmegaConf
 
 from atpid.settings import is_number
-from pipelines.engine.cluster import Cluster
+from pipelines.engine.cluster import LOCAL_LOST_AFTER_S, LOST_AFTER_S, Cluster
 from pipelines.engine.executors import Pool, Serial
 
 log = logging.getLogger("atpid.sweep")
@@ -68,7 +68,7 @@ class SlurmLauncher(LocalLauncher):
     exclude: Optional[str] = None  # noqa: UP045
     # a task out of the queue, or in an end state, without its result for this long is lost (s):
     # SLURM may show a requeued task as FAILED for several seconds before it is PENDING again
-    lost_after_s: float = 60.0
+    lost_after_s: float = LOST_AFTER_S
     additional_parameters: dict[str, Any] = field(default_factory=dict)
 
 
@@ -149,6 +149,8 @@ def dispatcher(launcher) -> Serial | Pool | Cluster:
         params.setdefault("slurm_signal_delay_s", warning_s(launcher.timeout_min))
     else:
         params = given
+    if kind == "local":  # no requeue, and its result file is on this machine
+        seconds.setdefault("lost_after_s", LOCAL_LOST_AFTER_S)
     return Cluster(kind, str(launcher.submitit_folder), per_task, params, **{k: float(v) for k, v in seconds.items()})
 
 

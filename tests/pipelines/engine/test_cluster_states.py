@@ -170,8 +170,10 @@ def test_a_launcher_time_that_is_not_a_positive_number_of_seconds_is_refused_by_
 def test_the_grace_for_a_lost_task_is_the_launchers_setting():
     from omegaconf import OmegaConf
 
-    from pipelines.engine.launchers import SlurmLauncher, dispatcher
+    from pipelines.engine.launchers import LocalLauncher, SlurmLauncher, dispatcher
 
     assert dispatcher(OmegaConf.structured(SlurmLauncher(submitit_folder="f"))).lost_after_s == LOST_AFTER_S
     launcher = OmegaConf.structured(SlurmLauncher(submitit_folder="f", lost_after_s=5))
     assert dispatcher(launcher).lost_after_s == 5.0
+    # submitit's local executor: no requeue, its result file on this machine
+    assert dispatcher(OmegaConf.structured(LocalLauncher(submitit_folder="f"))).lost_after_s == 5.0

@@ -23,6 +23,8 @@ def require_positive(key: str, value, *, integer: bool = False, allow_zero: bool
 def is_number(value) -> bool:
     """A finite real number, and not a bool (``True`` is not 1 m); an int too large for a
     float is not finite."""
+    if type(value) is float:  # the common case, without the abstract class's check
+        return math.isfinite(value)
     if not isinstance(value, numbers.Real) or isinstance(value, bool):
         return False
     try:

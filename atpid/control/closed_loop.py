@@ -73,6 +73,8 @@ class Excitation:
         return cls(tuple(times), tuple(float(a) for _, a in schedule))
 
     def at(self, t: float) -> float:
+        if len(self.amplitudes) == 1:
+            return self.amplitudes[0]
         return float(self.at_many(t))
 
     def at_many(self, t: np.ndarray) -> np.ndarray:
@@ -220,19 +222,16 @@ def check_closed_loop(control: ControlSettings, sensor, frequency: float) -> Non
         )
 
 
-def _sample(
-    probe, run: Trajectory, excitation, f: float, times: np.ndarray, into: tuple[np.ndarray, np.ndarray], at: slice
-) -> None:
-    """The laser's samples ``times[at]`` of a tick's run, and the base motion then, written into
-    ``into`` (beam tip, base motion); a non-finite sample is refused."""
+def _sample(probe, run: Trajectory, times: np.ndarray, into: np.ndarray, at: slice) -> None:
+    """The laser's samples ``times[at]`` of a tick's run, written into ``into``; a non-finite
+    sample is refused."""
     times = times[at]
     if not len(times):
         return
     values = probe.sample(run, times)
-    if not np.all(np.isfinite(values)):
+    if not np.isfinite(values).all():
         raise ValueError(f"sensor returned a non-finite sample at t={times[~np.isfinite(values)][0]:.4f} s")
-    into[0][at] = values
-    into[1][at] = excitation.at_many(times) * np.sin(2 * np.pi * f * times)
+    into[at] = values
 
 
 def _start_move(
@@ -308,7 +307,8 @@ def run_closed_loop(
     commands: list[dict] = []
     n_samples = int(math.floor(control.duration * probe.rate + 1e-9))
     sample_t = np.arange(1, n_samples + 1) / probe.rate  # the laser's clock
-    sample_x, sample_u = np.empty(n_samples), np.empty(n_samples)
+    sample_x = np.empty(n_samples)
+    sample_u = excitation.at_many(sample_t) * np.sin(2 * np.pi * f * sample_t)  # the base motion then
     taken = 0
     pending: list[tuple[float, Command, float]] = []  # (apply time, command, decision time)
     ticks = [k * T / 2 for k in range(1, int(control.duration / (T / 2)) + 1)]
@@ -327,7 +327,7 @@ def run_closed_loop(
         runs.append(run)
         state, t = run.final_state, t_next
         new = taken + int(np.searchsorted(sample_t[taken:], t + 1e-12, side="right"))
-        _sample(probe, run, excitation, f, sample_t, (sample_x, sample_u), slice(taken, new))
+        _sample(probe, run, sample_t, sample_x, slice(taken, new))
         taken = new
         if taken > 2:
             obs = Observations(sample_t[:taken], sample_x[:taken], sample_u[:taken], f)

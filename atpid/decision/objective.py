@@ -86,13 +86,17 @@ def mean_amplitude(run: Trajectory, periods: int) -> tuple[float, float]:
 def amplitude_envelope(run: Trajectory) -> pd.DataFrame:
     """Per vibration period: time and half peak-to-peak of x_s (m)."""
     starts = np.arange(run.t0, run.t_end - run.period + 1e-12, run.period)
+    ends = starts + run.period
     tr, xr = run.beam_extrema()
-    rows = []
-    for s in starts:
-        sel = (tr >= s) & (tr < s + run.period)
-        if sel.sum() >= 2:
-            rows.append((s + run.period, 0.5 * (xr[sel].max() - xr[sel].min())))
-    return pd.DataFrame(rows, columns=["t", "response_amplitude"])
+    # each period's turning points: tr[lo:hi], the times in [start, end)
+    lo, hi = np.searchsorted(tr, starts), np.searchsorted(tr, ends)
+    keep = np.flatnonzero(hi - lo >= 2)
+    if not len(keep):
+        return pd.DataFrame({"t": np.empty(0), "response_amplitude": np.empty(0)})
+    bounds = np.column_stack([lo[keep], hi[keep]]).ravel()  # reduceat's even entries: [lo, hi)
+    padded = np.append(xr, 0.0)  # hi may be len(xr)
+    top, bottom = np.maximum.reduceat(padded, bounds)[::2], np.minimum.reduceat(padded, bounds)[::2]
+    return pd.DataFrame({"t": ends[keep], "response_amplitude": 0.5 * (top - bottom)})
 
 
 MEASURES = ("robust", "paper")

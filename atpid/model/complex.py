@@ -68,7 +68,7 @@ def _as_state(plant: Plant, state) -> np.ndarray:
     y = np.asarray(state, dtype=float)
     if y.shape != (4,):
         raise ValueError(f"state={state!r}: must be (x_s, v_s, x_g, v_g)")
-    if not np.all(np.isfinite(y)):
+    if not np.isfinite(y).all():
         raise ValueError(f"state={tuple(y)!r}: must be finite")
     return y
 
@@ -107,12 +107,18 @@ def pack_parameters(
     p[K.P_HMAX] = solver.max_step
     p[K.P_EEFF] = plant.effective_youngs
     p[K.P_R] = plant.grain_radius
-    p[K.P_ESCALE] = 0.5 * plant.grain_kg * speed_scale**2
     p[K.P_INV_MS] = 1.0 / plant.beam_mass
     p[K.P_INV_MG] = 1.0 / plant.grain_kg
+    p[K.P_METHOD] = METHODS[solver.method]
+    return _scaled(p, plant.grain_kg, frequency, speed_scale)
+
+
+def _scaled(p: np.ndarray, grain_kg: float, frequency: float, speed_scale: float) -> np.ndarray:
+    """``p`` with the error scales of ``speed_scale`` (m/s) set: the energy's, the speed's and
+    the position's."""
+    p[K.P_ESCALE] = 0.5 * grain_kg * speed_scale**2
     p[K.P_VREF] = speed_scale
     p[K.P_XREF] = speed_scale / (2 * math.pi * frequency)
-    p[K.P_METHOD] = METHODS[solver.method]
     return p
 
 
@@ -208,28 +214,30 @@ def compile_kernels() -> bool:
     return True
 
 
-def _checked_run(
-    plant: Plant,
-    amplitude: float,
-    height: float | HeightSchedule,
-    t0: float,
-    t_end: float,
-    frequency: float | None,
-    solver: SolverSettings | None,
-    sample_rate: float | None,
-) -> tuple[float, HeightSchedule, SolverSettings]:
-    """``simulate``'s arguments checked before any work: the drive (Hz), the ceiling's schedule
-    and the solver's settings it runs with."""
+def _checked_drive(
+    plant: Plant, amplitude: float, frequency: float | None, solver: SolverSettings | None
+) -> tuple[float, SolverSettings]:
+    """What a run's drive must be, checked before any work: the plant, the solver's settings
+    and the base motion; returns the drive (Hz) and the settings it runs with."""
     require_instance("plant", plant, Plant)
     require_instance("solver", solver, SolverSettings, optional=True)
+    check_amplitude(plant, amplitude)
+    return excitation_frequency(plant, frequency), solver or SolverSettings()
+
+
+def check_amplitude(plant: Plant, amplitude: float) -> None:
+    """Refuse a base amplitude that is not a number >= 0 or exceeds the ceiling's travel."""
     if not (is_number(amplitude) and amplitude >= 0):
         raise ValueError(f"amplitude={amplitude!r}: must be a finite number >= 0 (m)")
     check_base_motion("amplitude", amplitude, plant)
+
+
+def _checked_times(f: float, solver: SolverSettings, t0: float, t_end: float, sample_rate: float | None = None) -> None:
+    """A run's start and end, its sampling, and the memory and steps its length takes."""
     if not is_number(t0):
         raise ValueError(f"t0={t0!r}: must be a finite number (s)")
     if not (is_number(t_end) and t_end > t0):
         raise ValueError(f"t_end={t_end!r}: must be a finite number > t0 = {t0!r} (s)")
-    f = excitation_frequency(plant, frequency)
     if sample_rate is not None:
         if not (is_number(sample_rate) and sample_rate > 0):
             raise ValueError(f"sample_rate={sample_rate!r}: must be a finite number > 0 (Hz)")
@@ -237,10 +245,7 @@ def _checked_run(
     check_run_memory(
         "t_end", t_end, t_end - t0, f, advice="chain shorter runs with state=run.final_state, t0=run.t_end"
     )
-    schedule = _checked_height(plant, height)
-    solver = solver or SolverSettings()
     check_steps(solver, t_end - t0, "t_end - t0")
-    return f, schedule, solver
 
 
 def _checked_height(plant: Plant, height: float | HeightSchedule) -> HeightSchedule:
@@ -256,7 +261,7 @@ def energy_balance(y_end: np.ndarray, energy_change: float) -> dict[str, float]:
     """A run's energy balance (J) from the work and losses its integrator carried (``y[4:8]``)
     and the change of its mechanical energy: base work + motor work = beam loss + contact loss
     + change, up to ``residual`` (relative to the larger of the base work and the change)."""
-    work, beam_loss, contact_loss, motor = (float(v) for v in y_end[4:8])
+    work, beam_loss, contact_loss, motor = y_end[4:8].tolist()
     residual = work + motor - beam_loss - contact_loss - energy_change
     scale = max(abs(work), abs(energy_change), 1e-300)
     return {
@@ -285,9 +290,18 @@ class KernelArguments(NamedTuple):
     capacity: int  # the knot buffers' first size
 
 
-def _drive_speed(plant: Plant, amplitude: float, frequency: float) -> float:
-    """The beam's speed amplitude with the damper closed (m/s): the energy error's scale."""
-    return 2 * math.pi * frequency * closed_amplitude(plant, amplitude, frequency) if amplitude > 0 else 0.0
+class Drive(NamedTuple):
+    """What a run's drive gives every run at it: the beam's speed amplitude with the damper
+    closed (m/s, the error scales' floor) and the kernel's parameters at that scale."""
+
+    speed: float
+    packed: np.ndarray
+
+
+def drive(plant: Plant, amplitude: float, frequency: float, solver: SolverSettings) -> Drive:
+    """A checked drive's ``Drive``."""
+    speed = 2 * math.pi * frequency * closed_amplitude(plant, amplitude, frequency) if amplitude > 0 else 0.0
+    return Drive(speed, pack_parameters(plant, amplitude, frequency, solver, max(speed, 1e-3)))
 
 
 def kernel_arguments(
@@ -299,14 +313,16 @@ def kernel_arguments(
     y0: np.ndarray,
     t0: float,
     t_end: float,
-    drive_speed: float | None = None,
+    at: Drive | None = None,
 ) -> KernelArguments:
-    """The arguments of ``K.integrate`` for a checked run (``drive_speed``: ``_drive_speed``'s,
-    if known)."""
-    if drive_speed is None:
-        drive_speed = _drive_speed(plant, amplitude, frequency)
-    speed_scale = max(abs(y0[1]), abs(y0[3]), drive_speed, 1e-3)
-    p = pack_parameters(plant, amplitude, frequency, solver, speed_scale)
+    """The arguments of ``K.integrate`` for a checked run (``at``: the drive's ``Drive``, if
+    known)."""
+    at = at or drive(plant, amplitude, frequency, solver)
+    v_s, v_g = abs(float(y0[1])), abs(float(y0[3]))
+    speed_scale = max(v_s, v_g, at.speed, 1e-3)
+    p = at.packed.copy()
+    if speed_scale != p[K.P_VREF]:  # a start faster than the drive sets the scales
+        _scaled(p, plant.grain_kg, frequency, speed_scale)
     bt, bh = schedule.breakpoints()
     mode = contact_mode(plant, y0, float(schedule.at(t0)), float(schedule.rate(t0)))
     y = np.zeros(8)
@@ -353,7 +369,9 @@ def simulate(
     sample_rate : float, optional
         Sample the returned arrays uniformly at this rate (Hz) instead of at the step ends.
     """
-    f, schedule, solver = _checked_run(plant, amplitude, height, t0, t_end, frequency, solver, sample_rate)
+    f, solver = _checked_drive(plant, amplitude, frequency, solver)
+    _checked_times(f, solver, t0, t_end, sample_rate)
+    schedule = _checked_height(plant, height)
     traj = _run(plant, amplitude, f, schedule, solver, _as_state(plant, state), t0, t_end)
     return traj.resample(sample_rate) if sample_rate is not None else traj
 
@@ -367,10 +385,10 @@ def _run(
     y0: np.ndarray,
     t0: float,
     t_end: float,
-    drive_speed: float | None = None,
+    at: Drive | None = None,
 ) -> Trajectory:
     """A checked run: the kernel's integration, its energy balance, the trajectory."""
-    args = kernel_arguments(plant, amplitude, f, schedule, solver, y0, t0, t_end, drive_speed)
+    args = kernel_arguments(plant, amplitude, f, schedule, solver, y0, t0, t_end, at)
     h_start = float(schedule.at(t0))
     code, t, y_end, mode_end, _, kt, ky, kf, km, imp, attempts = K.integrate(*args)
     e0 = K._energy(args.t0, args.y, args.mode, args.p, h_start)
@@ -413,20 +431,19 @@ class Chain:
         require_instance("solver", solver, SolverSettings, optional=True)
         self.plant, self.frequency = plant, excitation_frequency(plant, frequency)
         self.solver = solver or SolverSettings()
-        self._speeds: dict[float, float] = {}  # each amplitude checked: its drive speed
+        self._drives: dict[float, Drive] = {}  # each amplitude checked: its drive
+        self._schedule: HeightSchedule | None = None  # the last schedule checked
 
     def run(
         self, amplitude: float, height: float | HeightSchedule, state: np.ndarray, t0: float, t_end: float
     ) -> Trajectory:
         """``simulate(plant, amplitude, height, t_end, frequency=, state=, t0=, solver=)``."""
-        speed = self._speeds.get(amplitude)
-        if speed is None:  # simulate's checks, the amplitude's included, once an amplitude
-            _checked_run(self.plant, amplitude, height, t0, t_end, self.frequency, self.solver, None)
-            speed = self._speeds[amplitude] = _drive_speed(self.plant, amplitude, self.frequency)
-        if not (is_number(t0) and is_number(t_end) and t_end > t0):
-            raise ValueError(f"t_end={t_end!r}: must be a finite number > t0 = {t0!r} (s)")
-        check_run_memory("t_end", t_end, t_end - t0, self.frequency)
-        check_steps(self.solver, t_end - t0, "t_end - t0")
-        schedule = _checked_height(self.plant, height)
+        at = self._drives.get(amplitude)
+        if at is None:  # the drive's checks, once an amplitude
+            check_amplitude(self.plant, amplitude)
+            at = self._drives[amplitude] = drive(self.plant, amplitude, self.frequency, self.solver)
+        _checked_times(self.frequency, self.solver, t0, t_end)
+        # a tick's schedule again (a frozen one, checked already) is not checked again
+        schedule = self._schedule = height if height is self._schedule else _checked_height(self.plant, height)
         y0 = _as_state(self.plant, state)
-        return _run(self.plant, amplitude, self.frequency, schedule, self.solver, y0, t0, t_end, speed)
+        return _run(self.plant, amplitude, self.frequency, schedule, self.solver, y0, t0, t_end, at)

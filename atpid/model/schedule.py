@@ -47,6 +47,8 @@ class HeightSchedule:
         """The same h(t) from t0 on, without the moves that ended before (a chained run's share)."""
         if not self.moves:  # a still ceiling: the same schedule
             return self
+        if self._breakpoints[0][-1] <= t0:  # every move over: the ceiling where the last one left it
+            return self._settled
         moves = []
         for t1, h_new, duration in self.moves:
             if t1 + duration <= t0:
@@ -63,6 +65,10 @@ class HeightSchedule:
     def breakpoints(self) -> tuple[np.ndarray, np.ndarray]:
         """Times and heights of the piecewise-linear h(t)."""
         return self._breakpoints
+
+    @functools.cached_property
+    def _settled(self) -> HeightSchedule:  # one object for every tick after the last move
+        return HeightSchedule(float(self._breakpoints[1][-1]))
 
     @functools.cached_property
     def _breakpoints(self) -> tuple[np.ndarray, np.ndarray]:  # a frozen schedule: computed once
@@ -87,6 +93,8 @@ class HeightSchedule:
 
     def rate(self, t: np.ndarray | float) -> np.ndarray:
         """Ceiling speed relative to the floor, dh/dt in m/s."""
+        if not self.moves and isinstance(t, float):  # a still ceiling, asked at each tick
+            return np.float64(0.0)
         t = np.asarray(t, dtype=float)
         rate = np.zeros_like(t)
         for t1, h_new, duration in self.moves:

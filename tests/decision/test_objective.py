@@ -1,6 +1,7 @@
 """The response measures on runs whose answer is known: the closed damper's linear steady state
 (a pure sinusoid at the excitation frequency) and refusals of periods that do not fit."""
 
+import numpy as np
 import pytest
 
 import atpid
@@ -26,6 +27,25 @@ def test_the_envelope_grows_towards_the_steady_amplitude(closed_run):
     env = amplitude_envelope(run)
     assert env.response_amplitude.iloc[0] < env.response_amplitude.iloc[-1]
     assert env.response_amplitude.iloc[-1] == pytest.approx(atpid.closed_amplitude(plant, 0.02), rel=2e-3)
+
+
+@pytest.mark.parametrize(("mu", "amplitude", "height"), [(0.1, 0.02, 0.39), (0.3, 0.09, 0.25), (0.05, 0.005, 0.1)])
+def test_the_envelope_is_each_periods_spread_of_turning_points(mu, amplitude, height):
+    """Per whole period from the run's start: half the spread of the turning points inside
+    it, at the period's end; periods with fewer than two turning points left out."""
+    run = atpid.simulate(atpid.Plant(grain_mass=mu), amplitude, height, 4.0)
+    env = amplitude_envelope(run)
+    tr, xr = run.beam_extrema()
+    expected = []
+    for k in range(int((run.t_end - run.t0) / run.period + 1e-9)):
+        start = run.t0 + k * run.period
+        inside = xr[(tr >= start) & (tr < start + run.period)]
+        if len(inside) >= 2:
+            expected.append((start + run.period, 0.5 * (inside.max() - inside.min())))
+    np.testing.assert_allclose(env[["t", "response_amplitude"]].to_numpy(), expected, rtol=0, atol=1e-15)
+    # a run shorter than a period has no envelope, but its columns are still numbers
+    short = amplitude_envelope(atpid.simulate(atpid.Plant(grain_mass=mu), amplitude, height, 0.1))
+    assert short.empty and all(dtype == np.float64 for dtype in short.dtypes)
 
 
 @pytest.mark.parametrize("periods", [0, -1, 1e6])

@@ -208,6 +208,10 @@ def test_schedule_window_keeps_h_of_t():
         later = t[t >= t0]
         np.testing.assert_allclose(window.at(later), schedule.at(later), atol=1e-12)
         assert all(t1 + d > t0 for t1, _, d in window.moves)  # only moves still to come
+    # after the last move: the ceiling held where it ended, one schedule for every later tick
+    settled = schedule.window(3.3)
+    assert settled.moves == () and settled.initial == 0.4
+    assert schedule.window(3.9) is settled
 
 
 def test_the_dense_output_is_the_cubic_hermite_of_the_knots(paper_plant):
@@ -278,6 +282,8 @@ def test_a_chains_runs_are_simulates_to_the_bit(paper_plant):
     ],
 )
 def test_a_chain_refuses_what_simulate_refuses(paper_plant, args, message):
+    """Whatever a chain has checked before, a bad run fails as ``simulate``'s, by the same
+    message."""
     from atpid.model.complex import Chain
 
     chain = Chain(paper_plant)
@@ -291,3 +297,18 @@ def test_a_chain_refuses_what_simulate_refuses(paper_plant, args, message):
         chain.run(amplitude, height, state, t0, t_end)
     with pytest.raises(ValueError, match=message.replace("(", r"\(")):
         atpid.simulate(paper_plant, amplitude, height, t_end, state=state, t0=t0)
+
+
+def test_a_chain_checks_a_new_schedule_and_says_how_to_chain_a_long_run(paper_plant):
+    """A schedule passed again is the one checked before (schedules are frozen); a new one is
+    checked; a run too long for memory is refused with ``simulate``'s advice."""
+    from atpid.model.complex import Chain
+
+    chain = Chain(paper_plant)
+    still = atpid.HeightSchedule(0.3)
+    state = chain.run(0.02, still, paper_plant.rest_state(), 0.0, 0.1).final_state
+    assert chain.run(0.02, still, state, 0.1, 0.2).ok
+    with pytest.raises(ValueError, match="height=0.001"):
+        chain.run(0.02, atpid.HeightSchedule(0.3).then(0.2, 0.001, 0.1), state, 0.2, 0.3)
+    with pytest.raises(ValueError, match="t_end=1000000.0: .*chain shorter runs with state=run.final_state"):
+        chain.run(0.02, still, state, 0.2, 1e6)

@@ -12,7 +12,9 @@ changing sign inside a step is located on the step's cubic Hermite interpolant a
 re-taken up to that instant. From a contact's onset (one wall, a still ceiling) the steps are
 DOP853's, in the contact clock sigma (t = t_on + sigma^4), of one size set by the Hertz contact
 time, until the force falls to zero; after that, and under a moving ceiling, Dormand-Prince 5(4)
-steps in time. ``P_METHOD = DP5`` steps through free
+steps in time. With ``P_REST`` set, a grain resting on the floor whose overlap's fast motion has
+died out moves with the floor in the locked damper's closed form, its overlap slaved to the
+quasi-static one (``_rest``). ``P_METHOD = DP5`` steps through free
 flight with Dormand-Prince too (the integrator before the closed form). The public wrapper is
 ``atpid.simulate``.
 
@@ -39,6 +41,23 @@ LOCKED = 4
 # force's smooth continuation past its zero, where the clamped force would have a kink inside the
 # step; the zero is located on the step and the step re-taken up to it, so no pull is kept.
 PULL = 8
+# With FLOOR: a grain resting on the floor, its overlap slaved to the quasi-static one
+# (``_slaved``); the two bodies share one acceleration through each step.
+REST = 16
+# A rest begins where the state is within this fraction of the slaved overlap and its rate
+# (the overlap's fast motion, which the rest leaves out, has died out to that).
+REST_SCALE = 0.02
+# How slow a rest must be: the contact force's relative rate, and the square root of its
+# relative second derivative, at most this fraction of the contact's own frequency. The slaved
+# overlap is then the true one to second order in it, ~1e-2 of a um-sized overlap; past it the
+# full contact model takes the release (measured: 0.2 moved impacts by 4e-8 s at rtol 1e-9,
+# 0.1 by 3e-9 s, as without rests; tests/model/test_rest.py).
+REST_SLOW = 0.1
+# A rest's knots: at most the locked damper's spacing, and close enough that the force changes
+# by about a tenth of itself from one to the next (the overlap, linear between them, then errs
+# by ~1e-3 of itself, and is set back at each). Spaced as the locked damper's alone, the last
+# step before a release overshot the overlap's zero at rtol 1e-5.
+REST_STEP = 0.1
 
 # Kernel status codes (see atpid.model.trajectory.Status).
 OK = 0
@@ -70,8 +89,9 @@ STEP_TOO_SMALL = 3
     P_XREF,
     P_VREF,
     P_METHOD,
-) = range(22)
-N_PARAMS = 22
+    P_REST,
+) = range(23)
+N_PARAMS = 23
 
 # Integration methods (P_METHOD): free flight and the locked damper in closed form between the
 # contacts, or Dormand-Prince everywhere (the integrator before; kept to compare the two).
@@ -159,6 +179,9 @@ def _rhs(t, y, mode, p, h0, hdot, t0):
     if mode & LOCKED:
         a = (f_sd - (p[P_MS] + p[P_MG]) * g) / (p[P_MS] + p[P_MG])
         return (y[1], a, y[1], a, base_power, beam_loss, 0.0, 0.0, w * cos_wt, -w * sin_wt)
+    if mode & REST:  # a rest's knot (``_rest``): one acceleration, the overlap's rate held
+        a = f_sd / (p[P_MS] + p[P_MG]) - g
+        return (y[1], a, y[3], a, base_power, beam_loss, 0.0, 0.0, w * cos_wt, -w * sin_wt)
     f1 = 0.0
     f2 = 0.0
     loss = 0.0
@@ -615,6 +638,51 @@ def _with(y, x_g, v_s, v_g, contact_loss):
     return (y[0], v_s, x_g, v_g, y[4], y[5], contact_loss, y[7], y[8], y[9])
 
 
+# --- a grain resting on the floor ---------------------------------------------------------
+
+
+@nb.njit(cache=True)
+def _slaved(y, p):
+    """A grain resting on the floor at the knot y: (whether the rest is slow enough, the
+    slaved overlap, its rate, the contact's own frequency w_c, the force's pace).
+
+    The overlap is fast: linearised, its frequency w_c = (1.5 k_c xi^(1/2) / m_red)^(1/2) is
+    ~100 times the drive's on the paper's plant, and its damping ratio is 1/sqrt(1.5) at any
+    overlap (c_c = 2 sqrt(k_c m_g)). So it follows the force that the centre of mass's motion asks of
+    the contact, F = (m_g / M) f_sd, f_sd the beam spring and damper's force (the grain's share
+    of it): xi_e = (F / k_c)^(2/3), less the damping's lag, (2 c_c / 3 k_c) xi_e' xi_e^(-1/4).
+    Slow enough while F's rate and the square root of its second derivative, relative to F
+    (``pace``, 1/s), stay below ``REST_SLOW`` w_c. Returns also that pace."""
+    ms, mg, w, ks, cs, kc = p[P_MS], p[P_MG], p[P_W], p[P_KS], p[P_CS], p[P_KC]
+    m = ms + mg
+    u, du = p[P_A] * y[8], p[P_A] * w * y[9]
+    ddu, dddu = -w * w * u, -w * w * du
+    f = ks * (u - y[0]) - cs * (y[1] - du)
+    if f <= 0.0:
+        return False, 0.0, 0.0, 0.0, np.inf
+    a = f / m - p[P_G]
+    df = ks * (du - y[1]) - cs * (a - ddu)
+    ddf = ks * (ddu - a) - cs * (df / m - dddu)
+    xi = math.exp(2.0 / 3.0 * math.log(mg / m * f / kc))
+    rate = 2.0 / 3.0 * xi * df / f
+    wc = math.sqrt(1.5 * kc * math.sqrt(xi) * m / (ms * mg))
+    pace = max(abs(df), math.sqrt(abs(ddf) * f)) / f
+    lag = 2.0 * p[P_CC] / (3.0 * kc) * rate / math.sqrt(math.sqrt(xi))
+    return pace < REST_SLOW * wc, xi - lag, rate, wc, pace
+
+
+@nb.njit(cache=True)
+def _rested(t, y, mode, p, h, xi, rate):
+    """y with the overlap xi and its rate, the centre of mass kept; the mechanical energy the
+    move takes (the fast overlap's, which its damping would have spent) booked as contact loss."""
+    e_before = _energy(t, y, mode, p, h)
+    m = p[P_MS] + p[P_MG]
+    d, dr = xi - (y[0] - y[2]), rate - (y[1] - y[3])
+    qs, qg = p[P_MG] / m, p[P_MS] / m
+    y = (y[0] + qs * d, y[1] + qs * dr, y[2] - qg * d, y[3] - qg * dr, y[4], y[5], y[6], y[7], y[8], y[9])
+    return _with(y, y[2], y[1], y[3], y[6] + e_before - _energy(t, y, mode, p, h))
+
+
 # --- free flight and the locked damper in closed form --------------------------------------
 
 # Gauss-Legendre nodes and weights on [0, 1] (three points: exact for degree 5).
@@ -731,11 +799,13 @@ def _beam(lin, row, w, s, c, xh, vh):
 def _advance(p, lin, row, s0, c0, xh, vh, dt, full):
     """The homogeneous part dt later (``full``: dt is the knot spacing, whose propagators are
     tabled), and the base work and beam loss over the interval (three-point Gauss-Legendre on
-    the closed-form motion: the integrands are the same as ``_rhs``'s)."""
+    the closed-form motion: the integrands are the same as ``_rhs``'s), and the beam spring
+    and damper's impulse."""
     w, amp, k, cs = p[P_W], p[P_A], p[P_KS], p[P_CS]
     alpha, w0sq = lin[row, L_ALPHA], lin[row, L_W0SQ]
     work = 0.0
     loss = 0.0
+    push = 0.0
     for j in range(3):
         if full:
             q = L_NODES + 6 * j
@@ -749,13 +819,15 @@ def _advance(p, lin, row, s0, c0, xh, vh, dt, full):
         x, v, _ = _beam(lin, row, w, s, c, p11 * xh + p12 * vh, p21 * xh + p22 * vh)
         ud = amp * w * c
         slip = v - ud
-        work += _GL_W[j] * (k * (amp * s - x) - cs * slip) * ud
+        f_sd = k * (amp * s - x) - cs * slip
+        work += _GL_W[j] * f_sd * ud
         loss += _GL_W[j] * cs * slip * slip
+        push += _GL_W[j] * f_sd
     if full:
         p11, p12, p21, p22 = lin[row, L_PHI], lin[row, L_PHI + 1], lin[row, L_PHI + 2], lin[row, L_PHI + 3]
     else:
         p11, p12, p21, p22 = _propagator(alpha, w0sq, dt)
-    return p11 * xh + p12 * vh, p21 * xh + p22 * vh, work * dt, loss * dt
+    return p11 * xh + p12 * vh, p21 * xh + p22 * vh, work * dt, loss * dt, push * dt
 
 
 TOUCH = 1e-13  # m: a gap this small while closing is a contact's onset
@@ -895,7 +967,7 @@ def _fly(p, lin, t, y, mode, t_stop, h_at_t, hdot, kt, ky, kf, km, n, steps, max
             if wall >= 0:
                 dt, full, last = tau, False, False
         if dt > 0.0:
-            xh, vh, dw, dl = _advance(p, lin, row, s0, c0, xh, vh, dt, full)
+            xh, vh, dw, dl, _ = _advance(p, lin, row, s0, c0, xh, vh, dt, full)
             work += dw
             loss += dl
         t = t_stop if last else t + dt
@@ -924,6 +996,65 @@ def _fly(p, lin, t, y, mode, t_stop, h_at_t, hdot, kt, ky, kf, km, n, steps, max
     return status, t, y, f, wall, kt, ky, kf, km, n, steps
 
 
+@nb.njit(cache=True)
+def _rest(p, lin, t, y, t_stop, h, kt, ky, kf, km, n, steps, max_steps):
+    """A rest on the floor (mode FLOOR | REST) in closed form from the knot y at t, until t_stop
+    or a knot where the rest is no longer slow (``_slaved``; that knot stored: ``ended``).
+
+    While the overlap changes linearly, the beam's position follows the locked damper's motion
+    exactly (the centre of mass's equation, the overlap's share of the position having no
+    acceleration). So the beam moves in the locked damper's closed form and the grain an
+    overlap below it, and the overlap is set back onto its slaved value at every knot
+    (``_rested``). Knots are the locked damper's spacing apart, or closer where the force
+    changes fast (``REST_STEP``). The contact loss is the work, on the overlap's rate, of the damping's part
+    of the contact force: the grain's share of the beam spring and damper's force (its impulse
+    from ``_advance``) less the elastic part.
+
+    Returns (status, t, y, ended, knot buffers, n, steps)."""
+    mode = FLOOR | REST
+    w, kc = p[P_W], p[P_KC]
+    share = p[P_MG] / (p[P_MS] + p[P_MG])
+    ps, pc, xst = lin[1, L_PS], lin[1, L_PC], lin[1, L_XST]
+    status = OK
+    ended = False
+    pace = _slaved(y, p)[4]
+    while True:
+        steps += 1
+        if steps > max_steps:
+            status = STEP_LIMIT
+            break
+        dt = min(lin[1, L_H], REST_STEP / pace)
+        last = t + dt >= t_stop - 1e-12 * max(1.0, abs(t_stop))
+        if last:
+            dt = t_stop - t
+        s0, c0 = y[8], y[9]  # exact at a knot
+        xh = y[0] - (xst + ps * s0 + pc * c0)
+        vh = y[1] - w * (ps * c0 - pc * s0)
+        xi0, rate = y[0] - y[2], y[1] - y[3]
+        xh, vh, dw, dl, push = _advance(p, lin, 1, s0, c0, xh, vh, dt, not last and dt == lin[1, L_H])
+        t = t_stop if last else t + dt
+        s0, c0 = math.sin(w * t), math.cos(w * t)
+        x, v, _ = _beam(lin, 1, w, s0, c0, xh, vh)
+        if not (math.isfinite(x) and math.isfinite(v)):
+            status = NON_FINITE
+            break
+        xi1 = xi0 + rate * dt
+        elastic = 0.4 * kc * (xi1 * xi1 * math.sqrt(xi1) - xi0 * xi0 * math.sqrt(xi0))
+        y = (x, v, x - xi1, v - rate, y[4] + dw, y[5] + dl, y[6] + rate * share * push - elastic, y[7], s0, c0)
+        if last:
+            break
+        slow, xi, rate, _, pace = _slaved(y, p)
+        if slow:
+            y = _rested(t, y, mode, p, h, xi, rate)
+        f = _rhs(t, y, mode, p, h, 0.0, t)
+        kt, ky, kf, km = _store(kt, ky, kf, km, n, t, y, f, mode)
+        n += 1
+        if not slow:
+            ended = True
+            break
+    return status, t, y, ended, kt, ky, kf, km, n, steps
+
+
 @nb.njit(cache=True, nogil=True)
 def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, capacity):
     """Integrate from t_start to t_end.
@@ -949,6 +1080,8 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
     n_imp = 0
     open_imp = np.array([-1, -1])
     flight = p[P_METHOD] == FLIGHT
+    rests = flight and p[P_REST] > 0.0
+    rest_switch = False  # the step loop left a rest, or found one
     lin = _linear(p)
     n = 0
     steps = 0
@@ -975,6 +1108,11 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
             mode = FLOOR  # released resting on the floor
             y = _with(y, y[0], y[1], y[1], y[6])
             hs = min(hs, _contact_step(p, 0.0))
+        if rest_switch or (mode & REST and hdot != 0.0):  # (a moving ceiling ends a rest)
+            mode ^= REST
+            if not (mode & REST):
+                hs = min(hs, _contact_step(p, 0.0))
+            rest_switch = False
         t_piece = t  # the height is h_now + hdot (t - t_piece) until the next knot
         f0 = _rhs(t, y, mode, p, h_now, hdot, t_piece)
         kt, ky, kf, km = _store(kt, ky, kf, km, n, t, y, f0, mode)
@@ -989,7 +1127,12 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
             f0 = _madd(_ZERO, _dt_dx(x), f0)
         event_wall = -1
         fly = flight and (mode == 0 or mode & LOCKED) and lin[1 if mode & LOCKED else 0, L_CLOSED] > 0.0
-        if fly:  # from t_piece = t: the height at t is h_now
+        if mode & REST:  # in the closed form (a rest begins only where it holds), to a knot
+            status, t, y, rest_switch, kt, ky, kf, km, n, steps = _rest(
+                p, lin, t, y, t_stop, h_now, kt, ky, kf, km, n, steps, max_steps
+            )
+            fly = True
+        elif fly:  # from t_piece = t: the height at t is h_now
             status, t_ev, y1, f1, event_wall, kt, ky, kf, km, n, steps = _fly(
                 p, lin, t, y, mode, t_stop, h_now, hdot, kt, ky, kf, km, n, steps, max_steps
             )
@@ -1053,6 +1196,18 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                     hx *= 5.0 if err < 1e-10 else min(5.0, max(0.2, 0.9 * math.exp(-0.2 * math.log(err))))
                     hs = hx
                     f_t = f1
+                    if rests and not last and hdot == 0.0 and mode == FLOOR and lin[1, L_CLOSED] > 0.0:
+                        slow, xi, rate, wc, _ = _slaved(y, p)
+                        if (
+                            slow
+                            and abs(xi - y[0] + y[2]) <= REST_SCALE * xi
+                            and abs(rate - y[1] + y[3]) <= REST_SCALE * wc * xi
+                        ):  # a rest begins: the overlap's fast motion has died out
+                            kt, ky, kf, km = _store(kt, ky, kf, km, n, t, y, f_t, mode)
+                            n += 1
+                            y = _rested(t, y, mode | REST, p, h_now, xi, rate)
+                            rest_switch = True
+                            break
                 if last:
                     break
                 kt, ky, kf, km = _store(kt, ky, kf, km, n, t, y, f_t, mode)
@@ -1094,6 +1249,7 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
             break
         if event_wall >= 0:  # switch the wall's contact state at t_ev
             kinked = False
+            mode &= ~REST
             kt, ky, kf, km = _store(kt, ky, kf, km, n, t_ev, y1, f1, mode)
             n += 1
             e_before = _energy(t_ev, y1, mode, p, h_ev)

@@ -44,6 +44,11 @@ class SolverSettings:
     method : ``flight`` (default): free flight and the locked damper in closed form between
         the contacts, Dormand-Prince in contact; ``dp5``: Dormand-Prince everywhere, the
         integrator before (kept for one release, to compare the two).
+    rest : with ``flight``, True (default): a grain resting on the floor moves with it in the
+        locked damper's closed form, its overlap slaved to the quasi-static one while the
+        contact force changes slowly against the contact's own frequency, so that a rest takes
+        the beam's knots, not the overlap's steps (see docs/explanation/integrator.md). False:
+        the overlap is integrated throughout. ``dp5`` has no rests.
     """
 
     rtol: float = 1e-5
@@ -52,11 +57,14 @@ class SolverSettings:
     contact_step_fraction: float = 0.02
     max_steps: int = 5_000_000
     method: str = "flight"
+    rest: bool = True
 
     def __post_init__(self) -> None:
         check_fields(self, "sim")  # looser tolerances break the physics: see atpid.ranges
         if self.method not in METHODS:
             raise ValueError(f"sim.method={self.method!r}: must be one of {', '.join(METHODS)}")
+        if not isinstance(self.rest, bool):
+            raise ValueError(f"sim.rest={self.rest!r}: must be true or false")
 
 
 METHODS = {"flight": K.FLIGHT, "dp5": K.DP5}
@@ -110,6 +118,7 @@ def pack_parameters(
     p[K.P_INV_MS] = 1.0 / plant.beam_mass
     p[K.P_INV_MG] = 1.0 / plant.grain_kg
     p[K.P_METHOD] = METHODS[solver.method]
+    p[K.P_REST] = 1.0 if solver.rest else 0.0
     return _scaled(p, plant.grain_kg, frequency, speed_scale)
 
 
@@ -214,14 +223,13 @@ def compile_kernels() -> bool:
     return True
 
 
-def _checked_drive(
-    plant: Plant, amplitude: float, frequency: float | None, solver: SolverSettings | None
+def _checked_setup(
+    plant: Plant, frequency: float | None, solver: SolverSettings | None
 ) -> tuple[float, SolverSettings]:
-    """What a run's drive must be, checked before any work: the plant, the solver's settings
-    and the base motion; returns the drive (Hz) and the settings it runs with."""
+    """What every run of a plant shares, checked before any work: the plant, the drive
+    frequency and the solver's settings; returns the drive (Hz) and the settings it runs with."""
     require_instance("plant", plant, Plant)
     require_instance("solver", solver, SolverSettings, optional=True)
-    check_amplitude(plant, amplitude)
     return excitation_frequency(plant, frequency), solver or SolverSettings()
 
 
@@ -369,7 +377,8 @@ def simulate(
     sample_rate : float, optional
         Sample the returned arrays uniformly at this rate (Hz) instead of at the step ends.
     """
-    f, solver = _checked_drive(plant, amplitude, frequency, solver)
+    f, solver = _checked_setup(plant, frequency, solver)
+    check_amplitude(plant, amplitude)
     _checked_times(f, solver, t0, t_end, sample_rate)
     schedule = _checked_height(plant, height)
     traj = _run(plant, amplitude, f, schedule, solver, _as_state(plant, state), t0, t_end)
@@ -427,10 +436,8 @@ class Chain:
     """
 
     def __init__(self, plant: Plant, frequency: float | None = None, solver: SolverSettings | None = None):
-        require_instance("plant", plant, Plant)
-        require_instance("solver", solver, SolverSettings, optional=True)
-        self.plant, self.frequency = plant, excitation_frequency(plant, frequency)
-        self.solver = solver or SolverSettings()
+        self.plant = plant
+        self.frequency, self.solver = _checked_setup(plant, frequency, solver)
         self._drives: dict[float, Drive] = {}  # each amplitude checked: its drive
         self._schedule: HeightSchedule | None = None  # the last schedule checked
 

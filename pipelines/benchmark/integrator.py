@@ -42,6 +42,8 @@ def _tight() -> atpid.SolverSettings:
 
 
 METHODS = ("flight", "dp5")
+# the simulate rows' solvers: both methods, and flight without its rests (sim.rest=false)
+VARIANTS = {"flight": {}, "dp5": {"method": "dp5"}, "no rest": {"rest": False}}
 # (label, mu, A (m), height (m; None: h_pred), run (s), fidelity measured up to (s), fewer repeats)
 CASES = [
     ("Case 1", 0.1, 0.02, 0.3922, 5.0, 5.0, False),
@@ -172,7 +174,7 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, before, fl
             ]
         )
 
-    solvers = {m: atpid.SolverSettings(method=m) for m in METHODS}
+    solvers = {m: atpid.SolverSettings(**kw) for m, kw in VARIANTS.items()}
     runs = {m: atpid.simulate(plant, amplitude, height, t_end, solver=s) for m, s in solvers.items()}  # warm-up
     fns = {m: (lambda s=s: atpid.simulate(plant, amplitude, height, t_end, solver=s)) for m, s in solvers.items()}
     # each kernel row's call: this code's under both methods, the kernel before (dp5's, under
@@ -186,10 +188,11 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, before, fl
         fn()  # compile or load
     times = interleaved_medians({**fns, **kernels}, repeats)
     names = {
-        "flight": "atpid.simulate, closed-form flight (default), rtol 1e-5",
+        "flight": "atpid.simulate, closed-form flight and rests (default), rtol 1e-5",
         "dp5": "atpid.simulate, sim.method=dp5, rtol 1e-5",
+        "no rest": "atpid.simulate, flight with sim.rest=false, rtol 1e-5",
     }
-    for m in METHODS:
+    for m in VARIANTS:
         tr = runs[m]
         row(
             names[m],
@@ -249,6 +252,7 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, before, fl
         f"LSODA / flight = **{times['LSODA'] / flight:.0f}×**",
         f"RK45 / flight = {times['RK45'] / flight:.0f}×",
         f"dp5 / flight = **{times['dp5'] / flight:.2f}×**",
+        f"flight without rests / flight = **{times['no rest'] / flight:.2f}×**",
         f"kernel dp5 / kernel flight = {times['kernel dp5'] / times['kernel flight']:.2f}×",
     ]
     for rev in (BEFORE, *FLIGHT_BEFORE):
@@ -316,34 +320,43 @@ def _equal_accuracy(plant, amplitude, height, t_end, until, repeats, before, tig
 
 
 def _decisions(repeats: int) -> str:
-    """One decision from the learned start and from the PCA loop, on one core, per integrator."""
+    """One decision from the learned start and from the PCA loop, on one core, per solver variant."""
     points = [(0.1, 0.02), (0.3, 0.09), (0.1, 0.005), (0.2, 0.05)]
     rows = []
     for start in ("learned", "pca"):
         fns = {}
-        for method in METHODS:
-            settings = atpid.DecisionSettings(
-                atpid.PCASettings(start=start), solver=atpid.SolverSettings(method=method)
-            )
+        for variant, kw in VARIANTS.items():
+            settings = atpid.DecisionSettings(atpid.PCASettings(start=start), solver=atpid.SolverSettings(**kw))
             for mu, amp in points:
                 plant = atpid.Plant(grain_mass=mu)
-                fns[(method, mu, amp)] = lambda p=plant, a=amp, s=settings: atpid.optimise_height(p, a, s)
+                fns[(variant, mu, amp)] = lambda p=plant, a=amp, s=settings: atpid.optimise_height(p, a, s)
         for fn in fns.values():
             fn()  # warm-up
         times = interleaved_medians(fns, repeats)
         for mu, amp in points:
-            cms = {m: fns[(m, mu, amp)]().cm_runs for m in METHODS}
+            cms = {m: fns[(m, mu, amp)]().cm_runs for m in VARIANTS}
             rows.append(
                 [
                     start,
                     f"{mu:g}",
                     f"{amp:g}",
-                    *(f"{1e3 * times[(m, mu, amp)]:.1f}" for m in METHODS),
+                    *(f"{1e3 * times[(m, mu, amp)]:.1f}" for m in VARIANTS),
                     f"{times[('dp5', mu, amp)] / times[('flight', mu, amp)]:.2f}",
-                    f"{cms['flight']} / {cms['dp5']}",
+                    f"{times[('no rest', mu, amp)] / times[('flight', mu, amp)]:.2f}",
+                    " / ".join(str(cms[m]) for m in VARIANTS),
                 ]
             )
-    header = ["start", "mu", "A (m)", "flight ms", "dp5 ms", "dp5 / flight", "CM runs (flight / dp5)"]
+    header = [
+        "start",
+        "mu",
+        "A (m)",
+        "flight ms",
+        "dp5 ms",
+        "flight without rests ms",
+        "dp5 / flight",
+        "without rests / flight",
+        "CM runs (flight / dp5 / without rests)",
+    ]
     return (
         "**One decision (`optimise_height`), one core, median of interleaved repeats**\n\n" + table(header, rows) + "\n"
     )

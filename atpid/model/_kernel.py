@@ -12,9 +12,9 @@ changing sign inside a step is located on the step's cubic Hermite interpolant a
 re-taken up to that instant. From a contact's onset (one wall, a still ceiling) the steps are
 DOP853's, in the contact clock sigma (t = t_on + sigma^4), of one size set by the Hertz contact
 time, until the force falls to zero; after that, and under a moving ceiling, Dormand-Prince 5(4)
-steps in time. With ``P_REST`` set, a grain resting on the floor whose overlap's fast motion has
-died out moves with the floor in the locked damper's closed form, its overlap slaved to the
-quasi-static one (``_rest``). ``P_METHOD = DP5`` steps through free
+steps in time. With ``P_REST`` set, a grain resting on the floor or pressed against a still
+ceiling, whose overlap's fast motion has died out, moves with the container in the locked
+damper's closed form, its overlap slaved to the quasi-static one (``_rest``). ``P_METHOD = DP5`` steps through free
 flight with Dormand-Prince too (the integrator before the closed form). The public wrapper is
 ``atpid.simulate``.
 
@@ -41,22 +41,25 @@ LOCKED = 4
 # force's smooth continuation past its zero, where the clamped force would have a kink inside the
 # step; the zero is located on the step and the step re-taken up to it, so no pull is kept.
 PULL = 8
-# With FLOOR: a grain resting on the floor, its overlap slaved to the quasi-static one
-# (``_slaved``); the two bodies share one acceleration through each step.
+# With FLOOR or CEILING: a grain resting on that wall (on the floor, or pressed against a still
+# ceiling), its overlap slaved to the quasi-static one (``_slaved``); the two bodies share one
+# acceleration through each step.
 REST = 16
 # A rest begins where the state is within this fraction of the slaved overlap and its rate
 # (the overlap's fast motion, which the rest leaves out, has died out to that).
 REST_SCALE = 0.02
 # How slow a rest must be: the contact force's relative rate, and the square root of its
 # relative second derivative, at most this fraction of the contact's own frequency. The slaved
-# overlap is then the true one to second order in it, ~1e-2 of a um-sized overlap; past it the
-# full contact model takes the release (measured: 0.2 moved impacts by 4e-8 s at rtol 1e-9,
-# 0.1 by 3e-9 s, as without rests; tests/model/test_rest.py).
+# overlap, to second order in it, is then the true one to its cube, ~1e-3 of a um-sized overlap;
+# past it the full contact model takes the release (measured on seven resting cases at rtol
+# 1e-9: 0.2 moved impacts by up to 9e-8 s for at most 3 % fewer knots at rtol 1e-5, 0.1 by 3e-8 s;
+# tests/model/test_rest.py).
 REST_SLOW = 0.1
 # A rest's knots: at most the locked damper's spacing, and close enough that the force changes
 # by about a tenth of itself from one to the next (the overlap, linear between them, then errs
 # by ~1e-3 of itself, and is set back at each). Spaced as the locked damper's alone, the last
-# step before a release overshot the overlap's zero at rtol 1e-5.
+# step before a release overshot the overlap's zero at rtol 1e-5; at 0.2, a sixth to a fifth fewer knots
+# at rtol 1e-5 cost up to 1.8 times the impact-time error of 0.1.
 REST_STEP = 0.1
 
 # Kernel status codes (see atpid.model.trajectory.Status).
@@ -214,6 +217,12 @@ def _rhs(t, y, mode, p, h0, hdot, t0):
     )
 
 
+@nb.njit(cache=True, inline="always")
+def _hertz_energy(kc, xi):
+    """Elastic potential of a Hertz contact at the overlap xi > 0, the integral of k_c xi^(3/2) (J)."""
+    return 0.4 * kc * xi * xi * math.sqrt(xi)
+
+
 @nb.njit(cache=True)
 def _energy(t, y, mode, p, h):
     """Mechanical energy: kinetic, spring, gravity and elastic contact potential (J)."""
@@ -223,10 +232,10 @@ def _energy(t, y, mode, p, h):
     if not (mode & LOCKED):
         xi1 = y[0] - y[2]
         if mode & FLOOR and xi1 > 0.0:
-            e += 0.4 * kc * xi1 * xi1 * math.sqrt(xi1)
+            e += _hertz_energy(kc, xi1)
         xi2 = y[2] + p[P_2R] - y[0] - h
         if mode & CEILING and xi2 > 0.0:
-            e += 0.4 * kc * xi2 * xi2 * math.sqrt(xi2)
+            e += _hertz_energy(kc, xi2)
     return e
 
 
@@ -638,46 +647,77 @@ def _with(y, x_g, v_s, v_g, contact_loss):
     return (y[0], v_s, x_g, v_g, y[4], y[5], contact_loss, y[7], y[8], y[9])
 
 
-# --- a grain resting on the floor ---------------------------------------------------------
+# --- a grain resting on a wall --------------------------------------------------------------
+
+
+@nb.njit(cache=True, inline="always")
+def _wall_frame(wall, p, h):
+    """A still wall's overlap as s (x_s - x_g) + offset and its rate as s (v_s - v_g): (s,
+    offset), s = 1 for the floor, -1 for the ceiling (Eqs. 33-35 with the ceiling at rest)."""
+    if wall == 0:
+        return 1.0, 0.0
+    return -1.0, p[P_2R] - h
 
 
 @nb.njit(cache=True)
-def _slaved(y, p):
-    """A grain resting on the floor at the knot y: (whether the rest is slow enough, the
-    slaved overlap, its rate, the contact's own frequency w_c, the force's pace).
+def _slaved(y, p, wall):
+    """A grain resting on a wall (0 the floor, 1 a still ceiling) at the knot y: (whether the
+    rest is slow enough, the slaved overlap, its rate, the contact's own frequency w_c, the
+    force's pace).
 
     The overlap is fast: linearised, its frequency w_c = (1.5 k_c xi^(1/2) / m_red)^(1/2) is
     ~100 times the drive's on the paper's plant, and its damping ratio is 1/sqrt(1.5) at any
     overlap (c_c = 2 sqrt(k_c m_g)). So it follows the force that the centre of mass's motion asks of
-    the contact, F = (m_g / M) f_sd, f_sd the beam spring and damper's force (the grain's share
-    of it): xi_e = (F / k_c)^(2/3), less the damping's lag, (2 c_c / 3 k_c) xi_e' xi_e^(-1/4).
-    Slow enough while F's rate and the square root of its second derivative, relative to F
-    (``pace``, 1/s), stay below ``REST_SLOW`` w_c. Returns also that pace."""
+    the contact, F = s (m_g / M) f_sd, f_sd the beam spring and damper's force and s = 1 on the
+    floor, -1 on the ceiling (the grain's share of it, pushing the grain up or down). The
+    overlap obeys m_red xi'' + c_c xi' xi^(1/4) + k_c xi^(3/2) = F; expanded in powers of F's
+    pace against w_c, xi = X0 + X1 + X2: X0 = (F / k_c)^(2/3); the damping's lag
+    X1 = -(2 c_c / 3 k_c) X0' X0^(-1/4); and X2, what the second-order terms of the Hertz and
+    damping forces in X1, and the inertia m_red X0'', leave, divided by the stiffness
+    1.5 k_c X0^(1/2). The rate is X0' + X1'. Slow enough while F's rate and the square root of
+    its second derivative, relative to F (``pace``, 1/s), stay below ``REST_SLOW`` w_c. Returns
+    also that pace."""
     ms, mg, w, ks, cs, kc = p[P_MS], p[P_MG], p[P_W], p[P_KS], p[P_CS], p[P_KC]
     m = ms + mg
     u, du = p[P_A] * y[8], p[P_A] * w * y[9]
     ddu, dddu = -w * w * u, -w * w * du
-    f = ks * (u - y[0]) - cs * (y[1] - du)
+    f_sd = ks * (u - y[0]) - cs * (y[1] - du)
+    a = f_sd / m - p[P_G]
+    df_sd = ks * (du - y[1]) - cs * (a - ddu)
+    ddf_sd = ks * (ddu - a) - cs * (df_sd / m - dddu)
+    sign = 1.0 if wall == 0 else -1.0
+    f, df, ddf = sign * f_sd, sign * df_sd, sign * ddf_sd
     if f <= 0.0:
         return False, 0.0, 0.0, 0.0, np.inf
-    a = f / m - p[P_G]
-    df = ks * (du - y[1]) - cs * (a - ddu)
-    ddf = ks * (ddu - a) - cs * (df / m - dddu)
     xi = math.exp(2.0 / 3.0 * math.log(mg / m * f / kc))
     rate = 2.0 / 3.0 * xi * df / f
+    curv = 2.0 / 3.0 * xi * (ddf / f - df * df / (3.0 * f * f))  # xi''
     wc = math.sqrt(1.5 * kc * math.sqrt(xi) * m / (ms * mg))
     pace = max(abs(df), math.sqrt(abs(ddf) * f)) / f
-    lag = 2.0 * p[P_CC] / (3.0 * kc) * rate / math.sqrt(math.sqrt(xi))
-    return pace < REST_SLOW * wc, xi - lag, rate, wc, pace
+    beta = 2.0 * p[P_CC] / (3.0 * kc)
+    quarter = 1.0 / math.sqrt(math.sqrt(xi))  # xi^(-1/4)
+    lag = beta * rate * quarter
+    lag_rate = beta * quarter * (curv - 0.25 * rate * rate / xi)
+    root = math.sqrt(xi)  # X2 (the docstring)
+    second = (
+        0.375 * kc * lag * lag / root
+        - p[P_CC] * (lag_rate * root * quarter + 0.25 * rate * lag * quarter / root)
+        + ms * mg / m * curv
+    ) / (1.5 * kc * root)
+    return pace < REST_SLOW * wc, xi - lag - second, rate - lag_rate, wc, pace
 
 
 @nb.njit(cache=True)
 def _rested(t, y, mode, p, h, xi, rate):
-    """y with the overlap xi and its rate, the centre of mass kept; the mechanical energy the
-    move takes (the fast overlap's, which its damping would have spent) booked as contact loss."""
+    """y with the resting wall's overlap xi and its rate, the centre of mass kept; the
+    mechanical energy the move takes (the fast overlap's, which its damping would have spent)
+    booked as contact loss."""
     e_before = _energy(t, y, mode, p, h)
+    sign, offset = _wall_frame(0 if mode & FLOOR else 1, p, h)
     m = p[P_MS] + p[P_MG]
-    d, dr = xi - (y[0] - y[2]), rate - (y[1] - y[3])
+    # the relative position x_s - x_g moves by sign d, shared inversely to the masses
+    d = sign * (xi - (sign * (y[0] - y[2]) + offset))
+    dr = sign * (rate - sign * (y[1] - y[3]))
     qs, qg = p[P_MG] / m, p[P_MS] / m
     y = (y[0] + qs * d, y[1] + qs * dr, y[2] - qg * d, y[3] - qg * dr, y[4], y[5], y[6], y[7], y[8], y[9])
     return _with(y, y[2], y[1], y[3], y[6] + e_before - _energy(t, y, mode, p, h))
@@ -997,27 +1037,31 @@ def _fly(p, lin, t, y, mode, t_stop, h_at_t, hdot, kt, ky, kf, km, n, steps, max
 
 
 @nb.njit(cache=True)
-def _rest(p, lin, t, y, t_stop, h, kt, ky, kf, km, n, steps, max_steps):
-    """A rest on the floor (mode FLOOR | REST) in closed form from the knot y at t, until t_stop
-    or a knot where the rest is no longer slow (``_slaved``; that knot stored: ``ended``).
+def _rest(p, lin, t, y, t_stop, h, wall, kt, ky, kf, km, n, steps, max_steps):
+    """A rest on a wall (0 the floor, 1 a still ceiling at h; mode FLOOR | REST or
+    CEILING | REST) in closed form from the knot y at t, until t_stop or a knot where the rest
+    is no longer slow (``_slaved``; that knot stored: ``ended``).
 
     While the overlap changes linearly, the beam's position follows the locked damper's motion
     exactly (the centre of mass's equation, the overlap's share of the position having no
     acceleration). So the beam moves in the locked damper's closed form and the grain an
-    overlap below it, and the overlap is set back onto its slaved value at every knot
+    overlap past the wall, and the overlap is set back onto its slaved value at every knot
     (``_rested``). Knots are the locked damper's spacing apart, or closer where the force
     changes fast (``REST_STEP``). The contact loss is the work, on the overlap's rate, of the damping's part
     of the contact force: the grain's share of the beam spring and damper's force (its impulse
     from ``_advance``) less the elastic part.
 
     Returns (status, t, y, ended, knot buffers, n, steps)."""
-    mode = FLOOR | REST
+    mode = (FLOOR if wall == 0 else CEILING) | REST
+    sign, offset = _wall_frame(wall, p, h)
     w, kc = p[P_W], p[P_KC]
-    share = p[P_MG] / (p[P_MS] + p[P_MG])
+    share = sign * p[P_MG] / (p[P_MS] + p[P_MG])  # the contact force per unit f_sd
     ps, pc, xst = lin[1, L_PS], lin[1, L_PC], lin[1, L_XST]
     status = OK
     ended = False
-    pace = _slaved(y, p)[4]
+    # the first knot's pace from its own state: at a rest's onset that is the state set onto
+    # the slaved overlap, whose pace the onset's test (on the state before) did not measure
+    pace = _slaved(y, p, wall)[4]
     while True:
         steps += 1
         if steps > max_steps:
@@ -1030,7 +1074,7 @@ def _rest(p, lin, t, y, t_stop, h, kt, ky, kf, km, n, steps, max_steps):
         s0, c0 = y[8], y[9]  # exact at a knot
         xh = y[0] - (xst + ps * s0 + pc * c0)
         vh = y[1] - w * (ps * c0 - pc * s0)
-        xi0, rate = y[0] - y[2], y[1] - y[3]
+        xi0, rate = sign * (y[0] - y[2]) + offset, sign * (y[1] - y[3])
         xh, vh, dw, dl, push = _advance(p, lin, 1, s0, c0, xh, vh, dt, not last and dt == lin[1, L_H])
         t = t_stop if last else t + dt
         s0, c0 = math.sin(w * t), math.cos(w * t)
@@ -1039,18 +1083,19 @@ def _rest(p, lin, t, y, t_stop, h, kt, ky, kf, km, n, steps, max_steps):
             status = NON_FINITE
             break
         xi1 = xi0 + rate * dt
-        elastic = 0.4 * kc * (xi1 * xi1 * math.sqrt(xi1) - xi0 * xi0 * math.sqrt(xi0))
-        y = (x, v, x - xi1, v - rate, y[4] + dw, y[5] + dl, y[6] + rate * share * push - elastic, y[7], s0, c0)
-        if last:
-            break
-        slow, xi, rate, _, pace = _slaved(y, p)
+        elastic = _hertz_energy(kc, xi1) - _hertz_energy(kc, xi0)
+        x_g = x - sign * (xi1 - offset)
+        y = (x, v, x_g, v - sign * rate, y[4] + dw, y[5] + dl, y[6] + rate * share * push - elastic, y[7], s0, c0)
+        slow, xi, rate, _, pace = _slaved(y, p, wall)
         if slow:
             y = _rested(t, y, mode, p, h, xi, rate)
+        ended = not slow
+        if last:  # (the caller stores t_stop's knot)
+            break
         f = _rhs(t, y, mode, p, h, 0.0, t)
         kt, ky, kf, km = _store(kt, ky, kf, km, n, t, y, f, mode)
         n += 1
-        if not slow:
-            ended = True
+        if ended:
             break
     return status, t, y, ended, kt, ky, kf, km, n, steps
 
@@ -1108,11 +1153,12 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
             mode = FLOOR  # released resting on the floor
             y = _with(y, y[0], y[1], y[1], y[6])
             hs = min(hs, _contact_step(p, 0.0))
-        if rest_switch or (mode & REST and hdot != 0.0):  # (a moving ceiling ends a rest)
-            mode ^= REST
-            if not (mode & REST):
-                hs = min(hs, _contact_step(p, 0.0))
-            rest_switch = False
+        if mode & REST and (rest_switch or hdot != 0.0):  # a rest ended (a moving ceiling ends one)
+            mode &= ~REST
+            hs = min(hs, _contact_step(p, 0.0))
+        elif rest_switch:  # the step loop found a rest
+            mode |= REST
+        rest_switch = False
         t_piece = t  # the height is h_now + hdot (t - t_piece) until the next knot
         f0 = _rhs(t, y, mode, p, h_now, hdot, t_piece)
         kt, ky, kf, km = _store(kt, ky, kf, km, n, t, y, f0, mode)
@@ -1129,7 +1175,7 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
         fly = flight and (mode == 0 or mode & LOCKED) and lin[1 if mode & LOCKED else 0, L_CLOSED] > 0.0
         if mode & REST:  # in the closed form (a rest begins only where it holds), to a knot
             status, t, y, rest_switch, kt, ky, kf, km, n, steps = _rest(
-                p, lin, t, y, t_stop, h_now, kt, ky, kf, km, n, steps, max_steps
+                p, lin, t, y, t_stop, h_now, 0 if mode & FLOOR else 1, kt, ky, kf, km, n, steps, max_steps
             )
             fly = True
         elif fly:  # from t_piece = t: the height at t is h_now
@@ -1196,12 +1242,15 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                     hx *= 5.0 if err < 1e-10 else min(5.0, max(0.2, 0.9 * math.exp(-0.2 * math.log(err))))
                     hs = hx
                     f_t = f1
-                    if rests and not last and hdot == 0.0 and mode == FLOOR and lin[1, L_CLOSED] > 0.0:
-                        slow, xi, rate, wc, _ = _slaved(y, p)
+                    one_wall = mode == FLOOR or mode == CEILING
+                    if rests and not last and hdot == 0.0 and one_wall and lin[1, L_CLOSED] > 0.0:
+                        wall = 0 if mode == FLOOR else 1
+                        slow, xi, rate, wc, _ = _slaved(y, p, wall)
+                        sign, offset = _wall_frame(wall, p, h_now)
                         if (
                             slow
-                            and abs(xi - y[0] + y[2]) <= REST_SCALE * xi
-                            and abs(rate - y[1] + y[3]) <= REST_SCALE * wc * xi
+                            and abs(xi - sign * (y[0] - y[2]) - offset) <= REST_SCALE * xi
+                            and abs(rate - sign * (y[1] - y[3])) <= REST_SCALE * wc * xi
                         ):  # a rest begins: the overlap's fast motion has died out
                             kt, ky, kf, km = _store(kt, ky, kf, km, n, t, y, f_t, mode)
                             n += 1
@@ -1249,7 +1298,6 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
             break
         if event_wall >= 0:  # switch the wall's contact state at t_ev
             kinked = False
-            mode &= ~REST
             kt, ky, kf, km = _store(kt, ky, kf, km, n, t_ev, y1, f1, mode)
             n += 1
             e_before = _energy(t_ev, y1, mode, p, h_ev)

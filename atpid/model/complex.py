@@ -44,11 +44,12 @@ class SolverSettings:
     method : ``flight`` (default): free flight and the locked damper in closed form between
         the contacts, Dormand-Prince in contact; ``dp5``: Dormand-Prince everywhere, the
         integrator before (kept for one release, to compare the two).
-    rest : with ``flight``, True (default): a grain resting on the floor moves with it in the
-        locked damper's closed form, its overlap slaved to the quasi-static one while the
-        contact force changes slowly against the contact's own frequency, so that a rest takes
-        the beam's knots, not the overlap's steps (see docs/explanation/integrator.md). False:
-        the overlap is integrated throughout. ``dp5`` has no rests.
+    rest : with ``flight``, True (default): a grain resting on the floor, or pressed against a
+        still ceiling, moves with the container in the locked damper's closed form, its overlap
+        slaved to the quasi-static one (to second order) while the contact force changes slowly
+        against the contact's own frequency, so that a rest takes the beam's knots, not the
+        overlap's steps (see docs/explanation/integrator.md). False: the overlap is integrated
+        throughout. ``dp5`` has no rests.
     """
 
     rtol: float = 1e-5

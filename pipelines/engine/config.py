@@ -144,7 +144,7 @@ CHOICES = {
     "tuning.method": " | ".join(search.METHODS) + " (the search after the loop)",
     "sim.method": " | ".join(complex_model.METHODS)
     + " (free flight in closed form between the contacts, or Dormand-Prince everywhere)",
-    "sim.rest": "true: a grain resting on the floor moves with it, its overlap slaved (flight; false: integrated)",
+    "sim.rest": "true: a grain resting on a wall moves with the container, its overlap slaved (false: integrated)",
     "control.schedule": "[[t s, A m], ...]: the excitation by time (empty: amplitude throughout)",
     "control.measured_delay": "true: delay each decision by its wall-clock time (not reproducible)",
     "record.rerun": "true: a rerun recording of each point",

@@ -49,6 +49,8 @@ CASES = [
     ("Case 1", 0.1, 0.02, 0.3922, 5.0, 5.0, False),
     ("Heavy case", 0.3, 0.09, None, 10.0, 1.0, True),
     ("Small amplitude", 0.1, 0.005, None, 10.0, 2.0, True),
+    # a small height: the grain rests on the floor and against the ceiling for 6 of the 10 s
+    ("Resting grain", 0.3, 0.09, 0.25, 10.0, 2.0, True),
 ]
 
 
@@ -388,6 +390,8 @@ def bench_integrator(args) -> str:
         "after a few seconds and the last-two-period amplitude is one draw of a fluctuating quantity. "
         "There the speed and the time the solvers stay within 1 mm of the reference are the comparison, "
         "not the amplitude; the position and impact-time errors are taken over its first second only. "
+        "The resting grain, at a small height, rests on the floor and against the ceiling for most of its "
+        "run: its rows measure the slaved rest (`sim.rest`) against the overlap integrated. "
         "The errors are against atpid at rtol 1e-11 under `sim.method=dp5` (the same model; the scipy "
         "reference agrees with it to its own tolerance). The kernel rows time the bare integration "
         f"(the knot store of the kernel at {BEFORE} cost ~190 ns a call, more than a Dormand-Prince step: "

@@ -18,11 +18,14 @@ RESTING = [(0.1, 0.02, 0.03), (0.3, 0.09, 0.05), (0.1, 0.005, 0.02), (0.3, 0.09,
 WALLS = {"floor": K.FLOOR, "ceiling": K.CEILING}
 
 
-def _time_in(run, bits, without=0):
-    """Simulated time in knots whose mode has ``bits`` and none of ``without``."""
-    mode = run.knots_mode[:-1]
-    inside = ((mode & bits) == bits) & ((mode & without) == 0)
-    return float(np.diff(run.knots_t)[inside].sum())
+def _has(run, bits):
+    """Which knots' modes have all of ``bits``."""
+    return (run.knots_mode & bits) == bits
+
+
+def _time_in(run, bits):
+    """Simulated time in knots whose mode has ``bits``."""
+    return float(np.diff(run.knots_t)[_has(run, bits)[:-1]].sum())
 
 
 @pytest.fixture(scope="module", params=RESTING, ids=lambda c: "mu={}-A={}-h={}".format(*c))
@@ -68,7 +71,7 @@ def test_the_slaved_overlap_and_its_force_are_the_full_models(resting, wall):
     damper's force (the two move as one), pushing the grain up on the floor and down from the
     ceiling, less the inertia of the overlap's own motion: 1e-4 of it at most knots."""
     plant, amplitude, height, ref, run = resting
-    at_rest = (run.knots_mode & (WALLS[wall] | K.REST)) == WALLS[wall] | K.REST
+    at_rest = _has(run, WALLS[wall] | K.REST)
     t, y = run.knots_t[at_rest], run.knots_y[at_rest]
     assert len(t) > 20
     overlap, rate = _overlap(y, wall, plant, height)
@@ -103,8 +106,8 @@ def test_a_moving_ceiling_ends_a_rest():
     ref = atpid.simulate(plant, 0.02, schedule, 1.2, solver=REFERENCE)
     run = atpid.simulate(plant, 0.02, schedule, 1.2, solver=TIGHT)
     moving = (run.knots_t > 0.6) & (run.knots_t < 0.8)
-    assert not ((run.knots_mode[moving] & K.REST) > 0).any()
-    assert ((run.knots_mode & K.REST) > 0).any()
+    assert not _has(run, K.REST)[moving].any()
+    assert _has(run, K.REST).any()
     t = np.linspace(0.0, 1.2, 12001)
     assert np.abs(run.at(t)[:, [0, 2]] - ref.at(t)[:, [0, 2]]).max() < 1e-6
     assert abs(run.energy_residual) < 1e-6 and run.energy["motor_work"] != 0.0
@@ -117,7 +120,7 @@ def test_chained_runs_with_rests_meet_the_same_impacts():
     state, t0, times = None, 0.0, []
     for t_end in (0.5, 1.0, 1.5, 2.0):
         part = atpid.simulate(plant, 0.09, 0.05, t_end, state=state, t0=t0, solver=TIGHT)
-        assert ((part.knots_mode & K.REST) > 0).any()
+        assert _has(part, K.REST).any()
         times.append(part.impact_times)
         state, t0 = part.final_state, part.t_end
     np.testing.assert_allclose(np.concatenate(times), whole.impact_times, rtol=0, atol=1e-7)

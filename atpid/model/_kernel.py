@@ -659,6 +659,24 @@ def _wall_frame(wall, p, h):
     return -1.0, p[P_2R] - h
 
 
+@nb.njit(cache=True, inline="always")
+def _overlap(sign, offset, x_s, x_g):
+    """A still wall's overlap from the two positions, in its frame (``_wall_frame``)."""
+    return sign * (x_s - x_g) + offset
+
+
+@nb.njit(cache=True, inline="always")
+def _wall_of(mode):
+    """The wall of a one-wall contact mode: 0 the floor, 1 the ceiling."""
+    return 0 if mode & FLOOR else 1
+
+
+@nb.njit(cache=True, inline="always")
+def _reaches(x, step, x_stop):
+    """Whether a step from x reaches x_stop (to rounding: the step is then cut to end there)."""
+    return x + step >= x_stop - 1e-12 * max(1.0, abs(x_stop))
+
+
 @nb.njit(cache=True)
 def _slaved(y, p, wall):
     """A grain resting on a wall (0 the floor, 1 a still ceiling) at the knot y: (whether the
@@ -692,13 +710,13 @@ def _slaved(y, p, wall):
     xi = math.exp(2.0 / 3.0 * math.log(mg / m * f / kc))
     rate = 2.0 / 3.0 * xi * df / f
     curv = 2.0 / 3.0 * xi * (ddf / f - df * df / (3.0 * f * f))  # xi''
-    wc = math.sqrt(1.5 * kc * math.sqrt(xi) * m / (ms * mg))
+    root = math.sqrt(xi)
+    wc = math.sqrt(1.5 * kc * root * m / (ms * mg))
     pace = max(abs(df), math.sqrt(abs(ddf) * f)) / f
     beta = 2.0 * p[P_CC] / (3.0 * kc)
-    quarter = 1.0 / math.sqrt(math.sqrt(xi))  # xi^(-1/4)
+    quarter = 1.0 / math.sqrt(root)  # xi^(-1/4)
     lag = beta * rate * quarter
     lag_rate = beta * quarter * (curv - 0.25 * rate * rate / xi)
-    root = math.sqrt(xi)  # X2 (the docstring)
     second = (
         0.375 * kc * lag * lag / root
         - p[P_CC] * (lag_rate * root * quarter + 0.25 * rate * lag * quarter / root)
@@ -713,10 +731,10 @@ def _rested(t, y, mode, p, h, xi, rate):
     mechanical energy the move takes (the fast overlap's, which its damping would have spent)
     booked as contact loss."""
     e_before = _energy(t, y, mode, p, h)
-    sign, offset = _wall_frame(0 if mode & FLOOR else 1, p, h)
+    sign, offset = _wall_frame(_wall_of(mode), p, h)
     m = p[P_MS] + p[P_MG]
     # the relative position x_s - x_g moves by sign d, shared inversely to the masses
-    d = sign * (xi - (sign * (y[0] - y[2]) + offset))
+    d = sign * (xi - _overlap(sign, offset, y[0], y[2]))
     dr = sign * (rate - sign * (y[1] - y[3]))
     qs, qg = p[P_MG] / m, p[P_MS] / m
     y = (y[0] + qs * d, y[1] + qs * dr, y[2] - qg * d, y[3] - qg * dr, y[4], y[5], y[6], y[7], y[8], y[9])
@@ -995,7 +1013,7 @@ def _fly(p, lin, t, y, mode, t_stop, h_at_t, hdot, kt, ky, kf, km, n, steps, max
             status = STEP_LIMIT
             break
         dt = h
-        last = t + dt >= t_stop - 1e-12 * max(1.0, abs(t_stop))
+        last = _reaches(t, dt, t_stop)
         if last:
             dt = t_stop - t
         full = not last
@@ -1036,6 +1054,131 @@ def _fly(p, lin, t, y, mode, t_stop, h_at_t, hdot, kt, ky, kf, km, n, steps, max
     return status, t, y, f, wall, kt, ky, kf, km, n, steps
 
 
+# --- after a contact's force has fallen to zero --------------------------------------------
+
+FREE_TRIES = 4  # halvings of a free phase's step before it is handed back to the contact steps
+FREE_STEPS = 24  # certified steps of one free phase before it is handed back
+# The contact steps re-take a step up to the force's located zero (``_find_kink``), and land
+# within their own error of it: k_c xi^(5/4) + c_c xi' there was up to 2.7e-3 of its elastic
+# part at rtol 1e-5 on four cases. Within this slack it is taken as the zero: the force left
+# out is at most the slack's share of the elastic force, and acts only until its true zero
+# (tests/model/test_free.py holds the impacts to the reference).
+KINK_SLACK = 1e-2
+
+
+@nb.njit(cache=True, inline="always")
+def _free_at(p, lin, t, s, c, xh, vh, xg, vg, tau):
+    """Free flight tau after t from the beam's homogeneous part (xh, vh) at phase (s, c) and
+    the grain at (xg, vg): (x_s, v_s, a_s, x_g, v_g, xh, vh, sin, cos) at t + tau."""
+    w, g = p[P_W], p[P_G]
+    p11, p12, p21, p22 = _propagator(lin[0, L_ALPHA], lin[0, L_W0SQ], tau)
+    xh1, vh1 = p11 * xh + p12 * vh, p21 * xh + p22 * vh
+    s1, c1 = math.sin(w * (t + tau)), math.cos(w * (t + tau))
+    x, v, a = _beam(lin, 0, w, s1, c1, xh1, vh1)
+    return x, v, a, xg + vg * tau - 0.5 * g * tau * tau, vg - g * tau, xh1, vh1, s1, c1
+
+
+@nb.njit(cache=True)
+def _free(p, lin, t, y, t_stop, h, wall, steps):
+    """The motion after a contact's force has fallen to zero with the bodies still overlapping
+    (one wall, a still ceiling at h), in closed form: the clamped force is zero, so the beam and
+    the grain fly free until the overlap closes (the release) or the force might push again.
+
+    The force's sign is that of B = k_c xi^(5/4) + c_c xi' (``_grip``). A step of d is taken
+    only where B < 0 is certain over it: while B < 0 the overlap's rate is negative, so
+    B' = 1.25 k_c xi^(1/4) xi' + c_c xi'' is at most 1.25 k_c xi_lo^(1/4) rate_hi +
+    c_c xi''_hi, from bounds of the overlap xi_lo, its rate rate_hi and its acceleration
+    xi''_hi over the step (the beam's jerk bounded as in ``_fly``; the grain's is zero). The
+    overlap falls monotonically over a certified step, so its zero there (the release) is
+    bracketed and located on the closed form. A step that halving cannot certify, or a phase of
+    ``FREE_STEPS`` steps, hands the motion back to the contact steps (a force that pushes again).
+
+    Returns (outcome, t, y, steps): 0 the release (y at the overlap's zero, its far side), 1
+    handed back, 2 at t_stop; the quadratures advanced over the phase (base work and beam loss
+    by ``_advance``, contact loss the elastic energy the clamped force did not return)."""
+    sign, offset = _wall_frame(wall, p, h)
+    w, kc, cc = p[P_W], p[P_KC], p[P_CC]
+    ps, pc, xst = lin[0, L_PS], lin[0, L_PC], lin[0, L_XST]
+    s0, c0 = math.sin(w * t), math.cos(w * t)
+    xh = y[0] - (xst + ps * s0 + pc * c0)
+    vh = y[1] - w * (ps * c0 - pc * s0)
+    norm = math.sqrt(lin[0, L_W0SQ] * xh * xh + vh * vh)  # never grows in free flight
+    jerk = (lin[0, L_JF] + lin[0, L_JH] * norm) * (1.0 + 1e-9) + 1e-300
+    x, v, xg, vg = y[0], y[1], y[2], y[3]
+    a = _beam(lin, 0, w, s0, c0, xh, vh)[2]
+    work, loss = y[4], y[5]
+    xi_start = _overlap(sign, offset, x, xg)
+    limit = min(t_stop, t + lin[0, L_H])  # the phase's end at most: one knot spacing of flight
+    outcome = 1
+    for k in range(FREE_STEPS):
+        xi, rate, curv = _overlap(sign, offset, x, xg), sign * (v - vg), sign * (a + p[P_G])
+        elastic = kc * max(xi, 0.0) * math.sqrt(math.sqrt(max(xi, 0.0)))
+        grip = elastic + cc * rate
+        if k == 0 and grip <= KINK_SLACK * elastic:
+            grip = min(grip, 0.0)  # the force's located zero, re-stepped by the contact steps
+        if grip > 0.0 or rate >= 0.0:
+            break
+        # the step: past the release that a parabola of the overlap predicts, within t_stop
+        disc = rate * rate - 2.0 * curv * xi
+        span = limit - t
+        if span <= 0.0:  # a knot spacing without the release (the dense output's span)
+            break
+        d = span if disc < 0.0 else min(span, 3.0 * xi / (-rate + math.sqrt(disc)))
+        sure = False
+        for _ in range(FREE_TRIES):
+            rate_hi = rate + max(0.0, curv * d + 0.5 * jerk * d * d)
+            xi_lo = xi + rate * d + 0.5 * min(curv, 0.0) * d * d - jerk * d * d * d / 6.0
+            slope = 1.25 * kc * math.sqrt(math.sqrt(max(xi_lo, 0.0))) * min(rate_hi, 0.0) + cc * (curv + jerk * d)
+            if slope < 0.0 or grip + d * slope < 0.0:  # B(tau + s) <= B + s slope < 0 on (0, d]
+                sure = True
+                break
+            d *= 0.5
+        steps += 1
+        if not sure:
+            break
+        at = _free_at(p, lin, t, s0, c0, xh, vh, xg, vg, d)
+        g_hi = _overlap(sign, offset, at[0], at[3])
+        if g_hi <= 0.0:  # the release is in the step: locate it
+            lo, hi = 0.0, d
+            g_lo = xi
+            kept = 0
+            for _ in range(100):
+                if hi - lo <= 1e-15 * max(1.0, abs(t)):
+                    break
+                mid = lo + (hi - lo) * g_lo / (g_lo - g_hi)
+                if not lo < mid < hi:
+                    mid = 0.5 * (lo + hi)
+                steps += 1
+                probe = _free_at(p, lin, t, s0, c0, xh, vh, xg, vg, mid)
+                g_mid = _overlap(sign, offset, probe[0], probe[3])
+                if g_mid > 0.0:
+                    lo, g_lo = mid, g_mid
+                    if kept < 0:
+                        g_hi *= 0.5
+                    kept = -1
+                else:
+                    hi, g_hi = mid, g_mid
+                    if kept > 0:
+                        g_lo *= 0.5
+                    kept = 1
+            d = hi
+            at = _free_at(p, lin, t, s0, c0, xh, vh, xg, vg, d)
+            outcome = 0
+        _, _, dw, dl, _ = _advance(p, lin, 0, s0, c0, xh, vh, d, False)
+        work += dw
+        loss += dl
+        reached = outcome == 1 and d == span and limit == t_stop
+        t = t_stop if reached else (limit if outcome == 1 and d == span else t + d)
+        x, v, a, xg, vg, xh, vh, s0, c0 = at
+        if reached:
+            outcome = 2
+        if outcome != 1:
+            break
+    xi_end = max(_overlap(sign, offset, x, xg), 0.0)
+    contact_loss = y[6] + _hertz_energy(kc, max(xi_start, 0.0)) - _hertz_energy(kc, xi_end)
+    return outcome, t, (x, v, xg, vg, work, loss, contact_loss, y[7], s0, c0), steps
+
+
 @nb.njit(cache=True)
 def _rest(p, lin, t, y, t_stop, h, wall, kt, ky, kf, km, n, steps, max_steps):
     """A rest on a wall (0 the floor, 1 a still ceiling at h; mode FLOOR | REST or
@@ -1068,13 +1211,13 @@ def _rest(p, lin, t, y, t_stop, h, wall, kt, ky, kf, km, n, steps, max_steps):
             status = STEP_LIMIT
             break
         dt = min(lin[1, L_H], REST_STEP / pace)
-        last = t + dt >= t_stop - 1e-12 * max(1.0, abs(t_stop))
+        last = _reaches(t, dt, t_stop)
         if last:
             dt = t_stop - t
         s0, c0 = y[8], y[9]  # exact at a knot
         xh = y[0] - (xst + ps * s0 + pc * c0)
         vh = y[1] - w * (ps * c0 - pc * s0)
-        xi0, rate = sign * (y[0] - y[2]) + offset, sign * (y[1] - y[3])
+        xi0, rate = _overlap(sign, offset, y[0], y[2]), sign * (y[1] - y[3])
         xh, vh, dw, dl, push = _advance(p, lin, 1, s0, c0, xh, vh, dt, not last and dt == lin[1, L_H])
         t = t_stop if last else t + dt
         s0, c0 = math.sin(w * t), math.cos(w * t)
@@ -1175,7 +1318,7 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
         fly = flight and (mode == 0 or mode & LOCKED) and lin[1 if mode & LOCKED else 0, L_CLOSED] > 0.0
         if mode & REST:  # in the closed form (a rest begins only where it holds), to a knot
             status, t, y, rest_switch, kt, ky, kf, km, n, steps = _rest(
-                p, lin, t, y, t_stop, h_now, 0 if mode & FLOOR else 1, kt, ky, kf, km, n, steps, max_steps
+                p, lin, t, y, t_stop, h_now, _wall_of(mode), kt, ky, kf, km, n, steps, max_steps
             )
             fly = True
         elif fly:  # from t_piece = t: the height at t is h_now
@@ -1198,7 +1341,7 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                 x, x_stop = t, t_stop
                 hs = min(hs, p[P_HMAX])
                 hx = hs
-            last = x + hx >= x_stop - 1e-12 * max(1.0, abs(x_stop))
+            last = _reaches(x, hx, x_stop)
             if last:
                 hx = x_stop - x
             y1, f1, err = _step_in(clock, x, y, f0, hx, mode, p, h_now, hdot, t_piece, t_on)
@@ -1222,7 +1365,7 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                 event_wall, event_s = _find_event(y, f0, y1, f1, hx, mode, p, h_start, hdot, two_r)
             kink_s = 2.0
             if flight and not kinked and hdot == 0.0 and (mode == FLOOR or mode == CEILING):
-                kink_s = _find_kink(0 if mode == FLOOR else 1, y, f0, y1, f1, hx, p, h_start, two_r)
+                kink_s = _find_kink(_wall_of(mode), y, f0, y1, f1, hx, p, h_start, two_r)
             if event_wall < 0 and kink_s > 1.0:
                 x_new = x_stop if last else x + hx
                 t = t_stop if last else (_clock_t(t_on, x_new) if clock else x_new)
@@ -1244,12 +1387,12 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                     f_t = f1
                     one_wall = mode == FLOOR or mode == CEILING
                     if rests and not last and hdot == 0.0 and one_wall and lin[1, L_CLOSED] > 0.0:
-                        wall = 0 if mode == FLOOR else 1
+                        wall = _wall_of(mode)
                         slow, xi, rate, wc, _ = _slaved(y, p, wall)
                         sign, offset = _wall_frame(wall, p, h_now)
                         if (
                             slow
-                            and abs(xi - sign * (y[0] - y[2]) - offset) <= REST_SCALE * xi
+                            and abs(xi - _overlap(sign, offset, y[0], y[2])) <= REST_SCALE * xi
                             and abs(rate - sign * (y[1] - y[3])) <= REST_SCALE * wc * xi
                         ):  # a rest begins: the overlap's fast motion has died out
                             kt, ky, kf, km = _store(kt, ky, kf, km, n, t, y, f_t, mode)
@@ -1280,6 +1423,22 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                 kinked = True  # once a contact: the rest is left to the step control
                 kt, ky, kf, km = _store(kt, ky, kf, km, n, t, y, f0, mode)
                 n += 1
+                if lin[0, L_CLOSED] == 0.0:
+                    continue
+                wall = _wall_of(mode)
+                outcome, t_ev, y1, steps = _free(p, lin, t, y, t_stop, h_now, wall, steps)
+                y1 = _phase(p, t_ev, y1)
+                f1 = _rhs(t_ev, y1, mode, p, h_now, hdot, t_piece)
+                if outcome == 0:  # released: the event below
+                    event_wall = wall
+                    h_ev = h_now
+                    break
+                t, y, f0 = t_ev, y1, f1
+                if outcome == 2:  # at t_stop (the outer loop stores its knot)
+                    break
+                if t_ev > kt[n - 1]:  # handed back: the contact steps go on from a knot
+                    kt, ky, kf, km = _store(kt, ky, kf, km, n, t, y, f0, mode)
+                    n += 1
                 continue
             # Re-take the step up to the event.
             y1, f1, _ = _step_in(clock, x, y, f0, hx * event_s, mode, p, h_now, hdot, t_piece, t_on)

@@ -469,6 +469,20 @@ def _probe(grip, wall, y0, f0, y1, f1, hs, s, p, h_start, hdot, two_r):
     return _gap(wall, y0, f0, y1, f1, hs, s, h_start, hdot, two_r)
 
 
+@nb.njit(cache=True, inline="always")
+def _illinois(lo, g_lo, hi, g_hi, kept, mid, g_mid):
+    """A bracket [lo, hi] of a sign change with the probe g_mid at mid: the side of mid's sign
+    moves there, and the other end's value is halved if it was kept last time too (Illinois);
+    kept is the end the probe moved: -1 lo, 1 hi."""
+    if (g_mid > 0.0) == (g_lo > 0.0):
+        if kept < 0:
+            g_hi *= 0.5
+        return mid, g_mid, hi, g_hi, -1
+    if kept > 0:
+        g_lo *= 0.5
+    return lo, g_lo, mid, g_mid, 1
+
+
 @nb.njit(cache=True)
 def _root(grip, wall, y0, f0, y1, f1, hs, lo, hi, p, h_start, hdot, two_r, scale, width):
     """A sign change of ``_probe`` in [lo, hi] (assumed), bracketed down to ``width`` of the
@@ -495,16 +509,7 @@ def _root(grip, wall, y0, f0, y1, f1, hs, lo, hi, p, h_start, hdot, two_r, scale
         if k % 2 == 0:
             before = span
         g_mid = _probe(grip, wall, y0, f0, y1, f1, hs, mid, p, h_start, hdot, two_r)
-        if (g_mid > 0.0) == (g_lo > 0.0):
-            lo, g_lo = mid, g_mid
-            if kept < 0:
-                g_hi *= 0.5
-            kept = -1
-        else:
-            hi, g_hi = mid, g_mid
-            if kept > 0:
-                g_lo *= 0.5
-            kept = 1
+        lo, g_lo, hi, g_hi, kept = _illinois(lo, g_lo, hi, g_hi, kept, mid, g_mid)
     return hi
 
 
@@ -1090,8 +1095,9 @@ def _free(p, lin, t, y, t_stop, h, wall, steps):
     c_c xi''_hi, from bounds of the overlap xi_lo, its rate rate_hi and its acceleration
     xi''_hi over the step (the beam's jerk bounded as in ``_fly``; the grain's is zero). The
     overlap falls monotonically over a certified step, so its zero there (the release) is
-    bracketed and located on the closed form. A step that halving cannot certify, or a phase of
-    ``FREE_STEPS`` steps, hands the motion back to the contact steps (a force that pushes again).
+    bracketed and located on the closed form. A step that halving cannot certify (a force that
+    may push again), or a phase of ``FREE_STEPS`` steps or a flight knot spacing (the dense
+    output's Hermite span), hands the motion back to the contact steps.
 
     Returns (outcome, t, y, steps): 0 the release (y at the overlap's zero, its far side), 1
     handed back, 2 at t_stop; the quadratures advanced over the phase (base work and beam loss
@@ -1118,7 +1124,7 @@ def _free(p, lin, t, y, t_stop, h, wall, steps):
             grip = min(grip, 0.0)  # the force's located zero, re-stepped by the contact steps
         if grip > 0.0 or rate >= 0.0:
             break
-        # the step: past the release that a parabola of the overlap predicts, within t_stop
+        # the step: past the release that a parabola of the overlap predicts, within the limit
         disc = rate * rate - 2.0 * curv * xi
         span = limit - t
         if span <= 0.0:  # a knot spacing without the release (the dense output's span)
@@ -1150,17 +1156,9 @@ def _free(p, lin, t, y, t_stop, h, wall, steps):
                     mid = 0.5 * (lo + hi)
                 steps += 1
                 probe = _free_at(p, lin, t, s0, c0, xh, vh, xg, vg, mid)
-                g_mid = _overlap(sign, offset, probe[0], probe[3])
-                if g_mid > 0.0:
-                    lo, g_lo = mid, g_mid
-                    if kept < 0:
-                        g_hi *= 0.5
-                    kept = -1
-                else:
-                    hi, g_hi = mid, g_mid
-                    if kept > 0:
-                        g_lo *= 0.5
-                    kept = 1
+                lo, g_lo, hi, g_hi, kept = _illinois(
+                    lo, g_lo, hi, g_hi, kept, mid, _overlap(sign, offset, probe[0], probe[3])
+                )
             d = hi
             at = _free_at(p, lin, t, s0, c0, xh, vh, xg, vg, d)
             outcome = 0

@@ -101,7 +101,8 @@ def bench_contact(args) -> str:
         + table(header, rows)
         + f"\n\nFor scale: the kernel (rtol 1e-5) takes {kernel.n_steps} attempts for the same grain dropped from "
         "0.1 mm at 1 m/s (its flight in closed form; the contact to the force's zero in DOP853 steps, 12 "
-        "evaluations each; Dormand-Prince ones, 6 each, to the release). Steps of one size in sigma suit the "
+        "evaluations each; from there to the release the free motion in closed form). Steps of one size in "
+        "sigma suit the "
         "contact: it is self-similar, so their error hardly "
         "depends on the speed. Here the contact's own duration sets their size, which the kernel does not know "
         "in advance: it takes DOP853 steps of one size from the Hertz contact time at the closing speed (six "

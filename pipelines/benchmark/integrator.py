@@ -26,11 +26,13 @@ from pipelines.benchmark import median_time, section, table
 
 # the integrator before the closed form, as committed: the baseline "today's integrator"
 BEFORE = "ca636b1"
-# closed-form kernels before two of its changes, each a row beside this one's (under flight):
-# the gap's roots and the force's zero bisected; Dormand-Prince in the contact clock
+# closed-form kernels before three of its changes, each a row beside this one's (under flight):
+# the gap's roots and the force's zero bisected; Dormand-Prince in the contact clock; the motion
+# after the force's zero stepped by Dormand-Prince
 BISECTED = "95269db"
 CLOCK_DP5 = "a87d1db"
-FLIGHT_BEFORE = (BISECTED, CLOCK_DP5)
+STEPPED_FREE = "4b2bb0f"
+FLIGHT_BEFORE = (BISECTED, CLOCK_DP5, STEPPED_FREE)
 REPO = Path(__file__).resolve().parents[2]
 
 
@@ -180,7 +182,7 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, before, fl
     runs = {m: atpid.simulate(plant, amplitude, height, t_end, solver=s) for m, s in solvers.items()}  # warm-up
     fns = {m: (lambda s=s: atpid.simulate(plant, amplitude, height, t_end, solver=s)) for m, s in solvers.items()}
     # each kernel row's call: this code's under both methods, the kernel before (dp5's, under
-    # dp5) and the closed-form ones before two of its changes (``flights``, under flight)
+    # dp5) and the closed-form ones before three of its changes (``flights``, under flight)
     kernels = {f"kernel {m}": _kernel_call(complex_model.K, plant, amplitude, height, t_end, m) for m in METHODS}
     if before is not None:
         kernels[f"kernel at {BEFORE}"] = _kernel_call(before, plant, amplitude, height, t_end, "dp5")
@@ -400,7 +402,9 @@ def bench_integrator(args) -> str:
         "bisected, and every wall out of contact probed at each contact step: its row measures the "
         "Illinois root finding and the clear-gap bound. The kernel at "
         f"{CLOCK_DP5} stepped each contact by adaptive Dormand-Prince in the contact clock: its row measures "
-        "the DOP853 steps of one size that step it now, the force continued past its zero. Each kernel row's "
+        "the DOP853 steps of one size that step it now, the force continued past its zero. The kernel at "
+        f"{STEPPED_FREE} stepped the motion after the contact force's zero by Dormand-Prince: its row "
+        "measures that motion in closed form, to the release located on it. Each kernel row's "
         "impacts and µs per impact are its own run's (in the chaotic case the kernels part after a few "
         "seconds).\n"
     )

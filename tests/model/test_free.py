@@ -31,9 +31,8 @@ def _overlap_and_grip(p, lin, t, y, wall, h, tau):
     xi, grip = np.empty(len(tau)), np.empty(len(tau))
     for j, d in enumerate(tau):
         at = K._free_at(p, lin, t, s, c, xh, vh, y[2], y[3], d)
-        x, v, xg, vg = at[0], at[1], at[3], at[4]
-        xi[j] = sign * (x - xg) + offset
-        grip[j] = p[K.P_KC] * max(xi[j], 0.0) ** 1.25 + p[K.P_CC] * sign * (v - vg)
+        xi[j] = K._overlap(sign, offset, at[0], at[3])
+        grip[j] = p[K.P_KC] * max(xi[j], 0.0) ** 1.25 + p[K.P_CC] * sign * (at[1] - at[4])
     return xi, grip
 
 
@@ -77,7 +76,7 @@ def test_a_release_is_given_only_where_the_force_surely_stays_off(wall):
             inside = tau < span * (1 - 1e-9)
             assert np.all(grip[inside] < 0.0) and np.all(xi[inside] > 0.0)
             sign, offset = K._wall_frame(wall, p, h)
-            assert abs(sign * (y_end[0] - y_end[2]) + offset) < 1e-15
+            assert abs(K._overlap(sign, offset, y_end[0], y_end[2])) < 1e-15
         elif len(pushes) and (not len(closes) or pushes[0] < closes[0]):
             assert tau[pushes[0]] > span  # handed back before it pushes
     assert outcomes[0] > 30 and outcomes[1] > 30, outcomes
@@ -115,11 +114,12 @@ def test_most_contacts_take_no_step_between_the_force_zero_and_the_release():
     direct = kinked = 0
     for wall, bit in ((0, K.FLOOR), (1, K.CEILING)):
         sign, offset = K._wall_frame(wall, p, 0.3922)
-        xi = sign * (y[:, 0] - y[:, 2]) + offset
-        grip = p[K.P_KC] * np.maximum(xi, 0.0) ** 1.25 + p[K.P_CC] * sign * (y[:, 1] - y[:, 3])
+        xi = K._overlap(sign, offset, y[:, 0], y[:, 2])
+        elastic = p[K.P_KC] * np.maximum(xi, 0.0) ** 1.25
+        grip = elastic + p[K.P_CC] * sign * (y[:, 1] - y[:, 3])
         inside = np.flatnonzero(m == bit)
         for run_of in np.split(inside, np.flatnonzero(np.diff(inside) > 1) + 1):
-            off = np.flatnonzero(grip[run_of] < 0.01 * p[K.P_KC] * np.maximum(xi[run_of], 0.0) ** 1.25)
+            off = np.flatnonzero(grip[run_of] < K.KINK_SLACK * elastic[run_of])  # at the force's zero
             if len(off):
                 kinked += 1
                 direct += len(run_of) - off[0] <= 2  # the zero's knot and the release's

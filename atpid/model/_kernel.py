@@ -859,6 +859,21 @@ def _beam(lin, row, w, s, c, xh, vh):
 
 
 @nb.njit(cache=True, inline="always")
+def _homogeneous(lin, row, w, s, c, x, v):
+    """The beam's homogeneous part (xh, vh) of its state (x, v) at phase (s, c) = (sin wt,
+    cos wt): the state less the forced response (``_beam``'s inverse)."""
+    ps, pc = lin[row, L_PS], lin[row, L_PC]
+    return x - (lin[row, L_XST] + ps * s + pc * c), v - w * (ps * c - pc * s)
+
+
+@nb.njit(cache=True, inline="always")
+def _jerk_bound(lin, row, norm):
+    """A bound of the beam's jerk along a linear motion whose homogeneous part has the energy
+    norm ``norm`` = sqrt(w0^2 x_h^2 + v_h^2) (which never grows), with a margin for rounding."""
+    return (lin[row, L_JF] + lin[row, L_JH] * norm) * (1.0 + 1e-9) + 1e-300
+
+
+@nb.njit(cache=True, inline="always")
 def _advance(p, lin, row, s0, c0, xh, vh, dt, full):
     """The homogeneous part dt later (``full``: dt is the knot spacing, whose propagators are
     tabled), and the base work and beam loss over the interval (three-point Gauss-Legendre on
@@ -996,14 +1011,12 @@ def _fly(p, lin, t, y, mode, t_stop, h_at_t, hdot, kt, ky, kf, km, n, steps, max
     locked = (mode & LOCKED) != 0
     row = 1 if locked else 0
     w, g = p[P_W], p[P_G]
-    ps, pc, xst = lin[row, L_PS], lin[row, L_PC], lin[row, L_XST]
     s0 = math.sin(w * t)
     c0 = math.cos(w * t)
-    xh = y[0] - (xst + ps * s0 + pc * c0)
-    vh = y[1] - w * (ps * c0 - pc * s0)
+    xh, vh = _homogeneous(lin, row, w, s0, c0, y[0], y[1])
     norm = math.sqrt(lin[row, L_W0SQ] * xh * xh + vh * vh)  # never grows along the flight
     bound_a = (abs(g) + lin[row, L_AF] + lin[row, L_AH] * norm) * (1.0 + 1e-9) + 1e-300
-    bound_j = (lin[row, L_JF] + lin[row, L_JH] * norm) * (1.0 + 1e-9) + 1e-300
+    bound_j = _jerk_bound(lin, row, norm)
     x, v, xg, vg = y[0], y[1], y[2], y[3]
     work, loss = y[4], y[5]
     a = 0.0
@@ -1104,12 +1117,10 @@ def _free(p, lin, t, y, t_stop, h, wall, steps):
     by ``_advance``, contact loss the elastic energy the clamped force did not return)."""
     sign, offset = _wall_frame(wall, p, h)
     w, kc, cc = p[P_W], p[P_KC], p[P_CC]
-    ps, pc, xst = lin[0, L_PS], lin[0, L_PC], lin[0, L_XST]
-    s0, c0 = math.sin(w * t), math.cos(w * t)
-    xh = y[0] - (xst + ps * s0 + pc * c0)
-    vh = y[1] - w * (ps * c0 - pc * s0)
+    s0, c0 = y[8], y[9]  # exact at a knot
+    xh, vh = _homogeneous(lin, 0, w, s0, c0, y[0], y[1])
     norm = math.sqrt(lin[0, L_W0SQ] * xh * xh + vh * vh)  # never grows in free flight
-    jerk = (lin[0, L_JF] + lin[0, L_JH] * norm) * (1.0 + 1e-9) + 1e-300
+    jerk = _jerk_bound(lin, 0, norm)
     x, v, xg, vg = y[0], y[1], y[2], y[3]
     a = _beam(lin, 0, w, s0, c0, xh, vh)[2]
     work, loss = y[4], y[5]
@@ -1166,7 +1177,7 @@ def _free(p, lin, t, y, t_stop, h, wall, steps):
         work += dw
         loss += dl
         reached = outcome == 1 and d == span and limit == t_stop
-        t = t_stop if reached else (limit if outcome == 1 and d == span else t + d)
+        t = limit if outcome == 1 and d == span else t + d  # (limit is t_stop where reached)
         x, v, a, xg, vg, xh, vh, s0, c0 = at
         if reached:
             outcome = 2
@@ -1197,7 +1208,6 @@ def _rest(p, lin, t, y, t_stop, h, wall, kt, ky, kf, km, n, steps, max_steps):
     sign, offset = _wall_frame(wall, p, h)
     w, kc = p[P_W], p[P_KC]
     share = sign * p[P_MG] / (p[P_MS] + p[P_MG])  # the contact force per unit f_sd
-    ps, pc, xst = lin[1, L_PS], lin[1, L_PC], lin[1, L_XST]
     status = OK
     ended = False
     # the first knot's pace from its own state: at a rest's onset that is the state set onto
@@ -1213,8 +1223,7 @@ def _rest(p, lin, t, y, t_stop, h, wall, kt, ky, kf, km, n, steps, max_steps):
         if last:
             dt = t_stop - t
         s0, c0 = y[8], y[9]  # exact at a knot
-        xh = y[0] - (xst + ps * s0 + pc * c0)
-        vh = y[1] - w * (ps * c0 - pc * s0)
+        xh, vh = _homogeneous(lin, 1, w, s0, c0, y[0], y[1])
         xi0, rate = _overlap(sign, offset, y[0], y[2]), sign * (y[1] - y[3])
         xh, vh, dw, dl, push = _advance(p, lin, 1, s0, c0, xh, vh, dt, not last and dt == lin[1, L_H])
         t = t_stop if last else t + dt

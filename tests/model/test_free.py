@@ -25,8 +25,7 @@ def _overlap_and_grip(p, lin, t, y, wall, h, tau):
     """The overlap and the force's sign (``_grip``'s B) of the exact free motion tau after the knot y."""
     w = p[K.P_W]
     s, c = math.sin(w * t), math.cos(w * t)
-    xh = y[0] - (lin[0, K.L_XST] + lin[0, K.L_PS] * s + lin[0, K.L_PC] * c)
-    vh = y[1] - w * (lin[0, K.L_PS] * c - lin[0, K.L_PC] * s)
+    xh, vh = K._homogeneous(lin, 0, w, s, c, y[0], y[1])
     sign, offset = K._wall_frame(wall, p, h)
     xi, grip = np.empty(len(tau)), np.empty(len(tau))
     for j, d in enumerate(tau):

@@ -20,8 +20,10 @@ def test_the_dense_output_answers_inside_the_run_and_refuses_outside(run):
     for t in (run.t_end + 1.0, 1e9, run.t0 - 0.1, float("nan")):
         with pytest.raises(ValueError, match="outside the run"):
             run.at([t])
-    far = run.at([1e9], extrapolate=True)  # asked for: the cubic continued, which is why it is refused
-    assert abs(far[0, 0]) > 1e6
+    # asked for: the last interval's motion continued, a cubic or (here, in flight) the grain's
+    # parabola through the floor, which is why it is refused
+    far = run.at([1e9], extrapolate=True)
+    assert np.abs(far).max() > 1e6
 
 
 @pytest.mark.parametrize("periods", [-1, 0, float("nan"), "2"])

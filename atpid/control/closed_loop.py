@@ -399,6 +399,17 @@ def concatenate(runs: list[Trajectory], schedule: HeightSchedule) -> Trajectory:
         energy=energy,
         n_steps=sum(r.n_steps for r in runs),
         amplitude_steps=(starts[changed], amplitudes[changed]),
+        closed_forms=_joined_forms(runs),
+    )
+
+
+def _joined_forms(runs: list[Trajectory]) -> tuple[np.ndarray, np.ndarray]:
+    """The chained runs' closed-form tables, each from its run's first knot in the joined knots."""
+    offsets = np.cumsum([0] + [len(r.knots_t) for r in runs[:-1]])
+    forms = [r.forms() for r in runs]
+    return (
+        np.concatenate([starts + offset for (starts, _), offset in zip(forms, offsets, strict=True)]),
+        np.concatenate([tables for _, tables in forms]),
     )
 
 

@@ -22,7 +22,6 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from atpid.model import _kernel as K
 from atpid.model.complex import Chain, SolverSettings
 from atpid.model.plant import Plant
 from atpid.model.trajectory import Trajectory
@@ -78,7 +77,7 @@ def mean_amplitude(run: Trajectory, periods: int) -> tuple[float, float]:
     edges = run.t_end - run.period * np.arange(periods, -1, -1)
     if edges[0] < run.t0 - 1e-9 * run.period:
         raise ValueError(f"periods={periods!r}: the run is shorter than {periods} periods")
-    window = K.period_amplitudes(run.knots_t, run.knots_y, run.knots_f, edges)
+    window = run.period_amplitudes(edges)
     error = float(np.std(window, ddof=1) / math.sqrt(periods)) if periods > 1 else math.nan
     return float(np.mean(window)), error
 

@@ -770,7 +770,9 @@ _GL_W = (5.0 / 18.0, 8.0 / 18.0, 5.0 / 18.0)
 ) = range(12)
 L_ROT = L_PHI + 4  # cos, sin of w * L_H
 L_NODES = L_ROT + 2  # per node: 4 propagator entries, cos, sin
-N_LINEAR = L_NODES + 6 * 3
+L_W = L_NODES + 6 * 3  # the drive's angular frequency (rad/s)
+L_G = L_W + 1  # gravity (m/s^2)
+N_LINEAR = L_G + 1
 
 
 @nb.njit(cache=True, inline="always")
@@ -833,6 +835,8 @@ def _linear(p):
         out[row, L_JF] = w * w * w * size
         out[row, L_AH] = math.sqrt(w0sq + 4.0 * alpha * alpha)
         out[row, L_CLOSED] = 1.0 if closed else 0.0
+        out[row, L_W] = w
+        out[row, L_G] = g
         out[row, L_JH] = math.sqrt(
             4.0 * alpha * alpha * w0sq + (4.0 * alpha * alpha - w0sq) * (4.0 * alpha * alpha - w0sq)
         )
@@ -906,6 +910,28 @@ def _advance(p, lin, row, s0, c0, xh, vh, dt, full):
     else:
         p11, p12, p21, p22 = _propagator(alpha, w0sq, dt)
     return p11 * xh + p12 * vh, p21 * xh + p22 * vh, work * dt, loss * dt, push * dt
+
+
+@nb.njit(cache=True, inline="always")
+def _knot_homogeneous(lin, row, t0, y0):
+    """The beam's homogeneous part (xh, vh) at the knot (t0, y0) of a linear motion."""
+    w = lin[row, L_W]
+    return _homogeneous(lin, row, w, math.sin(w * t0), math.cos(w * t0), y0[0], y0[1])
+
+
+@nb.njit(cache=True, inline="always")
+def _flown(lin, row, t0, y0, xh, vh, t):
+    """The state (x_s, v_s, x_g, v_g) and the beam's acceleration at t of the linear motion
+    (row 0 free flight, 1 the locked damper) through the knot (t0, y0), whose beam has the
+    homogeneous part (xh, vh) there (``_knot_homogeneous``), in closed form."""
+    w = lin[row, L_W]
+    tau = t - t0
+    p11, p12, p21, p22 = _propagator(lin[row, L_ALPHA], lin[row, L_W0SQ], tau)
+    x, v, a = _beam(lin, row, w, math.sin(w * t), math.cos(w * t), p11 * xh + p12 * vh, p21 * xh + p22 * vh)
+    if row == 1:  # the grain moves with the beam
+        return x, v, y0[2] + (x - y0[0]), v, a
+    g = lin[row, L_G]
+    return x, v, y0[2] + y0[3] * tau - 0.5 * g * tau * tau, y0[3] - g * tau, a
 
 
 TOUCH = 1e-13  # m: a gap this small while closing is a contact's onset
@@ -1530,20 +1556,61 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
     )
 
 
+@nb.njit(cache=True, inline="always")
+def _span(kt, km, starts, lins, i):
+    """Which closed form holds over the knot interval i: (its run's linear-motion table, the
+    row), the row -1 where none does (a contact, a rest, a run of method DP5: the Hermite
+    cubics). ``lins[k]`` is the table of the run whose knots begin at ``starts[k]``; a table
+    whose row is not closed (``L_CLOSED`` 0) reads that run's motions by Hermite too."""
+    k = np.searchsorted(starts, i, side="right") - 1
+    mode = km[i]
+    if k < 0 or kt[i + 1] <= kt[i] or not (mode == 0 or mode == LOCKED):
+        return 0, -1
+    row = 1 if mode == LOCKED else 0
+    return k, row if lins[k, row, L_CLOSED] > 0.0 else -1
+
+
+@nb.njit(cache=True, inline="always")
+def _beam_in(kt, ky, kf, lin, row, i, s):
+    """x_s, v_s and d v_s / ds at the fraction s of the knot interval i: the closed form where
+    one holds (row >= 0), the Hermite cubics of the knots' values and slopes otherwise (x_s's
+    slopes the knots' v_s)."""
+    t0 = kt[i]
+    hs = kt[i + 1] - t0
+    if row >= 0:
+        xh, vh = _knot_homogeneous(lin, row, t0, ky[i])
+        x, v, _, _, a = _flown(lin, row, t0, ky[i], xh, vh, t0 + s * hs)
+        return x, v, a * hs
+    x = _hermite(ky[i, 0], ky[i, 1], ky[i + 1, 0], ky[i + 1, 1], hs, s)
+    v = _hermite(ky[i, 1], kf[i, 1], ky[i + 1, 1], kf[i + 1, 1], hs, s)
+    return x, v, _hermite_slope(ky[i, 1], kf[i, 1], ky[i + 1, 1], kf[i + 1, 1], hs, s)
+
+
 @nb.njit(cache=True, nogil=True)
-def dense(kt, ky, kf, times, lo, hi):
-    """The cubic Hermite dense output (x_s, v_s, x_g, v_g) at ``times`` (rows), each time in the
-    knot interval that holds it (the first or last one beyond them), and the index of the first
-    time not within [lo, hi] (NaN included; -1 if none): ``Trajectory.at`` without numpy's
-    temporaries, which cost five times the arithmetic on a closed loop's tick of laser samples."""
+def dense(kt, ky, kf, km, starts, lins, times, lo, hi):
+    """The dense output (x_s, v_s, x_g, v_g) at ``times`` (rows), each time in the knot interval
+    that holds it (the first or last one beyond them): in free flight and the locked damper
+    the closed form from the interval's first knot (``_span``), elsewhere the cubic Hermite
+    interpolant of its two knots. Returns it and the index of the first time not within
+    [lo, hi] (NaN included; -1 if none): ``Trajectory.at`` without numpy's temporaries, which
+    cost five times the arithmetic on a closed loop's tick of laser samples."""
     n = kt.shape[0]
     out = np.empty((times.shape[0], 4))
     outside = -1
+    known = -1  # the last interval read in closed form, whose knot's homogeneous part is (xh, vh)
+    xh = vh = 0.0
     for j in range(times.shape[0]):
         t = times[j]
         if outside < 0 and not (lo <= t <= hi):
             outside = j
         i = min(max(np.searchsorted(kt, t, side="right") - 1, 0), n - 2)
+        k, row = _span(kt, km, starts, lins, i)
+        if row >= 0:
+            if i != known:
+                xh, vh = _knot_homogeneous(lins[k], row, kt[i], ky[i])
+                known = i
+            out[j, 0], out[j, 1], out[j, 2], out[j, 3], _ = _flown(lins[k], row, kt[i], ky[i], xh, vh, t)
+            continue
         t0 = kt[i]
         dt = kt[i + 1] - t0
         s = (t - t0) / dt if dt > 0 else 0.0
@@ -1559,13 +1626,13 @@ def dense(kt, ky, kf, times, lo, hi):
 
 
 @nb.njit(cache=True, nogil=True)
-def beam_extrema(kt, ky, kf, t_from, t_to):
-    """Turning points of x_s (v_s = 0) on the Hermite dense output within [t_from, t_to].
+def beam_extrema(kt, ky, kf, km, starts, lins, t_from, t_to):
+    """Turning points of x_s (v_s = 0) on the dense output (``dense``) within [t_from, t_to].
 
     Returns (times, values). A root of v_s is bracketed between knots and refined on v_s's
-    cubic (a_s its knots' slopes) by Newton's steps from the chord's root, a bisection
-    wherever a step would leave the bracket, to 1e-15 of the interval; x_s there from its own
-    cubic (flat at the root: the root's error enters the value squared).
+    closed form or cubic (``_beam_in``) by Newton's steps from the chord's root, a bisection
+    wherever a step would leave the bracket, to 1e-15 of the interval; x_s there on the same
+    (flat at the root: the root's error enters the value squared).
     """
     n = kt.shape[0]
     first = np.searchsorted(kt, t_from)  # the first knot at or after t_from (knots are in order)
@@ -1581,19 +1648,18 @@ def beam_extrema(kt, ky, kf, t_from, t_to):
         v0, v1 = ky[i, 1], ky[i + 1, 1]
         if (v0 > 0.0) == (v1 > 0.0):
             continue
-        hs = t1 - t0
-        a0, a1 = kf[i, 1], kf[i + 1, 1]
+        k, row = _span(kt, km, starts, lins, i)
+        lin = lins[max(k, 0)] if lins.shape[0] > 0 else np.empty((2, N_LINEAR))
         lo, hi = 0.0, 1.0
-        s = v0 / (v0 - v1)  # the chord's root, then Newton's steps on the cubic, kept in the bracket
+        s = v0 / (v0 - v1)  # the chord's root, then Newton's steps, kept in the bracket
         for _ in range(60):
-            vm = _hermite(v0, a0, v1, a1, hs, s)
+            _, vm, slope = _beam_in(kt, ky, kf, lin, row, i, s)
             if vm == 0.0:
                 break
             if (vm > 0.0) == (v0 > 0.0):
                 lo = s
             else:
                 hi = s
-            slope = _hermite_slope(v0, a0, v1, a1, hs, s)
             step = s - vm / slope if slope != 0.0 else -1.0
             if not (lo < step < hi):
                 step = 0.5 * (lo + hi)  # Newton left the bracket: bisect
@@ -1601,26 +1667,26 @@ def beam_extrema(kt, ky, kf, t_from, t_to):
             s = step
             if done:
                 break
-        times[m] = t0 + s * hs
-        values[m] = _hermite(ky[i, 0], ky[i, 1], ky[i + 1, 0], ky[i + 1, 1], hs, s)
+        times[m] = t0 + s * (t1 - t0)
+        values[m] = _beam_in(kt, ky, kf, lin, row, i, s)[0]
         m += 1
     return times[:m], values[:m]
 
 
 @nb.njit(cache=True, nogil=True)
-def period_amplitudes(kt, ky, kf, edges):
+def period_amplitudes(kt, ky, kf, km, starts, lins, edges):
     """Half the peak-to-peak of x_s in each period [edges[k], edges[k + 1]]: its turning points
     there (``beam_extrema``) and its values at the two edges (the dense output), in one call.
     ``mean_amplitude``'s per-period values without numpy's temporaries: the same numbers, NaN
     propagating as numpy's maximum and minimum do."""
     periods = edges.shape[0] - 1
-    ends, _ = dense(kt, ky, kf, edges, -np.inf, np.inf)
+    ends, _ = dense(kt, ky, kf, km, starts, lins, edges, -np.inf, np.inf)
     hi = np.empty(periods)
     lo = np.empty(periods)
     for k in range(periods):
         hi[k] = _greater(ends[k, 0], ends[k + 1, 0])
         lo[k] = _lesser(ends[k, 0], ends[k + 1, 0])
-    tr, xr = beam_extrema(kt, ky, kf, edges[0], edges[periods])
+    tr, xr = beam_extrema(kt, ky, kf, km, starts, lins, edges[0], edges[periods])
     for j in range(tr.shape[0]):
         k = min(max(np.searchsorted(edges, tr[j], side="right") - 1, 0), periods - 1)
         hi[k] = _greater(hi[k], xr[j])

@@ -218,7 +218,7 @@ def compile_kernels() -> bool:
     plant = Plant()
     run = simulate(plant, 0.02, 0.3, 2.0 / plant.resonance_hz)
     run.beam_extrema(run.t_end - run.period, run.t_end)  # the response measures' kernels
-    K.period_amplitudes(run.knots_t, run.knots_y, run.knots_f, np.array([run.t0, run.t_end]))
+    run.period_amplitudes(np.array([run.t0, run.t_end]))
     run.at(run.knots_t)  # the dense output's
     _compiled = True
     return True
@@ -299,18 +299,27 @@ class KernelArguments(NamedTuple):
     capacity: int  # the knot buffers' first size
 
 
+_FIRST_KNOT = np.zeros(1, np.int64)  # a run's one closed-form table holds from its first knot on
+
+
 class Drive(NamedTuple):
     """What a run's drive gives every run at it: the beam's speed amplitude with the damper
-    closed (m/s, the error scales' floor) and the kernel's parameters at that scale."""
+    closed (m/s, the error scales' floor), the kernel's parameters at that scale, and the
+    table of its linear motions' closed forms that the dense output reads in flight."""
 
     speed: float
     packed: np.ndarray
+    linear: np.ndarray
 
 
 def drive(plant: Plant, amplitude: float, frequency: float, solver: SolverSettings) -> Drive:
     """A checked drive's ``Drive``."""
     speed = 2 * math.pi * frequency * closed_amplitude(plant, amplitude, frequency) if amplitude > 0 else 0.0
-    return Drive(speed, pack_parameters(plant, amplitude, frequency, solver, max(speed, 1e-3)))
+    packed = pack_parameters(plant, amplitude, frequency, solver, max(speed, 1e-3))
+    linear = K._linear(packed)
+    if solver.method == "dp5":  # its knots in flight are Dormand-Prince's: read by Hermite, as before
+        linear[:, K.L_CLOSED] = 0.0
+    return Drive(speed, packed, linear)
 
 
 def kernel_arguments(
@@ -398,6 +407,7 @@ def _run(
     at: Drive | None = None,
 ) -> Trajectory:
     """A checked run: the kernel's integration, its energy balance, the trajectory."""
+    at = at or drive(plant, amplitude, f, solver)
     args = kernel_arguments(plant, amplitude, f, schedule, solver, y0, t0, t_end, at)
     h_start = float(schedule.at(t0))
     code, t, y_end, mode_end, _, kt, ky, kf, km, imp, attempts = K.integrate(*args)
@@ -419,6 +429,7 @@ def _run(
         final_mode=int(mode_end),
         energy=energy,
         n_steps=int(attempts),
+        closed_forms=(_FIRST_KNOT, at.linear[None]),
     )
 
 

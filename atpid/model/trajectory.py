@@ -1,6 +1,6 @@
 """A Complex Model run as it came back from the integrator: its status, its knots with dense
-output between them (cubic Hermite on the integrator's own derivatives), its impacts and its
-energy balance.
+output between them (in free flight and the locked damper their closed form, elsewhere cubic
+Hermite on the integrator's own derivatives), its impacts and its energy balance.
 """
 
 from __future__ import annotations
@@ -33,6 +33,8 @@ class Status(enum.Enum):
 
 _STATUS_OF_CODE = {K.OK: Status.OK, K.STEP_LIMIT: Status.STEP_LIMIT, K.NON_FINITE: Status.NON_FINITE}
 _WALLS = np.array(["floor", "ceiling"])
+# no closed form anywhere: every knot interval read by Hermite
+_HERMITE = (np.zeros(1, np.int64), np.zeros((1, 2, K.N_LINEAR)))
 
 
 def wall_velocity(raw: np.ndarray) -> np.ndarray:
@@ -90,6 +92,10 @@ class Trajectory:
     amplitude_steps : (times, amplitudes), optional
         For runs chained across changes of the excitation (a closed loop under a schedule):
         the base amplitude from each time on; ``amplitude`` is then the last one.
+    closed_forms : (starts, tables), optional
+        The linear motions' closed forms that the dense output reads in free flight and the
+        locked damper: ``tables[k]`` (the kernel's ``_linear``) holds from knot ``starts[k]``
+        on, one for each chained run. None: Hermite between all knots.
     """
 
     plant: Plant = field(repr=False)
@@ -108,6 +114,7 @@ class Trajectory:
     n_steps: int  # attempted steps, rejected ones included
     amplitude_steps: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
     sample_times: np.ndarray | None = field(default=None, repr=False)
+    closed_forms: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
     _sampled: np.ndarray | None = field(default=None, repr=False)
     _impacts: pd.DataFrame | None = field(default=None, repr=False)
 
@@ -191,12 +198,22 @@ class Trajectory:
         return self.energy["residual"]
 
     # --- dense output -------------------------------------------------------------------
+    def forms(self) -> tuple[np.ndarray, np.ndarray]:
+        """``closed_forms``, or a table that reads every knot interval by Hermite."""
+        return _HERMITE if self.closed_forms is None else self.closed_forms
+
+    def _knots(self) -> tuple[np.ndarray, ...]:
+        """The dense output's arguments of the kernel's readers: knots, modes, closed forms."""
+        return (self.knots_t, self.knots_y, self.knots_f, self.knots_mode, *self.forms())
+
     def at(self, times: np.ndarray | Sequence[float], extrapolate: bool = False) -> np.ndarray:
-        """State ``(x_s, v_s, x_g, v_g)`` at the given times (rows), from the dense output.
+        """State ``(x_s, v_s, x_g, v_g)`` at the given times (rows), from the dense output: in
+        free flight and with the damper locked the motion's closed form from the knot before,
+        in contact the cubic Hermite interpolant of the two knots around.
 
         A time outside the run ``[t0, t_end]`` raises ``ValueError``: the dense output says
         nothing there (a cubic continued past its knots grows without bound). ``extrapolate=True``
-        continues the first or last step's cubic anyway."""
+        continues the first or last interval's motion anyway."""
         times = np.asarray(times, dtype=float)
         t0, t_end = self.t0, self.t_end
         slack = 1e-9 * max(1.0, abs(t_end))  # a sample time rounded onto the run's ends
@@ -207,7 +224,7 @@ class Trajectory:
             out = np.flatnonzero(~((lo <= flat) & (flat <= hi)))
             outside = int(out[0]) if len(out) else -1
         else:
-            values, outside = K.dense(self.knots_t, self.knots_y, self.knots_f, flat, lo, hi)
+            values, outside = K.dense(*self._knots(), flat, lo, hi)
         if outside >= 0 and not (extrapolate and np.isnan(flat[outside])):
             raise ValueError(
                 f"t={flat[outside]!r}: outside the run [{t0:g}, {t_end:g}] s (extrapolate=True to continue it)"
@@ -233,8 +250,13 @@ class Trajectory:
         return self.knots_t[1:][leaving]
 
     def beam_extrema(self, t_from: float = -np.inf, t_to: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
-        """Times and values of the beam's turning points (v_s = 0) on the continuous solution."""
-        return K.beam_extrema(self.knots_t, self.knots_y, self.knots_f, float(t_from), float(t_to))
+        """Times and values of the beam's turning points (v_s = 0) on the dense output."""
+        return K.beam_extrema(*self._knots(), float(t_from), float(t_to))
+
+    def period_amplitudes(self, edges: np.ndarray) -> np.ndarray:
+        """Half the peak-to-peak of x_s in each period [edges[k], edges[k + 1]] (m), from the
+        dense output's turning points there and its values at the edges."""
+        return K.period_amplitudes(*self._knots(), np.ascontiguousarray(edges, dtype=float))
 
     def to_frame(self) -> pd.DataFrame:
         """The arrays as a pandas DataFrame (one row per sample), with h, floor and ceiling."""

@@ -291,9 +291,11 @@ def loosest_rung(ladder, measure, target):
 def _kernel_run(kernel, run, plant, amplitude, height, t_end, method, rtol=None) -> Trajectory:
     """A kernel's own run of the case for its dense output (``at``) and impact times: ``run``,
     this code's run of it, with the kernel's knots and impacts in place of its own (what those
-    two read)."""
+    two read), read between its knots by Hermite as that kernel's code read them."""
     _, _, _, _, _, kt, ky, kf, km, imp, _ = _kernel_call(kernel, plant, amplitude, height, t_end, method, rtol)()
-    return dataclasses.replace(run, knots_t=kt, knots_y=ky, knots_f=kf, knots_mode=km, impact_records=imp)
+    return dataclasses.replace(
+        run, knots_t=kt, knots_y=ky, knots_f=kf, knots_mode=km, impact_records=imp, closed_forms=None
+    )
 
 
 def _equal_accuracy(plant, amplitude, height, t_end, until, repeats, before, tight, default) -> list[str]:

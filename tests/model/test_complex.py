@@ -214,15 +214,22 @@ def test_schedule_window_keeps_h_of_t():
     assert schedule.window(3.9) is settled
 
 
-def test_the_dense_output_is_the_cubic_hermite_of_the_knots(paper_plant):
-    run = atpid.simulate(paper_plant, **CASE_1, t_end=1.0)
-    t, y, f = run.knots_t, run.knots_y, run.knots_f
+@pytest.mark.parametrize("method", ["flight", "dp5"])
+def test_the_dense_output_in_contact_is_the_cubic_hermite_of_the_knots(paper_plant, method):
+    """Between knots in contact, and everywhere under dp5, the dense output is the cubic of the
+    knots' values and slopes (in flight under method flight it is the closed form:
+    tests/model/test_dense.py)."""
+    run = atpid.simulate(paper_plant, **CASE_1, t_end=1.0, solver=atpid.SolverSettings(method=method))
+    t, y, f, mode = run.knots_t, run.knots_y, run.knots_f, run.knots_mode
     step = np.diff(t) > 0
-    i = np.flatnonzero(step)  # intervals of positive length
-    assert len(i) < len(t) - 1  # and the contacts' switches, knots repeated at one instant
-    # at each knot the state stored there; where a knot repeats, the state after the switch
+    linear = (mode[:-1] == 0) | (mode[:-1] == K.LOCKED)
+    i = np.flatnonzero(step & ~linear) if method == "flight" else np.flatnonzero(step)
+    assert len(i) > 100
+    assert len(np.flatnonzero(step)) < len(t) - 1  # and the contacts' switches, knots repeated at one instant
+    # at each knot the state stored there; where a knot repeats, the state after the switch (in
+    # flight the closed form from the knot, to the rounding of its forced part)
     last = np.r_[t[1:] != t[:-1], True]
-    np.testing.assert_array_equal(run.at(t[last]), y[last])
+    np.testing.assert_allclose(run.at(t[last]), y[last], rtol=1e-13, atol=1e-16)
     # halfway: (y0 + y1) / 2 + dt (f0 - f1) / 8, the cubic with the knots' values and slopes,
     # up to the rounding of the halfway instant (a few ulps of t, times the slope)
     dt = (t[i + 1] - t[i])[:, None]

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import atpid
+from atpid.control.closed_loop import concatenate
 from atpid.decision.objective import steady_amplitude
 from atpid.model import reference
 
@@ -150,7 +151,10 @@ def test_a_grain_just_short_of_the_ceiling_touches_nothing():
 
 
 def test_free_flight_is_a_parabola_and_the_free_beam_its_closed_form():
-    """No contact: the grain's dense output is the parabola, the beam's the scipy reference."""
+    """No contact: the dense output between the knots is the flight's closed form at the
+    default tolerance, the grain's parabola and the beam's motion of the scipy reference to
+    its error (the cubic Hermite between these knots errs by 9e-7 m, 3e-5 m/s), and so are the
+    beam's turning points."""
     plant = atpid.Plant(gravity=9.81)
     state = np.array([0.0, 0.3, 0.5, 2.0])
     run = atpid.simulate(plant, 0.02, 4.0, 0.4, state=state)
@@ -158,12 +162,13 @@ def test_free_flight_is_a_parabola_and_the_free_beam_its_closed_form():
     t = np.linspace(0.0, 0.4, 1001)
     np.testing.assert_allclose(run.at(t)[:, 2], 0.5 + 2.0 * t - 0.5 * 9.81 * t * t, rtol=0, atol=1e-12)
     t_ref, y_ref, _ = reference.solve_scipy(plant, 0.02, 4.0, 0.4, method="DOP853", rtol=1e-12, atol=1e-14, state=state)
-    # between knots the cubic Hermite errs by about rtol (dp5 at the same rtol by 4e-6 m, 1.3e-4
-    # m/s here); the closed form itself by rounding
-    np.testing.assert_allclose(run.at(t_ref)[:, 0], y_ref[:, 0], rtol=0, atol=2e-6)
-    np.testing.assert_allclose(run.at(t_ref)[:, 1], y_ref[:, 1], rtol=0, atol=6e-5)
-    exact = atpid.simulate(plant, 0.02, 4.0, 0.4, state=state, solver=atpid.SolverSettings(rtol=1e-11, atol=1e-14))
-    np.testing.assert_allclose(exact.at(t_ref)[:, :2], y_ref[:, :2], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(run.at(t_ref)[:, 0], y_ref[:, 0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(run.at(t_ref)[:, 1], y_ref[:, 1], rtol=0, atol=1e-10)
+    ref = atpid.simulate(plant, 0.02, 4.0, 0.4, state=state, solver=REFERENCE)
+    (times, values), (ref_times, ref_values) = run.beam_extrema(), ref.beam_extrema()
+    assert len(times) == len(ref_times) == 4
+    np.testing.assert_allclose(times, ref_times, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(values, ref_values, rtol=0, atol=1e-9)  # (the reference's Hermite: 3e-10 m)
 
 
 def test_the_locked_damper_follows_the_linear_resonance():
@@ -175,7 +180,26 @@ def test_the_locked_damper_follows_the_linear_resonance():
     analytic = 0.02 * abs(complex(k, c * w) / complex(k - mass * w * w, c * w))
     assert steady_amplitude(run) == pytest.approx(analytic, rel=0.01)
     np.testing.assert_allclose(run.final_state, ref.final_state, rtol=0, atol=1e-9)
+    # and between the knots: the locked damper's closed form (Hermite there errs by 4e-6 m)
+    t = np.linspace(0.0, 14.0, 20001)
+    assert np.all(np.abs(run.at(t) - ref.at(t)) <= [1e-9, 1e-7, 1e-9, 1e-7])
     assert abs(run.energy_residual) < 1e-9  # the closed form and its quadrature are exact to rounding
+
+
+def test_chained_runs_read_each_run_by_its_own_closed_form():
+    """A closed loop's trajectory joins runs under different amplitudes: its dense output in
+    each run's span is that run's own, to the bit, and so are the turning points."""
+    plant = atpid.Plant(grain_mass=0.2)
+    chain = atpid.Chain(plant)
+    first = chain.run(0.02, 0.3, plant.rest_state(), 0.0, 1.5)
+    second = chain.run(0.05, 0.3, first.final_state, 1.5, 3.0)
+    joined = concatenate([first, second], first.schedule)
+    for run in (first, second):
+        t = np.linspace(run.t0, run.t_end, 4001)[1:-1]
+        np.testing.assert_array_equal(joined.at(t), run.at(t))
+        ends = np.array([run.t0 + 1e-9, run.t_end - 1e-9])
+        np.testing.assert_array_equal(joined.period_amplitudes(ends), run.period_amplitudes(ends))
+    assert len(joined.beam_extrema()[0]) == len(first.beam_extrema()[0]) + len(second.beam_extrema()[0])
 
 
 def test_a_moving_ceiling_follows_the_reference():

@@ -760,7 +760,7 @@ _GL_W = (5.0 / 18.0, 8.0 / 18.0, 5.0 / 18.0)
     L_XST,  # static deflection -m g / k (m)
     L_PS,  # forced response x_p = XST + PS sin(wt) + PC cos(wt) (m)
     L_PC,
-    L_H,  # knot spacing (s)
+    L_H,  # knot spacing (s): free flight's (row 0) set by its quadrature, the locked damper's by Hermite's
     L_AF,  # forced acceleration's amplitude w^2 |P| (m/s^2)
     L_JF,  # forced jerk's amplitude w^3 |P| (m/s^3)
     L_AH,  # |a_h| <= L_AH * N and |j_h| <= L_JH * N, N = sqrt(w0^2 x_h^2 + v_h^2) (never grows)
@@ -772,7 +772,8 @@ L_ROT = L_PHI + 4  # cos, sin of w * L_H
 L_NODES = L_ROT + 2  # per node: 4 propagator entries, cos, sin
 L_W = L_NODES + 6 * 3  # the drive's angular frequency (rad/s)
 L_G = L_W + 1  # gravity (m/s^2)
-N_LINEAR = L_G + 1
+L_HERMITE = L_G + 1  # a knot spacing that the cubic Hermite reads to rtol (s)
+N_LINEAR = L_HERMITE + 1
 
 
 @nb.njit(cache=True, inline="always")
@@ -824,13 +825,20 @@ def _linear(p):
         # cubic Hermite between knots errs by ~(omega h)^4 / 384 of the motion: keep it at rtol,
         # omega the fastest of the drive, the beam's own frequency and (overdamped) its fast decay
         omega = max(w, math.sqrt(w0sq), alpha + math.sqrt(max(alpha * alpha - w0sq, 0.0)))
-        h = min(p[P_HMAX], math.sqrt(math.sqrt(384.0 * p[P_RTOL])) / omega)
+        hermite = min(p[P_HMAX], math.sqrt(math.sqrt(384.0 * p[P_RTOL])) / omega)
+        # free flight is read between its knots in closed form: its spacing is the quadratures',
+        # whose three-point Gauss-Legendre sum errs by 3.2e-5 (omega h)^6 of an interval's
+        # integral (products of two motions at omega): kept at 5 % of rtol, and within a radian
+        # (a turning point of the beam is bracketed between two knots). The locked damper's
+        # knots are Hermite's: rests take its table and are read by Hermite.
+        h = hermite if row == 1 else min(math.exp(math.log(1500.0 * p[P_RTOL]) / 6.0), 1.0) / omega
         out[row, L_ALPHA] = alpha
         out[row, L_W0SQ] = w0sq
         out[row, L_XST] = -m * g / k
         out[row, L_PS] = ps
         out[row, L_PC] = pc
         out[row, L_H] = h
+        out[row, L_HERMITE] = hermite
         out[row, L_AF] = w * w * size
         out[row, L_JF] = w * w * w * size
         out[row, L_AH] = math.sqrt(w0sq + 4.0 * alpha * alpha)
@@ -1135,8 +1143,8 @@ def _free(p, lin, t, y, t_stop, h, wall, steps):
     xi''_hi over the step (the beam's jerk bounded as in ``_fly``; the grain's is zero). The
     overlap falls monotonically over a certified step, so its zero there (the release) is
     bracketed and located on the closed form. A step that halving cannot certify (a force that
-    may push again), or a phase of ``FREE_STEPS`` steps or a flight knot spacing (the dense
-    output's Hermite span), hands the motion back to the contact steps.
+    may push again), or a phase of ``FREE_STEPS`` steps or ``L_HERMITE`` (the phase is read by
+    Hermite between its two knots), hands the motion back to the contact steps.
 
     Returns (outcome, t, y, steps): 0 the release (y at the overlap's zero, its far side), 1
     handed back, 2 at t_stop; the quadratures advanced over the phase (base work and beam loss
@@ -1151,7 +1159,7 @@ def _free(p, lin, t, y, t_stop, h, wall, steps):
     a = _beam(lin, 0, w, s0, c0, xh, vh)[2]
     work, loss = y[4], y[5]
     xi_start = _overlap(sign, offset, x, xg)
-    limit = min(t_stop, t + lin[0, L_H])  # the phase's end at most: one knot spacing of flight
+    limit = min(t_stop, t + lin[0, L_HERMITE])  # the phase's end at most: a span Hermite reads
     outcome = 1
     for k in range(FREE_STEPS):
         xi, rate, curv = _overlap(sign, offset, x, xg), sign * (v - vg), sign * (a + p[P_G])

@@ -130,7 +130,8 @@ def _grazing_state(plant, height, overlap):
 @pytest.mark.parametrize("overlap", [1e-6, 1e-9, 1e-11])
 def test_a_graze_far_shorter_than_a_knot_spacing_is_found(overlap):
     """The apex pierces the ceiling by 1 um to 10 pm: a gap below zero for 0.9 ms to 3 us,
-    where a knot spacing is ~7 ms; the contact is found, at the parabola's analytic instant."""
+    where flight's knots are ~14 ms apart; the contact is found, at the parabola's analytic
+    instant."""
     plant = atpid.Plant()
     height = 0.1
     state, t_on, t_off = _grazing_state(plant, height, overlap)

@@ -290,3 +290,18 @@ def test_breaks_of_the_schedule_do_not_move_the_impacts(method):
     cut = atpid.simulate(plant, 0.02, breaks, 5.0, solver=solver)
     assert len(cut.impact_times) == len(plain.impact_times)
     np.testing.assert_allclose(cut.impact_times, plain.impact_times, rtol=0, atol=1e-7)
+
+
+@pytest.mark.parametrize("grain_mass, amplitude, height", [(0.1, 0.02, 0.3892), (0.3, 0.01, 0.08)])
+def test_every_turning_point_of_the_beam_is_found_between_the_spread_knots(grain_mass, amplitude, height):
+    """Flight's knots are spaced for its quadratures, not for its turning points: each sign
+    change of v_s on a grid 400 times finer than them is one turning point found, at its time
+    (also where the grain's chattering turns the beam within a period: case 2)."""
+    plant = atpid.Plant(grain_mass=grain_mass)
+    run = atpid.simulate(plant, amplitude, height, 50 / plant.resonance_hz)
+    t = np.linspace(run.t0, run.t_end, 1_000_001)
+    v = run.at(t)[:, 1]
+    change = np.flatnonzero(np.sign(v[1:]) != np.sign(v[:-1]))
+    times, _ = run.beam_extrema()
+    assert len(times) == len(change) > 100
+    assert np.all((t[change] <= times) & (times <= t[change + 1]))

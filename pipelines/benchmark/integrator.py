@@ -26,13 +26,14 @@ from pipelines.benchmark import median_time, section, table
 
 # the integrator before the closed form, as committed: the baseline "today's integrator"
 BEFORE = "ca636b1"
-# closed-form kernels before three of its changes, each a row beside this one's (under flight):
+# closed-form kernels before four of its changes, each a row beside this one's (under flight):
 # the gap's roots and the force's zero bisected; Dormand-Prince in the contact clock; the motion
-# after the force's zero stepped by Dormand-Prince
+# after the force's zero stepped by Dormand-Prince; flight's knots spaced for a Hermite reading
 BISECTED = "95269db"
 CLOCK_DP5 = "a87d1db"
 STEPPED_FREE = "4b2bb0f"
-FLIGHT_BEFORE = (BISECTED, CLOCK_DP5, STEPPED_FREE)
+HERMITE_KNOTS = "bcf640a"
+FLIGHT_BEFORE = (BISECTED, CLOCK_DP5, STEPPED_FREE, HERMITE_KNOTS)
 REPO = Path(__file__).resolve().parents[2]
 
 
@@ -406,7 +407,10 @@ def bench_integrator(args) -> str:
         f"{CLOCK_DP5} stepped each contact by adaptive Dormand-Prince in the contact clock: its row measures "
         "the DOP853 steps of one size that step it now, the force continued past its zero. The kernel at "
         f"{STEPPED_FREE} stepped the motion after the contact force's zero by Dormand-Prince: its row "
-        "measures that motion in closed form, to the release located on it. Each kernel row's "
+        "measures that motion in closed form, to the release located on it. The kernel at "
+        f"{HERMITE_KNOTS} stored flight's knots every (384 rtol)^(1/4)/omega, for the cubic Hermite that "
+        "read flight then: its row measures the knots spaced for the quadratures, now that the dense output "
+        "reads flight in closed form. Each kernel row's "
         "impacts and µs per impact are its own run's (in the chaotic case the kernels part after a few "
         "seconds).\n"
     )

@@ -1569,7 +1569,8 @@ def _span(kt, km, starts, lins, i):
     """Which closed form holds over the knot interval i: (its run's linear-motion table, the
     row), the row -1 where none does (a contact, a rest, a run of method DP5: the Hermite
     cubics). ``lins[k]`` is the table of the run whose knots begin at ``starts[k]``; a table
-    whose row is not closed (``L_CLOSED`` 0) reads that run's motions by Hermite too."""
+    whose row is not closed (``L_CLOSED`` 0) reads that run's motions by Hermite too. There is
+    a table at least, from knot 0 on (``Trajectory.forms``)."""
     k = np.searchsorted(starts, i, side="right") - 1
     mode = km[i]
     if k < 0 or kt[i + 1] <= kt[i] or not (mode == 0 or mode == LOCKED):
@@ -1579,14 +1580,13 @@ def _span(kt, km, starts, lins, i):
 
 
 @nb.njit(cache=True, inline="always")
-def _beam_in(kt, ky, kf, lin, row, i, s):
+def _beam_in(kt, ky, kf, lin, row, xh, vh, i, s):
     """x_s, v_s and d v_s / ds at the fraction s of the knot interval i: the closed form where
-    one holds (row >= 0), the Hermite cubics of the knots' values and slopes otherwise (x_s's
-    slopes the knots' v_s)."""
+    one holds (row >= 0; (xh, vh) the homogeneous part at the interval's first knot), the
+    Hermite cubics of the knots' values and slopes otherwise (x_s's slopes the knots' v_s)."""
     t0 = kt[i]
     hs = kt[i + 1] - t0
     if row >= 0:
-        xh, vh = _knot_homogeneous(lin, row, t0, ky[i])
         x, v, _, _, a = _flown(lin, row, t0, ky[i], xh, vh, t0 + s * hs)
         return x, v, a * hs
     x = _hermite(ky[i, 0], ky[i, 1], ky[i + 1, 0], ky[i + 1, 1], hs, s)
@@ -1657,11 +1657,12 @@ def beam_extrema(kt, ky, kf, km, starts, lins, t_from, t_to):
         if (v0 > 0.0) == (v1 > 0.0):
             continue
         k, row = _span(kt, km, starts, lins, i)
-        lin = lins[max(k, 0)] if lins.shape[0] > 0 else np.empty((2, N_LINEAR))
+        lin = lins[k]
+        xh, vh = _knot_homogeneous(lin, row, t0, ky[i]) if row >= 0 else (0.0, 0.0)
         lo, hi = 0.0, 1.0
         s = v0 / (v0 - v1)  # the chord's root, then Newton's steps, kept in the bracket
         for _ in range(60):
-            _, vm, slope = _beam_in(kt, ky, kf, lin, row, i, s)
+            _, vm, slope = _beam_in(kt, ky, kf, lin, row, xh, vh, i, s)
             if vm == 0.0:
                 break
             if (vm > 0.0) == (v0 > 0.0):
@@ -1676,7 +1677,7 @@ def beam_extrema(kt, ky, kf, km, starts, lins, t_from, t_to):
             if done:
                 break
         times[m] = t0 + s * (t1 - t0)
-        values[m] = _beam_in(kt, ky, kf, lin, row, i, s)[0]
+        values[m] = _beam_in(kt, ky, kf, lin, row, xh, vh, i, s)[0]
         m += 1
     return times[:m], values[:m]
 

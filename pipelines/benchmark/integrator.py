@@ -183,7 +183,7 @@ def _integrator_case(label, plant, amplitude, height, t_end, repeats, before, fl
     runs = {m: atpid.simulate(plant, amplitude, height, t_end, solver=s) for m, s in solvers.items()}  # warm-up
     fns = {m: (lambda s=s: atpid.simulate(plant, amplitude, height, t_end, solver=s)) for m, s in solvers.items()}
     # each kernel row's call: this code's under both methods, the kernel before (dp5's, under
-    # dp5) and the closed-form ones before three of its changes (``flights``, under flight)
+    # dp5) and the closed-form ones before four of its changes (``flights``, under flight)
     kernels = {f"kernel {m}": _kernel_call(complex_model.K, plant, amplitude, height, t_end, m) for m in METHODS}
     if before is not None:
         kernels[f"kernel at {BEFORE}"] = _kernel_call(before, plant, amplitude, height, t_end, "dp5")

@@ -218,7 +218,7 @@ def test_schedule_window_keeps_h_of_t():
 def test_the_dense_output_in_contact_is_the_cubic_hermite_of_the_knots(paper_plant, method):
     """Between knots in contact, and everywhere under dp5, the dense output is the cubic of the
     knots' values and slopes (in flight under method flight it is the closed form:
-    tests/model/test_dense.py)."""
+    tests/model/test_flight.py)."""
     run = atpid.simulate(paper_plant, **CASE_1, t_end=1.0, solver=atpid.SolverSettings(method=method))
     t, y, f, mode = run.knots_t, run.knots_y, run.knots_f, run.knots_mode
     step = np.diff(t) > 0

@@ -773,7 +773,8 @@ L_NODES = L_ROT + 2  # per node: 4 propagator entries, cos, sin
 L_W = L_NODES + 6 * 3  # the drive's angular frequency (rad/s)
 L_G = L_W + 1  # gravity (m/s^2)
 L_HERMITE = L_G + 1  # a knot spacing that the cubic Hermite reads to rtol (s)
-N_LINEAR = L_HERMITE + 1
+L_READ = L_HERMITE + 1  # 1: the dense output reads this motion in closed form (its knots are the closed form's)
+N_LINEAR = L_READ + 1
 
 
 @nb.njit(cache=True, inline="always")
@@ -843,6 +844,8 @@ def _linear(p):
         out[row, L_JF] = w * w * w * size
         out[row, L_AH] = math.sqrt(w0sq + 4.0 * alpha * alpha)
         out[row, L_CLOSED] = 1.0 if closed else 0.0
+        # a run of DP5 steps through flight: its knots are Dormand-Prince's, read by Hermite
+        out[row, L_READ] = 1.0 if closed and p[P_METHOD] == FLIGHT else 0.0
         out[row, L_W] = w
         out[row, L_G] = g
         out[row, L_JH] = math.sqrt(
@@ -1172,7 +1175,7 @@ def _free(p, lin, t, y, t_stop, h, wall, steps):
         # the step: past the release that a parabola of the overlap predicts, within the limit
         disc = rate * rate - 2.0 * curv * xi
         span = limit - t
-        if span <= 0.0:  # a knot spacing without the release (the dense output's span)
+        if span <= 0.0:  # L_HERMITE passed without the release (a span Hermite reads)
             break
         d = span if disc < 0.0 else min(span, 3.0 * xi / (-rate + math.sqrt(disc)))
         sure = False
@@ -1569,14 +1572,14 @@ def _span(kt, km, starts, lins, i):
     """Which closed form holds over the knot interval i: (its run's linear-motion table, the
     row), the row -1 where none does (a contact, a rest, a run of method DP5: the Hermite
     cubics). ``lins[k]`` is the table of the run whose knots begin at ``starts[k]``; a table
-    whose row is not closed (``L_CLOSED`` 0) reads that run's motions by Hermite too. There is
+    whose row is not read in closed form (``L_READ`` 0) reads that run's motions by Hermite too. There is
     a table at least, from knot 0 on (``Trajectory.forms``)."""
     k = np.searchsorted(starts, i, side="right") - 1
     mode = km[i]
     if k < 0 or kt[i + 1] <= kt[i] or not (mode == 0 or mode == LOCKED):
         return 0, -1
     row = 1 if mode == LOCKED else 0
-    return k, row if lins[k, row, L_CLOSED] > 0.0 else -1
+    return k, row if lins[k, row, L_READ] > 0.0 else -1
 
 
 @nb.njit(cache=True, inline="always")

@@ -316,10 +316,7 @@ def drive(plant: Plant, amplitude: float, frequency: float, solver: SolverSettin
     """A checked drive's ``Drive``."""
     speed = 2 * math.pi * frequency * closed_amplitude(plant, amplitude, frequency) if amplitude > 0 else 0.0
     packed = pack_parameters(plant, amplitude, frequency, solver, max(speed, 1e-3))
-    linear = K._linear(packed)
-    if solver.method == "dp5":  # its knots in flight are Dormand-Prince's: read by Hermite, as before
-        linear[:, K.L_CLOSED] = 0.0
-    return Drive(speed, packed, linear)
+    return Drive(speed, packed, K._linear(packed))
 
 
 def kernel_arguments(
@@ -331,11 +328,9 @@ def kernel_arguments(
     y0: np.ndarray,
     t0: float,
     t_end: float,
-    at: Drive | None = None,
+    at: Drive,
 ) -> KernelArguments:
-    """The arguments of ``K.integrate`` for a checked run (``at``: the drive's ``Drive``, if
-    known)."""
-    at = at or drive(plant, amplitude, frequency, solver)
+    """The arguments of ``K.integrate`` for a checked run at the drive ``at`` (``drive``)."""
     v_s, v_g = abs(float(y0[1])), abs(float(y0[3]))
     speed_scale = max(v_s, v_g, at.speed, 1e-3)
     p = at.packed.copy()

@@ -90,17 +90,21 @@ def _kernel_call(kernel, plant, amplitude, height, t_end, method, rtol=None):
     """The bare kernel call of ``simulate`` (its arguments as ``simulate`` packs them, the
     integration, no Trajectory): the like for like comparison with the kernel before, which
     reads the parameters it knows (its ``N_PARAMS``)."""
+    solver = (
+        atpid.SolverSettings(method=method)
+        if rtol is None
+        else atpid.SolverSettings(method=method, rtol=rtol, atol=rtol * 1e-3)
+    )
     args = complex_model.kernel_arguments(
         plant,
         amplitude,
         plant.resonance_hz,
         atpid.HeightSchedule.constant(height),
-        atpid.SolverSettings(method=method)
-        if rtol is None
-        else atpid.SolverSettings(method=method, rtol=rtol, atol=rtol * 1e-3),
+        solver,
         plant.rest_state(),
         0.0,
         float(t_end),
+        complex_model.drive(plant, amplitude, plant.resonance_hz, solver),
     )
     args = args._replace(p=args.p[: kernel.N_PARAMS])
     return lambda: kernel.integrate(*args)

@@ -6,10 +6,13 @@ h_opt(A, mu, g) for that plant; ``predict`` evaluates it vectorised; ``save`` / 
 it in a small versioned ``.npz`` file that records the plant's parameters, the domain, the
 code that made the map and the model's error on held-out points labelled by dense scans.
 
-Three kinds of model (chosen by measurement, ``reports/benchmark.md``, section "predictor"):
+Four kinds of model (chosen by measurement, ``reports/benchmark.md``, section "predictor"):
 
-- ``interpolation``: linear in (log A, mu, g) of log h_opt between the map's nodes (no
-  overshoot where the optimum jumps between branches); the shipped kind;
+- ``pchip``: a monotone cubic (PCHIP, Fritsch and Carlson) of log h_opt along each axis of
+  (log A, mu, g) in turn, through the map's nodes: smooth where the map is, and no overshoot
+  where the optimum jumps between branches (between two nodes it stays between their
+  values); the shipped kind;
+- ``interpolation``: linear in (log A, mu, g) of log h_opt between the map's nodes;
 - ``linear_law``: the paper's linear law h_opt = a(mu, g) A + b(mu, g), fitted at each (mu, g)
   node of the map and interpolated between nodes;
 - ``network``: a small neural network (3 -> 24 -> 24 -> 1, tanh), the paper's suggestion,
@@ -43,7 +46,8 @@ from atpid.files import write_atomically
 from atpid.model.plant import Plant
 
 FORMAT = 1  # the file's version; a file of another version is refused
-KINDS = ("interpolation", "linear_law", "network")
+KINDS = ("pchip", "interpolation", "linear_law", "network")
+GRID_KINDS = ("pchip", "interpolation")  # the map's nodes and their labels, as they are
 AXES = ("amplitude", "grain_mass", "gravity")
 # the plant's fields that its dynamics depend on beside the operating point's mu and g
 DYNAMICS = tuple(f.name for f in fields(Plant) if f.name not in ("grain_mass", "gravity", "max_height"))
@@ -57,8 +61,10 @@ def _finite_number(value: object) -> bool:
 
 # each kind's arrays: name -> shape, a letter standing for a length the file sets (n: amplitudes,
 # m: grain masses, k: gravities, h: hidden units); the axes must rise and have two nodes or more
+_GRID = {"log_amplitude": "n", "grain_mass": "m", "gravity": "k", "log_height": "nmk"}
 SHAPES = {
-    "interpolation": {"log_amplitude": "n", "grain_mass": "m", "gravity": "k", "log_height": "nmk"},
+    "pchip": _GRID,
+    "interpolation": _GRID,
     "linear_law": {"grain_mass": "m", "gravity": "k", "slope": "mk", "offset": "mk"},
     "network": {
         "w1": (3, "h"),
@@ -205,9 +211,7 @@ class HeightPredictor:
 
     # --- fitting ---------------------------------------------------------------------------
     @classmethod
-    def fit(
-        cls, table: pd.DataFrame, plant: Plant, *, kind: str = "interpolation", source: str = ""
-    ) -> HeightPredictor:
+    def fit(cls, table: pd.DataFrame, plant: Plant, *, kind: str = "pchip", source: str = "") -> HeightPredictor:
         """Fit on a design map's table (one ``ok`` row per (amplitude, grain_mass, gravity)
         with its ``h_opt``), for ``plant`` (its mu and g are the table's)."""
         if kind not in KINDS:
@@ -228,7 +232,7 @@ class HeightPredictor:
         if len(rows) < 8:
             raise ValueError(f"table: {len(rows)} ok rows, too few to fit a predictor (at least 8)")
         grid = _grid(rows)
-        fitted = {"interpolation": _fit_interpolation, "linear_law": _fit_linear_law, "network": _fit_network}[kind]
+        fitted = _fit_linear_law if kind == "linear_law" else _fit_network if kind == "network" else _fit_grid
         domain = {k: (float(rows[k].min()), float(rows[k].max())) for k in AXES}
         return cls(
             kind,
@@ -319,9 +323,10 @@ class HeightPredictor:
         predictor's, within the same bounds).
 
         Below A = 0.03 m the optimum jumps between branches from one map node to the next, and
-        an interpolation between them lies on neither. Only the ``interpolation`` kind keeps
-        its nodes' labels: the others have none to offer (an empty list)."""
-        if self.kind != "interpolation":
+        an interpolation between them lies on neither. Only the grid kinds (``pchip``,
+        ``interpolation``) keep their nodes' labels: the others have none to offer (an empty
+        list)."""
+        if self.kind not in GRID_KINDS:
             return []
         p = self.params
         log_a = math.log(amplitude)
@@ -353,9 +358,10 @@ class HeightPredictor:
 
     def _evaluate(self, log_a: np.ndarray, mu: np.ndarray, g: np.ndarray) -> np.ndarray:
         p = self.params
-        if self.kind == "interpolation":
+        if self.kind in GRID_KINDS:
             nodes = (p["log_amplitude"], p["grain_mass"], p["gravity"])
-            return np.exp(_multilinear(p["log_height"], nodes, (log_a, mu, g)))
+            along = _pchip if self.kind == "pchip" else _multilinear
+            return np.exp(along(p["log_height"], nodes, (log_a, mu, g)))
         if self.kind == "linear_law":
             nodes, at = (p["grain_mass"], p["gravity"]), (mu, g)
             return _multilinear(p["slope"], nodes, at) * np.exp(log_a) + _multilinear(p["offset"], nodes, at)
@@ -363,8 +369,12 @@ class HeightPredictor:
 
     def _evaluate_one(self, log_a: float, mu: float, g: float) -> float:
         """``_evaluate`` at one point, in plain Python where numpy's per-call overhead would
-        dominate (the same interpolation; ``predict`` of arrays agrees to rounding)."""
+        dominate (the same interpolation; ``predict`` of arrays agrees to rounding). ``pchip``
+        reads the same 4 x 4 x 4 nodes around the point."""
         p = self._lists
+        if self.kind == "pchip":
+            nodes = (p["log_amplitude"], p["grain_mass"], p["gravity"])
+            return math.exp(_pchip_one(p["log_height"], nodes, (log_a, mu, g)))
         if self.kind == "interpolation":
             nodes = (p["log_amplitude"], p["grain_mass"], p["gravity"])
             return math.exp(_multilinear_one(p["log_height"], nodes, (log_a, mu, g)))
@@ -570,7 +580,7 @@ def _grid(rows: pd.DataFrame) -> _Grid:
     return _Grid(log_a, axes[1], axes[2], values)
 
 
-def _fit_interpolation(grid: _Grid, rows: pd.DataFrame) -> dict[str, np.ndarray]:
+def _fit_grid(grid: _Grid, rows: pd.DataFrame) -> dict[str, np.ndarray]:
     return {
         "log_amplitude": grid.log_amplitude,
         "grain_mass": grid.grain_mass,
@@ -617,6 +627,119 @@ def _multilinear(values: np.ndarray, nodes: tuple[np.ndarray, ...], at: tuple[np
     optimum jumps); ten times faster per call than ``RegularGridInterpolator``."""
     index = [np.interp(x, axis, np.arange(len(axis))) for x, axis in zip(at, nodes, strict=True)]
     return map_coordinates(values, index, order=1, mode="nearest")
+
+
+def _pchip_slopes(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """PCHIP's derivatives at the nodes ``x`` (points, nodes) of ``y`` (points, ..., nodes):
+    at an inner node the weighted harmonic mean of the two chords' slopes, zero where they
+    differ in sign or one is flat; at an end the three-point formula, limited to keep the
+    chord's sign and three times its slope (Fritsch and Carlson; scipy's PchipInterpolator's
+    convention). Two nodes: the chord's slope at both."""
+    lead = (slice(None),) + (None,) * (y.ndim - 2)
+    h = np.diff(x, axis=-1)[lead]
+    m = np.diff(y, axis=-1) / h
+    if x.shape[-1] == 2:
+        return np.concatenate([m, m], axis=-1)
+    d = np.empty_like(y)
+    h0, h1, m0, m1 = h[..., :-1], h[..., 1:], m[..., :-1], m[..., 1:]
+    w1, w2 = 2 * h1 + h0, h1 + 2 * h0
+    same = np.sign(m0) * np.sign(m1) > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d[..., 1:-1] = np.where(same, (w1 + w2) / np.where(same, w1 / m0 + w2 / m1, 1.0), 0.0)
+    for end, (ha, hb, ma, mb) in (
+        (0, (h[..., 0], h[..., 1], m[..., 0], m[..., 1])),
+        (-1, (h[..., -1], h[..., -2], m[..., -1], m[..., -2])),
+    ):
+        e = ((2 * ha + hb) * ma - ha * mb) / (ha + hb)
+        e = np.where(np.sign(e) != np.sign(ma), 0.0, e)
+        d[..., end] = np.where((np.sign(ma) != np.sign(mb)) & (np.abs(e) > 3 * np.abs(ma)), 3 * ma, e)
+    return d
+
+
+def _pchip(values: np.ndarray, nodes: tuple[np.ndarray, ...], at: tuple[np.ndarray, ...]) -> np.ndarray:
+    """PCHIP on a 3-D rectilinear grid: a monotone cubic along the last axis, then along each
+    axis before it (scipy's RegularGridInterpolator(method="pchip"), to rounding). A cubic on
+    a cell needs the derivatives at its two nodes, which need one node more on each side: each
+    point reads the 4 nodes per axis around its cell (``_pchip_slopes`` on those is exact
+    there), so that a call costs the same on any size of map. Beyond the grid, the end node's
+    value (no extrapolation)."""
+    windows, cells = [], []
+    for axis, x in zip(nodes, at, strict=True):
+        n = len(axis)
+        cell = np.clip(np.searchsorted(axis, x, side="right") - 1, 0, n - 2)
+        start = np.clip(cell - 1, 0, max(n - 4, 0))
+        windows.append(start[:, None] + np.arange(min(n, 4)))
+        cells.append(cell - start)
+    a, m, g = windows
+    stencil = values[a[:, :, None, None], m[:, None, :, None], g[:, None, None, :]]  # (points, <=4, <=4, <=4)
+    for axis, x, window, c in reversed(list(zip(nodes, at, windows, cells, strict=True))):  # the last axis first
+        xw = axis[window]
+        d = _pchip_slopes(xw, stencil)
+        lead = (slice(None),) + (None,) * (stencil.ndim - 2)
+        row = np.arange(len(c))
+        x0, x1 = xw[row, c], xw[row, c + 1]
+        s = (np.clip(x, axis[0], axis[-1]) - x0) / (x1 - x0)
+        index = c.reshape(-1, *(1,) * (stencil.ndim - 1))
+
+        def node(array, k, index=index):
+            return np.take_along_axis(array, index + k, axis=-1)[..., 0]
+
+        stencil = _hermite(node(stencil, 0), node(d, 0), node(stencil, 1), node(d, 1), (x1 - x0)[lead], s[lead])
+    return stencil
+
+
+def _pchip_one(values: list, nodes: tuple[list, ...], at: tuple[float, ...]) -> float:
+    """``_pchip`` at one point, on nested lists: the same stencil and order, in plain Python."""
+    spans = []
+    for axis, x in zip(nodes, at, strict=True):
+        cell = _lower(axis, x)
+        start = min(max(cell - 1, 0), max(len(axis) - 4, 0))
+        spans.append((start, axis[start : start + 4], cell - start, min(max(x, axis[0]), axis[-1])))
+    (a0, xa, ca, a), (m0, xm, cm, m), (g0, xg, cg, g) = spans
+    plane = [
+        [_pchip_cell(xg, values[i][j][g0 : g0 + len(xg)], cg, g) for j in range(m0, m0 + len(xm))]
+        for i in range(a0, a0 + len(xa))
+    ]
+    return _pchip_cell(xa, [_pchip_cell(xm, row, cm, m) for row in plane], ca, a)
+
+
+def _pchip_cell(x: list, y: list, c: int, at: float) -> float:
+    """The monotone cubic through the window (x, y) of 2 to 4 nodes, at ``at`` in its cell c."""
+    h = x[c + 1] - x[c]
+    return _hermite(y[c], _pchip_node(x, y, c), y[c + 1], _pchip_node(x, y, c + 1), h, (at - x[c]) / h)
+
+
+def _pchip_node(x: list, y: list, k: int) -> float:
+    """``_pchip_slopes`` at node k of the window (x, y) alone."""
+    n = len(x)
+    if n == 2:
+        return (y[1] - y[0]) / (x[1] - x[0])
+    if 0 < k < n - 1:
+        h0, h1 = x[k] - x[k - 1], x[k + 1] - x[k]
+        m0, m1 = (y[k] - y[k - 1]) / h0, (y[k + 1] - y[k]) / h1
+        if _sign(m0) * _sign(m1) <= 0:
+            return 0.0
+        w1, w2 = 2 * h1 + h0, h1 + 2 * h0
+        return (w1 + w2) / (w1 / m0 + w2 / m1)
+    j = 1 if k == 0 else -1  # toward the inside
+    ha, hb = abs(x[k + j] - x[k]), abs(x[k + 2 * j] - x[k + j])
+    ma, mb = (y[k + j] - y[k]) / (x[k + j] - x[k]), (y[k + 2 * j] - y[k + j]) / (x[k + 2 * j] - x[k + j])
+    e = ((2 * ha + hb) * ma - ha * mb) / (ha + hb)
+    if _sign(e) != _sign(ma):
+        return 0.0
+    if _sign(ma) != _sign(mb) and abs(e) > 3 * abs(ma):
+        return 3 * ma
+    return e
+
+
+def _sign(v: float) -> int:
+    return (v > 0) - (v < 0)
+
+
+def _hermite(y0, d0, y1, d1, hs, s):
+    """The cubic Hermite interpolant of values y and slopes d at fraction s of a cell of width hs."""
+    s2, s3 = s * s, s * s * s
+    return (2 * s3 - 3 * s2 + 1) * y0 + (s3 - 2 * s2 + s) * hs * d0 + (3 * s2 - 2 * s3) * y1 + (s3 - s2) * hs * d1
 
 
 def _fit_linear_law(grid: _Grid, rows: pd.DataFrame) -> dict[str, np.ndarray]:

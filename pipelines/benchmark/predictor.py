@@ -15,7 +15,7 @@ from scipy.interpolate import RegularGridInterpolator
 import atpid
 from atpid.control.controllers import ControlSettings, make_controller
 from atpid.learned.labels import dense_label, evaluate, response_at
-from atpid.learned.predictor import KINDS, SHIPPED, HeightPredictor, _grid
+from atpid.learned.predictor import KINDS, SHIPPED, HeightPredictor, _grid, shipped_predictor
 from pipelines.benchmark import median_time, section, table
 from pipelines.benchmark.search import study_points
 from pipelines.engine.run import sweep
@@ -23,6 +23,7 @@ from pipelines.studies.train_predictor import HELDOUT, SEED, labels, map_labels,
 
 MAP = Path("data/sweeps/design_map")
 DEPENDENCY = {
+    "pchip": "numpy",
     "interpolation": "numpy + scipy (ndimage.map_coordinates)",
     "linear_law": "scipy (linear interpolation)",
     "network": "numpy + scipy (L-BFGS)",
@@ -34,8 +35,8 @@ SPLIT = 0.03  # m: below, the optimum jumps between branches from one map node t
 
 class SmoothGrid:
     """A smooth interpolation of the same grid, for comparison: scipy's RegularGridInterpolator
-    on (log A, mu, g) -> log h_opt with a cubic method (``pchip``: monotone cubic per axis;
-    ``cubic``: cubic splines). Not shipped: measured against the kinds atpid ships."""
+    on (log A, mu, g) -> log h_opt with cubic splines (``cubic``; the monotone cubic per axis
+    is the ``pchip`` kind's). Not shipped: measured against the kinds atpid ships."""
 
     def __init__(self, frame, method: str):
 
@@ -186,7 +187,8 @@ def bench_predictor(args) -> str:
     dense = map_labels(MAP, frame, plant)  # every node's dense scan, as the shipped predictor is fitted
     rows, fitted = [], {}
     held = None
-    for kind, fit_on in [*((k, dense) for k in KINDS), ("interpolation", frame)]:
+    ship = shipped_predictor().kind
+    for kind, fit_on in [*((k, dense) for k in KINDS), (ship, frame)]:
         name = kind if fit_on is dense else f"{kind} on the map's decisions (the labels before)"
         fit_s, predictor = median_time(lambda k=kind, t=fit_on: HeightPredictor.fit(t, plant, kind=k, source=source), 1)
         held = labels(MAP, predictor, plant, HELDOUT, SEED) if held is None else held
@@ -209,7 +211,7 @@ def bench_predictor(args) -> str:
                 DEPENDENCY[kind],
             ]
         )
-    for method in ("pchip", "cubic"):
+    for method in ("cubic",):
         fit_s, smooth = median_time(lambda m=method: SmoothGrid(dense, m), 1)
         s = evaluate(smooth, held, plant, n_jobs=2).figures()
         rows.append(
@@ -263,8 +265,8 @@ def bench_predictor(args) -> str:
         ]
     )
     regular = (held.amplitude >= SPLIT).to_numpy()
-    shipped_held = fitted["interpolation"].heldout
-    before_held = fitted["interpolation on the map's decisions (the labels before)"].heldout
+    shipped_held = fitted[ship].heldout
+    before_held = fitted[f"{ship} on the map's decisions (the labels before)"].heldout
     ship_ratio, ship_err = shipped_held.response_ratio, shipped_held.height_error_pct
 
     def split(ratio, err):
@@ -329,7 +331,7 @@ def bench_predictor(args) -> str:
                     ", ".join(f"{c:.1f}" for c in r["compute_ms"]),
                 ]
             )
-    shipped = atpid.learned.predictor.shipped_predictor()
+    shipped = shipped_predictor()
     return (
         "## The design map and the height predictor (issue: design maps and the learned predictor)\n\n"
         f"**The design map** (`+experiment=design_map`: 32 log-spaced A 0.0025-0.9 m x 20 μ 0.05-0.45 x g = 0, "
@@ -359,7 +361,7 @@ def bench_predictor(args) -> str:
         + "\n\n"
         f"The shipped predictor (`atpid/learned/predictors/paper.npz`, {SHIPPED.stat().st_size / 1024:.0f} "
         f"kB) is the `{shipped.kind}` kind; its file records: {shipped.recorded}.\n\n"
-        f"By amplitude: the shipped kind (dense labels) {split(ship_ratio, ship_err)}. The same interpolation "
+        f"By amplitude: the shipped kind (dense labels) {split(ship_ratio, ship_err)}. The same kind "
         f"on the map's decisions {split(before_held.response_ratio, before_held.height_error_pct)}. The default "
         f"decision itself {split(own_ratio.to_numpy(), own_err.to_numpy())}: a predictor of the map's decisions "
         "inherits their scatter where the optimum jumps between the cliff's edge and intermittent branches, and "

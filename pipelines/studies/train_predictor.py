@@ -198,7 +198,7 @@ def main(argv: list[str] | None = None) -> None:
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("sweep_dir", type=Path, help="the design map's folder, data/sweeps/<map>")
-    parser.add_argument("--kind", default="interpolation", choices=KINDS, help="the model (default: interpolation)")
+    parser.add_argument("--kind", default="pchip", choices=KINDS, help="the model (default: pchip)")
     parser.add_argument(
         "--heldout", type=int, default=HELDOUT, help=f"held-out points, 0 to {HELDOUT_MAX:,} (default {HELDOUT})"
     )

@@ -32,8 +32,51 @@ def test_a_fitted_predictor_reproduces_its_training_points(kind):
     predictor = HeightPredictor.fit(table, PAPER, kind=kind)
     h = predictor.predict(table.amplitude, table.grain_mass, table.gravity)
     error = np.abs(h - table.h_opt) / table.h_opt
-    # the linear law holds exactly, the interpolation reproduces its nodes, the network its fit
-    assert error.max() < {"linear_law": 1e-9, "interpolation": 0.01, "network": 0.03}[kind]
+    # the linear law holds exactly, the interpolations reproduce their nodes, the network its fit
+    assert error.max() < {"linear_law": 1e-9, "pchip": 1e-12, "interpolation": 1e-12, "network": 0.03}[kind]
+
+
+def test_the_pchip_kind_is_scipys_monotone_cubic_per_axis_from_a_local_stencil():
+    """On a rough grid (flats, sign changes, uneven nodes) the 4 x 4 x 4 stencil around each
+    point gives scipy's RegularGridInterpolator(method="pchip") on the whole grid, in arrays and
+    one point at a time alike; on 2 or 3 nodes an axis is linear or the 3-node cubic."""
+    from scipy.interpolate import PchipInterpolator, RegularGridInterpolator
+
+    from atpid.learned.predictor import _pchip, _pchip_one
+
+    rng = np.random.default_rng(7)
+    nodes = tuple(np.sort(rng.uniform(0.0, 3.0, n)) for n in (9, 6, 4))
+    values = np.minimum(rng.normal(size=(9, 6, 4)), 0.6)  # flat tops
+    at = tuple(rng.uniform(axis[0], axis[-1], 400) for axis in nodes)
+    full = RegularGridInterpolator(nodes, values, method="pchip")(np.column_stack(at))
+    assert np.abs(_pchip(values, nodes, at) - full).max() < 1e-12
+    lists = values.tolist(), tuple(axis.tolist() for axis in nodes)
+    one = [_pchip_one(*lists, tuple(float(x[i]) for x in at)) for i in range(40)]
+    assert one == pytest.approx(full[:40], abs=1e-12)
+    # an axis of 3 nodes: scipy's 1-D pchip along it, the others of one cell
+    x = np.array([0.0, 0.7, 2.0])
+    y = np.array([0.3, -0.2, 0.9])
+    grid = np.broadcast_to(y[:, None, None], (3, 2, 2)).copy()
+    t = np.linspace(0.0, 2.0, 50)
+    line = _pchip(grid, (x, np.array([0.0, 1.0]), np.array([0.0, 1.0])), (t, np.full(50, 0.4), np.full(50, 0.6)))
+    assert np.abs(line - PchipInterpolator(x, y)(t)).max() < 1e-12
+
+
+def test_where_the_map_jumps_the_pchip_kind_neither_overshoots_nor_leaves_its_cell():
+    """A monotone cubic per axis: across a jump between two branches (h = 3 A, then 6 A) the
+    prediction rises with A and stays within each cell's two node values; where a cell's
+    stencil lies on one branch it is that branch (pchip is exact on data linear in log A)."""
+    table = synthetic_map(lambda a, m, g: np.where(a < 0.05, 3.0, 6.0) * a)
+    predictor = HeightPredictor.fit(table, PAPER)
+    a = np.geomspace(0.0025, 0.9, 2000)
+    h = predictor.predict(a, 0.2, 3.71)  # mu and g on nodes: the amplitude's cubic alone
+    assert np.all(np.diff(h) > 0)
+    nodes = np.unique(table.amplitude)
+    at_nodes = predictor.predict(nodes, 0.2, 3.71)
+    cell = np.clip(np.searchsorted(nodes, a, side="right") - 1, 0, len(nodes) - 2)
+    assert np.all(h >= at_nodes[cell] * (1 - 1e-12)) and np.all(h <= at_nodes[cell + 1] * (1 + 1e-12))
+    assert np.allclose(h[a < 0.02] / a[a < 0.02], 3.0, rtol=1e-12)
+    assert np.allclose(h[a > 0.11] / a[a > 0.11], 6.0, rtol=1e-12)
 
 
 def test_the_interpolation_is_continuous_in_gravity_between_and_across_the_maps_levels():

@@ -1122,9 +1122,10 @@ KINK_SLACK = 1e-2
 
 
 @nb.njit(cache=True, inline="always")
-def _free_at(p, lin, t, s, c, xh, vh, xg, vg, tau):
-    """Free flight tau after t from the beam's homogeneous part (xh, vh) at phase (s, c) and
-    the grain at (xg, vg): (x_s, v_s, a_s, x_g, v_g, xh, vh, sin, cos) at t + tau."""
+def _free_at(p, lin, t, xh, vh, xg, vg, tau):
+    """Free flight tau after t from the beam's homogeneous part (xh, vh) and the grain at
+    (xg, vg) at t: (x_s, v_s, a_s, x_g, v_g, xh, vh, sin, cos) at t + tau (``_flown``'s
+    motion, with the homogeneous part and the phase it reaches)."""
     w, g = p[P_W], p[P_G]
     p11, p12, p21, p22 = _propagator(lin[0, L_ALPHA], lin[0, L_W0SQ], tau)
     xh1, vh1 = p11 * xh + p12 * vh, p21 * xh + p22 * vh
@@ -1190,7 +1191,7 @@ def _free(p, lin, t, y, t_stop, h, wall, steps):
         steps += 1
         if not sure:
             break
-        at = _free_at(p, lin, t, s0, c0, xh, vh, xg, vg, d)
+        at = _free_at(p, lin, t, xh, vh, xg, vg, d)
         g_hi = _overlap(sign, offset, at[0], at[3])
         if g_hi <= 0.0:  # the release is in the step: locate it
             lo, hi = 0.0, d
@@ -1203,12 +1204,12 @@ def _free(p, lin, t, y, t_stop, h, wall, steps):
                 if not lo < mid < hi:
                     mid = 0.5 * (lo + hi)
                 steps += 1
-                probe = _free_at(p, lin, t, s0, c0, xh, vh, xg, vg, mid)
+                probe = _free_at(p, lin, t, xh, vh, xg, vg, mid)
                 lo, g_lo, hi, g_hi, kept = _illinois(
                     lo, g_lo, hi, g_hi, kept, mid, _overlap(sign, offset, probe[0], probe[3])
                 )
             d = hi
-            at = _free_at(p, lin, t, s0, c0, xh, vh, xg, vg, d)
+            at = _free_at(p, lin, t, xh, vh, xg, vg, d)
             outcome = 0
         _, _, dw, dl, _ = _advance(p, lin, 0, s0, c0, xh, vh, d, False)
         work += dw

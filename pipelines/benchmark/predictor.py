@@ -35,14 +35,14 @@ SPLIT = 0.03  # m: below, the optimum jumps between branches from one map node t
 
 class SmoothGrid:
     """A smooth interpolation of the same grid, for comparison: scipy's RegularGridInterpolator
-    on (log A, mu, g) -> log h_opt with cubic splines (``cubic``; the monotone cubic per axis
-    is the ``pchip`` kind's). Not shipped: measured against the kinds atpid ships."""
+    on (log A, mu, g) -> log h_opt with cubic splines (the monotone cubic per axis is the
+    ``pchip`` kind's). Not shipped: measured against the kinds atpid ships."""
 
-    def __init__(self, frame, method: str):
+    kind = "smooth interpolation (cubic)"
 
+    def __init__(self, frame):
         g = _grid(frame[frame.status == "ok"])
-        self.kind = f"smooth interpolation ({method})"
-        self.rgi = RegularGridInterpolator((g.log_amplitude, g.grain_mass, g.gravity), g.log_height, method=method)
+        self.rgi = RegularGridInterpolator((g.log_amplitude, g.grain_mass, g.gravity), g.log_height, method="cubic")
 
     def predict(self, amplitude, grain_mass, gravity):
         a, m, g = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (amplitude, grain_mass, gravity)))
@@ -211,23 +211,22 @@ def bench_predictor(args) -> str:
                 DEPENDENCY[kind],
             ]
         )
-    for method in ("cubic",):
-        fit_s, smooth = median_time(lambda m=method: SmoothGrid(dense, m), 1)
-        s = evaluate(smooth, held, plant, n_jobs=2).figures()
-        rows.append(
-            [
-                smooth.kind,
-                f"{s['median_error_pct']:.2f}",
-                f"{s['p95_error_pct']:.2f}",
-                f"{s['max_error_pct']:.1f}",
-                f"{100 * s['within_3pct_response']:.1f} %",
-                f"{single_call_us(smooth, 200):.0f}",
-                f"{vectorised_per_s(smooth, 2_000):.3g}",
-                "(the grid's)",
-                f"{fit_s:.1f}",
-                "scipy",
-            ]
-        )
+    fit_s, smooth = median_time(lambda: SmoothGrid(dense), 1)
+    s = evaluate(smooth, held, plant, n_jobs=2).figures()
+    rows.append(
+        [
+            smooth.kind,
+            f"{s['median_error_pct']:.2f}",
+            f"{s['p95_error_pct']:.2f}",
+            f"{s['max_error_pct']:.1f}",
+            f"{100 * s['within_3pct_response']:.1f} %",
+            f"{single_call_us(smooth, 200):.0f}",
+            f"{vectorised_per_s(smooth, 2_000):.3g}",
+            "(the grid's)",
+            f"{fit_s:.1f}",
+            "scipy",
+        ]
+    )
     pca_err = 100 * np.abs(held.h_pca - held.h_dense) / held.h_dense
     rows.append(
         [

@@ -931,14 +931,24 @@ def _knot_homogeneous(lin, row, t0, y0):
 
 
 @nb.njit(cache=True, inline="always")
+def _beam_after(lin, row, t, tau, xh, vh):
+    """The beam of a linear motion at t, its homogeneous part (xh, vh) tau before t, in closed
+    form: (x, v, a, the homogeneous part at t, sin wt, cos wt)."""
+    w = lin[row, L_W]
+    p11, p12, p21, p22 = _propagator(lin[row, L_ALPHA], lin[row, L_W0SQ], tau)
+    xh1, vh1 = p11 * xh + p12 * vh, p21 * xh + p22 * vh
+    s1, c1 = math.sin(w * t), math.cos(w * t)
+    x, v, a = _beam(lin, row, w, s1, c1, xh1, vh1)
+    return x, v, a, xh1, vh1, s1, c1
+
+
+@nb.njit(cache=True, inline="always")
 def _flown(lin, row, t0, y0, xh, vh, t):
     """The state (x_s, v_s, x_g, v_g) and the beam's acceleration at t of the linear motion
     (row 0 free flight, 1 the locked damper) through the knot (t0, y0), whose beam has the
     homogeneous part (xh, vh) there (``_knot_homogeneous``), in closed form."""
-    w = lin[row, L_W]
     tau = t - t0
-    p11, p12, p21, p22 = _propagator(lin[row, L_ALPHA], lin[row, L_W0SQ], tau)
-    x, v, a = _beam(lin, row, w, math.sin(w * t), math.cos(w * t), p11 * xh + p12 * vh, p21 * xh + p22 * vh)
+    x, v, a, _, _, _, _ = _beam_after(lin, row, t, tau, xh, vh)
     if row == 1:  # the grain moves with the beam
         return x, v, y0[2] + (x - y0[0]), v, a
     g = lin[row, L_G]
@@ -1122,15 +1132,12 @@ KINK_SLACK = 1e-2
 
 
 @nb.njit(cache=True, inline="always")
-def _free_at(p, lin, t, xh, vh, xg, vg, tau):
+def _free_at(lin, t, xh, vh, xg, vg, tau):
     """Free flight tau after t from the beam's homogeneous part (xh, vh) and the grain at
     (xg, vg) at t: (x_s, v_s, a_s, x_g, v_g, xh, vh, sin, cos) at t + tau (``_flown``'s
     motion, with the homogeneous part and the phase it reaches)."""
-    w, g = p[P_W], p[P_G]
-    p11, p12, p21, p22 = _propagator(lin[0, L_ALPHA], lin[0, L_W0SQ], tau)
-    xh1, vh1 = p11 * xh + p12 * vh, p21 * xh + p22 * vh
-    s1, c1 = math.sin(w * (t + tau)), math.cos(w * (t + tau))
-    x, v, a = _beam(lin, 0, w, s1, c1, xh1, vh1)
+    x, v, a, xh1, vh1, s1, c1 = _beam_after(lin, 0, t + tau, tau, xh, vh)
+    g = lin[0, L_G]
     return x, v, a, xg + vg * tau - 0.5 * g * tau * tau, vg - g * tau, xh1, vh1, s1, c1
 
 
@@ -1191,7 +1198,7 @@ def _free(p, lin, t, y, t_stop, h, wall, steps):
         steps += 1
         if not sure:
             break
-        at = _free_at(p, lin, t, xh, vh, xg, vg, d)
+        at = _free_at(lin, t, xh, vh, xg, vg, d)
         g_hi = _overlap(sign, offset, at[0], at[3])
         if g_hi <= 0.0:  # the release is in the step: locate it
             lo, hi = 0.0, d
@@ -1204,12 +1211,12 @@ def _free(p, lin, t, y, t_stop, h, wall, steps):
                 if not lo < mid < hi:
                     mid = 0.5 * (lo + hi)
                 steps += 1
-                probe = _free_at(p, lin, t, xh, vh, xg, vg, mid)
+                probe = _free_at(lin, t, xh, vh, xg, vg, mid)
                 lo, g_lo, hi, g_hi, kept = _illinois(
                     lo, g_lo, hi, g_hi, kept, mid, _overlap(sign, offset, probe[0], probe[3])
                 )
             d = hi
-            at = _free_at(p, lin, t, xh, vh, xg, vg, d)
+            at = _free_at(lin, t, xh, vh, xg, vg, d)
             outcome = 0
         _, _, dw, dl, _ = _advance(p, lin, 0, s0, c0, xh, vh, d, False)
         work += dw
@@ -1573,8 +1580,8 @@ def _span(kt, km, starts, lins, i):
     """Which closed form holds over the knot interval i: (its run's linear-motion table, the
     row), the row -1 where none does (a contact, a rest, a run of method DP5: the Hermite
     cubics). ``lins[k]`` is the table of the run whose knots begin at ``starts[k]``; a table
-    whose row is not read in closed form (``L_READ`` 0) reads that run's motions by Hermite too. There is
-    a table at least, from knot 0 on (``Trajectory.forms``)."""
+    whose row is not read in closed form (``L_READ`` 0) reads that run's motions by Hermite
+    too. There is a table at least, from knot 0 on (``Trajectory.forms``)."""
     k = np.searchsorted(starts, i, side="right") - 1
     mode = km[i]
     if k < 0 or kt[i + 1] <= kt[i] or not (mode == 0 or mode == LOCKED):

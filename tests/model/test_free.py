@@ -29,7 +29,7 @@ def _overlap_and_grip(p, lin, t, y, wall, h, tau):
     sign, offset = K._wall_frame(wall, p, h)
     xi, grip = np.empty(len(tau)), np.empty(len(tau))
     for j, d in enumerate(tau):
-        at = K._free_at(p, lin, t, xh, vh, y[2], y[3], d)
+        at = K._free_at(lin, t, xh, vh, y[2], y[3], d)
         xi[j] = K._overlap(sign, offset, at[0], at[3])
         grip[j] = p[K.P_KC] * max(xi[j], 0.0) ** 1.25 + p[K.P_CC] * sign * (at[1] - at[4])
     return xi, grip

@@ -232,7 +232,7 @@ class HeightPredictor:
         if len(rows) < 8:
             raise ValueError(f"table: {len(rows)} ok rows, too few to fit a predictor (at least 8)")
         grid = _grid(rows)
-        fitted = _fit_linear_law if kind == "linear_law" else _fit_network if kind == "network" else _fit_grid
+        fitted = _FITTERS[kind]
         domain = {k: (float(rows[k].min()), float(rows[k].max())) for k in AXES}
         return cls(
             kind,
@@ -800,6 +800,10 @@ def _fit_network(grid: _Grid, rows: pd.DataFrame) -> dict[str, np.ndarray]:
     theta = minimize(loss, theta0, jac=True, method="L-BFGS-B", options={"maxiter": 4000, "gtol": 1e-10}).x
     w1, b1, w2, b2, w3, b3 = unpack(theta)
     return dict(w1=w1, b1=b1, w2=w2, b2=b2, w3=w3, b3=b3, x_mean=x_mean, x_std=x_std, y=np.array([y_mean, y_std]))
+
+
+# how each of KINDS is fitted: both grid kinds keep the map's nodes and their labels
+_FITTERS = {"pchip": _fit_grid, "interpolation": _fit_grid, "linear_law": _fit_linear_law, "network": _fit_network}
 
 
 def _network(p: dict[str, np.ndarray], x: np.ndarray) -> np.ndarray:

@@ -31,6 +31,7 @@ import math
 
 import numba as nb
 import numpy as np
+from numba.np.unsafe.ndarray import to_fixed_tuple
 from scipy.integrate._ivp import dop853_coefficients as _dop853
 
 # Mode bits.
@@ -591,7 +592,7 @@ def _find_kink(wall, y0, f0, y1, f1, hs, p, h, two_r):
     return _root(True, wall, y0, f0, y1, f1, hs, 0.0, 1.0, p, h, 0.0, two_r, 1.0, 1e-13)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _height(bt, bh, t):
     """Ceiling height of the piecewise-linear schedule at t and its right-hand slope."""
     n = bt.shape[0]
@@ -604,7 +605,7 @@ def _height(bt, bh, t):
     return bh[n - 1], 0.0
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _next_break(bt, t):
     for k in range(bt.shape[0]):
         if bt[k] > t:
@@ -635,15 +636,13 @@ def _grow(kt, ky, kf, km):
 
 @nb.njit(cache=True, inline="always")
 def _store(kt, ky, kf, km, n, t, y, f, mode):
-    """Append a knot (growing the buffers when full); returns the buffers. Inlined: a call
-    that passes and returns the four arrays cost ~190 ns, more than a Dormand-Prince step."""
-    if n == kt.shape[0]:
-        kt, ky, kf, km = _grow(kt, ky, kf, km)
+    """Write knot n (the buffers have room: ``_grow`` them first when n is their size).
+    Inlined, and returning nothing: a call that passes and returns the four arrays cost ~190 ns,
+    and a store that returns them rebinds all four, counting their references, at every knot."""
     kt[n] = t
     ky[n, 0], ky[n, 1], ky[n, 2], ky[n, 3] = y[0], y[1], y[2], y[3]
     kf[n, 0], kf[n, 1], kf[n, 2], kf[n, 3] = f[0], f[1], f[2], f[3]
     km[n] = mode
-    return kt, ky, kf, km
 
 
 @nb.njit(cache=True)
@@ -775,6 +774,7 @@ L_G = L_W + 1  # gravity (m/s^2)
 L_HERMITE = L_G + 1  # a knot spacing that the cubic Hermite reads to rtol (s)
 L_READ = L_HERMITE + 1  # 1: the dense output reads this motion in closed form (its knots are the closed form's)
 N_LINEAR = L_READ + 1
+N_TABLE = 2 * N_LINEAR  # the flat table: row 0 free flight, row 1 (from N_LINEAR) the locked damper
 
 
 @nb.njit(cache=True, inline="always")
@@ -807,9 +807,10 @@ def _propagator(alpha, w0sq, tau):
 @nb.njit(cache=True)
 def _linear(p):
     """The linear motions' constants (flight, locked): forced response, bounds, propagators."""
-    out = np.empty((2, N_LINEAR))
+    out = np.empty(N_TABLE)
     w, amp, k, cs, g = p[P_W], p[P_A], p[P_KS], p[P_CS], p[P_G]
     for row in range(2):
+        o = row * N_LINEAR  # the row's offset in the flat table
         m = p[P_MS] if row == 0 else p[P_MS] + p[P_MG]
         alpha = 0.5 * cs / m
         w0sq = k / m
@@ -833,32 +834,32 @@ def _linear(p):
         # (a turning point of the beam is bracketed between two knots). The locked damper's
         # knots are Hermite's: rests take its table and are read by Hermite.
         h = hermite if row == 1 else min(math.exp(math.log(1500.0 * p[P_RTOL]) / 6.0), 1.0) / omega
-        out[row, L_ALPHA] = alpha
-        out[row, L_W0SQ] = w0sq
-        out[row, L_XST] = -m * g / k
-        out[row, L_PS] = ps
-        out[row, L_PC] = pc
-        out[row, L_H] = h
-        out[row, L_HERMITE] = hermite
-        out[row, L_AF] = w * w * size
-        out[row, L_JF] = w * w * w * size
-        out[row, L_AH] = math.sqrt(w0sq + 4.0 * alpha * alpha)
-        out[row, L_CLOSED] = 1.0 if closed else 0.0
+        out[o + L_ALPHA] = alpha
+        out[o + L_W0SQ] = w0sq
+        out[o + L_XST] = -m * g / k
+        out[o + L_PS] = ps
+        out[o + L_PC] = pc
+        out[o + L_H] = h
+        out[o + L_HERMITE] = hermite
+        out[o + L_AF] = w * w * size
+        out[o + L_JF] = w * w * w * size
+        out[o + L_AH] = math.sqrt(w0sq + 4.0 * alpha * alpha)
+        out[o + L_CLOSED] = 1.0 if closed else 0.0
         # a run of DP5 steps through flight: its knots are Dormand-Prince's, read by Hermite
-        out[row, L_READ] = 1.0 if closed and p[P_METHOD] == FLIGHT else 0.0
-        out[row, L_W] = w
-        out[row, L_G] = g
-        out[row, L_JH] = math.sqrt(
+        out[o + L_READ] = 1.0 if closed and p[P_METHOD] == FLIGHT else 0.0
+        out[o + L_W] = w
+        out[o + L_G] = g
+        out[o + L_JH] = math.sqrt(
             4.0 * alpha * alpha * w0sq + (4.0 * alpha * alpha - w0sq) * (4.0 * alpha * alpha - w0sq)
         )
         p11, p12, p21, p22 = _propagator(alpha, w0sq, h)
-        out[row, L_PHI], out[row, L_PHI + 1], out[row, L_PHI + 2], out[row, L_PHI + 3] = p11, p12, p21, p22
-        out[row, L_ROT], out[row, L_ROT + 1] = math.cos(w * h), math.sin(w * h)
+        out[o + L_PHI], out[o + L_PHI + 1], out[o + L_PHI + 2], out[o + L_PHI + 3] = p11, p12, p21, p22
+        out[o + L_ROT], out[o + L_ROT + 1] = math.cos(w * h), math.sin(w * h)
         for j in range(3):
             q = L_NODES + 6 * j
             p11, p12, p21, p22 = _propagator(alpha, w0sq, _GL_X[j] * h)
-            out[row, q], out[row, q + 1], out[row, q + 2], out[row, q + 3] = p11, p12, p21, p22
-            out[row, q + 4], out[row, q + 5] = math.cos(w * _GL_X[j] * h), math.sin(w * _GL_X[j] * h)
+            out[o + q], out[o + q + 1], out[o + q + 2], out[o + q + 3] = p11, p12, p21, p22
+            out[o + q + 4], out[o + q + 5] = math.cos(w * _GL_X[j] * h), math.sin(w * _GL_X[j] * h)
     return out
 
 
@@ -866,10 +867,10 @@ def _linear(p):
 def _beam(lin, row, w, s, c, xh, vh):
     """Beam position, velocity and acceleration from the forced response at phase (s, c) =
     (sin wt, cos wt) and the homogeneous part (xh, vh)."""
-    ps, pc = lin[row, L_PS], lin[row, L_PC]
-    x = lin[row, L_XST] + ps * s + pc * c + xh
+    ps, pc = lin[row * N_LINEAR + L_PS], lin[row * N_LINEAR + L_PC]
+    x = lin[row * N_LINEAR + L_XST] + ps * s + pc * c + xh
     v = w * (ps * c - pc * s) + vh
-    a = -w * w * (ps * s + pc * c) - lin[row, L_W0SQ] * xh - 2.0 * lin[row, L_ALPHA] * vh
+    a = -w * w * (ps * s + pc * c) - lin[row * N_LINEAR + L_W0SQ] * xh - 2.0 * lin[row * N_LINEAR + L_ALPHA] * vh
     return x, v, a
 
 
@@ -877,15 +878,15 @@ def _beam(lin, row, w, s, c, xh, vh):
 def _homogeneous(lin, row, w, s, c, x, v):
     """The beam's homogeneous part (xh, vh) of its state (x, v) at phase (s, c) = (sin wt,
     cos wt): the state less the forced response (``_beam``'s inverse)."""
-    ps, pc = lin[row, L_PS], lin[row, L_PC]
-    return x - (lin[row, L_XST] + ps * s + pc * c), v - w * (ps * c - pc * s)
+    ps, pc = lin[row * N_LINEAR + L_PS], lin[row * N_LINEAR + L_PC]
+    return x - (lin[row * N_LINEAR + L_XST] + ps * s + pc * c), v - w * (ps * c - pc * s)
 
 
 @nb.njit(cache=True, inline="always")
 def _jerk_bound(lin, row, norm):
     """A bound of the beam's jerk along a linear motion whose homogeneous part has the energy
     norm ``norm`` = sqrt(w0^2 x_h^2 + v_h^2) (which never grows), with a margin for rounding."""
-    return (lin[row, L_JF] + lin[row, L_JH] * norm) * (1.0 + 1e-9) + 1e-300
+    return (lin[row * N_LINEAR + L_JF] + lin[row * N_LINEAR + L_JH] * norm) * (1.0 + 1e-9) + 1e-300
 
 
 @nb.njit(cache=True, inline="always")
@@ -895,15 +896,20 @@ def _advance(p, lin, row, s0, c0, xh, vh, dt, full):
     the closed-form motion: the integrands are the same as ``_rhs``'s), and the beam spring
     and damper's impulse."""
     w, amp, k, cs = p[P_W], p[P_A], p[P_KS], p[P_CS]
-    alpha, w0sq = lin[row, L_ALPHA], lin[row, L_W0SQ]
+    alpha, w0sq = lin[row * N_LINEAR + L_ALPHA], lin[row * N_LINEAR + L_W0SQ]
     work = 0.0
     loss = 0.0
     push = 0.0
     for j in range(3):
         if full:
             q = L_NODES + 6 * j
-            p11, p12, p21, p22 = lin[row, q], lin[row, q + 1], lin[row, q + 2], lin[row, q + 3]
-            cr, sr = lin[row, q + 4], lin[row, q + 5]
+            p11, p12, p21, p22 = (
+                lin[row * N_LINEAR + q],
+                lin[row * N_LINEAR + q + 1],
+                lin[row * N_LINEAR + q + 2],
+                lin[row * N_LINEAR + q + 3],
+            )
+            cr, sr = lin[row * N_LINEAR + q + 4], lin[row * N_LINEAR + q + 5]
         else:
             p11, p12, p21, p22 = _propagator(alpha, w0sq, _GL_X[j] * dt)
             cr, sr = math.cos(w * _GL_X[j] * dt), math.sin(w * _GL_X[j] * dt)
@@ -917,7 +923,12 @@ def _advance(p, lin, row, s0, c0, xh, vh, dt, full):
         loss += _GL_W[j] * cs * slip * slip
         push += _GL_W[j] * f_sd
     if full:
-        p11, p12, p21, p22 = lin[row, L_PHI], lin[row, L_PHI + 1], lin[row, L_PHI + 2], lin[row, L_PHI + 3]
+        p11, p12, p21, p22 = (
+            lin[row * N_LINEAR + L_PHI],
+            lin[row * N_LINEAR + L_PHI + 1],
+            lin[row * N_LINEAR + L_PHI + 2],
+            lin[row * N_LINEAR + L_PHI + 3],
+        )
     else:
         p11, p12, p21, p22 = _propagator(alpha, w0sq, dt)
     return p11 * xh + p12 * vh, p21 * xh + p22 * vh, work * dt, loss * dt, push * dt
@@ -926,7 +937,7 @@ def _advance(p, lin, row, s0, c0, xh, vh, dt, full):
 @nb.njit(cache=True, inline="always")
 def _knot_homogeneous(lin, row, t0, y0):
     """The beam's homogeneous part (xh, vh) at the knot (t0, y0) of a linear motion."""
-    w = lin[row, L_W]
+    w = lin[row * N_LINEAR + L_W]
     return _homogeneous(lin, row, w, math.sin(w * t0), math.cos(w * t0), y0[0], y0[1])
 
 
@@ -934,8 +945,8 @@ def _knot_homogeneous(lin, row, t0, y0):
 def _beam_after(lin, row, t, tau, xh, vh):
     """The beam of a linear motion at t, its homogeneous part (xh, vh) tau before t, in closed
     form: (x, v, a, the homogeneous part at t, sin wt, cos wt)."""
-    w = lin[row, L_W]
-    p11, p12, p21, p22 = _propagator(lin[row, L_ALPHA], lin[row, L_W0SQ], tau)
+    w = lin[row * N_LINEAR + L_W]
+    p11, p12, p21, p22 = _propagator(lin[row * N_LINEAR + L_ALPHA], lin[row * N_LINEAR + L_W0SQ], tau)
     xh1, vh1 = p11 * xh + p12 * vh, p21 * xh + p22 * vh
     s1, c1 = math.sin(w * t), math.cos(w * t)
     x, v, a = _beam(lin, row, w, s1, c1, xh1, vh1)
@@ -951,7 +962,7 @@ def _flown(lin, row, t0, y0, xh, vh, t):
     x, v, a, _, _, _, _ = _beam_after(lin, row, t, tau, xh, vh)
     if row == 1:  # the grain moves with the beam
         return x, v, y0[2] + (x - y0[0]), v, a
-    g = lin[row, L_G]
+    g = lin[row * N_LINEAR + L_G]
     return x, v, y0[2] + y0[3] * tau - 0.5 * g * tau * tau, y0[3] - g * tau, a
 
 
@@ -1006,7 +1017,7 @@ def _safe(gap, rate, curv, bound_a, bound_j, span):
     return span
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _touch(p, lin, t, s, c, xh, vh, xg, vg, dt, bound_a, bound_j, h_at_t, hdot):
     """The first instant in [0, dt] after t at which a wall's gap closes to ``TOUCH`` (free
     flight from the beam's homogeneous part (xh, vh), phase (s, c) = (sin wt, cos wt), and the
@@ -1015,7 +1026,7 @@ def _touch(p, lin, t, s, c, xh, vh, xg, vg, dt, bound_a, bound_j, h_at_t, hdot):
     Safe advance (``_safe``): each step goes only as far as a lower bound of every gap stays
     positive, so no step passes a zero of a gap, and a graze however short is found."""
     w, g, two_r = p[P_W], p[P_G], p[P_2R]
-    alpha, w0sq = lin[0, L_ALPHA], lin[0, L_W0SQ]
+    alpha, w0sq = lin[L_ALPHA], lin[L_W0SQ]
     tau = 0.0
     xs_h, vs_h = xh, vh
     evals = 0
@@ -1061,8 +1072,8 @@ def _fly(p, lin, t, y, mode, t_stop, h_at_t, hdot, kt, ky, kf, km, n, steps, max
     s0 = math.sin(w * t)
     c0 = math.cos(w * t)
     xh, vh = _homogeneous(lin, row, w, s0, c0, y[0], y[1])
-    norm = math.sqrt(lin[row, L_W0SQ] * xh * xh + vh * vh)  # never grows along the flight
-    bound_a = (abs(g) + lin[row, L_AF] + lin[row, L_AH] * norm) * (1.0 + 1e-9) + 1e-300
+    norm = math.sqrt(lin[row * N_LINEAR + L_W0SQ] * xh * xh + vh * vh)  # never grows along the flight
+    bound_a = (abs(g) + lin[row * N_LINEAR + L_AF] + lin[row * N_LINEAR + L_AH] * norm) * (1.0 + 1e-9) + 1e-300
     bound_j = _jerk_bound(lin, row, norm)
     x, v, xg, vg = y[0], y[1], y[2], y[3]
     work, loss = y[4], y[5]
@@ -1070,7 +1081,7 @@ def _fly(p, lin, t, y, mode, t_stop, h_at_t, hdot, kt, ky, kf, km, n, steps, max
     f = (v, a, vg, a if locked else -g, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # the derivative at each step end
     status = OK
     wall = -1
-    h = lin[row, L_H]
+    h = lin[row * N_LINEAR + L_H]
     t_ramp = t  # the ceiling is at h_at_t + hdot (t - t_ramp)
     while True:
         steps += 1
@@ -1095,7 +1106,10 @@ def _fly(p, lin, t, y, mode, t_stop, h_at_t, hdot, kt, ky, kf, km, n, steps, max
             loss += dl
         t = t_stop if last else t + dt
         if full:  # a knot spacing on: the phase turns by the tabled angle
-            s0, c0 = s0 * lin[row, L_ROT] + c0 * lin[row, L_ROT + 1], c0 * lin[row, L_ROT] - s0 * lin[row, L_ROT + 1]
+            s0, c0 = (
+                s0 * lin[row * N_LINEAR + L_ROT] + c0 * lin[row * N_LINEAR + L_ROT + 1],
+                c0 * lin[row * N_LINEAR + L_ROT] - s0 * lin[row * N_LINEAR + L_ROT + 1],
+            )
         else:
             s0 = math.sin(w * t)
             c0 = math.cos(w * t)
@@ -1114,7 +1128,9 @@ def _fly(p, lin, t, y, mode, t_stop, h_at_t, hdot, kt, ky, kf, km, n, steps, max
         f = (v, a, vg, a if locked else -g, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         if wall >= 0 or last:
             break
-        kt, ky, kf, km = _store(kt, ky, kf, km, n, t, y, f, mode)
+        if n == kt.shape[0]:
+            kt, ky, kf, km = _grow(kt, ky, kf, km)
+        _store(kt, ky, kf, km, n, t, y, f, mode)
         n += 1
     return status, t, y, f, wall, kt, ky, kf, km, n, steps
 
@@ -1137,7 +1153,7 @@ def _free_at(lin, t, xh, vh, xg, vg, tau):
     (xg, vg) at t: (x_s, v_s, a_s, x_g, v_g, xh, vh, sin, cos) at t + tau (``_flown``'s
     motion, with the homogeneous part and the phase it reaches)."""
     x, v, a, xh1, vh1, s1, c1 = _beam_after(lin, 0, t + tau, tau, xh, vh)
-    g = lin[0, L_G]
+    g = lin[L_G]
     return x, v, a, xg + vg * tau - 0.5 * g * tau * tau, vg - g * tau, xh1, vh1, s1, c1
 
 
@@ -1164,13 +1180,13 @@ def _free(p, lin, t, y, t_stop, h, wall, steps):
     w, kc, cc = p[P_W], p[P_KC], p[P_CC]
     s0, c0 = y[8], y[9]  # exact at a knot
     xh, vh = _homogeneous(lin, 0, w, s0, c0, y[0], y[1])
-    norm = math.sqrt(lin[0, L_W0SQ] * xh * xh + vh * vh)  # never grows in free flight
+    norm = math.sqrt(lin[L_W0SQ] * xh * xh + vh * vh)  # never grows in free flight
     jerk = _jerk_bound(lin, 0, norm)
     x, v, xg, vg = y[0], y[1], y[2], y[3]
     a = _beam(lin, 0, w, s0, c0, xh, vh)[2]
     work, loss = y[4], y[5]
     xi_start = _overlap(sign, offset, x, xg)
-    limit = min(t_stop, t + lin[0, L_HERMITE])  # the phase's end at most: a span Hermite reads
+    limit = min(t_stop, t + lin[L_HERMITE])  # the phase's end at most: a span Hermite reads
     outcome = 1
     for k in range(FREE_STEPS):
         xi, rate, curv = _overlap(sign, offset, x, xg), sign * (v - vg), sign * (a + p[P_G])
@@ -1263,14 +1279,14 @@ def _rest(p, lin, t, y, t_stop, h, wall, kt, ky, kf, km, n, steps, max_steps):
         if steps > max_steps:
             status = STEP_LIMIT
             break
-        dt = min(lin[1, L_H], REST_STEP / pace)
+        dt = min(lin[N_LINEAR + L_H], REST_STEP / pace)
         last = _reaches(t, dt, t_stop)
         if last:
             dt = t_stop - t
         s0, c0 = y[8], y[9]  # exact at a knot
         xh, vh = _homogeneous(lin, 1, w, s0, c0, y[0], y[1])
         xi0, rate = _overlap(sign, offset, y[0], y[2]), sign * (y[1] - y[3])
-        xh, vh, dw, dl, push = _advance(p, lin, 1, s0, c0, xh, vh, dt, not last and dt == lin[1, L_H])
+        xh, vh, dw, dl, push = _advance(p, lin, 1, s0, c0, xh, vh, dt, not last and dt == lin[N_LINEAR + L_H])
         t = t_stop if last else t + dt
         s0, c0 = math.sin(w * t), math.cos(w * t)
         x, v, _ = _beam(lin, 1, w, s0, c0, xh, vh)
@@ -1288,7 +1304,9 @@ def _rest(p, lin, t, y, t_stop, h, wall, kt, ky, kf, km, n, steps, max_steps):
         if last:  # (the caller stores t_stop's knot)
             break
         f = _rhs(t, y, mode, p, h, 0.0, t)
-        kt, ky, kf, km = _store(kt, ky, kf, km, n, t, y, f, mode)
+        if n == kt.shape[0]:
+            kt, ky, kf, km = _grow(kt, ky, kf, km)
+        _store(kt, ky, kf, km, n, t, y, f, mode)
         n += 1
         if ended:
             break
@@ -1296,13 +1314,17 @@ def _rest(p, lin, t, y, t_stop, h, wall, kt, ky, kf, km, n, steps, max_steps):
 
 
 @nb.njit(cache=True, nogil=True)
-def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, capacity):
+def integrate(p_in, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, capacity):
     """Integrate from t_start to t_end.
 
     Returns (status, t, y, mode, h, knots_t, knots_y, knots_f, knots_mode, impacts, attempts):
     knots are the accepted step ends (duplicated where the derivative jumps), with state and
     derivative for Hermite dense output; impacts one row per contact onset.
     """
+    # The parameters and the linear motions' table as tuples: an array handed to a helper has its
+    # references counted (atomically), and that took 27 % of case 1's kernel time in a profile
+    # (perf); a tuple is a value. The same bits.
+    p = to_fixed_tuple(p_in, N_PARAMS)
     t = t_start
     y = _phase(
         p,
@@ -1322,7 +1344,7 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
     flight = p[P_METHOD] == FLIGHT
     rests = flight and p[P_REST] > 0.0
     rest_switch = False  # the step loop left a rest, or found one
-    lin = _linear(p)
+    lin = to_fixed_tuple(_linear(p), N_TABLE)
     n = 0
     steps = 0
     status = OK
@@ -1356,7 +1378,9 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
         rest_switch = False
         t_piece = t  # the height is h_now + hdot (t - t_piece) until the next knot
         f0 = _rhs(t, y, mode, p, h_now, hdot, t_piece)
-        kt, ky, kf, km = _store(kt, ky, kf, km, n, t, y, f0, mode)
+        if n == kt.shape[0]:
+            kt, ky, kf, km = _grow(kt, ky, kf, km)
+        _store(kt, ky, kf, km, n, t, y, f0, mode)
         n += 1
         if t >= t_end:
             break
@@ -1367,7 +1391,7 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
             x = _clock_x(t_on, t)
             f0 = _madd(_ZERO, _dt_dx(x), f0)
         event_wall = -1
-        fly = flight and (mode == 0 or mode & LOCKED) and lin[1 if mode & LOCKED else 0, L_CLOSED] > 0.0
+        fly = flight and (mode == 0 or mode & LOCKED) and lin[(N_LINEAR if mode & LOCKED else 0) + L_CLOSED] > 0.0
         if mode & REST:  # in the closed form (a rest begins only where it holds), to a knot
             status, t, y, rest_switch, kt, ky, kf, km, n, steps = _rest(
                 p, lin, t, y, t_stop, h_now, _wall_of(mode), kt, ky, kf, km, n, steps, max_steps
@@ -1438,7 +1462,7 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                     hs = hx
                     f_t = f1
                     one_wall = mode == FLOOR or mode == CEILING
-                    if rests and not last and hdot == 0.0 and one_wall and lin[1, L_CLOSED] > 0.0:
+                    if rests and not last and hdot == 0.0 and one_wall and lin[N_LINEAR + L_CLOSED] > 0.0:
                         wall = _wall_of(mode)
                         slow, xi, rate, wc, _ = _slaved(y, p, wall)
                         sign, offset = _wall_frame(wall, p, h_now)
@@ -1447,14 +1471,18 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                             and abs(xi - _overlap(sign, offset, y[0], y[2])) <= REST_SCALE * xi
                             and abs(rate - sign * (y[1] - y[3])) <= REST_SCALE * wc * xi
                         ):  # a rest begins: the overlap's fast motion has died out
-                            kt, ky, kf, km = _store(kt, ky, kf, km, n, t, y, f_t, mode)
+                            if n == kt.shape[0]:
+                                kt, ky, kf, km = _grow(kt, ky, kf, km)
+                            _store(kt, ky, kf, km, n, t, y, f_t, mode)
                             n += 1
                             y = _rested(t, y, mode | REST, p, h_now, xi, rate)
                             rest_switch = True
                             break
                 if last:
                     break
-                kt, ky, kf, km = _store(kt, ky, kf, km, n, t, y, f_t, mode)
+                if n == kt.shape[0]:
+                    kt, ky, kf, km = _grow(kt, ky, kf, km)
+                _store(kt, ky, kf, km, n, t, y, f_t, mode)
                 n += 1
                 continue
             if kink_s < event_s:  # the force has fallen to zero: a knot there, then time again
@@ -1473,9 +1501,11 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                 y = _phase(p, t, y1)
                 f0 = _rhs(t, y, mode, p, h_now, hdot, t_piece)
                 kinked = True  # once a contact: the rest is left to the step control
-                kt, ky, kf, km = _store(kt, ky, kf, km, n, t, y, f0, mode)
+                if n == kt.shape[0]:
+                    kt, ky, kf, km = _grow(kt, ky, kf, km)
+                _store(kt, ky, kf, km, n, t, y, f0, mode)
                 n += 1
-                if lin[0, L_CLOSED] == 0.0:
+                if lin[L_CLOSED] == 0.0:
                     continue
                 wall = _wall_of(mode)
                 outcome, t_ev, y1, steps = _free(p, lin, t, y, t_stop, h_now, wall, steps)
@@ -1489,7 +1519,9 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
                 if outcome == 2:  # at t_stop (the outer loop stores its knot)
                     break
                 if t_ev > kt[n - 1]:  # handed back: the contact steps go on from a knot
-                    kt, ky, kf, km = _store(kt, ky, kf, km, n, t, y, f0, mode)
+                    if n == kt.shape[0]:
+                        kt, ky, kf, km = _grow(kt, ky, kf, km)
+                    _store(kt, ky, kf, km, n, t, y, f0, mode)
                     n += 1
                 continue
             # Re-take the step up to the event.
@@ -1509,7 +1541,9 @@ def integrate(p, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, c
             break
         if event_wall >= 0:  # switch the wall's contact state at t_ev
             kinked = False
-            kt, ky, kf, km = _store(kt, ky, kf, km, n, t_ev, y1, f1, mode)
+            if n == kt.shape[0]:
+                kt, ky, kf, km = _grow(kt, ky, kf, km)
+            _store(kt, ky, kf, km, n, t_ev, y1, f1, mode)
             n += 1
             e_before = _energy(t_ev, y1, mode, p, h_ev)
             bit = FLOOR if event_wall == 0 else CEILING
@@ -1587,7 +1621,7 @@ def _span(kt, km, starts, lins, i):
     if k < 0 or kt[i + 1] <= kt[i] or not (mode == 0 or mode == LOCKED):
         return 0, -1
     row = 1 if mode == LOCKED else 0
-    return k, row if lins[k, row, L_READ] > 0.0 else -1
+    return k, row if lins[k, row * N_LINEAR + L_READ] > 0.0 else -1
 
 
 @nb.njit(cache=True, inline="always")

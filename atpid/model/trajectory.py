@@ -34,7 +34,7 @@ class Status(enum.Enum):
 _STATUS_OF_CODE = {K.OK: Status.OK, K.STEP_LIMIT: Status.STEP_LIMIT, K.NON_FINITE: Status.NON_FINITE}
 _WALLS = np.array(["floor", "ceiling"])
 # no closed form anywhere: every knot interval read by Hermite
-_HERMITE = (np.zeros(1, np.int64), np.zeros((1, 2, K.N_LINEAR)))
+_HERMITE = (np.zeros(1, np.int64), np.zeros((1, K.N_TABLE)))
 
 
 def wall_velocity(raw: np.ndarray) -> np.ndarray:

@@ -46,7 +46,7 @@ from atpid.files import write_atomically
 from atpid.model.plant import Plant
 
 FORMAT = 1  # the file's version; a file of another version is refused
-KINDS = ("pchip", "interpolation", "linear_law", "network")
+# KINDS, the models a predictor can be: the names of their fitters (``_FITTERS``, below)
 GRID_KINDS = ("pchip", "interpolation")  # the map's nodes and their labels, as they are
 AXES = ("amplitude", "grain_mass", "gravity")
 # the plant's fields that its dynamics depend on beside the operating point's mu and g
@@ -802,8 +802,9 @@ def _fit_network(grid: _Grid, rows: pd.DataFrame) -> dict[str, np.ndarray]:
     return dict(w1=w1, b1=b1, w2=w2, b2=b2, w3=w3, b3=b3, x_mean=x_mean, x_std=x_std, y=np.array([y_mean, y_std]))
 
 
-# how each of KINDS is fitted: both grid kinds keep the map's nodes and their labels
+# each kind's fitter, and so the kinds: both grid kinds keep the map's nodes and their labels
 _FITTERS = {"pchip": _fit_grid, "interpolation": _fit_grid, "linear_law": _fit_linear_law, "network": _fit_network}
+KINDS = tuple(_FITTERS)
 
 
 def _network(p: dict[str, np.ndarray], x: np.ndarray) -> np.ndarray:

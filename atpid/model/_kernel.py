@@ -68,6 +68,7 @@ OK = 0
 STEP_LIMIT = 1
 NON_FINITE = 2
 STEP_TOO_SMALL = 3
+FULL = 4  # the knot buffers are full: ``integrate`` runs again with larger ones (never returned)
 
 # Parameter vector layout.
 (
@@ -592,7 +593,7 @@ def _find_kink(wall, y0, f0, y1, f1, hs, p, h, two_r):
     return _root(True, wall, y0, f0, y1, f1, hs, 0.0, 1.0, p, h, 0.0, two_r, 1.0, 1e-13)
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def _height(bt, bh, t):
     """Ceiling height of the piecewise-linear schedule at t and its right-hand slope."""
     n = bt.shape[0]
@@ -605,7 +606,7 @@ def _height(bt, bh, t):
     return bh[n - 1], 0.0
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def _next_break(bt, t):
     for k in range(bt.shape[0]):
         if bt[k] > t:
@@ -622,27 +623,33 @@ def _contact_step(p, speed):
     return p[P_CONTACT_FRAC] * t_c
 
 
-@nb.njit(cache=True)
-def _grow(kt, ky, kf, km):
-    """The knot buffers at twice their size."""
-    n = kt.shape[0]
-    kt2, ky2, kf2, km2 = np.empty(2 * n), np.empty((2 * n, 4)), np.empty((2 * n, 4)), np.empty(2 * n, np.int64)
-    kt2[:n] = kt
-    ky2[:n] = ky
-    kf2[:n] = kf
-    km2[:n] = km
-    return kt2, ky2, kf2, km2
-
-
 @nb.njit(cache=True, inline="always")
 def _store(kt, ky, kf, km, n, t, y, f, mode):
-    """Write knot n (the buffers have room: ``_grow`` them first when n is their size).
-    Inlined, and returning nothing: a call that passes and returns the four arrays cost ~190 ns,
-    and a store that returns them rebinds all four, counting their references, at every knot."""
+    """Write knot n (the buffers have room: ``_budget`` checked it). Inlined, and returning
+    nothing: a call that passes and returns the four arrays cost ~190 ns, and a store that
+    returns them rebinds all four, counting their references, at every knot."""
     kt[n] = t
     ky[n, 0], ky[n, 1], ky[n, 2], ky[n, 3] = y[0], y[1], y[2], y[3]
     kf[n, 0], kf[n, 1], kf[n, 2], kf[n, 3] = f[0], f[1], f[2], f[3]
     km[n] = mode
+
+
+# Knots one iteration of any of the kernel's loops may store, with the event's knot that its
+# caller stores after it. The buffers are never grown in a run: a buffer that may be rebound in
+# a loop has its references counted at every pass (four buffers at every knot were 13 % of
+# case 1's kernel call), so a run that fills them stops (FULL) and runs again with larger ones.
+ROOM = 2
+
+
+@nb.njit(cache=True, inline="always")
+def _budget(steps, max_steps, n, capacity):
+    """The status a loop's next iteration runs under: STEP_LIMIT past ``max_steps`` attempted
+    steps, FULL when the knot buffers (of ``capacity``) lack ``ROOM`` past knot n, else OK."""
+    if steps > max_steps:
+        return STEP_LIMIT
+    if n + ROOM > capacity:
+        return FULL
+    return OK
 
 
 @nb.njit(cache=True)
@@ -778,6 +785,12 @@ N_TABLE = 2 * N_LINEAR  # the flat table: row 0 free flight, row 1 (from N_LINEA
 
 
 @nb.njit(cache=True, inline="always")
+def _entry(lin, row, col):
+    """Entry ``col`` of the linear motions' table's row ``row`` (0 free flight, 1 the locked damper)."""
+    return lin[row * N_LINEAR + col]
+
+
+@nb.njit(cache=True, inline="always")
 def _propagator(alpha, w0sq, tau):
     """exp(M tau) of x'' + 2 alpha x' + w0^2 x = 0 for (x, v): any damping, under or over."""
     d = w0sq - alpha * alpha
@@ -864,13 +877,19 @@ def _linear(p):
 
 
 @nb.njit(cache=True, inline="always")
+def _tabled(lin, row, q):
+    """The propagator (p11, p12, p21, p22) tabled in a row from entry q on."""
+    return _entry(lin, row, q), _entry(lin, row, q + 1), _entry(lin, row, q + 2), _entry(lin, row, q + 3)
+
+
+@nb.njit(cache=True, inline="always")
 def _beam(lin, row, w, s, c, xh, vh):
     """Beam position, velocity and acceleration from the forced response at phase (s, c) =
     (sin wt, cos wt) and the homogeneous part (xh, vh)."""
-    ps, pc = lin[row * N_LINEAR + L_PS], lin[row * N_LINEAR + L_PC]
-    x = lin[row * N_LINEAR + L_XST] + ps * s + pc * c + xh
+    ps, pc = _entry(lin, row, L_PS), _entry(lin, row, L_PC)
+    x = _entry(lin, row, L_XST) + ps * s + pc * c + xh
     v = w * (ps * c - pc * s) + vh
-    a = -w * w * (ps * s + pc * c) - lin[row * N_LINEAR + L_W0SQ] * xh - 2.0 * lin[row * N_LINEAR + L_ALPHA] * vh
+    a = -w * w * (ps * s + pc * c) - _entry(lin, row, L_W0SQ) * xh - 2.0 * _entry(lin, row, L_ALPHA) * vh
     return x, v, a
 
 
@@ -878,15 +897,15 @@ def _beam(lin, row, w, s, c, xh, vh):
 def _homogeneous(lin, row, w, s, c, x, v):
     """The beam's homogeneous part (xh, vh) of its state (x, v) at phase (s, c) = (sin wt,
     cos wt): the state less the forced response (``_beam``'s inverse)."""
-    ps, pc = lin[row * N_LINEAR + L_PS], lin[row * N_LINEAR + L_PC]
-    return x - (lin[row * N_LINEAR + L_XST] + ps * s + pc * c), v - w * (ps * c - pc * s)
+    ps, pc = _entry(lin, row, L_PS), _entry(lin, row, L_PC)
+    return x - (_entry(lin, row, L_XST) + ps * s + pc * c), v - w * (ps * c - pc * s)
 
 
 @nb.njit(cache=True, inline="always")
 def _jerk_bound(lin, row, norm):
     """A bound of the beam's jerk along a linear motion whose homogeneous part has the energy
     norm ``norm`` = sqrt(w0^2 x_h^2 + v_h^2) (which never grows), with a margin for rounding."""
-    return (lin[row * N_LINEAR + L_JF] + lin[row * N_LINEAR + L_JH] * norm) * (1.0 + 1e-9) + 1e-300
+    return (_entry(lin, row, L_JF) + _entry(lin, row, L_JH) * norm) * (1.0 + 1e-9) + 1e-300
 
 
 @nb.njit(cache=True, inline="always")
@@ -896,20 +915,15 @@ def _advance(p, lin, row, s0, c0, xh, vh, dt, full):
     the closed-form motion: the integrands are the same as ``_rhs``'s), and the beam spring
     and damper's impulse."""
     w, amp, k, cs = p[P_W], p[P_A], p[P_KS], p[P_CS]
-    alpha, w0sq = lin[row * N_LINEAR + L_ALPHA], lin[row * N_LINEAR + L_W0SQ]
+    alpha, w0sq = _entry(lin, row, L_ALPHA), _entry(lin, row, L_W0SQ)
     work = 0.0
     loss = 0.0
     push = 0.0
     for j in range(3):
         if full:
             q = L_NODES + 6 * j
-            p11, p12, p21, p22 = (
-                lin[row * N_LINEAR + q],
-                lin[row * N_LINEAR + q + 1],
-                lin[row * N_LINEAR + q + 2],
-                lin[row * N_LINEAR + q + 3],
-            )
-            cr, sr = lin[row * N_LINEAR + q + 4], lin[row * N_LINEAR + q + 5]
+            p11, p12, p21, p22 = _tabled(lin, row, q)
+            cr, sr = _entry(lin, row, q + 4), _entry(lin, row, q + 5)
         else:
             p11, p12, p21, p22 = _propagator(alpha, w0sq, _GL_X[j] * dt)
             cr, sr = math.cos(w * _GL_X[j] * dt), math.sin(w * _GL_X[j] * dt)
@@ -923,12 +937,7 @@ def _advance(p, lin, row, s0, c0, xh, vh, dt, full):
         loss += _GL_W[j] * cs * slip * slip
         push += _GL_W[j] * f_sd
     if full:
-        p11, p12, p21, p22 = (
-            lin[row * N_LINEAR + L_PHI],
-            lin[row * N_LINEAR + L_PHI + 1],
-            lin[row * N_LINEAR + L_PHI + 2],
-            lin[row * N_LINEAR + L_PHI + 3],
-        )
+        p11, p12, p21, p22 = _tabled(lin, row, L_PHI)
     else:
         p11, p12, p21, p22 = _propagator(alpha, w0sq, dt)
     return p11 * xh + p12 * vh, p21 * xh + p22 * vh, work * dt, loss * dt, push * dt
@@ -937,7 +946,7 @@ def _advance(p, lin, row, s0, c0, xh, vh, dt, full):
 @nb.njit(cache=True, inline="always")
 def _knot_homogeneous(lin, row, t0, y0):
     """The beam's homogeneous part (xh, vh) at the knot (t0, y0) of a linear motion."""
-    w = lin[row * N_LINEAR + L_W]
+    w = _entry(lin, row, L_W)
     return _homogeneous(lin, row, w, math.sin(w * t0), math.cos(w * t0), y0[0], y0[1])
 
 
@@ -945,8 +954,8 @@ def _knot_homogeneous(lin, row, t0, y0):
 def _beam_after(lin, row, t, tau, xh, vh):
     """The beam of a linear motion at t, its homogeneous part (xh, vh) tau before t, in closed
     form: (x, v, a, the homogeneous part at t, sin wt, cos wt)."""
-    w = lin[row * N_LINEAR + L_W]
-    p11, p12, p21, p22 = _propagator(lin[row * N_LINEAR + L_ALPHA], lin[row * N_LINEAR + L_W0SQ], tau)
+    w = _entry(lin, row, L_W)
+    p11, p12, p21, p22 = _propagator(_entry(lin, row, L_ALPHA), _entry(lin, row, L_W0SQ), tau)
     xh1, vh1 = p11 * xh + p12 * vh, p21 * xh + p22 * vh
     s1, c1 = math.sin(w * t), math.cos(w * t)
     x, v, a = _beam(lin, row, w, s1, c1, xh1, vh1)
@@ -962,7 +971,7 @@ def _flown(lin, row, t0, y0, xh, vh, t):
     x, v, a, _, _, _, _ = _beam_after(lin, row, t, tau, xh, vh)
     if row == 1:  # the grain moves with the beam
         return x, v, y0[2] + (x - y0[0]), v, a
-    g = lin[row * N_LINEAR + L_G]
+    g = _entry(lin, row, L_G)
     return x, v, y0[2] + y0[3] * tau - 0.5 * g * tau * tau, y0[3] - g * tau, a
 
 
@@ -1017,7 +1026,7 @@ def _safe(gap, rate, curv, bound_a, bound_j, span):
     return span
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def _touch(p, lin, t, s, c, xh, vh, xg, vg, dt, bound_a, bound_j, h_at_t, hdot):
     """The first instant in [0, dt] after t at which a wall's gap closes to ``TOUCH`` (free
     flight from the beam's homogeneous part (xh, vh), phase (s, c) = (sin wt, cos wt), and the
@@ -1064,16 +1073,16 @@ def _fly(p, lin, t, y, mode, t_stop, h_at_t, hdot, kt, ky, kf, km, n, steps, max
     """Free flight (mode 0) or the locked damper (mode LOCKED) in closed form from t until the
     first contact onset or t_stop, storing a knot every ``L_H`` (the exact state there).
 
-    Returns (status, t, y, f, wall, knot buffers, n, steps): wall >= 0 is the wall whose gap
-    closed at t (not yet snapped to zero, its knot not yet stored); -1 at t_stop."""
+    Returns (status, t, y, f, wall, n, steps): wall >= 0 is the wall whose gap closed at t (not
+    yet snapped to zero, its knot not yet stored); -1 at t_stop."""
     locked = (mode & LOCKED) != 0
     row = 1 if locked else 0
     w, g = p[P_W], p[P_G]
     s0 = math.sin(w * t)
     c0 = math.cos(w * t)
     xh, vh = _homogeneous(lin, row, w, s0, c0, y[0], y[1])
-    norm = math.sqrt(lin[row * N_LINEAR + L_W0SQ] * xh * xh + vh * vh)  # never grows along the flight
-    bound_a = (abs(g) + lin[row * N_LINEAR + L_AF] + lin[row * N_LINEAR + L_AH] * norm) * (1.0 + 1e-9) + 1e-300
+    norm = math.sqrt(_entry(lin, row, L_W0SQ) * xh * xh + vh * vh)  # never grows along the flight
+    bound_a = (abs(g) + _entry(lin, row, L_AF) + _entry(lin, row, L_AH) * norm) * (1.0 + 1e-9) + 1e-300
     bound_j = _jerk_bound(lin, row, norm)
     x, v, xg, vg = y[0], y[1], y[2], y[3]
     work, loss = y[4], y[5]
@@ -1081,12 +1090,12 @@ def _fly(p, lin, t, y, mode, t_stop, h_at_t, hdot, kt, ky, kf, km, n, steps, max
     f = (v, a, vg, a if locked else -g, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # the derivative at each step end
     status = OK
     wall = -1
-    h = lin[row * N_LINEAR + L_H]
+    h = _entry(lin, row, L_H)
     t_ramp = t  # the ceiling is at h_at_t + hdot (t - t_ramp)
     while True:
         steps += 1
-        if steps > max_steps:
-            status = STEP_LIMIT
+        status = _budget(steps, max_steps, n, kt.shape[0])
+        if status != OK:
             break
         dt = h
         last = _reaches(t, dt, t_stop)
@@ -1106,10 +1115,8 @@ def _fly(p, lin, t, y, mode, t_stop, h_at_t, hdot, kt, ky, kf, km, n, steps, max
             loss += dl
         t = t_stop if last else t + dt
         if full:  # a knot spacing on: the phase turns by the tabled angle
-            s0, c0 = (
-                s0 * lin[row * N_LINEAR + L_ROT] + c0 * lin[row * N_LINEAR + L_ROT + 1],
-                c0 * lin[row * N_LINEAR + L_ROT] - s0 * lin[row * N_LINEAR + L_ROT + 1],
-            )
+            cr, sr = _entry(lin, row, L_ROT), _entry(lin, row, L_ROT + 1)
+            s0, c0 = s0 * cr + c0 * sr, c0 * cr - s0 * sr
         else:
             s0 = math.sin(w * t)
             c0 = math.cos(w * t)
@@ -1128,11 +1135,9 @@ def _fly(p, lin, t, y, mode, t_stop, h_at_t, hdot, kt, ky, kf, km, n, steps, max
         f = (v, a, vg, a if locked else -g, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         if wall >= 0 or last:
             break
-        if n == kt.shape[0]:
-            kt, ky, kf, km = _grow(kt, ky, kf, km)
         _store(kt, ky, kf, km, n, t, y, f, mode)
         n += 1
-    return status, t, y, f, wall, kt, ky, kf, km, n, steps
+    return status, t, y, f, wall, n, steps
 
 
 # --- after a contact's force has fallen to zero --------------------------------------------
@@ -1264,7 +1269,7 @@ def _rest(p, lin, t, y, t_stop, h, wall, kt, ky, kf, km, n, steps, max_steps):
     of the contact force: the grain's share of the beam spring and damper's force (its impulse
     from ``_advance``) less the elastic part.
 
-    Returns (status, t, y, ended, knot buffers, n, steps)."""
+    Returns (status, t, y, ended, n, steps)."""
     mode = (FLOOR if wall == 0 else CEILING) | REST
     sign, offset = _wall_frame(wall, p, h)
     w, kc = p[P_W], p[P_KC]
@@ -1276,17 +1281,17 @@ def _rest(p, lin, t, y, t_stop, h, wall, kt, ky, kf, km, n, steps, max_steps):
     pace = _slaved(y, p, wall)[4]
     while True:
         steps += 1
-        if steps > max_steps:
-            status = STEP_LIMIT
+        status = _budget(steps, max_steps, n, kt.shape[0])
+        if status != OK:
             break
-        dt = min(lin[N_LINEAR + L_H], REST_STEP / pace)
+        dt = min(_entry(lin, 1, L_H), REST_STEP / pace)
         last = _reaches(t, dt, t_stop)
         if last:
             dt = t_stop - t
         s0, c0 = y[8], y[9]  # exact at a knot
         xh, vh = _homogeneous(lin, 1, w, s0, c0, y[0], y[1])
         xi0, rate = _overlap(sign, offset, y[0], y[2]), sign * (y[1] - y[3])
-        xh, vh, dw, dl, push = _advance(p, lin, 1, s0, c0, xh, vh, dt, not last and dt == lin[N_LINEAR + L_H])
+        xh, vh, dw, dl, push = _advance(p, lin, 1, s0, c0, xh, vh, dt, not last and dt == _entry(lin, 1, L_H))
         t = t_stop if last else t + dt
         s0, c0 = math.sin(w * t), math.cos(w * t)
         x, v, _ = _beam(lin, 1, w, s0, c0, xh, vh)
@@ -1304,23 +1309,33 @@ def _rest(p, lin, t, y, t_stop, h, wall, kt, ky, kf, km, n, steps, max_steps):
         if last:  # (the caller stores t_stop's knot)
             break
         f = _rhs(t, y, mode, p, h, 0.0, t)
-        if n == kt.shape[0]:
-            kt, ky, kf, km = _grow(kt, ky, kf, km)
         _store(kt, ky, kf, km, n, t, y, f, mode)
         n += 1
         if ended:
             break
-    return status, t, y, ended, kt, ky, kf, km, n, steps
+    return status, t, y, ended, n, steps
 
 
 @nb.njit(cache=True, nogil=True)
 def integrate(p_in, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, capacity):
-    """Integrate from t_start to t_end.
+    """Integrate from t_start to t_end, in knot buffers of ``capacity`` first.
 
     Returns (status, t, y, mode, h, knots_t, knots_y, knots_f, knots_mode, impacts, attempts):
     knots are the accepted step ends (duplicated where the derivative jumps), with state and
-    derivative for Hermite dense output; impacts one row per contact onset.
+    derivative for Hermite dense output; impacts one row per contact onset. A run that fills
+    its buffers runs again from the start in buffers four times the size: the same run, as the
+    buffers' size enters no decision of the integration.
     """
+    while True:
+        out = _integrate(p_in, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, capacity)
+        if out[0] != FULL:
+            return out
+        capacity *= 4
+
+
+@nb.njit(cache=True, nogil=True)
+def _integrate(p_in, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps, capacity):
+    """``integrate`` in buffers of ``capacity``, stopping with FULL when they are full."""
     # The parameters and the linear motions' table as tuples: an array handed to a helper has its
     # references counted (atomically), and that took 27 % of case 1's kernel time in a profile
     # (perf); a tuple is a value. The same bits.
@@ -1376,10 +1391,11 @@ def integrate(p_in, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps
         elif rest_switch:  # the step loop found a rest
             mode |= REST
         rest_switch = False
+        if n + ROOM > kt.shape[0]:  # (each inner loop checks its own room)
+            status = FULL
+            break
         t_piece = t  # the height is h_now + hdot (t - t_piece) until the next knot
         f0 = _rhs(t, y, mode, p, h_now, hdot, t_piece)
-        if n == kt.shape[0]:
-            kt, ky, kf, km = _grow(kt, ky, kf, km)
         _store(kt, ky, kf, km, n, t, y, f0, mode)
         n += 1
         if t >= t_end:
@@ -1391,14 +1407,14 @@ def integrate(p_in, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps
             x = _clock_x(t_on, t)
             f0 = _madd(_ZERO, _dt_dx(x), f0)
         event_wall = -1
-        fly = flight and (mode == 0 or mode & LOCKED) and lin[(N_LINEAR if mode & LOCKED else 0) + L_CLOSED] > 0.0
+        fly = flight and (mode == 0 or mode & LOCKED) and _entry(lin, 1 if mode & LOCKED else 0, L_CLOSED) > 0.0
         if mode & REST:  # in the closed form (a rest begins only where it holds), to a knot
-            status, t, y, rest_switch, kt, ky, kf, km, n, steps = _rest(
+            status, t, y, rest_switch, n, steps = _rest(
                 p, lin, t, y, t_stop, h_now, _wall_of(mode), kt, ky, kf, km, n, steps, max_steps
             )
             fly = True
         elif fly:  # from t_piece = t: the height at t is h_now
-            status, t_ev, y1, f1, event_wall, kt, ky, kf, km, n, steps = _fly(
+            status, t_ev, y1, f1, event_wall, n, steps = _fly(
                 p, lin, t, y, mode, t_stop, h_now, hdot, kt, ky, kf, km, n, steps, max_steps
             )
             if event_wall < 0:
@@ -1407,8 +1423,8 @@ def integrate(p_in, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps
         # Step until the next knot that must be stored twice (an event or a break).
         while not fly:
             steps += 1
-            if steps > max_steps:
-                status = STEP_LIMIT
+            status = _budget(steps, max_steps, n, kt.shape[0])
+            if status != OK:
                 break
             if clock:
                 x_stop = _clock_x(t_on, t_stop)
@@ -1462,7 +1478,7 @@ def integrate(p_in, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps
                     hs = hx
                     f_t = f1
                     one_wall = mode == FLOOR or mode == CEILING
-                    if rests and not last and hdot == 0.0 and one_wall and lin[N_LINEAR + L_CLOSED] > 0.0:
+                    if rests and not last and hdot == 0.0 and one_wall and _entry(lin, 1, L_CLOSED) > 0.0:
                         wall = _wall_of(mode)
                         slow, xi, rate, wc, _ = _slaved(y, p, wall)
                         sign, offset = _wall_frame(wall, p, h_now)
@@ -1471,8 +1487,6 @@ def integrate(p_in, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps
                             and abs(xi - _overlap(sign, offset, y[0], y[2])) <= REST_SCALE * xi
                             and abs(rate - sign * (y[1] - y[3])) <= REST_SCALE * wc * xi
                         ):  # a rest begins: the overlap's fast motion has died out
-                            if n == kt.shape[0]:
-                                kt, ky, kf, km = _grow(kt, ky, kf, km)
                             _store(kt, ky, kf, km, n, t, y, f_t, mode)
                             n += 1
                             y = _rested(t, y, mode | REST, p, h_now, xi, rate)
@@ -1480,8 +1494,6 @@ def integrate(p_in, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps
                             break
                 if last:
                     break
-                if n == kt.shape[0]:
-                    kt, ky, kf, km = _grow(kt, ky, kf, km)
                 _store(kt, ky, kf, km, n, t, y, f_t, mode)
                 n += 1
                 continue
@@ -1501,11 +1513,9 @@ def integrate(p_in, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps
                 y = _phase(p, t, y1)
                 f0 = _rhs(t, y, mode, p, h_now, hdot, t_piece)
                 kinked = True  # once a contact: the rest is left to the step control
-                if n == kt.shape[0]:
-                    kt, ky, kf, km = _grow(kt, ky, kf, km)
                 _store(kt, ky, kf, km, n, t, y, f0, mode)
                 n += 1
-                if lin[L_CLOSED] == 0.0:
+                if _entry(lin, 0, L_CLOSED) == 0.0:
                     continue
                 wall = _wall_of(mode)
                 outcome, t_ev, y1, steps = _free(p, lin, t, y, t_stop, h_now, wall, steps)
@@ -1519,8 +1529,6 @@ def integrate(p_in, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps
                 if outcome == 2:  # at t_stop (the outer loop stores its knot)
                     break
                 if t_ev > kt[n - 1]:  # handed back: the contact steps go on from a knot
-                    if n == kt.shape[0]:
-                        kt, ky, kf, km = _grow(kt, ky, kf, km)
                     _store(kt, ky, kf, km, n, t, y, f0, mode)
                     n += 1
                 continue
@@ -1541,8 +1549,6 @@ def integrate(p_in, y_init, mode_init, t_start, t_end, h_init, bt, bh, max_steps
             break
         if event_wall >= 0:  # switch the wall's contact state at t_ev
             kinked = False
-            if n == kt.shape[0]:
-                kt, ky, kf, km = _grow(kt, ky, kf, km)
             _store(kt, ky, kf, km, n, t_ev, y1, f1, mode)
             n += 1
             e_before = _energy(t_ev, y1, mode, p, h_ev)

@@ -342,7 +342,7 @@ def kernel_arguments(
     y[:4] = y0
     h_init = min(solver.max_step, 1e-4)
     # knots: sized from an estimate (~180 a second), never above a million at first (80 MB);
-    # the kernel doubles the buffers when a run needs more
+    # a run that needs more runs again in buffers four times the size
     capacity = int(min(max(256, (t_end - t0) * 1000), 1_000_000))
     return KernelArguments(p, y, mode, float(t0), float(t_end), h_init, bt, bh, solver.max_steps, capacity)
 

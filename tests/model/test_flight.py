@@ -305,3 +305,34 @@ def test_every_turning_point_of_the_beam_is_found_between_the_spread_knots(grain
     times, _ = run.beam_extrema()
     assert len(times) == len(change) > 100
     assert np.all((t[change] <= times) & (times <= t[change + 1]))
+
+
+@pytest.mark.parametrize(
+    "method, height",
+    [("flight", CASE_1["height"]), ("dp5", CASE_1["height"]), ("flight", 0.25)],
+    ids=["flight", "dp5", "resting"],
+)
+def test_a_run_that_fills_its_knot_buffers_runs_again_to_the_same_bits(method, height):
+    """The kernel never grows its buffers mid-run: a run that fills them starts again in larger
+    ones, and comes out the same as one that had room from the start."""
+    from atpid.model import complex as complex_model
+
+    plant = atpid.Plant(grain_mass=0.1)
+    solver = atpid.SolverSettings(method=method)
+    args = complex_model.kernel_arguments(
+        plant,
+        CASE_1["amplitude"],
+        plant.resonance_hz,
+        atpid.HeightSchedule.constant(height),
+        solver,
+        plant.rest_state(),
+        0.0,
+        2.0,
+        complex_model.drive(plant, CASE_1["amplitude"], plant.resonance_hz, solver),
+    )
+    roomy = complex_model.K.integrate(*args._replace(capacity=100_000))
+    cramped = complex_model.K.integrate(*args._replace(capacity=3))
+    assert roomy[0] == complex_model.K.OK
+    assert len(roomy[5]) > 3 * 4**3  # the cramped run filled 3, 12, 48 and 192 knots first
+    for a, b in zip(roomy, cramped, strict=True):
+        np.testing.assert_array_equal(a, b)

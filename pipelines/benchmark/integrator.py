@@ -330,6 +330,32 @@ def _equal_accuracy(plant, amplitude, height, t_end, until, repeats, before, tig
     ]
 
 
+def _kernel_ms(fn: Callable[[], object], repeats: int) -> float:
+    """Median, over ``repeats`` calls of ``fn``, of the time spent within one call in the
+    kernel's calls (``K.integrate`` wrapped in a timer for this pass alone): the rest of the
+    call is its Python."""
+    kernel = complex_model.K.integrate
+    spent = [0.0]
+
+    def timed(*args):
+        start = time.perf_counter()
+        try:
+            return kernel(*args)
+        finally:
+            spent[0] += time.perf_counter() - start
+
+    per_call = []
+    complex_model.K.integrate = timed
+    try:
+        for _ in range(repeats):
+            spent[0] = 0.0
+            fn()
+            per_call.append(spent[0])
+    finally:
+        complex_model.K.integrate = kernel
+    return statistics.median(per_call)
+
+
 def _decisions(repeats: int) -> str:
     """One decision from the learned start and from the PCA loop, on one core, per solver variant."""
     points = [(0.1, 0.02), (0.3, 0.09), (0.1, 0.005), (0.2, 0.05)]
@@ -346,12 +372,14 @@ def _decisions(repeats: int) -> str:
         times = interleaved_medians(fns, repeats)
         for mu, amp in points:
             cms = {m: fns[(m, mu, amp)]().cm_runs for m in VARIANTS}
+            in_kernel = _kernel_ms(fns[("flight", mu, amp)], repeats)
             rows.append(
                 [
                     start,
                     f"{mu:g}",
                     f"{amp:g}",
                     *(f"{1e3 * times[(m, mu, amp)]:.1f}" for m in VARIANTS),
+                    f"{1e3 * in_kernel:.1f}",
                     f"{times[('dp5', mu, amp)] / times[('flight', mu, amp)]:.2f}",
                     f"{times[('no rest', mu, amp)] / times[('flight', mu, amp)]:.2f}",
                     " / ".join(str(cms[m]) for m in VARIANTS),
@@ -364,12 +392,17 @@ def _decisions(repeats: int) -> str:
         "flight ms",
         "dp5 ms",
         "flight without rests ms",
+        "of flight's: the kernel's calls ms",
         "dp5 / flight",
         "without rests / flight",
         "CM runs (flight / dp5 / without rests)",
     ]
     return (
-        "**One decision (`optimise_height`), one core, median of interleaved repeats**\n\n" + table(header, rows) + "\n"
+        "**One decision (`optimise_height`), one core, median of interleaved repeats** (the kernel's calls: "
+        "their time within one flight decision, median of as many calls again, in a pass of its own; the rest of "
+        "the decision is its Python: the runs' set-up and measure, the search, the record)\n\n"
+        + table(header, rows)
+        + "\n"
     )
 
 

@@ -284,6 +284,13 @@ def energy_balance(y_end: np.ndarray, energy_change: float) -> dict[str, float]:
     }
 
 
+# Knots a second of simulated time that a run is given room for at rtol 1e-5: the most that
+# the benchmark's cases stored in their first 2 s was 750 (flight) and 1,170 (dp5), both on the
+# resting grain. Steps grow with a tighter rtol about as rtol^(-1/5) (Dormand-Prince's order):
+# at 1e-11, dp5 stored up to 9,700 a second, within the room given (31,600).
+KNOTS_PER_S = 2000
+
+
 class KernelArguments(NamedTuple):
     """``K.integrate``'s arguments, in its order (``K.integrate(*args)``)."""
 
@@ -341,9 +348,11 @@ def kernel_arguments(
     y = np.zeros(8)
     y[:4] = y0
     h_init = min(solver.max_step, 1e-4)
-    # knots: sized from an estimate (~180 a second), never above a million at first (80 MB);
-    # a run that needs more runs again in buffers four times the size
-    capacity = int(min(max(256, (t_end - t0) * 1000), 1_000_000))
+    # knots: room for what a run stores, never above a million at first (80 MB). A buffer is
+    # allocated, not written, beyond what the run stores; a run that fills it runs again in
+    # buffers four times the size, at the cost of the part run
+    rate = KNOTS_PER_S * max(1.0, (1e-5 / solver.rtol) ** 0.2) + 1.0 / solver.max_step
+    capacity = int(min(max(256, (t_end - t0) * rate), 1_000_000))
     return KernelArguments(p, y, mode, float(t0), float(t_end), h_init, bt, bh, solver.max_steps, capacity)
 
 

@@ -307,6 +307,17 @@ def test_every_turning_point_of_the_beam_is_found_between_the_spread_knots(grain
     assert np.all((t[change] <= times) & (times <= t[change + 1]))
 
 
+def _kernel_arguments(plant, amplitude, height, solver, t_end):
+    """``K.integrate``'s arguments of ``simulate``'s run from rest to t_end."""
+    from atpid.model import complex as complex_model
+
+    at = complex_model.drive(plant, amplitude, plant.resonance_hz, solver)
+    schedule = atpid.HeightSchedule.constant(height)
+    return complex_model.kernel_arguments(
+        plant, amplitude, plant.resonance_hz, schedule, solver, plant.rest_state(), 0.0, t_end, at
+    )
+
+
 @pytest.mark.parametrize(
     "method, height",
     [("flight", CASE_1["height"]), ("dp5", CASE_1["height"]), ("flight", 0.25)],
@@ -315,24 +326,25 @@ def test_every_turning_point_of_the_beam_is_found_between_the_spread_knots(grain
 def test_a_run_that_fills_its_knot_buffers_runs_again_to_the_same_bits(method, height):
     """The kernel never grows its buffers mid-run: a run that fills them starts again in larger
     ones, and comes out the same as one that had room from the start."""
-    from atpid.model import complex as complex_model
+    from atpid.model._kernel import OK, integrate
 
-    plant = atpid.Plant(grain_mass=0.1)
-    solver = atpid.SolverSettings(method=method)
-    args = complex_model.kernel_arguments(
-        plant,
-        CASE_1["amplitude"],
-        plant.resonance_hz,
-        atpid.HeightSchedule.constant(height),
-        solver,
-        plant.rest_state(),
-        0.0,
-        2.0,
-        complex_model.drive(plant, CASE_1["amplitude"], plant.resonance_hz, solver),
+    args = _kernel_arguments(
+        atpid.Plant(grain_mass=0.1), CASE_1["amplitude"], height, atpid.SolverSettings(method=method), 2.0
     )
-    roomy = complex_model.K.integrate(*args._replace(capacity=100_000))
-    cramped = complex_model.K.integrate(*args._replace(capacity=3))
-    assert roomy[0] == complex_model.K.OK
+    roomy = integrate(*args._replace(capacity=100_000))
+    cramped = integrate(*args._replace(capacity=3))
+    assert roomy[0] == OK
     assert len(roomy[5]) > 3 * 4**3  # the cramped run filled 3, 12, 48 and 192 knots first
     for a, b in zip(roomy, cramped, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("method, rtol", [("flight", 1e-5), ("dp5", 1e-5), ("flight", 1e-9), ("dp5", 1e-9)])
+def test_a_resting_grains_run_fits_the_buffers_it_is_first_given(method, rtol):
+    """The room a run is first given (``KNOTS_PER_S``, grown with a tighter rtol) holds the run
+    that stores the most knots a second of the benchmark's cases, so that none is run twice."""
+    from atpid.model._kernel import OK, _integrate
+
+    solver = atpid.SolverSettings(method=method, rtol=rtol, atol=rtol * 1e-3)
+    args = _kernel_arguments(atpid.Plant(grain_mass=0.3), 0.09, 0.25, solver, 2.0)
+    assert _integrate(*args)[0] == OK

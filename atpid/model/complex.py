@@ -284,11 +284,12 @@ def energy_balance(y_end: np.ndarray, energy_change: float) -> dict[str, float]:
     }
 
 
-# Knots a second of simulated time that a run is given room for at rtol 1e-5: the most that
-# the benchmark's cases stored in their first 2 s was 750 (flight) and 1,170 (dp5), both on the
-# resting grain. Steps grow with a tighter rtol about as rtol^(-1/5) (Dormand-Prince's order):
-# at 1e-11, dp5 stored up to 9,700 a second, within the room given (31,600).
-KNOTS_PER_S = 2000
+# Knots a second of simulated time that a run is given room for at rtol 1e-5. The most stored,
+# in the first 3 s of runs at the paper's plant, was 3,400 (flight without rests, sim.rest=false,
+# on a grain pressed against a low ceiling: mu 0.1, A 0.09 m, h 0.2 m); with rests 910, dp5 1,790.
+# Steps grow with a tighter rtol about as rtol^(-1/5) (Dormand-Prince's order): at 1e-9 the same
+# run stored 18,700 a second, within the room given (31,500).
+KNOTS_PER_S = 5000
 
 
 class KernelArguments(NamedTuple):

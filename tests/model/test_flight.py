@@ -339,12 +339,22 @@ def test_a_run_that_fills_its_knot_buffers_runs_again_to_the_same_bits(method, h
         np.testing.assert_array_equal(a, b)
 
 
-@pytest.mark.parametrize("method, rtol", [("flight", 1e-5), ("dp5", 1e-5), ("flight", 1e-9), ("dp5", 1e-9)])
-def test_a_resting_grains_run_fits_the_buffers_it_is_first_given(method, rtol):
+@pytest.mark.parametrize(
+    "method, rest, rtol",
+    [
+        ("flight", True, 1e-5),
+        ("flight", False, 1e-5),
+        ("dp5", True, 1e-5),
+        ("flight", False, 1e-9),
+        ("dp5", True, 1e-9),
+    ],
+)
+def test_a_pressed_grains_run_fits_the_buffers_it_is_first_given(method, rest, rtol):
     """The room a run is first given (``KNOTS_PER_S``, grown with a tighter rtol) holds the run
-    that stores the most knots a second of the benchmark's cases, so that none is run twice."""
+    that stored the most knots a second of those measured, a grain pressed against a low
+    ceiling, so that no such run is run twice."""
     from atpid.model._kernel import OK, _integrate
 
-    solver = atpid.SolverSettings(method=method, rtol=rtol, atol=rtol * 1e-3)
-    args = _kernel_arguments(atpid.Plant(grain_mass=0.3), 0.09, 0.25, solver, 2.0)
+    solver = atpid.SolverSettings(method=method, rest=rest, rtol=rtol, atol=rtol * 1e-3)
+    args = _kernel_arguments(atpid.Plant(grain_mass=0.1), 0.09, 0.2, solver, 3.0)
     assert _integrate(*args)[0] == OK
